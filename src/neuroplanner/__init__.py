@@ -1,0 +1,32 @@
+"""neuroplanner: learned online task planning of robot manipulation primitives."""
+
+from gymnasium.envs.registration import register, registry
+
+from neuroplanner.domain import Action, Domain, FailureModel, State, Task, swap_task
+from neuroplanner.errors import NeuroplannerError
+
+__version__ = "0.1.0"
+ENV_ID = "neuroplanner/CubeSwap-v0"
+
+if ENV_ID not in registry:
+    register(id=ENV_ID, entry_point="neuroplanner.env:CubeSwap")
+
+
+def load_planner(path, **kwargs):  # noqa: ANN001, ANN201 - thin re-export, typed in planner.py
+    """Load a trained planner from a run directory or checkpoint (see :mod:`neuroplanner.planner`)."""
+    from neuroplanner.planner import load_planner as _load
+
+    return _load(path, **kwargs)
+
+
+__all__ = [
+    "ENV_ID",
+    "Action",
+    "Domain",
+    "FailureModel",
+    "NeuroplannerError",
+    "State",
+    "Task",
+    "load_planner",
+    "swap_task",
+]

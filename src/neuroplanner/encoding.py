@@ -1,0 +1,182 @@
+"""Observation / action <-> arrays (thesis §4.2.1, Fig. 4.5).
+
+A dataset stores *compact* arrays: per step the cube coordinates (``NULL`` = -1 while held in the
+discrete domain, the symbolic (0, 0) in the continuous one), the gripper bit and the temporary
+cell (only at t = 0, ``NULL`` afterwards); the action class; the place arguments. An
+:class:`Encoding` turns those into what the network sees (one-hot per coordinate in the discrete
+domain, raw values in the continuous one) and back, exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from neuroplanner.domain import DONE, Action, Domain, Pos, Primitive, State, pick, place
+from neuroplanner.errors import NeuroplannerError
+
+NULL = -1.0
+
+
+@dataclass(frozen=True)
+class Head:
+    """One network output: ``kind`` is ``"class"`` (softmax over ``size``) or ``"regress"``."""
+
+    name: str
+    kind: str
+    size: int
+
+
+@dataclass(frozen=True)
+class Encoding:
+    """Swap-task encoding for ``n_cubes`` cubes on a ``domain``."""
+
+    domain: Domain
+    n_cubes: int = 2
+
+    # --- sizes -------------------------------------------------------------------------------
+    @property
+    def n_obs(self) -> int:
+        """Compact observation width: 2 coordinates per cube, gripper, temp x and y."""
+        return 2 * self.n_cubes + 3
+
+    @property
+    def n_input(self) -> int:
+        g = 1 if self.domain.continuous else self.domain.grid
+        return 2 * self.n_cubes * g + 1 + 2 * g
+
+    @property
+    def n_actions(self) -> int:
+        """Pick(c) for each cube, then Place, then Done."""
+        return self.n_cubes + 2
+
+    @property
+    def place_class(self) -> int:
+        return self.n_cubes
+
+    @property
+    def done_class(self) -> int:
+        return self.n_cubes + 1
+
+    @property
+    def no_arg(self) -> int:
+        """The discrete "no argument" class, G."""
+        return self.domain.grid
+
+    @property
+    def heads(self) -> tuple[Head, ...]:
+        if self.domain.continuous:
+            return (Head("action", "class", self.n_actions), Head("args", "regress", 2))
+        g = self.domain.grid + 1
+        return (
+            Head("action", "class", self.n_actions),
+            Head("arg_x", "class", g),
+            Head("arg_y", "class", g),
+        )
+
+    @property
+    def vocabulary(self) -> list[str]:
+        from neuroplanner.domain import CUBE_NAMES
+
+        return [f"Pick{CUBE_NAMES[c]}" for c in range(self.n_cubes)] + ["Place", "Done"]
+
+    def describe(self) -> dict:
+        return {
+            "kind": "swap",
+            "grid": self.domain.grid,
+            "continuous": self.domain.continuous,
+            "n_cubes": self.n_cubes,
+        }
+
+    # --- compact <-> domain objects --------------------------------------------------------------
+    def held_marker(self) -> float:
+        return 0.0 if self.domain.continuous else NULL
+
+    def compact_obs(self, state: State, temp: Pos | None) -> np.ndarray:
+        """One compact observation row; ``temp`` is given at t = 0 only."""
+        row = np.full(self.n_obs, NULL, dtype=np.float32)
+        for c, p in enumerate(state.positions):
+            row[2 * c : 2 * c + 2] = p if p is not None else self.held_marker()
+        row[2 * self.n_cubes] = 0.0 if state.hand_empty else 1.0
+        if temp is not None:
+            row[-2:] = temp
+        return row
+
+    def state_of(self, row: np.ndarray) -> tuple[State, Pos | None]:
+        """Inverse of :meth:`compact_obs`: the state and the temp cell if shown."""
+        n = self.n_cubes
+        gripper = row[2 * n] > 0.5
+        positions: list[Pos | None] = []
+        held = None
+        for c in range(n):
+            x, y = float(row[2 * c]), float(row[2 * c + 1])
+            is_held = gripper and (x, y) == (self.held_marker(),) * 2
+            positions.append(None if is_held else (x, y))
+            held = c if is_held else held
+        temp = None if row[-2] == NULL else (float(row[-2]), float(row[-1]))
+        return State(tuple(positions), held), temp
+
+    def action_class(self, action: Action) -> int:
+        if action.kind is Primitive.PICK:
+            return int(action.cube)  # type: ignore[arg-type]
+        return self.place_class if action.kind is Primitive.PLACE else self.done_class
+
+    def compact_args(self, action: Action) -> tuple[float, float]:
+        return action.target if action.kind is Primitive.PLACE else (NULL, NULL)  # type: ignore
+
+    def action_of(self, cls: int, args: tuple[float, float]) -> Action:
+        if cls < self.n_cubes:
+            return pick(cls)
+        if cls == self.place_class:
+            return place(float(args[0]), float(args[1]))
+        return DONE
+
+    # --- compact arrays <-> network tensors -------------------------------------------------------
+    def encode_obs(self, obs: np.ndarray) -> np.ndarray:
+        """(..., n_obs) compact -> (..., n_input) float32 network input."""
+        if obs.shape[-1] != self.n_obs:
+            raise NeuroplannerError(
+                f"observation has {obs.shape[-1]} features, this encoding expects {self.n_obs}"
+            )
+        if self.domain.continuous:
+            return obs.astype(np.float32, copy=True)
+        g = self.domain.grid
+        n_coord = 2 * self.n_cubes
+        coords = np.concatenate([obs[..., :n_coord], obs[..., -2:]], axis=-1).astype(np.int64)
+        if coords.min(initial=0) < -1 or coords.max(initial=0) >= g:
+            raise NeuroplannerError(f"observation has a cell outside the {g}x{g} grid")
+        hot = np.zeros((*coords.shape, g + 1), dtype=np.float32)
+        np.put_along_axis(hot, np.where(coords < 0, g, coords)[..., None], 1.0, axis=-1)
+        hot = hot[..., :g].reshape(*obs.shape[:-1], -1)  # the null value is all zeros
+        k = n_coord * g
+        return np.concatenate([hot[..., :k], obs[..., n_coord : n_coord + 1], hot[..., k:]], -1)
+
+    def decode_obs(self, x: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`encode_obs`."""
+        if self.domain.continuous:
+            return x.astype(np.float32, copy=True)
+        g = self.domain.grid
+        k = 2 * self.n_cubes * g
+        hot = np.concatenate([x[..., :k], x[..., k + 1 :]], axis=-1)
+        hot = hot.reshape(*x.shape[:-1], -1, g)
+        coords = np.where(hot.max(-1) > 0.5, hot.argmax(-1), -1).astype(np.float32)
+        n = 2 * self.n_cubes
+        return np.concatenate([coords[..., :n], x[..., k : k + 1], coords[..., n:]], axis=-1)
+
+    def targets(self, action: np.ndarray, args: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-head training targets from compact action classes and arguments."""
+        out: dict[str, np.ndarray] = {"action": action.astype(np.int64)}
+        if self.domain.continuous:
+            out["args"] = np.where(args == NULL, 0.0, args).astype(np.float32)
+        else:
+            cls = np.where(args == NULL, self.no_arg, args).astype(np.int64)
+            out["arg_x"], out["arg_y"] = cls[..., 0], cls[..., 1]
+        return out
+
+    def args_of(self, outputs: dict[str, np.ndarray]) -> np.ndarray:
+        """Compact (..., 2) arguments from per-head predictions (class indices or values)."""
+        if self.domain.continuous:
+            return outputs["args"].astype(np.float32)
+        xy = np.stack([outputs["arg_x"], outputs["arg_y"]], -1).astype(np.float32)
+        return np.where(xy == self.no_arg, NULL, xy)

@@ -1,0 +1,136 @@
+"""``CubeSwap``: the swap world as a Gymnasium environment, with failure injection.
+
+The observation is the thesis's compact vector (cube coordinates, gripper bit, the temporary
+cell at reset only); the action is a primitive class plus a target cell. The environment, not
+the planner, decides whether a primitive failed and whether the task is solved.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from neuroplanner.domain import (
+    Action,
+    AttemptTracker,
+    Domain,
+    FailureModel,
+    Primitive,
+    Task,
+    random_swap_task,
+)
+from neuroplanner.encoding import Encoding
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.render import board, frame
+
+
+class CubeSwap(gym.Env):
+    """Swap two cubes with Pick/Place under failures; ``Done`` ends the episode.
+
+    Reward is 1 when ``Done`` is emitted in a solved state, else 0. An inapplicable action
+    changes nothing and is reported in ``info["inapplicable"]`` (``strict=True`` raises).
+    """
+
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        grid: int = 10,
+        continuous: bool = False,
+        p: float = 0.2,
+        max_steps: int = 1000,
+        render_mode: str | None = None,
+        strict: bool = False,
+    ) -> None:
+        if max_steps < 1:
+            raise NeuroplannerError(f"step budget must be at least 1, got {max_steps}")
+        self.domain = Domain(grid, continuous)
+        self.encoding = Encoding(self.domain)
+        self.default_failures = FailureModel(p)
+        self.max_steps = max_steps
+        self.render_mode = render_mode
+        self.strict = strict
+        hi = 1.0 if continuous else float(grid - 1)
+        self.observation_space = spaces.Box(-1.0, hi, (self.encoding.n_obs,), np.float32)
+        target = (
+            spaces.Box(0.0, 1.0, (2,), np.float32)
+            if continuous
+            else spaces.MultiDiscrete([grid, grid])
+        )
+        self.action_space = spaces.Dict(
+            {"primitive": spaces.Discrete(self.encoding.n_actions), "target": target}
+        )
+        self.task: Task | None = None
+
+    # --- gymnasium API -------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """Options: ``task`` (a :class:`Task`), ``failures`` (a :class:`FailureModel`)."""
+        super().reset(seed=seed)
+        options = options or {}
+        self.task = options.get("task") or random_swap_task(self.domain, self.np_random)
+        self.failures = options.get("failures") or self.default_failures
+        self.state = self.task.initial_state
+        self.tracker = AttemptTracker()
+        self.t = 0
+        self.primitive_failures = 0
+        return self._obs(first=True), {"solved": False, "failed": False}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        act = self.to_action(action)
+        info: dict[str, Any] = {"failed": False, "inapplicable": None, "action": act}
+        terminated = False
+        reward = 0.0
+        if act.kind is Primitive.DONE:
+            terminated = True
+        elif not self.domain.applicable(self.state, act):
+            if self.strict:
+                self.domain.check(self.state, act)
+            failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
+            info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+        else:
+            att = self.tracker.next(self.t, act)
+            fail = self.failures.fails(att, self.np_random)
+            self.tracker.record(att, fail)
+            info["failed"] = fail
+            self.primitive_failures += fail
+            if fail:
+                self.state = self.domain.apply_failed(self.state, act, self.np_random)
+            else:
+                self.state = self.domain.apply(self.state, act)
+        self.t += 1
+        solved = self.task.solved(self.state, self.domain)  # type: ignore[union-attr]
+        if terminated and solved:
+            reward = 1.0
+        info["solved"] = solved
+        truncated = not terminated and self.t >= self.max_steps
+        return self._obs(first=False), reward, terminated, truncated, info
+
+    def render(self) -> str | np.ndarray | None:
+        temp = self.task.temp if self.task else None
+        if self.render_mode == "ansi":
+            return board(self.domain, self.state, temp)
+        if self.render_mode == "rgb_array":
+            return frame(self.domain, self.state, temp)
+        return None
+
+    # --- helpers ---------------------------------------------------------------------------------
+    def _obs(self, first: bool) -> np.ndarray:
+        return self.encoding.compact_obs(self.state, self.task.temp if first else None)
+
+    def to_action(self, action: Any) -> Action:
+        """Accept an :class:`Action` or the action space's dict."""
+        if isinstance(action, Action):
+            return action
+        try:
+            cls = int(action["primitive"])
+            tx, ty = (float(v) for v in np.asarray(action["target"]).reshape(2))
+        except (KeyError, TypeError, ValueError) as e:
+            raise NeuroplannerError(f"not a CubeSwap action: {action!r} ({e})") from None
+        if not 0 <= cls < self.encoding.n_actions:
+            raise NeuroplannerError(f"primitive class {cls} out of range 0..{self.encoding.n_actions - 1}")
+        return self.encoding.action_of(cls, (tx, ty))

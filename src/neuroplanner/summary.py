@@ -1,0 +1,112 @@
+"""Dataset summaries for ``neuroplanner show``: counts, length histogram, failure statistics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from neuroplanner.data import Dataset, swap_episode
+from neuroplanner.render import board, listing
+
+
+def summarize(ds: Dataset) -> dict:
+    """Counts per split, episode-length histogram and failure statistics, as plain data."""
+    meta = ds.meta
+    out = {
+        "task": meta["task"],
+        "episodes": meta["episodes"],
+        "splits": {k: hi - lo for k, (lo, hi) in meta["splits"].items()},
+        "seed": meta["seed"],
+        "config": meta["config"],
+        **meta.get("counts", {}),
+    }
+    if meta["task"] != "swap":
+        return out
+    a = ds.arrays
+    lengths = np.asarray(a["length"]).astype(int)
+    values, counts = np.unique(lengths, return_counts=True)
+    failed = np.asarray(a["failed"]) & np.asarray(a["mask"])
+    act = np.asarray(a["action"])
+    enc = ds.config.encoding
+    picks = (act >= 0) & (act < enc.place_class)
+    places = act == enc.place_class
+    out.update(
+        {
+            "length": {
+                "min": int(lengths.min()),
+                "mean": round(float(lengths.mean()), 3),
+                "max": int(lengths.max()),
+                "histogram": {int(v): int(c) for v, c in zip(values, counts, strict=True)},
+            },
+            "failures": {
+                "per_episode_mean": round(float(failed.sum(1).mean()), 3),
+                "episodes_without": int((failed.sum(1) == 0).sum()),
+                "pick_failure_rate": round(float(failed[picks].mean()), 4),
+                "place_failure_rate": round(float(failed[places].mean()), 4),
+            },
+            "steps": int(np.asarray(a["mask"]).sum()),
+        }
+    )
+    return out
+
+
+def format_summary(s: dict) -> str:
+    lines = [
+        f"task {s['task']}  episodes {s['episodes']}  "
+        f"(train {s['splits']['train']} / val {s['splits']['val']} / test {s['splits']['test']})"
+        f"  seed {s['seed']}",
+    ]
+    cfg = s["config"]
+    dom = "continuous" if cfg["continuous"] else f"{cfg['grid']}x{cfg['grid']} grid"
+    lines.append(f"domain {dom}  p {cfg['p']}  maxlen {cfg['maxlen']}")
+    if "length" in s:
+        ln, f = s["length"], s["failures"]
+        lines.append(
+            f"steps {s['steps']}  length min {ln['min']} mean {ln['mean']} max {ln['max']}  "
+            f"dropped over-long {s['dropped_overlong']}  limit cases {s['limit_cases']}"
+        )
+        lines.append(
+            f"failures per episode {f['per_episode_mean']}  episodes without {f['episodes_without']}"
+            f"  pick failure rate {f['pick_failure_rate']}  place {f['place_failure_rate']}"
+        )
+        peak = max(ln["histogram"].values())
+        lines.append("length histogram:")
+        for v, c in ln["histogram"].items():
+            lines.append(f"  {v:>3} {'#' * max(1, round(40 * c / peak))} {c}")
+    return "\n".join(lines)
+
+
+def format_episode(ds: Dataset, i: int, boards: bool = True) -> str:
+    ep = swap_episode(ds, i)
+    task = ep["task"]
+    dom = ds.config.domain
+    head = f"episode {i}: {len(ep['actions'])} steps"
+    if task is not None:
+        head += f", A0 {task.start[0]}, B0 {task.start[1]}, temp {task.temp}"
+    parts = [head, listing(ep["actions"], ep["failed"])]
+    if boards:
+        parts += ["initial board:", board(dom, ep["states"][0], task.temp if task else None)]
+        parts += ["final board (before Done):", board(dom, ep["states"][-1])]
+    return "\n".join(parts)
+
+
+def plot_lengths(s: dict, path: Path) -> None:
+    """A bar chart of the episode-length distribution."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from neuroplanner.io import atomic_path
+
+    hist = s["length"]["histogram"]
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.bar(list(hist), list(hist.values()), color="#3a6ea5")
+    ax.set_xlabel("episode length (steps, Done included)")
+    ax.set_ylabel("episodes")
+    ax.set_title(f"lengths, p = {s['config']['p']}, maxlen {s['config']['maxlen']}")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
