@@ -83,6 +83,11 @@ class GenConfig:
         if self.overlong not in OVERLONG:
             raise NeuroplannerError(f"overlong must be one of {list(OVERLONG)}")
 
+    @classmethod
+    def from_dict(cls, d: dict) -> GenConfig:
+        """Inverse of ``asdict`` (JSON turns tuples into lists)."""
+        return cls(**{**d, "split": tuple(d["split"]), "limit_cases": tuple(d["limit_cases"])})
+
     @property
     def domain(self) -> Domain:
         return Domain(self.grid, self.continuous)
@@ -101,10 +106,7 @@ class Dataset:
 
     @property
     def config(self) -> GenConfig:
-        cfg = dict(self.meta["config"])
-        cfg["split"] = tuple(cfg["split"])
-        cfg["limit_cases"] = tuple(cfg["limit_cases"])
-        return GenConfig(**cfg)
+        return GenConfig.from_dict(self.meta["config"])
 
     def split(self, name: str) -> dict[str, np.ndarray]:
         """The arrays of one split: ``train``, ``val`` or ``test``."""

@@ -283,7 +283,9 @@ class FailureModel:
     """Which attempts fail: Bernoulli(``p``), optionally overridden by a ``script`` or a ``rule``.
 
     ``script[i]`` says whether attempt ``i`` fails; after the script ends failures are drawn with
-    probability ``p``. ``rule`` names a stress pattern from :data:`RULES` with parameter ``k``.
+    probability ``p``. ``rule`` names a stress pattern from :data:`RULES` with parameter ``k``;
+    a rule says "fail" or defers (``None``) to the script, then to ``p``. Random failures are
+    drawn only from step ``after_step`` on.
     """
 
     p: float = 0.0
@@ -314,11 +316,11 @@ class FailureModel:
 
 
 def _first_pick(att: Attempt, k: int) -> bool | None:
-    return att.index < k
+    return att.index < k or None
 
 
 def _every_place(att: Attempt, k: int) -> bool | None:
-    return att.action.kind is Primitive.PLACE and att.nth < k
+    return (att.action.kind is Primitive.PLACE and att.nth < k) or None
 
 
 def _alternating(att: Attempt, k: int) -> bool | None:

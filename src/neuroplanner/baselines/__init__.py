@@ -1,0 +1,1 @@
+"""Classical baselines: the swap domain in PDDL, and a pyperplan replanner."""

@@ -1,0 +1,108 @@
+"""Per-step (teacher-forced) metrics, counted the way the thesis counts and the stricter ways.
+
+"all steps" includes the steps whose argument target is the "no argument" class, as the
+thesis's 99.5 % does; "place steps" counts only the steps where an argument matters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from neuroplanner.data import Dataset, GenConfig, generate
+from neuroplanner.encoding import Encoding
+from neuroplanner.model import PlannerNet, predict
+from neuroplanner.tensors import Batch, check_compatible, task_spec, to_batch
+
+LONG_SEED = 4_270_000  # the fixed seed of the §4.2.7 generalization set, disjoint from training
+
+
+@torch.no_grad()
+def predictions(model: PlannerNet, batch: Batch, chunk: int = 1024) -> dict[str, np.ndarray]:
+    """Per-head decisions over the whole batch, padded to its full length."""
+    t_full = batch.x.shape[1]
+    outs: dict[str, list[np.ndarray]] = {h.name: [] for h in model.cfg.heads}
+    for lo in range(0, len(batch), chunk):
+        x = batch.x[lo : lo + chunk]
+        out, _ = model(x)
+        for h in model.cfg.heads:
+            p = predict(h, out[h.name]).numpy()
+            pad = [(0, 0), (0, t_full - p.shape[1])] + [(0, 0)] * (p.ndim - 2)
+            outs[h.name].append(np.pad(p, pad))
+    return {k: np.concatenate(v) for k, v in outs.items()}
+
+
+def _pct(ok: np.ndarray, m: np.ndarray) -> float:
+    n = int(m.sum())
+    return round(100.0 * float((ok & m).sum()) / n, 3) if n else float("nan")
+
+
+def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
+    """Metrics for one batch of episodes (see module docstring for what each counts)."""
+    pred = predictions(model, batch)
+    mask = batch.step_mask.numpy()
+    tg = {k: v.numpy() for k, v in batch.targets.items()}
+    n_ep = int(len(batch))
+    res: dict = {"episodes": n_ep, "steps": int(mask.sum())}
+    if meta["encoding"]["kind"] != "swap":
+        (head,) = model.cfg.heads
+        m = batch.masks[head.name].numpy()
+        if head.kind == "class":
+            res["accuracy"] = _pct(pred[head.name] == tg[head.name], m)
+        else:
+            err = np.abs(pred[head.name][..., 0] - tg[head.name])[m]
+            res.update(mean_abs_error=float(err.mean()), max_abs_error=float(err.max()),
+                       within_0_01=round(100 * float((err < 0.01).mean()), 3))
+        return res
+    enc = Encoding(_domain(meta["encoding"]))
+    act_ok = pred["action"] == tg["action"]
+    place = mask & (tg["action"] == enc.place_class)
+    res["action_acc"] = _pct(act_ok, mask)
+    if enc.domain.continuous:
+        err = np.abs(pred["args"] - tg["args"])  # (B, T, 2)
+        e = err[place]
+        w = enc.domain.cell_width
+        res.update(
+            args_mean_abs_error=round(float(e.mean()), 5),
+            args_max_abs_error=round(float(e.max()), 5),
+            args_within_cell_pct=round(100 * float((e < w).all(-1).mean()), 3),
+        )
+        arg_ok = (err < w).all(-1) | ~place
+    else:
+        x_ok, y_ok = pred["arg_x"] == tg["arg_x"], pred["arg_y"] == tg["arg_y"]
+        arg_ok = x_ok & y_ok
+        res.update(
+            arg_x_acc_all_steps=_pct(x_ok, mask),
+            arg_y_acc_all_steps=_pct(y_ok, mask),
+            args_acc_all_steps=_pct(arg_ok, mask),
+            args_acc_place_steps=_pct(arg_ok, place),
+        )
+    step_ok = act_ok & arg_ok
+    res["step_acc"] = _pct(step_ok, mask)
+    res["sequence_exact"] = round(100.0 * float((step_ok | ~mask).all(1).mean()), 3)
+    return res
+
+
+def _domain(enc: dict):  # noqa: ANN202 - a Domain
+    from neuroplanner.domain import Domain
+
+    return Domain(enc["grid"], enc["continuous"])
+
+
+def long_set_config(meta: dict, episodes: int = 1000) -> GenConfig:
+    """The §4.2.7 generalization set: maxlen 100, p 0.45, a fixed seed."""
+    enc = meta["encoding"]
+    return GenConfig(grid=enc["grid"], continuous=enc["continuous"], episodes=episodes, p=0.45,
+                     maxlen=100, seed=LONG_SEED, split=(0.0, 0.0, 1.0))
+
+
+def evaluate(model: PlannerNet, meta: dict, ds: Dataset | None, long_set: bool = True) -> dict:
+    """Test-split metrics, plus the long generalization set for swap models."""
+    out: dict = {}
+    if ds is not None:
+        check_compatible(model.cfg, task_spec(ds.meta))
+        out["test"] = evaluate_batch(model, meta, to_batch(ds, "test"))
+    if long_set and meta["encoding"]["kind"] == "swap":
+        long_ds = generate(long_set_config(meta))
+        out["long"] = evaluate_batch(model, meta, to_batch(long_ds, "test"))
+    return out

@@ -1,0 +1,185 @@
+"""The online planner: ``load_planner(path)``, then ``reset()`` and ``act(observation)``.
+
+The planner keeps the network's recurrent state between calls, so it decides one step at a time
+from the observation history, without a precomputed plan. The safety shield (on by default)
+checks each choice against the STRIPS preconditions read off the observation and, when the
+network's choice is inapplicable, takes the most probable applicable one (logit masking).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from neuroplanner.checkpoint import load_model
+from neuroplanner.domain import CUBE_NAMES, Action, Domain, Pos, State
+from neuroplanner.encoding import Encoding
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.model import PlannerNet
+
+Observation = np.ndarray | Mapping[str, Any]
+
+
+@dataclass
+class Decision:
+    """What the planner chose for one row, and whether the shield changed it."""
+
+    action: Action
+    shielded: bool
+
+
+class Planner:
+    """Batched online planner over ``batch`` independent episodes (``act`` uses row 0)."""
+
+    def __init__(self, model: PlannerNet, meta: dict, shield: bool = True, batch: int = 1):
+        enc = meta["encoding"]
+        if enc.get("kind") != "swap":
+            raise NeuroplannerError(f"this checkpoint was trained on {enc.get('kind')!r}, not swap")
+        self.model = model
+        self.meta = meta
+        self.domain = Domain(enc["grid"], enc["continuous"])
+        self.encoding = Encoding(self.domain, enc.get("n_cubes", 2))
+        self.shield = shield
+        self.batch = batch
+        self.reset()
+
+    # --- single-episode API ------------------------------------------------------------------
+    def reset(self) -> None:
+        """Start a new episode (all rows)."""
+        self.state = self.model.initial_state(self.batch)
+        self.interventions = 0
+        self.steps = 0
+
+    def act(self, observation: Observation) -> Action:
+        """The next action for one observation (a CubeSwap vector or a dict, see ``to_row``)."""
+        row = self.to_row(observation)[None]
+        return self.act_batch(row)[0].action
+
+    # --- batched API ---------------------------------------------------------------------------
+    @torch.no_grad()
+    def act_batch(self, obs: np.ndarray, rows: np.ndarray | None = None) -> list[Decision]:
+        """Decide for ``obs`` (N, n_obs), the observations of state rows ``rows`` (default all)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.encoding.n_obs:
+            raise NeuroplannerError(
+                f"observation batch of shape {obs.shape}, expected (N, {self.encoding.n_obs})"
+            )
+        self._check_range(obs)
+        rows = np.arange(len(obs)) if rows is None else np.asarray(rows)
+        idx = torch.from_numpy(rows)
+        x = torch.from_numpy(self.encoding.encode_obs(obs))
+        sub = tuple(s[:, idx] if s.dim() == 3 else s[idx] for s in self.state)
+        out, new = self.model.step(x, sub)
+        for s, n in zip(self.state, new, strict=True):
+            if s.dim() == 3:
+                s[:, idx] = n
+            else:
+                s[idx] = n
+        self.steps += 1
+        return [self._decide(obs[i], {k: v[i] for k, v in out.items()}) for i in range(len(obs))]
+
+    def _decide(self, row: np.ndarray, out: dict[str, torch.Tensor]) -> Decision:
+        state, _ = self.encoding.state_of(row)
+        logits = out["action"].clone()
+        raw_cls = int(logits.argmax())
+        cls = raw_cls
+        if self.shield:
+            allowed = self._allowed_actions(state)
+            logits[~allowed] = -torch.inf
+            cls = int(logits.argmax())
+        args, arg_shielded = (0.0, 0.0), False
+        if cls == self.encoding.place_class:
+            args, arg_shielded = self._place_args(state, out)
+        shielded = cls != raw_cls or arg_shielded
+        self.interventions += shielded
+        return Decision(self.encoding.action_of(cls, args), shielded)
+
+    def _allowed_actions(self, state: State) -> torch.Tensor:
+        enc = self.encoding
+        ok = torch.zeros(enc.n_actions, dtype=torch.bool)
+        for c in range(enc.n_cubes):
+            ok[c] = state.hand_empty and state.positions[c] is not None
+        ok[enc.place_class] = not state.hand_empty
+        ok[enc.done_class] = True
+        return ok
+
+    def _place_args(self, state: State, out: dict[str, torch.Tensor]) -> tuple[Pos, bool]:
+        """The most probable target cell; with the shield, the most probable *free* one."""
+        if self.domain.continuous:
+            x, y = (float(v) for v in out["args"].clamp(0.0, 1.0))
+            return (x, y), False
+        g = self.domain.grid
+        lx = torch.log_softmax(out["arg_x"][:g], -1)
+        ly = torch.log_softmax(out["arg_y"][:g], -1)
+        joint = lx[:, None] + ly[None, :]  # (G, G): log p(x) + log p(y)
+        raw = divmod(int(joint.argmax()), g)
+        if not self.shield:
+            return (float(raw[0]), float(raw[1])), False
+        for p in state.positions:
+            if p is not None:
+                joint[int(p[0]), int(p[1])] = -torch.inf
+        best = divmod(int(joint.argmax()), g)
+        return (float(best[0]), float(best[1])), best != raw
+
+    # --- observation formats --------------------------------------------------------------------
+    def to_row(self, observation: Observation) -> np.ndarray:
+        """A CubeSwap observation vector, or a dict such as
+        ``{"A": (3, 4), "B": None, "held": "B", "temp": (0, 9)}`` (``temp`` at reset only)."""
+        if isinstance(observation, Mapping):
+            return self._dict_row(observation)
+        row = np.asarray(observation, dtype=np.float32)
+        if row.shape != (self.encoding.n_obs,):
+            raise NeuroplannerError(
+                f"observation of shape {row.shape}, expected ({self.encoding.n_obs},)"
+            )
+        return row
+
+    def _dict_row(self, d: Mapping[str, Any]) -> np.ndarray:
+        n = self.encoding.n_cubes
+        names = CUBE_NAMES[:n]
+        unknown = set(d) - set(names) - {"held", "temp"}
+        if unknown:
+            raise NeuroplannerError(f"unknown observation keys {sorted(unknown)}: use {list(names)}, "
+                                    "held, temp")
+        held = d.get("held")
+        if held is not None and held not in names:
+            raise NeuroplannerError(f"held must be one of {list(names)} or None, got {held!r}")
+        positions: list[Pos | None] = []
+        for c in names:
+            if c not in d:
+                raise NeuroplannerError(f"observation lacks cube {c}")
+            p = d[c]
+            positions.append(None if p is None else (float(p[0]), float(p[1])))
+            if (p is None) != (held == c):
+                raise NeuroplannerError(f"cube {c} must have no position exactly when it is held")
+        temp = d.get("temp")
+        temp = None if temp is None else (float(temp[0]), float(temp[1]))
+        held_i = None if held is None else names.index(held)
+        return self.encoding.compact_obs(State(tuple(positions), held_i), temp)
+
+    def _check_range(self, obs: np.ndarray) -> None:
+        enc = self.encoding
+        coords = np.concatenate([obs[:, : 2 * enc.n_cubes], obs[:, -2:]], axis=1)
+        hi = 1.0 if self.domain.continuous else self.domain.grid - 1
+        ok_int = self.domain.continuous or np.all(coords == np.round(coords))
+        if not ok_int or coords.min() < -1 or coords.max() > hi:
+            raise NeuroplannerError(
+                f"observation holds a coordinate outside the table (grid {self.domain.grid})"
+            )
+        if not np.isin(obs[:, 2 * enc.n_cubes], (0.0, 1.0)).all():
+            raise NeuroplannerError("the gripper bit must be 0 or 1")
+
+
+def load_planner(path: Path | str, shield: bool = True, batch: int = 1) -> Planner:
+    """A :class:`Planner` from a run directory, a ``models/NAME`` directory or a checkpoint."""
+    model, meta = load_model(Path(path))
+    return Planner(model, meta, shield=shield, batch=batch)
+
+
+def as_rows(observations: Sequence[np.ndarray]) -> np.ndarray:
+    return np.stack([np.asarray(o, dtype=np.float32) for o in observations])

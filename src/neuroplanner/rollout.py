@@ -1,0 +1,168 @@
+"""Closed-loop evaluation: planners drive ``CubeSwap`` environments until Done or the budget.
+
+Every planner (the network, the expert oracle, the pyperplan replanner) runs through the same
+harness on the same seeds, so episode ``i`` sees the same world and the same failure draws for
+as long as two planners take the same actions. Network decisions are batched across episodes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from neuroplanner.domain import Action, FailureModel, Pos, Primitive, State, swap_task
+from neuroplanner.env import CubeSwap
+from neuroplanner.expert import Expert, expected_length
+from neuroplanner.planner import Planner
+from neuroplanner.render import listing
+
+STRESS: dict[str, FailureModel] = {
+    **{f"first-pick-x{k}": FailureModel(rule="first-pick", k=k) for k in (1, 5, 10, 20, 50)},
+    "every-place-x2": FailureModel(rule="every-place", k=2),
+    "every-place-x3": FailureModel(rule="every-place", k=3),
+    "late-failures": FailureModel(p=0.3, rule="first-pick", k=20, after_step=20),
+    "repick-after-place": FailureModel(rule="repick-after-place"),
+    "alternating": FailureModel(rule="alternating"),
+}
+SWEEP_P = (0.0, 0.1, 0.2, 0.3, 0.45, 0.6)
+
+
+class BatchPolicy:
+    """Adapts a per-row decision function (expert, replanner) to the batched harness."""
+
+    def __init__(self, name: str, decide: Callable[[int, State, Pos | None], Action],
+                 reset: Callable[[], None], encoding) -> None:  # noqa: ANN001
+        self.name, self._decide, self._reset, self.encoding = name, decide, reset, encoding
+        self.interventions = 0
+
+    def reset(self) -> None:
+        self._reset()
+
+    def act(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
+        out = []
+        for r, o in zip(rows, obs, strict=True):
+            state, temp = self.encoding.state_of(o)
+            out.append(self._decide(int(r), state, temp))
+        return out
+
+
+class NetworkPolicy:
+    name = "network"
+
+    def __init__(self, planner: Planner, name: str = "network") -> None:
+        self.planner, self.name = planner, name
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    @property
+    def interventions(self) -> int:
+        return self.planner.interventions
+
+    def act(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
+        return [d.action for d in self.planner.act_batch(obs, rows)]
+
+
+def expert_policy(encoding) -> BatchPolicy:  # noqa: ANN001
+    """The oracle: the expert, its task read off each episode's first observation."""
+    experts: dict[int, Expert] = {}
+
+    def decide(row: int, state: State, temp: Pos | None) -> Action:
+        if row not in experts:
+            experts[row] = Expert(encoding.domain)
+            a0, b0 = state.positions[0], state.positions[1]
+            experts[row].reset(swap_task(a0, b0, temp))  # type: ignore[arg-type]
+        return experts[row].act(state)
+
+    return BatchPolicy("expert", decide, experts.clear, encoding)
+
+
+@dataclass
+class EpisodeRecord:
+    success: bool
+    steps: int
+    expert_steps: int
+    failures: int
+    inapplicable: int
+    actions: list[Action] = field(default_factory=list)
+    failed: list[bool] = field(default_factory=list)
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval for k successes in n trials, in percent."""
+    if n == 0:
+        return (0.0, 100.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (100 * max(0.0, c - h), 100 * min(1.0, c + h))
+
+
+def run_episodes(policy, n: int, failures: FailureModel, budget: int, seed: int,  # noqa: ANN001
+                 grid: int = 10, continuous: bool = False, progress: bool = False
+                 ) -> list[EpisodeRecord]:
+    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each."""
+    envs = [CubeSwap(grid, continuous, max_steps=budget) for _ in range(n)]
+    obs = np.stack([e.reset(seed=seed + i, options={"failures": failures})[0]
+                    for i, e in enumerate(envs)])
+    policy.reset()
+    recs = [EpisodeRecord(False, 0, 0, 0, 0) for _ in range(n)]
+    live = np.ones(n, dtype=bool)
+    bar = tqdm(total=n, desc=policy.name, disable=not progress, unit="ep")
+    while live.any():
+        rows = np.flatnonzero(live)
+        for r, act in zip(rows, policy.act(obs[rows], rows), strict=True):
+            o, _, term, trunc, info = envs[r].step(act)
+            obs[r] = o
+            rec = recs[r]
+            rec.steps += 1
+            rec.actions.append(act)
+            rec.failed.append(info["failed"])
+            rec.failures += info["failed"]
+            rec.inapplicable += info["inapplicable"] is not None
+            if term or trunc:
+                live[r] = False
+                rec.success = bool(term and info["solved"])
+                bar.update(1)
+    bar.close()
+    for rec in recs:
+        prims = [(a, f) for a, f in zip(rec.actions, rec.failed, strict=True)
+                 if a.kind is not Primitive.DONE]
+        rec.expert_steps = expected_length([f for _, f in prims], [a for a, _ in prims])
+    return recs
+
+
+def summarize(recs: list[EpisodeRecord], interventions: int, budgets: tuple[int, ...] = (),
+              n_traces: int = 3) -> dict:
+    """Success with its 95 % interval, steps against the expert's, recoveries, traces."""
+    n = len(recs)
+    ok = [r for r in recs if r.success]
+    lo, hi = wilson(len(ok), n)
+    out = {
+        "episodes": n,
+        "success": round(100 * len(ok) / n, 3),
+        "ci_low": round(lo, 3),
+        "ci_high": round(hi, 3),
+        "mean_steps": round(float(np.mean([r.steps for r in recs])), 3),
+        "steps_over_expert": round(
+            float(np.sum([r.steps for r in ok]) / max(1, np.sum([r.expert_steps for r in ok]))), 4
+        ),
+        "extra_steps_mean": round(float(np.mean([r.steps - r.expert_steps for r in ok] or [0])), 3),
+        "failures_recovered": int(sum(r.failures for r in ok)),
+        "failures_total": int(sum(r.failures for r in recs)),
+        "shield_interventions": int(interventions),
+        "inapplicable": int(sum(r.inapplicable for r in recs)),
+    }
+    for b in budgets:
+        k = sum(r.success and r.steps <= b for r in recs)
+        out[f"success_budget_{b}"] = round(100 * k / n, 3)
+    out["failing_traces"] = [
+        {"episode": i, "steps": r.steps, "listing": listing(r.actions, r.failed)}
+        for i, r in enumerate(recs) if not r.success
+    ][:n_traces]
+    return out

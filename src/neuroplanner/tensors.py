@@ -1,0 +1,131 @@
+"""Datasets -> training tensors, per task: inputs, per-head targets and per-head masks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from neuroplanner.data import Dataset
+from neuroplanner.encoding import Encoding, Head
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.model import ModelConfig, PlannerNet, head_loss, predict
+
+
+@dataclass
+class Batch:
+    """Inputs (B, T, F), and per head a target and a mask (B, T)."""
+
+    x: torch.Tensor
+    targets: dict[str, torch.Tensor]
+    masks: dict[str, torch.Tensor]
+    step_mask: torch.Tensor
+
+    def __len__(self) -> int:
+        return self.x.shape[0]
+
+    def select(self, idx: np.ndarray | slice) -> Batch:
+        sub = Batch(
+            self.x[idx],
+            {k: v[idx] for k, v in self.targets.items()},
+            {k: v[idx] for k, v in self.masks.items()},
+            self.step_mask[idx],
+        )
+        t = int(sub.step_mask.sum(1).max()) if len(sub) else 0  # drop all-padding tail steps
+        return Batch(
+            sub.x[:, :t],
+            {k: v[:, :t] for k, v in sub.targets.items()},
+            {k: v[:, :t] for k, v in sub.masks.items()},
+            sub.step_mask[:, :t],
+        )
+
+
+def task_spec(meta: dict) -> dict:
+    """What a model for this dataset looks like: input width, heads, encoding description."""
+    cfg = meta["config"]
+    task = meta["task"]
+    if task == "swap":
+        enc = Encoding(_domain(cfg))
+        return {"n_input": enc.n_input, "heads": enc.heads, "encoding": enc.describe()}
+    k = cfg["grid"]
+    heads = {
+        "echo": (1, Head("echo", "regress", 1)),
+        "echo-single": (1, Head("echo", "regress", 1)),
+        "echo-discrete": (k, Head("echo", "class", k)),
+        "echo-variable": (k + 1, Head("echo", "class", k + 1)),
+    }
+    if task not in heads:
+        raise NeuroplannerError(f"unknown task {task!r} in dataset metadata")
+    n_in, head = heads[task]
+    return {"n_input": n_in, "heads": (head,), "encoding": {"kind": task, "grid": k}}
+
+
+def _domain(cfg: dict):  # noqa: ANN202 - a Domain
+    from neuroplanner.domain import Domain
+
+    return Domain(cfg["grid"], cfg["continuous"])
+
+
+def to_batch(ds: Dataset, split: str) -> Batch:
+    """The whole split as tensors."""
+    a = ds.split(split)
+    mask = np.asarray(a["mask"])
+    if ds.meta["task"] == "swap":
+        enc = Encoding(_domain(ds.meta["config"]))
+        x = enc.encode_obs(np.asarray(a["obs"]))
+        action = np.where(mask, np.asarray(a["action"]), 0)
+        targets = enc.targets(action, np.asarray(a["args"]))
+        masks = {h.name: mask for h in enc.heads}
+        if enc.domain.continuous:  # real arguments exist on place steps only
+            masks["args"] = mask & (action == enc.place_class)
+    else:
+        x = np.asarray(a["inputs"])
+        targets = {"echo": np.asarray(a["target"])}
+        masks = {"echo": mask}
+    return Batch(
+        torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)),
+        {k: torch.from_numpy(np.array(v)) for k, v in targets.items()},
+        {k: torch.from_numpy(np.array(v)) for k, v in masks.items()},
+        torch.from_numpy(mask.copy()),
+    )
+
+
+def check_compatible(model_cfg: ModelConfig, spec: dict) -> None:
+    """A dataset of another domain, grid or task than the model is refused."""
+    if model_cfg.n_input != spec["n_input"] or tuple(model_cfg.heads) != tuple(spec["heads"]):
+        raise NeuroplannerError(
+            f"the data ({spec['encoding']}) does not match the model "
+            f"(input {model_cfg.n_input}, heads {[h.name + ':' + str(h.size) for h in model_cfg.heads]})"
+        )
+
+
+@torch.no_grad()
+def head_metrics(model: PlannerNet, batch: Batch, chunk: int = 2048) -> dict[str, float]:
+    """Per-head masked loss and (class heads) accuracy over a whole batch."""
+    sums: dict[str, float] = {}
+    counts: dict[str, float] = {}
+    for lo in range(0, len(batch), chunk):
+        b = batch.select(slice(lo, lo + chunk))
+        out, _ = model(b.x)
+        for head in model.cfg.heads:
+            m = b.masks[head.name]
+            n = float(m.sum())
+            if n == 0:
+                continue
+            key = head.name
+            loss = head_loss(head, out[key], b.targets[key], m)
+            sums[f"{key}_loss"] = sums.get(f"{key}_loss", 0.0) + float(loss) * n
+            if head.kind == "class":
+                ok = (predict(head, out[key]) == b.targets[key]) & m
+                sums[f"{key}_acc"] = sums.get(f"{key}_acc", 0.0) + float(ok.sum())
+            counts[key] = counts.get(key, 0.0) + n
+    return {k: v / counts[k.rsplit("_", 1)[0]] for k, v in sums.items()}
+
+
+def primary_metric(heads: tuple[Head, ...]) -> str:
+    """Early stopping watches the action accuracy (or the first head's)."""
+    names = [h.name for h in heads if h.kind == "class"]
+    if "action" in names:
+        return "action_acc"
+    return f"{names[0]}_acc" if names else f"{heads[0].name}_loss"

@@ -1,0 +1,199 @@
+"""The training loop (thesis §4.2.2): Adam, small batches, early stopping, checkpoints.
+
+Reads top to bottom: build the model, then for each epoch shuffle (seeded by run seed and
+epoch, so a resumed run sees the same batches), step through the batches, measure validation,
+keep the best checkpoint and write the epoch's metrics. ``last.safetensors`` holds weights and
+optimizer state after every epoch, so ``--resume`` after a kill ends with the same weights.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from neuroplanner.checkpoint import BEST, load_tensors, read_meta, save_checkpoint
+from neuroplanner.data import Dataset
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.io import write_json, write_text
+from neuroplanner.model import ModelConfig, PlannerNet, n_params
+from neuroplanner.tensors import Batch, head_metrics, primary_metric, task_spec, to_batch
+
+LAST = "last.safetensors"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How to train; saved in every checkpoint."""
+
+    batch_size: int = 4
+    """examples per step (thesis: 4)"""
+    epochs: int = 100
+    """maximum epochs (thesis: 100, early-stopped around 25)"""
+    lr: float = 1e-3
+    """Adam learning rate (Keras default 0.001)"""
+    patience: int = 10
+    """epochs without a better validation score before stopping"""
+    seed: int = 0
+    """seed of the initial weights and of the batch order"""
+    weights: tuple[tuple[str, float], ...] = ()
+    """loss weight per head, e.g. (("action", 1.0), ("arg_x", 0.5))"""
+    threads: int = 1
+    """torch CPU threads; tiny batches run fastest on one"""
+
+    def validate(self) -> None:
+        if self.batch_size < 1:
+            raise NeuroplannerError(f"batch size must be at least 1, got {self.batch_size}")
+        if self.epochs < 1:
+            raise NeuroplannerError(f"epochs must be at least 1, got {self.epochs}")
+        if not self.lr > 0:
+            raise NeuroplannerError(f"learning rate must be positive, got {self.lr}")
+        if self.patience < 1:
+            raise NeuroplannerError(f"patience must be at least 1, got {self.patience}")
+
+
+def _opt_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], list]:
+    sd = opt.state_dict()
+    tensors = {
+        f"opt.{i}.{k}": (v if torch.is_tensor(v) else torch.tensor(v)).clone()
+        for i, st in sd["state"].items()
+        for k, v in st.items()
+    }
+    return tensors, sd["param_groups"]
+
+
+def _load_opt(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], groups: list) -> None:
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for key, v in tensors.items():
+        if key.startswith("opt."):
+            _, i, name = key.split(".", 2)
+            state.setdefault(int(i), {})[name] = v
+    opt.load_state_dict({"state": state, "param_groups": groups})
+
+
+def _model_tensors(model: PlannerNet) -> dict[str, torch.Tensor]:
+    return {f"model.{k}": v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def train(
+    ds: Dataset,
+    out: Path,
+    model_cfg: ModelConfig | None = None,
+    cfg: TrainConfig = TrainConfig(),
+    resume: bool = False,
+    progress: bool = False,
+    stop_after: int | None = None,
+) -> dict:
+    """Train on ``ds`` into run directory ``out``; returns the best epoch's record.
+
+    ``stop_after`` ends the run after that many epochs as if it had been killed (for tests).
+    """
+    cfg.validate()
+    out = Path(out)
+    spec = task_spec(ds.meta)
+    model_cfg = model_cfg or ModelConfig(spec["n_input"], spec["heads"])
+    model_cfg = replace(model_cfg, n_input=spec["n_input"], heads=spec["heads"])
+    if (out / BEST).exists() and not resume:
+        raise NeuroplannerError(f"{out} already holds a run: pass --resume or choose another --out")
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    model = PlannerNet(model_cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    key = primary_metric(model_cfg.heads)
+    state = {"epoch": 0, "best": -math.inf, "best_epoch": 0, "stale": 0, "history": []}
+    if resume and (out / LAST).exists():
+        state = _resume(out, model, opt, model_cfg, cfg, ds)
+    train_b, val_b = to_batch(ds, "train"), to_batch(ds, "val")
+    if len(train_b) == 0 or len(val_b) == 0:
+        raise NeuroplannerError("the dataset needs at least one train and one validation episode")
+    base_meta = {
+        "model": model_cfg.to_dict(),
+        "encoding": spec["encoding"],
+        "train": asdict(cfg),
+        "data": {"fingerprint": ds.fingerprint, "config": ds.meta["config"], "task": ds.meta["task"]},
+        "n_params": n_params(model),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "config.json", base_meta)
+    weights = dict(cfg.weights)
+    bar = tqdm(total=cfg.epochs, initial=state["epoch"], desc="epochs", disable=not progress)
+    epochs_run = 0
+    while state["epoch"] < cfg.epochs and state["stale"] < cfg.patience:
+        t0 = time.perf_counter()
+        train_loss = _epoch(model, opt, train_b, cfg, state["epoch"], weights)
+        model.eval()
+        tr = head_metrics(model, train_b)
+        va = head_metrics(model, val_b)
+        score = va[key] if key.endswith("_acc") else -va[key]
+        state["epoch"] += 1
+        rec = {"epoch": state["epoch"], "seconds": round(time.perf_counter() - t0, 3),
+               "train/loss": train_loss,
+               **{f"train/{k}": v for k, v in tr.items()}, **{f"val/{k}": v for k, v in va.items()}}
+        state["history"].append(rec)
+        meta = {**base_meta, "epoch": state["epoch"], "metrics": rec}
+        if score > state["best"]:
+            state.update(best=score, best_epoch=state["epoch"], stale=0)
+            save_checkpoint(out / BEST, _model_tensors(model), meta)
+        else:
+            state["stale"] += 1
+        opt_t, groups = _opt_tensors(opt)
+        save_checkpoint(out / LAST, {**_model_tensors(model), **opt_t},
+                        {**meta, "optimizer_groups": groups, "loop": _loop_state(state)})
+        _write_history(out, state["history"])
+        bar.update(1)
+        bar.set_postfix({key: f"{va[key]:.4f}"})
+        epochs_run += 1
+        if stop_after is not None and epochs_run >= stop_after:
+            break
+    bar.close()
+    best = state["history"][state["best_epoch"] - 1] if state["history"] else {}
+    summary = {"best_epoch": state["best_epoch"], "epochs": state["epoch"], "best": best}
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def _loop_state(state: dict) -> dict:
+    return {k: state[k] for k in ("epoch", "best", "best_epoch", "stale")}
+
+
+def _resume(out: Path, model: PlannerNet, opt: torch.optim.Optimizer, model_cfg: ModelConfig,
+            cfg: TrainConfig, ds: Dataset) -> dict:
+    meta = read_meta(out / LAST)
+    if meta["model"] != model_cfg.to_dict() or meta["train"] != json.loads(json.dumps(asdict(cfg))):
+        raise NeuroplannerError(f"{out} was started with another model or training config")
+    if meta["data"]["fingerprint"] != ds.fingerprint:
+        raise NeuroplannerError(f"{out} was trained on another dataset")
+    tensors = load_tensors(out / LAST)
+    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    _load_opt(opt, tensors, meta["optimizer_groups"])
+    history = json.loads((out / "metrics.json").read_text())
+    loop = meta["loop"]
+    return {**loop, "history": history[: loop["epoch"]]}
+
+
+def _epoch(model: PlannerNet, opt: torch.optim.Optimizer, data: Batch, cfg: TrainConfig,
+           epoch: int, weights: dict[str, float]) -> float:
+    model.train()
+    order = np.random.default_rng([cfg.seed, epoch]).permutation(len(data))
+    total = 0.0
+    for lo in range(0, len(order), cfg.batch_size):
+        b = data.select(order[lo : lo + cfg.batch_size])
+        _, loss = model(b.x, b.targets, b.masks, weights)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        total += float(loss.detach()) * len(b)
+    return total / len(order)
+
+
+def _write_history(out: Path, history: list[dict]) -> None:
+    write_json(out / "metrics.json", history)
+    cols = list(history[0])
+    lines = [",".join(cols)] + [",".join(str(r.get(c, "")) for c in cols) for r in history]
+    write_text(out / "metrics.csv", "\n".join(lines) + "\n")
