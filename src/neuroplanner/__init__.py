@@ -13,7 +13,7 @@ if ENV_ID not in registry:
 
 
 def load_planner(path, **kwargs):  # noqa: ANN001, ANN201 - thin re-export, typed in planner.py
-    """Load a trained planner from a run directory or checkpoint (see :mod:`neuroplanner.planner`)."""
+    """Load a trained planner from a run directory or checkpoint (see ``planner.py``)."""
     from neuroplanner.planner import load_planner as _load
 
     return _load(path, **kwargs)

@@ -67,7 +67,9 @@ def load_model(path: Path) -> tuple[PlannerNet, dict]:
     """The network and its metadata; a checkpoint of another shape fails with a clear message."""
     meta = read_meta(path)
     model = PlannerNet(ModelConfig.from_dict(meta["model"]))
-    tensors = {k[len("model.") :]: v for k, v in load_tensors(path).items() if k.startswith("model.")}
+    tensors = {
+        k[len("model.") :]: v for k, v in load_tensors(path).items() if k.startswith("model.")
+    }
     try:
         model.load_state_dict(tensors, strict=True)
     except RuntimeError as e:

@@ -47,23 +47,48 @@ def _ints(s: str) -> tuple[int, ...]:
 # --- generate ----------------------------------------------------------------------------------
 def _add_generate(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="dataset directory to write")
-    p.add_argument("--task", default="swap", help="swap (default) or an App. A.1 echo task: "
-                   "echo, echo-single, echo-discrete, echo-variable")
+    p.add_argument(
+        "--task",
+        default="swap",
+        help="swap (default) or an App. A.1 echo task: "
+        "echo, echo-single, echo-discrete, echo-variable",
+    )
     p.add_argument("--continuous", action="store_true", help="continuous domain [0,1]^2")
     p.add_argument("--grid", type=int, default=10, help="grid side G, 3..64 (default 10)")
     p.add_argument("--episodes", type=int, default=3000, help="episodes (thesis: 3000)")
-    p.add_argument("--p", type=float, default=0.2, help="failure probability per primitive, "
-                   "in [0, 1) (thesis: 0.2)")
+    p.add_argument(
+        "--p",
+        type=float,
+        default=0.2,
+        help="failure probability per primitive, in [0, 1) (thesis: 0.2)",
+    )
     p.add_argument("--maxlen", type=int, default=30, help="padded length (thesis: 30)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--split", type=_fraction3, default=(0.6, 0.2, 0.2),
-                   help="train/val/test fractions by episode (default 0.6/0.2/0.2)")
-    p.add_argument("--augment", type=float, default=0.0, help="fraction of limit-case "
-                   "episodes added to the training split (thesis §4.2.6: up to 0.05)")
-    p.add_argument("--limit-cases", type=_ints, default=(0, 1, 2, 3, 4, 5),
-                   help="plan primitives 0..5 whose limit cases to add (default all)")
-    p.add_argument("--overlong", default="resample", help="episodes longer than maxlen: "
-                   "resample (default: drop and draw another) or truncate (keep cut, no Done)")
+    p.add_argument(
+        "--split",
+        type=_fraction3,
+        default=(0.6, 0.2, 0.2),
+        help="train/val/test fractions by episode (default 0.6/0.2/0.2)",
+    )
+    p.add_argument(
+        "--augment",
+        type=float,
+        default=0.0,
+        help="fraction of limit-case "
+        "episodes added to the training split (thesis §4.2.6: up to 0.05)",
+    )
+    p.add_argument(
+        "--limit-cases",
+        type=_ints,
+        default=(0, 1, 2, 3, 4, 5),
+        help="plan primitives 0..5 whose limit cases to add (default all)",
+    )
+    p.add_argument(
+        "--overlong",
+        default="resample",
+        help="episodes longer than maxlen: "
+        "resample (default: drop and draw another) or truncate (keep cut, no Done)",
+    )
     p.add_argument("--delay", type=int, default=3, help="echo tasks: delay in steps")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -77,9 +102,18 @@ def _generate(a: argparse.Namespace) -> int:
     if a.out.exists() and not a.overwrite and (is_dataset(a.out) or any(a.out.iterdir())):
         raise NeuroplannerError(f"{a.out} already holds files: pass --overwrite to replace it")
     cfg = GenConfig(
-        task=a.task, continuous=a.continuous, grid=a.grid, episodes=a.episodes, p=a.p,
-        maxlen=a.maxlen, seed=a.seed, split=a.split, augment=a.augment,
-        limit_cases=a.limit_cases, overlong=a.overlong, delay=a.delay,
+        task=a.task,
+        continuous=a.continuous,
+        grid=a.grid,
+        episodes=a.episodes,
+        p=a.p,
+        maxlen=a.maxlen,
+        seed=a.seed,
+        split=a.split,
+        augment=a.augment,
+        limit_cases=a.limit_cases,
+        overlong=a.overlong,
+        delay=a.delay,
     )
     ds = generate(cfg, progress=sys.stderr.isatty())
     save(ds, a.out, overwrite=a.overwrite)

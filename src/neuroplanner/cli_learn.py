@@ -15,7 +15,9 @@ def _weights(s: str) -> tuple[tuple[str, float], ...]:
     try:
         return tuple((k, float(v)) for k, v in (kv.split("=") for kv in s.split(",")))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"weights {s!r} must look like action=1,arg_x=0.5") from None
+        raise argparse.ArgumentTypeError(
+            f"weights {s!r} must look like action=1,arg_x=0.5"
+        ) from None
 
 
 def _add_train(p: argparse.ArgumentParser) -> None:
@@ -24,15 +26,26 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--core", default="lstm", help="lstm (default), gru, or mlp (with --memory)")
     p.add_argument("--layers", type=int, default=3, help="stacked layers (default 3)")
     p.add_argument("--units", type=int, default=50, help="units per layer (default 50)")
-    p.add_argument("--memory", action="store_true",
-                   help="feed the first observation back at every step (external task memory)")
+    p.add_argument(
+        "--memory",
+        action="store_true",
+        help="feed the first observation back at every step (external task memory)",
+    )
     p.add_argument("--batch-size", type=int, default=4, help="batch size (thesis: 4)")
     p.add_argument("--epochs", type=int, default=100, help="maximum epochs (default 100)")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
-    p.add_argument("--patience", type=int, default=10,
-                   help="stop after this many epochs without a better validation accuracy")
-    p.add_argument("--weights", type=_weights, default=(), help="loss weight per head, "
-                   "e.g. action=1,arg_x=0.5 (default 1 each)")
+    p.add_argument(
+        "--patience",
+        type=int,
+        default=10,
+        help="stop after this many epochs without a better validation accuracy",
+    )
+    p.add_argument(
+        "--weights",
+        type=_weights,
+        default=(),
+        help="loss weight per head, e.g. action=1,arg_x=0.5 (default 1 each)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of weights and batch order")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--resume", action="store_true", help="continue a killed run in --out")
@@ -66,9 +79,13 @@ def _train(a: argparse.Namespace) -> int:
 
 def _add_evaluate(p: argparse.ArgumentParser) -> None:
     p.add_argument("run", type=Path, help="run directory or checkpoint file")
-    p.add_argument("--data", type=Path, default=None,
-                   help="dataset whose test split to score (default: the one trained on, "
-                        "if it is still where it was)")
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="dataset whose test split to score (default: the one trained on, "
+        "if it is still where it was)",
+    )
     p.add_argument("--no-long", action="store_true", help="skip the maxlen-100, p-0.45 set")
     p.add_argument("--json", action="store_true", help="print JSON")
 

@@ -16,18 +16,32 @@ def _add_rollout(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=1000, help="episodes per condition")
     p.add_argument("--p", type=float, default=0.2, help="failure probability (default 0.2)")
     p.add_argument("--budget", type=int, default=1000, help="step budget per episode")
-    p.add_argument("--script", default=None,
-                   help="failure script by attempt: F fails, S or . succeeds (then --p)")
-    p.add_argument("--stress", default=None,
-                   help="a named stress pattern, or 'all' (see the README for the list)")
-    p.add_argument("--sweep", action="store_true",
-                   help="sweep p over 0, 0.1, 0.2, 0.3, 0.45, 0.6 (budgets 30, 100, --budget)")
+    p.add_argument(
+        "--script",
+        default=None,
+        help="failure script by attempt: F fails, S or . succeeds (then --p)",
+    )
+    p.add_argument(
+        "--stress",
+        default=None,
+        help="a named stress pattern, or 'all' (see the README for the list)",
+    )
+    p.add_argument(
+        "--sweep",
+        action="store_true",
+        help="sweep p over 0, 0.1, 0.2, 0.3, 0.45, 0.6 (budgets 30, 100, --budget)",
+    )
     p.add_argument("--no-shield", action="store_true", help="measure the raw network")
     p.add_argument("--seed", type=int, default=10_000, help="seed of episode 0 (default 10000)")
-    p.add_argument("--baseline", default="", help="comma list of baselines to run beside it: "
-                   "expert, pyperplan")
-    p.add_argument("--baseline-episodes", type=int, default=20,
-                   help="episodes for the slow pyperplan baseline (default 20)")
+    p.add_argument(
+        "--baseline", default="", help="comma list of baselines to run beside it: expert, pyperplan"
+    )
+    p.add_argument(
+        "--baseline-episodes",
+        type=int,
+        default=20,
+        help="episodes for the slow pyperplan baseline (default 20)",
+    )
     p.add_argument("--traces", type=int, default=2, help="print this many failing traces")
     p.add_argument("--plot", type=Path, default=None, help="with --sweep: PNG of success vs p")
     p.add_argument("--gif", type=Path, default=None, help="write episode 0 as an animated GIF")
@@ -91,8 +105,16 @@ def _rollout(a: argparse.Namespace) -> int:
     rows = []
     for cname, p, fm in conds:
         for pol, n in policies:
-            recs = run_episodes(pol, n, fm, a.budget, a.seed, enc.domain.grid,
-                                enc.domain.continuous, progress=sys.stderr.isatty())
+            recs = run_episodes(
+                pol,
+                n,
+                fm,
+                a.budget,
+                a.seed,
+                enc.domain.grid,
+                enc.domain.continuous,
+                progress=sys.stderr.isatty(),
+            )
             s = summarize(recs, pol.interventions, budgets, a.traces)
             rows.append({"planner": pol.name, "condition": cname, "p": p, **s})
             if a.gif is not None and pol is policies[0][0] and cname == conds[0][0]:
@@ -107,8 +129,10 @@ def _rollout(a: argparse.Namespace) -> int:
     print(_table(rows, budgets))
     for r in rows:
         for tr in r["failing_traces"]:
-            print(f"\n{r['planner']} / {r['condition']}: failed episode {tr['episode']} "
-                  f"({tr['steps']} steps)\n{_clip(tr['listing'])}")
+            print(
+                f"\n{r['planner']} / {r['condition']}: failed episode {tr['episode']} "
+                f"({tr['steps']} steps)\n{_clip(tr['listing'])}"
+            )
     return 0
 
 
@@ -119,14 +143,17 @@ def _clip(text: str, n: int = 40) -> str:
 
 def _table(rows: list[dict], budgets: tuple[int, ...]) -> str:
     extra = "".join(f" ok@{b} |" for b in budgets)
-    head = ("| planner | condition | episodes | success % | 95% CI | mean steps | "
-            f"steps / expert | shield | inapplicable |{extra}\n")
+    head = (
+        "| planner | condition | episodes | success % | 95% CI | mean steps | "
+        f"steps / expert | shield | inapplicable |{extra}\n"
+    )
     head += "|" + "---|" * (9 + len(budgets)) + "\n"
     lines = "".join(
         f"| {r['planner']} | {r['condition']} | {r['episodes']} | {r['success']} | "
         f"{r['ci_low']:.2f}-{r['ci_high']:.2f} | {r['mean_steps']} | {r['steps_over_expert']} | "
         f"{r['shield_interventions']} | {r['inapplicable']} |"
-        + "".join(f" {r[f'success_budget_{b}']} |" for b in budgets) + "\n"
+        + "".join(f" {r[f'success_budget_{b}']} |" for b in budgets)
+        + "\n"
         for r in rows
     )
     return head + lines
@@ -145,11 +172,11 @@ def _gif(rec, seed: int, fm, enc, path: Path) -> None:  # noqa: ANN001
     for act in rec.actions:
         env.step(act)
         frames.append(env.render())
-    imgs = [Image.fromarray(f).resize((f.shape[1] * 2, f.shape[0] * 2), Image.NEAREST)
-            for f in frames]
+    imgs = [
+        Image.fromarray(f).resize((f.shape[1] * 2, f.shape[0] * 2), Image.NEAREST) for f in frames
+    ]
     with atomic_path(path) as tmp:
-        imgs[0].save(tmp, format="GIF", save_all=True, append_images=imgs[1:], duration=500,
-                     loop=0)
+        imgs[0].save(tmp, format="GIF", save_all=True, append_images=imgs[1:], duration=500, loop=0)
     print(f"wrote {path} ({len(frames)} frames)", file=sys.stderr)
 
 
@@ -165,6 +192,8 @@ def _export(a: argparse.Namespace) -> int:
     if a.onnx.exists():
         raise NeuroplannerError(f"{a.onnx} exists: remove it or choose another path")
     info = export_onnx(a.run, a.onnx)
-    print(f"wrote {a.onnx}: inputs {info['inputs']}, outputs {info['outputs']}, "
-          f"max |onnx - torch| {info['max_abs_diff']:.2e}")
+    print(
+        f"wrote {a.onnx}: inputs {info['inputs']}, outputs {info['outputs']}, "
+        f"max |onnx - torch| {info['max_abs_diff']:.2e}"
+    )
     return 0

@@ -134,9 +134,7 @@ def _collide(domain: Domain, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a == b).all(-1)
 
 
-def _sample_clear(
-    domain: Domain, rng: np.random.Generator, avoid: list[np.ndarray]
-) -> np.ndarray:
+def _sample_clear(domain: Domain, rng: np.random.Generator, avoid: list[np.ndarray]) -> np.ndarray:
     """For each row, a random position colliding with none of the rows of ``avoid``."""
     n = len(avoid[0]) if avoid else 0
     out = _sample_positions(domain, rng, n)
@@ -295,7 +293,7 @@ def _bounds(n_train: int, n_val: int, n: int) -> dict[str, list[int]]:
     }
 
 
-# --- App. A.1 echo tasks ----------------------------------------------------------------------------
+# --- App. A.1 echo tasks ---------------------------------------------------------------
 def _generate_echo(cfg: GenConfig, rng: np.random.Generator) -> tuple[dict, dict]:
     n, t_len, d = cfg.episodes, cfg.maxlen, cfg.delay
     k = cfg.grid  # number of discrete values

@@ -153,7 +153,7 @@ class Domain:
         return all(ok for _, ok in self.preconditions(state, action))
 
     def apply(self, state: State, action: Action) -> State:
-        """The successful effect of ``action`` (raises :class:`PreconditionError` if inapplicable)."""
+        """The successful effect of ``action``; :class:`PreconditionError` if inapplicable."""
         self.check(state, action)
         if action.kind is Primitive.PICK:
             pos = list(state.positions)

@@ -132,5 +132,7 @@ class CubeSwap(gym.Env):
         except (KeyError, TypeError, ValueError) as e:
             raise NeuroplannerError(f"not a CubeSwap action: {action!r} ({e})") from None
         if not 0 <= cls < self.encoding.n_actions:
-            raise NeuroplannerError(f"primitive class {cls} out of range 0..{self.encoding.n_actions - 1}")
+            raise NeuroplannerError(
+                f"primitive class {cls} out of range 0..{self.encoding.n_actions - 1}"
+            )
         return self.encoding.action_of(cls, (tx, ty))

@@ -51,8 +51,11 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
             res["accuracy"] = _pct(pred[head.name] == tg[head.name], m)
         else:
             err = np.abs(pred[head.name][..., 0] - tg[head.name])[m]
-            res.update(mean_abs_error=float(err.mean()), max_abs_error=float(err.max()),
-                       within_0_01=round(100 * float((err < 0.01).mean()), 3))
+            res.update(
+                mean_abs_error=float(err.mean()),
+                max_abs_error=float(err.max()),
+                within_0_01=round(100 * float((err < 0.01).mean()), 3),
+            )
         return res
     enc = Encoding(_domain(meta["encoding"]))
     act_ok = pred["action"] == tg["action"]
@@ -92,8 +95,15 @@ def _domain(enc: dict):  # noqa: ANN202 - a Domain
 def long_set_config(meta: dict, episodes: int = 1000) -> GenConfig:
     """The §4.2.7 generalization set: maxlen 100, p 0.45, a fixed seed."""
     enc = meta["encoding"]
-    return GenConfig(grid=enc["grid"], continuous=enc["continuous"], episodes=episodes, p=0.45,
-                     maxlen=100, seed=LONG_SEED, split=(0.0, 0.0, 1.0))
+    return GenConfig(
+        grid=enc["grid"],
+        continuous=enc["continuous"],
+        episodes=episodes,
+        p=0.45,
+        maxlen=100,
+        seed=LONG_SEED,
+        split=(0.0, 0.0, 1.0),
+    )
 
 
 def evaluate(model: PlannerNet, meta: dict, ds: Dataset | None, long_set: bool = True) -> dict:

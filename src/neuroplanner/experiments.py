@@ -42,8 +42,13 @@ class Experiment:
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
 
 
-def _swap(p: float, continuous: bool = False, augment: float = 0.0, limit=(0, 1, 2, 3, 4, 5),
-          seed: int = 1) -> GenConfig:
+def _swap(
+    p: float,
+    continuous: bool = False,
+    augment: float = 0.0,
+    limit=(0, 1, 2, 3, 4, 5),
+    seed: int = 1,
+) -> GenConfig:
     return GenConfig(continuous=continuous, p=p, augment=augment, limit_cases=limit, seed=seed)
 
 
@@ -64,38 +69,113 @@ _CELL = Metric("args within one cell (test, %)", ("test", "args_within_cell_pct"
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in [
-        Experiment("echo", "A.1.1", GenConfig(task="echo", **_ECHO_GEN), _lstm(1),
-                   {"epochs": 20, "batch_size": 16},
-                   (Metric("mean abs. error", ("test", "mean_abs_error"), "~2 sig. figures"),)),
-        Experiment("echo-single", "A.1.1", GenConfig(task="echo-single", **_ECHO_GEN), _lstm(1),
-                   {"epochs": 20, "batch_size": 16},
-                   (Metric("mean abs. error", ("test", "mean_abs_error"), "comparable to A.1.1"),)),
-        Experiment("echo-discrete", "A.1.2", GenConfig(task="echo-discrete", **_ECHO_GEN),
-                   _lstm(1), {"epochs": 20, "batch_size": 16},
-                   (Metric("accuracy (%)", ("test", "accuracy"), "100"),)),
-        Experiment("echo-variable", "A.1.3", GenConfig(task="echo-variable", **_ECHO_GEN),
-                   _lstm(1), {"epochs": 20, "batch_size": 16},
-                   (Metric("accuracy (%)", ("test", "accuracy"), "100"),)),
-        Experiment("continuous-errfree", "4.2.2", _swap(0.0, continuous=True), _lstm(1),
-                   {"epochs": 30}, (_m(_ACT, "learned"), _m(_CELL, "approximate only"))),
-        Experiment("continuous-p0.2", "4.2.3", _swap(0.2, continuous=True), _lstm(1),
-                   {"epochs": 30}, (_m(_ACT, "worse than 4.2.2"), _m(_CELL, "quite off"))),
-        Experiment("discrete-errfree", "4.2.4", _swap(0.0), _lstm(1), {"epochs": 15},
-                   (_m(_ACT, "~100"), _m(_ARGS, "~100"))),
-        Experiment("discrete-p0.2-1x50", "4.2.5", _swap(0.2), _lstm(1), {},
-                   (_m(_ACT, "< 97.3"), _m(_ARGS, "< 99.5"))),
-        Experiment("discrete-p0.2-3x50", "4.2.5", _swap(0.2), _lstm(3), {},
-                   (_m(_ACT, "97.3"), _m(_ARGS, "99.5"))),
-        Experiment("discrete-p0.2-5x50", "4.2.5", _swap(0.2), _lstm(5), {},
-                   (_m(_ACT, "collapses"), _m(_ARGS, "one head diverges"))),
-        Experiment("augment-first-pick", "4.2.6", _swap(0.2, augment=0.05, limit=(0,)),
-                   _lstm(3), {}, (_m(_ACT, "~97"),)),
-        Experiment("augment-all", "4.2.6", _swap(0.2, augment=0.05), _lstm(3), {},
-                   (_m(_ACT, "~97"),)),
-        Experiment("long-1x50", "4.2.7", _swap(0.2), _lstm(1), {},
-                   (Metric("action acc. (long set, %)", ("long", "action_acc"), "85"),)),
-        Experiment("long-3x50", "4.2.7", _swap(0.2), _lstm(3), {},
-                   (Metric("action acc. (long set, %)", ("long", "action_acc"), "91"),)),
+        Experiment(
+            "echo",
+            "A.1.1",
+            GenConfig(task="echo", **_ECHO_GEN),
+            _lstm(1),
+            {"epochs": 20, "batch_size": 16},
+            (Metric("mean abs. error", ("test", "mean_abs_error"), "~2 sig. figures"),),
+        ),
+        Experiment(
+            "echo-single",
+            "A.1.1",
+            GenConfig(task="echo-single", **_ECHO_GEN),
+            _lstm(1),
+            {"epochs": 20, "batch_size": 16},
+            (Metric("mean abs. error", ("test", "mean_abs_error"), "comparable to A.1.1"),),
+        ),
+        Experiment(
+            "echo-discrete",
+            "A.1.2",
+            GenConfig(task="echo-discrete", **_ECHO_GEN),
+            _lstm(1),
+            {"epochs": 20, "batch_size": 16},
+            (Metric("accuracy (%)", ("test", "accuracy"), "100"),),
+        ),
+        Experiment(
+            "echo-variable",
+            "A.1.3",
+            GenConfig(task="echo-variable", **_ECHO_GEN),
+            _lstm(1),
+            {"epochs": 20, "batch_size": 16},
+            (Metric("accuracy (%)", ("test", "accuracy"), "100"),),
+        ),
+        Experiment(
+            "continuous-errfree",
+            "4.2.2",
+            _swap(0.0, continuous=True),
+            _lstm(1),
+            {"epochs": 30},
+            (_m(_ACT, "learned"), _m(_CELL, "approximate only")),
+        ),
+        Experiment(
+            "continuous-p0.2",
+            "4.2.3",
+            _swap(0.2, continuous=True),
+            _lstm(1),
+            {"epochs": 30},
+            (_m(_ACT, "worse than 4.2.2"), _m(_CELL, "quite off")),
+        ),
+        Experiment(
+            "discrete-errfree",
+            "4.2.4",
+            _swap(0.0),
+            _lstm(1),
+            {"epochs": 15},
+            (_m(_ACT, "~100"), _m(_ARGS, "~100")),
+        ),
+        Experiment(
+            "discrete-p0.2-1x50",
+            "4.2.5",
+            _swap(0.2),
+            _lstm(1),
+            {},
+            (_m(_ACT, "< 97.3"), _m(_ARGS, "< 99.5")),
+        ),
+        Experiment(
+            "discrete-p0.2-3x50",
+            "4.2.5",
+            _swap(0.2),
+            _lstm(3),
+            {},
+            (_m(_ACT, "97.3"), _m(_ARGS, "99.5")),
+        ),
+        Experiment(
+            "discrete-p0.2-5x50",
+            "4.2.5",
+            _swap(0.2),
+            _lstm(5),
+            {},
+            (_m(_ACT, "collapses"), _m(_ARGS, "one head diverges")),
+        ),
+        Experiment(
+            "augment-first-pick",
+            "4.2.6",
+            _swap(0.2, augment=0.05, limit=(0,)),
+            _lstm(3),
+            {},
+            (_m(_ACT, "~97"),),
+        ),
+        Experiment(
+            "augment-all", "4.2.6", _swap(0.2, augment=0.05), _lstm(3), {}, (_m(_ACT, "~97"),)
+        ),
+        Experiment(
+            "long-1x50",
+            "4.2.7",
+            _swap(0.2),
+            _lstm(1),
+            {},
+            (Metric("action acc. (long set, %)", ("long", "action_acc"), "85"),),
+        ),
+        Experiment(
+            "long-3x50",
+            "4.2.7",
+            _swap(0.2),
+            _lstm(3),
+            {},
+            (Metric("action acc. (long set, %)", ("long", "action_acc"), "91"),),
+        ),
     ]
 }
 HEADLINE = "discrete-p0.2-3x50"
@@ -144,8 +224,13 @@ def reproduce(names: list[str], out: Path, jobs: int = 2, log=print) -> str:  # 
     for e in chosen:
         gen = asdict(e.gen)
         data_key = hashlib.sha256(json.dumps(gen, sort_keys=True).encode()).hexdigest()[:10]
-        runs[e.run_key] = (str(out), e.run_key, str(out / "data" / data_key), gen,
-                           {"model": e.model, "train": e.train})
+        runs[e.run_key] = (
+            str(out),
+            e.run_key,
+            str(out / "data" / data_key),
+            gen,
+            {"model": e.model, "train": e.train},
+        )
     t0 = time.perf_counter()
     results: dict[str, dict] = {}
     # Runs that share a dataset must not generate it concurrently: generate first, serially.
@@ -162,13 +247,23 @@ def reproduce(names: list[str], out: Path, jobs: int = 2, log=print) -> str:  # 
         res = results[e.run_key]
         for m in e.metrics:
             val = res.get(m.path[0], {}).get(m.path[1], float("nan"))
-            rows.append({"experiment": e.name, "section": e.section, "metric": m.label,
-                         "thesis": m.thesis, "ours": val, "seed": e.gen.seed,
-                         "train_s": res["train_seconds"], "epoch": res["best_epoch"]})
+            rows.append(
+                {
+                    "experiment": e.name,
+                    "section": e.section,
+                    "metric": m.label,
+                    "thesis": m.thesis,
+                    "ours": val,
+                    "seed": e.gen.seed,
+                    "train_s": res["train_seconds"],
+                    "epoch": res["best_epoch"],
+                }
+            )
     table = _markdown(rows, total)
     write_text(out / "results.md", table)
-    write_json(out / "results.json", {"rows": rows, "total_seconds": round(total, 1),
-                                      "runs": results})
+    write_json(
+        out / "results.json", {"rows": rows, "total_seconds": round(total, 1), "runs": results}
+    )
     return table
 
 

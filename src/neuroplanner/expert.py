@@ -51,7 +51,7 @@ def plan_moves(task: Task, domain: Domain) -> list[Move]:
 
 @dataclass
 class Expert:
-    """Stateful expert: ``reset(task)`` then ``act(state)`` each step; ``move`` is the MOVE index."""
+    """Stateful expert: ``reset(task)``, then ``act(state)`` each step; ``move`` = MOVE index."""
 
     domain: Domain
     moves: list[Move] = field(default_factory=list)

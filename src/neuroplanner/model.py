@@ -145,7 +145,9 @@ class PlannerNet(nn.Module):
 CORES = {"lstm": nn.LSTM, "gru": nn.GRU, "mlp": None}
 
 
-def head_loss(head: Head, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+def head_loss(
+    head: Head, out: torch.Tensor, target: torch.Tensor, mask: torch.Tensor
+) -> torch.Tensor:
     """Cross-entropy (class) or MSE (regress) averaged over the unmasked steps."""
     m = mask.reshape(-1)
     if not m.any():

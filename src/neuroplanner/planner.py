@@ -144,8 +144,9 @@ class Planner:
         names = CUBE_NAMES[:n]
         unknown = set(d) - set(names) - {"held", "temp"}
         if unknown:
-            raise NeuroplannerError(f"unknown observation keys {sorted(unknown)}: use {list(names)}, "
-                                    "held, temp")
+            raise NeuroplannerError(
+                f"unknown observation keys {sorted(unknown)}: use {list(names)}, held, temp"
+            )
         held = d.get("held")
         if held is not None and held not in names:
             raise NeuroplannerError(f"held must be one of {list(names)} or None, got {held!r}")

@@ -35,8 +35,9 @@ def training_curves(history: list[dict], out_dir: Path, title: str = "") -> list
         for split, style in (("train", "-"), ("val", "--")):
             axes[0].plot(epochs, [r[f"{split}/{head}_loss"] for r in history], style, label=split)
             if has_acc:
-                axes[1].plot(epochs, [r[f"{split}/{head}_acc"] for r in history], style,
-                             label=split)
+                axes[1].plot(
+                    epochs, [r[f"{split}/{head}_acc"] for r in history], style, label=split
+                )
         axes[0].set_title(f"{head} loss")
         if has_acc:
             axes[1].set_title(f"{head} accuracy")
@@ -58,10 +59,17 @@ def success_vs_p(rows: list[dict], path: Path) -> None:
     for name in dict.fromkeys(r["planner"] for r in rows):
         rs = [r for r in rows if r["planner"] == name]
         ps = [r["p"] for r in rs]
-        ax.errorbar(ps, [r["success"] for r in rs],
-                    yerr=[[r["success"] - r["ci_low"] for r in rs],
-                          [r["ci_high"] - r["success"] for r in rs]],
-                    marker="o", capsize=3, label=name)
+        ax.errorbar(
+            ps,
+            [r["success"] for r in rs],
+            yerr=[
+                [r["success"] - r["ci_low"] for r in rs],
+                [r["ci_high"] - r["success"] for r in rs],
+            ],
+            marker="o",
+            capsize=3,
+            label=name,
+        )
     ax.set_xlabel("failure probability p")
     ax.set_ylabel("task success (%)")
     ax.set_ylim(-2, 102)

@@ -34,8 +34,13 @@ SWEEP_P = (0.0, 0.1, 0.2, 0.3, 0.45, 0.6)
 class BatchPolicy:
     """Adapts a per-row decision function (expert, replanner) to the batched harness."""
 
-    def __init__(self, name: str, decide: Callable[[int, State, Pos | None], Action],
-                 reset: Callable[[], None], encoding) -> None:  # noqa: ANN001
+    def __init__(
+        self,
+        name: str,
+        decide: Callable[[int, State, Pos | None], Action],
+        reset: Callable[[], None],
+        encoding,
+    ) -> None:  # noqa: ANN001
         self.name, self._decide, self._reset, self.encoding = name, decide, reset, encoding
         self.interventions = 0
 
@@ -103,13 +108,21 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (100 * max(0.0, c - h), 100 * min(1.0, c + h))
 
 
-def run_episodes(policy, n: int, failures: FailureModel, budget: int, seed: int,  # noqa: ANN001
-                 grid: int = 10, continuous: bool = False, progress: bool = False
-                 ) -> list[EpisodeRecord]:
+def run_episodes(
+    policy,
+    n: int,
+    failures: FailureModel,
+    budget: int,
+    seed: int,  # noqa: ANN001
+    grid: int = 10,
+    continuous: bool = False,
+    progress: bool = False,
+) -> list[EpisodeRecord]:
     """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each."""
     envs = [CubeSwap(grid, continuous, max_steps=budget) for _ in range(n)]
-    obs = np.stack([e.reset(seed=seed + i, options={"failures": failures})[0]
-                    for i, e in enumerate(envs)])
+    obs = np.stack(
+        [e.reset(seed=seed + i, options={"failures": failures})[0] for i, e in enumerate(envs)]
+    )
     policy.reset()
     recs = [EpisodeRecord(False, 0, 0, 0, 0) for _ in range(n)]
     live = np.ones(n, dtype=bool)
@@ -131,14 +144,18 @@ def run_episodes(policy, n: int, failures: FailureModel, budget: int, seed: int,
                 bar.update(1)
     bar.close()
     for rec in recs:
-        prims = [(a, f) for a, f in zip(rec.actions, rec.failed, strict=True)
-                 if a.kind is not Primitive.DONE]
+        prims = [
+            (a, f)
+            for a, f in zip(rec.actions, rec.failed, strict=True)
+            if a.kind is not Primitive.DONE
+        ]
         rec.expert_steps = expected_length([f for _, f in prims], [a for a, _ in prims])
     return recs
 
 
-def summarize(recs: list[EpisodeRecord], interventions: int, budgets: tuple[int, ...] = (),
-              n_traces: int = 3) -> dict:
+def summarize(
+    recs: list[EpisodeRecord], interventions: int, budgets: tuple[int, ...] = (), n_traces: int = 3
+) -> dict:
     """Success with its 95 % interval, steps against the expert's, recoveries, traces."""
     n = len(recs)
     ok = [r for r in recs if r.success]
@@ -163,6 +180,7 @@ def summarize(recs: list[EpisodeRecord], interventions: int, budgets: tuple[int,
         out[f"success_budget_{b}"] = round(100 * k / n, 3)
     out["failing_traces"] = [
         {"episode": i, "steps": r.steps, "listing": listing(r.actions, r.failed)}
-        for i, r in enumerate(recs) if not r.success
+        for i, r in enumerate(recs)
+        if not r.success
     ][:n_traces]
     return out

@@ -67,7 +67,7 @@ def format_summary(s: dict) -> str:
             f"dropped over-long {s['dropped_overlong']}  limit cases {s['limit_cases']}"
         )
         lines.append(
-            f"failures per episode {f['per_episode_mean']}  episodes without {f['episodes_without']}"
+            f"failures per episode {f['per_episode_mean']}  without {f['episodes_without']}"
             f"  pick failure rate {f['pick_failure_rate']}  place {f['place_failure_rate']}"
         )
         peak = max(ln["histogram"].values())

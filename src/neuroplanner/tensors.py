@@ -96,7 +96,7 @@ def check_compatible(model_cfg: ModelConfig, spec: dict) -> None:
     if model_cfg.n_input != spec["n_input"] or tuple(model_cfg.heads) != tuple(spec["heads"]):
         raise NeuroplannerError(
             f"the data ({spec['encoding']}) does not match the model "
-            f"(input {model_cfg.n_input}, heads {[h.name + ':' + str(h.size) for h in model_cfg.heads]})"
+            f"(input {model_cfg.n_input}, heads {[f'{h.name}:{h.size}' for h in model_cfg.heads]})"
         )
 
 

@@ -116,7 +116,11 @@ def train(
         "model": model_cfg.to_dict(),
         "encoding": spec["encoding"],
         "train": asdict(cfg),
-        "data": {"fingerprint": ds.fingerprint, "config": ds.meta["config"], "task": ds.meta["task"]},
+        "data": {
+            "fingerprint": ds.fingerprint,
+            "config": ds.meta["config"],
+            "task": ds.meta["task"],
+        },
         "n_params": n_params(model),
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -132,9 +136,13 @@ def train(
         va = head_metrics(model, val_b)
         score = va[key] if key.endswith("_acc") else -va[key]
         state["epoch"] += 1
-        rec = {"epoch": state["epoch"], "seconds": round(time.perf_counter() - t0, 3),
-               "train/loss": train_loss,
-               **{f"train/{k}": v for k, v in tr.items()}, **{f"val/{k}": v for k, v in va.items()}}
+        rec = {
+            "epoch": state["epoch"],
+            "seconds": round(time.perf_counter() - t0, 3),
+            "train/loss": train_loss,
+            **{f"train/{k}": v for k, v in tr.items()},
+            **{f"val/{k}": v for k, v in va.items()},
+        }
         state["history"].append(rec)
         meta = {**base_meta, "epoch": state["epoch"], "metrics": rec}
         if score > state["best"]:
@@ -143,8 +151,11 @@ def train(
         else:
             state["stale"] += 1
         opt_t, groups = _opt_tensors(opt)
-        save_checkpoint(out / LAST, {**_model_tensors(model), **opt_t},
-                        {**meta, "optimizer_groups": groups, "loop": _loop_state(state)})
+        save_checkpoint(
+            out / LAST,
+            {**_model_tensors(model), **opt_t},
+            {**meta, "optimizer_groups": groups, "loop": _loop_state(state)},
+        )
         _write_history(out, state["history"])
         bar.update(1)
         bar.set_postfix({key: f"{va[key]:.4f}"})
@@ -158,14 +169,24 @@ def train(
     return summary
 
 
+def _jsonable(obj: object) -> object:
+    return json.loads(json.dumps(obj))
+
+
 def _loop_state(state: dict) -> dict:
     return {k: state[k] for k in ("epoch", "best", "best_epoch", "stale")}
 
 
-def _resume(out: Path, model: PlannerNet, opt: torch.optim.Optimizer, model_cfg: ModelConfig,
-            cfg: TrainConfig, ds: Dataset) -> dict:
+def _resume(
+    out: Path,
+    model: PlannerNet,
+    opt: torch.optim.Optimizer,
+    model_cfg: ModelConfig,
+    cfg: TrainConfig,
+    ds: Dataset,
+) -> dict:
     meta = read_meta(out / LAST)
-    if meta["model"] != model_cfg.to_dict() or meta["train"] != json.loads(json.dumps(asdict(cfg))):
+    if meta["model"] != _jsonable(model_cfg.to_dict()) or meta["train"] != _jsonable(asdict(cfg)):
         raise NeuroplannerError(f"{out} was started with another model or training config")
     if meta["data"]["fingerprint"] != ds.fingerprint:
         raise NeuroplannerError(f"{out} was trained on another dataset")
@@ -177,8 +198,14 @@ def _resume(out: Path, model: PlannerNet, opt: torch.optim.Optimizer, model_cfg:
     return {**loop, "history": history[: loop["epoch"]]}
 
 
-def _epoch(model: PlannerNet, opt: torch.optim.Optimizer, data: Batch, cfg: TrainConfig,
-           epoch: int, weights: dict[str, float]) -> float:
+def _epoch(
+    model: PlannerNet,
+    opt: torch.optim.Optimizer,
+    data: Batch,
+    cfg: TrainConfig,
+    epoch: int,
+    weights: dict[str, float],
+) -> float:
     model.train()
     order = np.random.default_rng([cfg.seed, epoch]).permutation(len(data))
     total = 0.0

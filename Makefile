@@ -1,0 +1,43 @@
+# Set-up and the main jobs. Every target installs what it needs into .venv first.
+VENV  ?= .venv
+PY    := $(VENV)/bin/python
+NP    := $(VENV)/bin/neuroplanner
+STAMP := $(VENV)/.installed-stamp
+OUT   ?= out
+
+.PHONY: install test lint demo bench reproduce clean
+
+$(STAMP): pyproject.toml .ci/constraints.txt
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c .ci/constraints.txt torch==2.13.0
+	$(PY) -m pip install -q -c .ci/constraints.txt -e ".[dev,baselines,onnx]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: install
+	$(PY) -m pytest
+
+lint: install
+	$(VENV)/bin/ruff check src tests bench
+	$(VENV)/bin/ruff format --check src tests bench
+
+# The main job on built-in defaults: the dataset, the thesis's headline experiment (§4.2.5,
+# 3x50 LSTM) against the thesis's numbers, and both planners in closed loop under failures.
+demo: install
+	$(NP) generate --out $(OUT)/demo-data --overwrite
+	$(NP) show $(OUT)/demo-data --episode 0 --plot $(OUT)/demo-lengths.png
+	$(NP) reproduce discrete-p0.2-3x50 --out $(OUT)/reproduce
+	$(NP) rollout $(OUT)/reproduce/runs/$$($(PY) -c "from neuroplanner.experiments import EXPERIMENTS as E; print(E['discrete-p0.2-3x50'].run_key)") --no-shield --episodes 2000 --p 0.2 --traces 1
+	$(NP) rollout models/swap-memory --no-shield --episodes 2000 --p 0.45 --baseline expert --gif $(OUT)/demo-episode.gif --traces 1
+
+bench: install
+	$(PY) bench/bench_generate.py
+	$(PY) bench/bench_latency.py
+
+reproduce: install
+	$(NP) reproduce --out $(OUT)/reproduce
+
+clean:
+	rm -rf $(OUT) .pytest_cache .ruff_cache

@@ -1,0 +1,35 @@
+"""Shared tiny fixtures: datasets and runs small enough to build in seconds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from neuroplanner.data import GenConfig, generate, save
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("data") / "tiny"
+    save(generate(GenConfig(episodes=60, seed=3)), out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory, tiny_data: Path) -> Path:
+    from neuroplanner.data import load
+    from neuroplanner.model import ModelConfig
+    from neuroplanner.tensors import task_spec
+    from neuroplanner.train import TrainConfig, train
+
+    ds = load(tiny_data)
+    spec = task_spec(ds.meta)
+    run = tmp_path_factory.mktemp("runs") / "tiny"
+    train(
+        ds,
+        run,
+        ModelConfig(spec["n_input"], spec["heads"], layers=1, units=16),
+        TrainConfig(batch_size=8, epochs=2, seed=0),
+    )
+    return run

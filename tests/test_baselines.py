@@ -1,0 +1,29 @@
+import numpy as np
+import pytest
+
+from neuroplanner.baselines.pddl import DOMAIN_PDDL, problem_pddl
+from neuroplanner.domain import Domain, State
+
+pytest.importorskip("pyperplan")
+
+
+def test_problem_export_names_every_fact() -> None:
+    d = Domain(3)
+    s = State(((0.0, 0.0), (2.0, 1.0)), None)
+    text = problem_pddl(d, s, ((2.0, 1.0), (0.0, 0.0)))
+    assert "(at A c0_0)" in text and "(clear c1_1)" in text and "(handempty)" in text
+    assert "(:action pick" in DOMAIN_PDDL
+
+
+def test_pyperplan_replanner_solves_a_swap_with_failures() -> None:
+    from neuroplanner.baselines.replan import ReplanPolicy
+    from neuroplanner.domain import FailureModel
+    from neuroplanner.encoding import Encoding
+    from neuroplanner.rollout import BatchPolicy, run_episodes
+
+    dom = Domain(4)
+    rp = ReplanPolicy(dom)
+    pol = BatchPolicy(rp.name, rp.decide, rp.reset, Encoding(dom))
+    recs = run_episodes(pol, 2, FailureModel(0.3), budget=40, seed=1, grid=4)
+    assert all(r.success for r in recs)
+    assert np.sum([r.failures for r in recs]) >= 0

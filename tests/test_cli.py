@@ -1,0 +1,104 @@
+"""Each verb once with a tiny budget, and the bad-input paths: one line, exit 2."""
+
+from pathlib import Path
+
+import pytest
+
+from neuroplanner.cli import main
+
+
+def run(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
+    rc = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_generate_show_train_evaluate_rollout(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    d, r = tmp_path / "d", tmp_path / "r"
+    rc, out, _ = run(capsys, "generate", "--out", d, "--episodes", "40", "--seed", "1")
+    assert rc == 0 and "episodes 40" in out
+    rc, out, _ = run(capsys, "show", d, "--episode", "0", "--plot", tmp_path / "len.png")
+    assert rc == 0 and "PickA();" in out and (tmp_path / "len.png").exists()
+    rc, out, _ = run(capsys, "show", d, "--json")
+    assert rc == 0 and '"length"' in out
+    rc, out, _ = run(
+        capsys,
+        "train",
+        "--data",
+        d,
+        "--out",
+        r,
+        "--layers",
+        "1",
+        "--units",
+        "8",
+        "--epochs",
+        "1",
+        "--batch-size",
+        "8",
+    )
+    assert rc == 0 and "best epoch 1" in out and (r / "curves_action.png").exists()
+    rc, out, _ = run(capsys, "evaluate", r, "--data", d, "--no-long")
+    assert rc == 0 and "action_acc" in out
+    rc, out, _ = run(
+        capsys,
+        "rollout",
+        r,
+        "--episodes",
+        "5",
+        "--budget",
+        "20",
+        "--baseline",
+        "expert",
+        "--gif",
+        tmp_path / "ep.gif",
+    )
+    assert rc == 0 and "| expert | p=0.2 | 5 | 100.0 |" in out and (tmp_path / "ep.gif").exists()
+    rc, out, _ = run(capsys, "rollout", "expert", "--stress", "first-pick-x5", "--episodes", "3")
+    assert rc == 0 and "first-pick-x5" in out
+
+
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["generate", "--out", "{t}/x", "--p", "1.5"], "failure probability"),
+        (["generate", "--out", "{t}/x", "--maxlen", "5"], "too short"),
+        (["generate", "--out", "{t}/x", "--grid", "2"], "grid size"),
+        (["show", "{t}/missing"], "not a dataset"),
+        (["evaluate", "{t}/missing"], "no run"),
+        (["train", "--data", "{t}/missing", "--out", "{t}/r"], "no dataset"),
+        (["reproduce", "nonsense", "--out", "{t}/o"], "unknown experiment"),
+        (["rollout", "expert", "--budget", "0"], "at least 1"),
+        (["rollout", "expert", "--stress", "nope"], "unknown stress"),
+    ],
+)
+def test_bad_input_one_line_exit_2(tmp_path: Path, capsys, argv: list[str], match: str) -> None:  # noqa: ANN001
+    rc, _, err = run(capsys, *[a.format(t=tmp_path) for a in argv])
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and match in err
+
+
+def test_existing_dataset_is_not_touched_without_overwrite(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    d = tmp_path / "d"
+    run(capsys, "generate", "--out", d, "--episodes", "20")
+    before = (d / "obs.npy").read_bytes()
+    rc, _, err = run(capsys, "generate", "--out", d, "--episodes", "30")
+    assert rc == 2 and "--overwrite" in err and (d / "obs.npy").read_bytes() == before
+
+
+def test_train_refuses_data_of_another_grid_for_evaluate(tmp_path: Path, capsys, tiny_run) -> None:  # noqa: ANN001
+    d = tmp_path / "g5"
+    run(capsys, "generate", "--out", d, "--episodes", "20", "--grid", "5")
+    rc, _, err = run(capsys, "evaluate", tiny_run, "--data", d)
+    assert rc == 2 and "does not match the model" in err
+
+
+def test_every_verb_has_help(capsys) -> None:  # noqa: ANN001
+    from neuroplanner.cli import COMMANDS, build_parser
+
+    build_parser()
+    for verb in COMMANDS:
+        with pytest.raises(SystemExit) as e:
+            main([verb, "--help"])
+        assert e.value.code == 0
+        assert "usage" in capsys.readouterr().out

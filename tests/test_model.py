@@ -1,0 +1,38 @@
+import pytest
+import torch
+
+from neuroplanner.encoding import Head
+from neuroplanner.model import ModelConfig, PlannerNet
+
+HEADS = (Head("action", "class", 4), Head("arg_x", "class", 11), Head("args", "regress", 2))
+
+
+@pytest.mark.parametrize(
+    "core,memory", [("lstm", False), ("gru", False), ("lstm", True), ("mlp", True)]
+)
+def test_stepping_equals_whole_sequence(core: str, memory: bool) -> None:
+    torch.manual_seed(0)
+    net = PlannerNet(ModelConfig(9, HEADS, core=core, layers=2, units=12, memory=memory)).eval()
+    x = torch.rand(3, 7, 9)
+    with torch.no_grad():
+        full, _ = net(x)
+        state = net.initial_state(3)
+        for t in range(7):
+            out, state = net.step(x[:, t], state)
+            for name in full:
+                torch.testing.assert_close(out[name], full[name][:, t], atol=1e-6, rtol=1e-5)
+
+
+def test_padded_steps_do_not_change_the_loss() -> None:
+    torch.manual_seed(0)
+    net = PlannerNet(ModelConfig(5, HEADS[:1], layers=1, units=8))
+    x = torch.rand(2, 6, 5)
+    tgt = {"action": torch.randint(0, 4, (2, 6))}
+    mask = {"action": torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 0, 0]], dtype=torch.bool)}
+    _, l1 = net(x, tgt, mask)
+    tgt2 = {"action": tgt["action"].clone()}
+    tgt2["action"][~mask["action"]] = 3 - tgt2["action"][~mask["action"]]
+    x2 = x.clone()
+    x2[0, 4:] = 9.0  # garbage after the episode ends; causal, so earlier steps are unaffected
+    _, l2 = net(x2, tgt2, mask)
+    torch.testing.assert_close(l1, l2)

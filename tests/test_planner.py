@@ -1,0 +1,79 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import neuroplanner
+from neuroplanner.domain import FailureModel, Primitive
+from neuroplanner.env import CubeSwap
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.planner import load_planner
+from neuroplanner.rollout import NetworkPolicy, expert_policy, run_episodes, summarize, wilson
+
+
+def test_shield_never_emits_an_inapplicable_action(tiny_run: Path) -> None:
+    planner = load_planner(tiny_run, shield=True, batch=50)  # a barely trained network
+    recs = run_episodes(NetworkPolicy(planner), 50, FailureModel(0.3), budget=40, seed=0)
+    assert sum(r.inapplicable for r in recs) == 0
+    raw = load_planner(tiny_run, shield=False, batch=50)
+    recs_raw = run_episodes(NetworkPolicy(raw), 50, FailureModel(0.3), budget=40, seed=0)
+    assert sum(r.inapplicable for r in recs_raw) > 0  # so the shield had work to do
+    assert planner.interventions > 0
+
+
+def test_planner_accepts_env_vectors_and_plain_dicts(tiny_run: Path) -> None:
+    planner = neuroplanner.load_planner(tiny_run)
+    env = CubeSwap()
+    obs, _ = env.reset(seed=3)
+    a1 = planner.act(obs)
+    planner.reset()
+    s, t = env.state, env.task.temp
+    d = {"A": s.positions[0], "B": s.positions[1], "held": None, "temp": t}
+    assert planner.act(d) == a1
+    assert isinstance(a1.kind, Primitive)
+
+
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        (np.zeros(5), "shape"),
+        (np.array([3, 4, 12, 0, 0, -1, -1], dtype=np.float32), "outside"),
+        (np.array([3, 4, 5, 0, 0.5, -1, -1], dtype=np.float32), "gripper"),
+        ({"A": (1, 1)}, "lacks cube B"),
+        ({"A": (1, 1), "B": (2, 2), "held": "A"}, "held"),
+        ({"A": (1, 1), "B": (2, 2), "Z": 1}, "unknown"),
+    ],
+)
+def test_bad_observations_get_a_clear_error(tiny_run: Path, bad: object, match: str) -> None:
+    planner = load_planner(tiny_run)
+    with pytest.raises(NeuroplannerError, match=match):
+        planner.act(bad)
+
+
+def test_checkpoint_that_is_not_ours_is_refused(tmp_path: Path) -> None:
+    import torch
+    from safetensors.torch import save_file
+
+    save_file({"w": torch.zeros(2)}, str(tmp_path / "x.safetensors"))
+    with pytest.raises(NeuroplannerError, match="not a neuroplanner checkpoint"):
+        load_planner(tmp_path / "x.safetensors")
+
+
+def test_expert_oracle_always_succeeds_in_the_harness() -> None:
+    from neuroplanner.domain import Domain
+    from neuroplanner.encoding import Encoding
+
+    recs = run_episodes(expert_policy(Encoding(Domain())), 200, FailureModel(0.45), 1000, seed=5)
+    s = summarize(recs, 0)
+    assert s["success"] == 100.0 and s["steps_over_expert"] == 1.0
+    assert s["failures_recovered"] == s["failures_total"] > 0
+
+
+def test_budget_zero_is_refused() -> None:
+    with pytest.raises(NeuroplannerError, match="budget"):
+        CubeSwap(max_steps=0)
+
+
+def test_wilson_interval() -> None:
+    lo, hi = wilson(9990, 10000)
+    assert 99.8 < lo < 99.9 < hi < 100.0
