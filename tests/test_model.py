@@ -36,3 +36,20 @@ def test_padded_steps_do_not_change_the_loss() -> None:
     x2[0, 4:] = 9.0  # garbage after the episode ends; causal, so earlier steps are unaffected
     _, l2 = net(x2, tgt2, mask)
     torch.testing.assert_close(l1, l2)
+
+
+@pytest.mark.parametrize("core,memory", [("lstm", False), ("gru", True), ("mlp", True)])
+def test_numpy_stepper_equals_the_torch_step(core: str, memory: bool) -> None:
+    from neuroplanner.model import NumpyStepper
+
+    torch.manual_seed(1)
+    net = PlannerNet(ModelConfig(9, HEADS, core=core, layers=2, units=12, memory=memory)).eval()
+    fast = NumpyStepper(net)
+    x = torch.rand(4, 6, 9)
+    ts, ns = net.initial_state(4), fast.initial_state(4)
+    with torch.no_grad():
+        for t in range(6):
+            ref, ts = net.step(x[:, t], ts)
+            got, ns = fast.step(x[:, t].numpy(), ns)
+            for k in ref:
+                torch.testing.assert_close(torch.from_numpy(got[k]), ref[k], atol=1e-5, rtol=1e-5)

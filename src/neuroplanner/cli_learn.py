@@ -48,6 +48,8 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of weights and batch order")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--schedule", default="constant",
+                   help="learning-rate schedule: constant (thesis, default) or cosine")
     p.add_argument("--resume", action="store_true", help="continue a killed run in --out")
 
 
@@ -66,7 +68,8 @@ def _train(a: argparse.Namespace) -> int:
     ds = load(a.data)
     spec = task_spec(ds.meta)
     mc = ModelConfig(spec["n_input"], spec["heads"], a.core, a.layers, a.units, a.memory)
-    tc = TrainConfig(a.batch_size, a.epochs, a.lr, a.patience, a.seed, a.weights, a.threads)
+    tc = TrainConfig(a.batch_size, a.epochs, a.lr, a.patience, a.seed, a.weights, a.threads,
+                     a.schedule)
     summary = train(ds, a.out, mc, tc, resume=a.resume, progress=sys.stderr.isatty())
     history = json.loads((a.out / "metrics.json").read_text())
     training_curves(history, a.out, title=str(a.out))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -166,3 +167,64 @@ def predict(head: Head, out: torch.Tensor) -> torch.Tensor:
 
 def n_params(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
+
+
+class NumpyStepper:
+    """``PlannerNet.step`` re-done in numpy for inference: batch-1 decisions without torch's
+    per-call overhead (a test holds it equal to the torch step)."""
+
+    def __init__(self, model: PlannerNet) -> None:
+        self.cfg = model.cfg
+        sd = {k: v.detach().numpy().astype(np.float32) for k, v in model.state_dict().items()}
+        self.sd = sd
+        self.head_w = {h.name: (sd[f"heads.{h.name}.weight"].T.copy(), sd[f"heads.{h.name}.bias"])
+                       for h in self.cfg.heads}
+        if self.cfg.core == "mlp":
+            n = len([k for k in sd if k.startswith("core.") and k.endswith(".weight")])
+            self.mlp = [(sd[f"core.{2 * i}.weight"].T.copy(), sd[f"core.{2 * i}.bias"])
+                        for i in range(n)]
+        else:
+            self.rnn = [(sd[f"core.weight_ih_l{i}"].T.copy(), sd[f"core.weight_hh_l{i}"].T.copy(),
+                         sd[f"core.bias_ih_l{i}"] + (0 if self.cfg.core == "gru" else
+                                                     sd[f"core.bias_hh_l{i}"]),
+                         sd[f"core.bias_hh_l{i}"]) for i in range(self.cfg.layers)]
+
+    def initial_state(self, batch: int) -> tuple[np.ndarray, ...]:
+        return tuple(np.zeros(tuple(s.shape), np.float32)
+                     for s in PlannerNet.initial_state(self, batch))  # type: ignore[arg-type]
+
+    def step(self, x: np.ndarray, state: tuple[np.ndarray, ...]
+             ) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
+        x0, seen = state[-2], state[-1]
+        x0 = np.where(seen > 0, x0, x)
+        seen = np.ones_like(seen)
+        h = np.concatenate([x, x0], -1) if self.cfg.memory else x
+        if self.cfg.core == "mlp":
+            for w, b in self.mlp:
+                h = np.maximum(h @ w + b, 0.0)
+            new: tuple[np.ndarray, ...] = (x0, seen)
+        elif self.cfg.core == "lstm":
+            hs, cs = state[0].copy(), state[1].copy()
+            for i, (wi, wh, b, _) in enumerate(self.rnn):
+                z = h @ wi + hs[i] @ wh + b
+                u = z.shape[-1] // 4
+                gi, gf, gg, go = z[:, :u], z[:, u : 2 * u], z[:, 2 * u : 3 * u], z[:, 3 * u :]
+                cs[i] = _sigmoid(gf) * cs[i] + _sigmoid(gi) * np.tanh(gg)
+                hs[i] = h = _sigmoid(go) * np.tanh(cs[i])
+            new = (hs, cs, x0, seen)
+        else:
+            hs = state[0].copy()
+            for i, (wi, wh, bi, bh) in enumerate(self.rnn):
+                zi, zh = h @ wi + bi, hs[i] @ wh + bh
+                u = zi.shape[-1] // 3
+                ir, iz, in_ = zi[:, :u], zi[:, u : 2 * u], zi[:, 2 * u :]
+                hr, hz, hn = zh[:, :u], zh[:, u : 2 * u], zh[:, 2 * u :]
+                r, z = _sigmoid(ir + hr), _sigmoid(iz + hz)
+                n = np.tanh(in_ + r * hn)
+                hs[i] = h = (1 - z) * n + z * hs[i]
+            new = (hs, x0, seen)
+        return {k: h @ w + b for k, (w, b) in self.head_w.items()}, new
+
+
+def _sigmoid(v: np.ndarray) -> np.ndarray:
+    return 0.5 * (np.tanh(0.5 * v) + 1.0)  # overflow-free logistic

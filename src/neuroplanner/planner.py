@@ -14,13 +14,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from neuroplanner.checkpoint import load_model
 from neuroplanner.domain import CUBE_NAMES, Action, Domain, Pos, State
 from neuroplanner.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.model import PlannerNet
+from neuroplanner.model import NumpyStepper, PlannerNet
 
 Observation = np.ndarray | Mapping[str, Any]
 
@@ -41,6 +40,7 @@ class Planner:
         if enc.get("kind") != "swap":
             raise NeuroplannerError(f"this checkpoint was trained on {enc.get('kind')!r}, not swap")
         self.model = model
+        self.net = NumpyStepper(model)
         self.meta = meta
         self.domain = Domain(enc["grid"], enc["continuous"])
         self.encoding = Encoding(self.domain, enc.get("n_cubes", 2))
@@ -51,7 +51,7 @@ class Planner:
     # --- single-episode API ------------------------------------------------------------------
     def reset(self) -> None:
         """Start a new episode (all rows)."""
-        self.state = self.model.initial_state(self.batch)
+        self.state = self.net.initial_state(self.batch)
         self.interventions = 0
         self.steps = 0
 
@@ -61,7 +61,6 @@ class Planner:
         return self.act_batch(row)[0].action
 
     # --- batched API ---------------------------------------------------------------------------
-    @torch.no_grad()
     def act_batch(self, obs: np.ndarray, rows: np.ndarray | None = None) -> list[Decision]:
         """Decide for ``obs`` (N, n_obs), the observations of state rows ``rows`` (default all)."""
         obs = np.asarray(obs, dtype=np.float32)
@@ -70,61 +69,60 @@ class Planner:
                 f"observation batch of shape {obs.shape}, expected (N, {self.encoding.n_obs})"
             )
         self._check_range(obs)
-        rows = np.arange(len(obs)) if rows is None else np.asarray(rows)
-        idx = torch.from_numpy(rows)
-        x = torch.from_numpy(self.encoding.encode_obs(obs))
-        sub = tuple(s[:, idx] if s.dim() == 3 else s[idx] for s in self.state)
-        out, new = self.model.step(x, sub)
-        for s, n in zip(self.state, new, strict=True):
-            if s.dim() == 3:
-                s[:, idx] = n
-            else:
-                s[idx] = n
+        x = self.encoding.encode_obs(obs)
+        if rows is None and len(obs) == self.batch:
+            out, self.state = self.net.step(x, self.state)
+        else:
+            idx = np.arange(len(obs)) if rows is None else np.asarray(rows)
+            sub = tuple(s[:, idx] if s.ndim == 3 else s[idx] for s in self.state)
+            out, new = self.net.step(x, sub)
+            for s, n in zip(self.state, new, strict=True):
+                if s.ndim == 3:
+                    s[:, idx] = n
+                else:
+                    s[idx] = n
         self.steps += 1
-        return [self._decide(obs[i], {k: v[i] for k, v in out.items()}) for i in range(len(obs))]
+        return self._decide(obs, out)
 
-    def _decide(self, row: np.ndarray, out: dict[str, torch.Tensor]) -> Decision:
-        state, _ = self.encoding.state_of(row)
-        logits = out["action"].clone()
-        raw_cls = int(logits.argmax())
-        cls = raw_cls
-        if self.shield:
-            allowed = self._allowed_actions(state)
-            logits[~allowed] = -torch.inf
-            cls = int(logits.argmax())
-        args, arg_shielded = (0.0, 0.0), False
-        if cls == self.encoding.place_class:
-            args, arg_shielded = self._place_args(state, out)
-        shielded = cls != raw_cls or arg_shielded
-        self.interventions += shielded
-        return Decision(self.encoding.action_of(cls, args), shielded)
-
-    def _allowed_actions(self, state: State) -> torch.Tensor:
+    def _decide(self, obs: np.ndarray, out: dict[str, np.ndarray]) -> list[Decision]:
         enc = self.encoding
-        ok = torch.zeros(enc.n_actions, dtype=torch.bool)
-        for c in range(enc.n_cubes):
-            ok[c] = state.hand_empty and state.positions[c] is not None
-        ok[enc.place_class] = not state.hand_empty
-        ok[enc.done_class] = True
-        return ok
+        n = enc.n_cubes
+        logits = out["action"]
+        raw_cls = logits.argmax(-1)
+        cls = raw_cls
+        empty = obs[:, 2 * n] < 0.5
+        if self.shield:
+            allowed = np.ones_like(logits, dtype=bool)
+            allowed[:, :n] = empty[:, None]  # Pick needs an empty hand (the cube is then down)
+            allowed[:, enc.place_class] = ~empty  # Place needs a held cube
+            cls = np.where(allowed, logits, -np.inf).argmax(-1)
+        args, arg_shielded = self._place_args(obs, out)
+        shielded = (cls != raw_cls) | ((cls == enc.place_class) & arg_shielded)
+        self.interventions += int(shielded.sum())
+        return [
+            Decision(enc.action_of(int(c), (float(a[0]), float(a[1]))), bool(sh))
+            for c, a, sh in zip(cls, args, shielded, strict=True)
+        ]
 
-    def _place_args(self, state: State, out: dict[str, torch.Tensor]) -> tuple[Pos, bool]:
+    def _place_args(self, obs: np.ndarray, out: dict[str, np.ndarray]
+                    ) -> tuple[np.ndarray, np.ndarray]:
         """The most probable target cell; with the shield, the most probable *free* one."""
         if self.domain.continuous:
-            x, y = (float(v) for v in out["args"].clamp(0.0, 1.0))
-            return (x, y), False
+            return np.clip(out["args"], 0.0, 1.0), np.zeros(len(obs), dtype=bool)
         g = self.domain.grid
-        lx = torch.log_softmax(out["arg_x"][:g], -1)
-        ly = torch.log_softmax(out["arg_y"][:g], -1)
-        joint = lx[:, None] + ly[None, :]  # (G, G): log p(x) + log p(y)
-        raw = divmod(int(joint.argmax()), g)
-        if not self.shield:
-            return (float(raw[0]), float(raw[1])), False
-        for p in state.positions:
-            if p is not None:
-                joint[int(p[0]), int(p[1])] = -torch.inf
-        best = divmod(int(joint.argmax()), g)
-        return (float(best[0]), float(best[1])), best != raw
+        lx, ly = _log_softmax(out["arg_x"][:, :g]), _log_softmax(out["arg_y"][:, :g])
+        joint = lx[:, :, None] + ly[:, None, :]  # (N, G, G): log p(x) + log p(y)
+        flat = joint.reshape(len(obs), -1)
+        raw = flat.argmax(-1)
+        best = raw
+        if self.shield:
+            rows = np.arange(len(obs))
+            for c in range(self.encoding.n_cubes):
+                cx, cy = obs[:, 2 * c].astype(np.int64), obs[:, 2 * c + 1].astype(np.int64)
+                down = cx >= 0  # a held cube (-1) blocks nothing
+                flat[rows[down], (cx * g + cy)[down]] = -np.inf
+            best = flat.argmax(-1)
+        return np.stack([best // g, best % g], -1).astype(np.float32), best != raw
 
     # --- observation formats --------------------------------------------------------------------
     def to_row(self, observation: Observation) -> np.ndarray:
@@ -172,7 +170,8 @@ class Planner:
             raise NeuroplannerError(
                 f"observation holds a coordinate outside the table (grid {self.domain.grid})"
             )
-        if not np.isin(obs[:, 2 * enc.n_cubes], (0.0, 1.0)).all():
+        grip = obs[:, 2 * enc.n_cubes]
+        if not ((grip == 0.0) | (grip == 1.0)).all():
             raise NeuroplannerError("the gripper bit must be 0 or 1")
 
 
@@ -184,3 +183,8 @@ def load_planner(path: Path | str, shield: bool = True, batch: int = 1) -> Plann
 
 def as_rows(observations: Sequence[np.ndarray]) -> np.ndarray:
     return np.stack([np.asarray(o, dtype=np.float32) for o in observations])
+
+
+def _log_softmax(v: np.ndarray) -> np.ndarray:
+    v = v - v.max(-1, keepdims=True)
+    return v - np.log(np.exp(v).sum(-1, keepdims=True))

@@ -21,7 +21,7 @@ from neuroplanner.planner import Planner
 from neuroplanner.render import listing
 
 STRESS: dict[str, FailureModel] = {
-    **{f"first-pick-x{k}": FailureModel(rule="first-pick", k=k) for k in (1, 5, 10, 20, 50)},
+    **{f"first-pick-x{k}": FailureModel(rule="first-pick", k=k) for k in (1, 5, 10, 20, 50, 100, 200)},
     "every-place-x2": FailureModel(rule="every-place", k=2),
     "every-place-x3": FailureModel(rule="every-place", k=3),
     "late-failures": FailureModel(p=0.3, rule="first-pick", k=20, after_step=20),

@@ -46,6 +46,8 @@ class TrainConfig:
     """loss weight per head, e.g. (("action", 1.0), ("arg_x", 0.5))"""
     threads: int = 1
     """torch CPU threads; tiny batches run fastest on one"""
+    schedule: str = "constant"
+    """learning-rate schedule over the epochs: constant (thesis) or cosine (decays to 0)"""
 
     def validate(self) -> None:
         if self.batch_size < 1:
@@ -54,6 +56,8 @@ class TrainConfig:
             raise NeuroplannerError(f"epochs must be at least 1, got {self.epochs}")
         if not self.lr > 0:
             raise NeuroplannerError(f"learning rate must be positive, got {self.lr}")
+        if self.schedule not in ("constant", "cosine"):
+            raise NeuroplannerError(f"schedule must be constant or cosine, got {self.schedule!r}")
         if self.patience < 1:
             raise NeuroplannerError(f"patience must be at least 1, got {self.patience}")
 
@@ -207,6 +211,8 @@ def _epoch(
     weights: dict[str, float],
 ) -> float:
     model.train()
+    for group in opt.param_groups:  # a pure function of the epoch, so resume stays exact
+        group["lr"] = _lr(cfg, epoch)
     order = np.random.default_rng([cfg.seed, epoch]).permutation(len(data))
     total = 0.0
     for lo in range(0, len(order), cfg.batch_size):
@@ -217,6 +223,12 @@ def _epoch(
         opt.step()
         total += float(loss.detach()) * len(b)
     return total / len(order)
+
+
+def _lr(cfg: TrainConfig, epoch: int) -> float:
+    if cfg.schedule == "cosine":
+        return cfg.lr * 0.5 * (1 + math.cos(math.pi * epoch / cfg.epochs))
+    return cfg.lr
 
 
 def _write_history(out: Path, history: list[dict]) -> None:
