@@ -48,8 +48,11 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of weights and batch order")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    p.add_argument("--schedule", default="constant",
-                   help="learning-rate schedule: constant (thesis, default) or cosine")
+    p.add_argument(
+        "--schedule",
+        default="constant",
+        help="learning-rate schedule: constant (thesis, default) or cosine",
+    )
     p.add_argument("--resume", action="store_true", help="continue a killed run in --out")
 
 
@@ -68,8 +71,9 @@ def _train(a: argparse.Namespace) -> int:
     ds = load(a.data)
     spec = task_spec(ds.meta)
     mc = ModelConfig(spec["n_input"], spec["heads"], a.core, a.layers, a.units, a.memory)
-    tc = TrainConfig(a.batch_size, a.epochs, a.lr, a.patience, a.seed, a.weights, a.threads,
-                     a.schedule)
+    tc = TrainConfig(
+        a.batch_size, a.epochs, a.lr, a.patience, a.seed, a.weights, a.threads, a.schedule
+    )
     summary = train(ds, a.out, mc, tc, resume=a.resume, progress=sys.stderr.isatty())
     history = json.loads((a.out / "metrics.json").read_text())
     training_curves(history, a.out, title=str(a.out))
@@ -115,7 +119,15 @@ def _evaluate(a: argparse.Namespace) -> int:
 def _add_reproduce(p: argparse.ArgumentParser) -> None:
     from neuroplanner.experiments import EXPERIMENTS
 
-    p.add_argument("names", nargs="*", help=f"experiments (default all): {', '.join(EXPERIMENTS)}")
+    p.add_argument(
+        "names", nargs="*", help=f"experiments (default: the --group): {', '.join(EXPERIMENTS)}"
+    )
+    p.add_argument(
+        "--group",
+        default=None,
+        help="thesis (default: every thesis experiment) or beyond (the designs "
+        "compared for closed-loop success)",
+    )
     p.add_argument("--out", type=Path, required=True, help="directory for data, runs, tables")
     p.add_argument("--jobs", type=int, default=2, help="runs in parallel (default 2)")
 
@@ -126,7 +138,10 @@ def _reproduce(a: argparse.Namespace) -> int:
 
     if a.jobs < 1:
         raise NeuroplannerError("--jobs must be at least 1")
-    table = reproduce(a.names, a.out, jobs=a.jobs, log=lambda m: print(m, file=sys.stderr))
+    table = reproduce(
+        a.names, a.out, jobs=a.jobs, group=a.group, log=lambda m: print(m, file=sys.stderr)
+    )
     print(table)
-    print(f"wrote {a.out}/results.md and results.json")
+    tag = a.group or ("custom" if a.names else "thesis")
+    print(f"wrote {a.out}/results-{tag}.md and results-{tag}.json")
     return 0

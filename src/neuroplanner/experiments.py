@@ -1,7 +1,9 @@
-"""One named config per thesis experiment, and ``reproduce``: train, evaluate, tabulate.
+"""One named config per experiment, and ``reproduce``: generate, train, evaluate, tabulate.
 
-Experiments that share a training setup (the §4.2.7 long test reuses the §4.2.5 models) share
-one run. Runs go two at a time, one per core, each on one torch thread.
+Two groups: ``thesis`` (every experiment of ch. 4 and App. A.1, reported beside the thesis's
+figures) and ``beyond`` (the designs compared for near-perfect closed-loop success). Experiments
+that share a training setup share one run (the §4.2.7 long test reuses the §4.2.5 models).
+Runs go two at a time, one per core, each on one torch thread.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -24,7 +27,7 @@ class Metric:
 
     label: str
     path: tuple[str, str]
-    thesis: str
+    thesis: str = ""
 
 
 @dataclass(frozen=True)
@@ -35,10 +38,23 @@ class Experiment:
     model: dict
     train: dict = field(default_factory=dict)
     metrics: tuple[Metric, ...] = ()
+    view: str = "flat"
+    group: str = "thesis"
+    closed_loop: tuple[float, ...] = ()
+    """failure probabilities of the closed-loop rollouts (discrete swap models only)"""
+    closed_episodes: int = 2000
+    stress: bool = False
 
     @property
     def run_key(self) -> str:
-        blob = json.dumps([asdict(self.gen), self.model, self.train], sort_keys=True)
+        blob = json.dumps([asdict(self.gen), self.model, self.train, self.view], sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:10]
+
+    @property
+    def eval_key(self) -> str:
+        blob = json.dumps(
+            [self.run_key, self.closed_episodes, self.closed_loop, self.stress, self.group]
+        )
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
 
 
@@ -48,203 +64,325 @@ def _swap(
     augment: float = 0.0,
     limit=(0, 1, 2, 3, 4, 5),
     seed: int = 1,
+    episodes: int = 3000,
 ) -> GenConfig:
-    return GenConfig(continuous=continuous, p=p, augment=augment, limit_cases=limit, seed=seed)
+    return GenConfig(
+        continuous=continuous, p=p, augment=augment, limit_cases=limit, seed=seed, episodes=episodes
+    )
 
 
-def _lstm(layers: int) -> dict:
-    return {"core": "lstm", "layers": layers, "units": 50}
+def _lstm(layers: int, units: int = 50) -> dict:
+    return {"core": "lstm", "layers": layers, "units": units}
 
 
-_ACT = Metric("action acc. (test, %)", ("test", "action_acc"), "")
-_ARGS = Metric("args acc. all steps (test, %)", ("test", "args_acc_all_steps"), "")
+def _acc(where: str, key: str, label: str, thesis: str = "") -> Metric:
+    return Metric(label, (where, key), thesis)
 
 
-def _m(metric: Metric, thesis: str) -> Metric:
-    return Metric(metric.label, metric.path, thesis)
+ACT = "action acc. (test, %)"
+ARGS = "args acc. all steps (test, %)"
+CELL = "args within one cell (test, %)"
+CLOSED = "closed-loop success p 0.2 (%)"
+ECHO_GEN = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
+ECHO_TRAIN = {"epochs": 20, "batch_size": 16}
 
 
-_ECHO_GEN = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
-_CELL = Metric("args within one cell (test, %)", ("test", "args_within_cell_pct"), "")
-EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e
-    for e in [
-        Experiment(
-            "echo",
-            "A.1.1",
-            GenConfig(task="echo", **_ECHO_GEN),
-            _lstm(1),
-            {"epochs": 20, "batch_size": 16},
-            (Metric("mean abs. error", ("test", "mean_abs_error"), "~2 sig. figures"),),
+def _echo(name: str, section: str, metric: Metric) -> Experiment:
+    return Experiment(
+        name, section, GenConfig(task=name, **ECHO_GEN), _lstm(1), ECHO_TRAIN, (metric,)
+    )
+
+
+def _disc(
+    name: str, section: str, gen: GenConfig, model: dict, train: dict, metrics: tuple[Metric, ...]
+) -> Experiment:
+    closed = _acc("closed_p0.2", "success", CLOSED, "not measured")
+    return Experiment(name, section, gen, model, train, (*metrics, closed), closed_loop=(0.2,))
+
+
+THESIS = [
+    _echo("echo", "A.1.1", _acc("test", "mean_abs_error", "mean abs. error", "~2 sig. figures")),
+    _echo(
+        "echo-single",
+        "A.1.1",
+        _acc("test", "mean_abs_error", "mean abs. error", "comparable to A.1.1"),
+    ),
+    _echo("echo-discrete", "A.1.2", _acc("test", "accuracy", "accuracy (%)", "100")),
+    _echo("echo-variable", "A.1.3", _acc("test", "accuracy", "accuracy (%)", "100")),
+    Experiment(
+        "continuous-errfree",
+        "4.2.2",
+        _swap(0.0, continuous=True),
+        _lstm(1),
+        {"epochs": 30},
+        (
+            _acc("test", "action_acc", ACT, "learned"),
+            _acc("test", "args_within_cell_pct", CELL, "approximate"),
         ),
-        Experiment(
-            "echo-single",
-            "A.1.1",
-            GenConfig(task="echo-single", **_ECHO_GEN),
-            _lstm(1),
-            {"epochs": 20, "batch_size": 16},
-            (Metric("mean abs. error", ("test", "mean_abs_error"), "comparable to A.1.1"),),
+    ),
+    Experiment(
+        "continuous-p0.2",
+        "4.2.3",
+        _swap(0.2, continuous=True),
+        _lstm(1),
+        {"epochs": 30},
+        (
+            _acc("test", "action_acc", ACT, "worse than 4.2.2"),
+            _acc("test", "args_within_cell_pct", CELL, "quite off"),
         ),
-        Experiment(
-            "echo-discrete",
-            "A.1.2",
-            GenConfig(task="echo-discrete", **_ECHO_GEN),
-            _lstm(1),
-            {"epochs": 20, "batch_size": 16},
-            (Metric("accuracy (%)", ("test", "accuracy"), "100"),),
+    ),
+    _disc(
+        "discrete-errfree",
+        "4.2.4",
+        _swap(0.0),
+        _lstm(1),
+        {"epochs": 15},
+        (_acc("test", "action_acc", ACT, "~100"), _acc("test", "args_acc_all_steps", ARGS, "~100")),
+    ),
+    _disc(
+        "discrete-p0.2-1x50",
+        "4.2.5",
+        _swap(0.2),
+        _lstm(1),
+        {},
+        (
+            _acc("test", "action_acc", ACT, "< 97.3"),
+            _acc("test", "args_acc_all_steps", ARGS, "< 99.5"),
         ),
-        Experiment(
-            "echo-variable",
-            "A.1.3",
-            GenConfig(task="echo-variable", **_ECHO_GEN),
-            _lstm(1),
-            {"epochs": 20, "batch_size": 16},
-            (Metric("accuracy (%)", ("test", "accuracy"), "100"),),
+    ),
+    _disc(
+        "discrete-p0.2-3x50",
+        "4.2.5",
+        _swap(0.2),
+        _lstm(3),
+        {},
+        (
+            _acc("test", "action_acc", ACT, "97.3"),
+            _acc("test", "args_acc_all_steps", ARGS, "99.5"),
+            _acc("test", "args_acc_place_steps", "args acc. place steps (test, %)", "not reported"),
         ),
-        Experiment(
-            "continuous-errfree",
-            "4.2.2",
-            _swap(0.0, continuous=True),
-            _lstm(1),
-            {"epochs": 30},
-            (_m(_ACT, "learned"), _m(_CELL, "approximate only")),
+    ),
+    _disc(
+        "discrete-p0.2-5x50",
+        "4.2.5",
+        _swap(0.2),
+        _lstm(5),
+        {},
+        (
+            _acc("test", "action_acc", ACT, "collapses"),
+            _acc("test", "args_acc_all_steps", ARGS, "one head diverges"),
         ),
-        Experiment(
-            "continuous-p0.2",
-            "4.2.3",
-            _swap(0.2, continuous=True),
-            _lstm(1),
-            {"epochs": 30},
-            (_m(_ACT, "worse than 4.2.2"), _m(_CELL, "quite off")),
-        ),
-        Experiment(
-            "discrete-errfree",
-            "4.2.4",
-            _swap(0.0),
-            _lstm(1),
-            {"epochs": 15},
-            (_m(_ACT, "~100"), _m(_ARGS, "~100")),
-        ),
-        Experiment(
-            "discrete-p0.2-1x50",
-            "4.2.5",
-            _swap(0.2),
-            _lstm(1),
-            {},
-            (_m(_ACT, "< 97.3"), _m(_ARGS, "< 99.5")),
-        ),
-        Experiment(
-            "discrete-p0.2-3x50",
-            "4.2.5",
-            _swap(0.2),
-            _lstm(3),
-            {},
-            (_m(_ACT, "97.3"), _m(_ARGS, "99.5")),
-        ),
-        Experiment(
-            "discrete-p0.2-5x50",
-            "4.2.5",
-            _swap(0.2),
-            _lstm(5),
-            {},
-            (_m(_ACT, "collapses"), _m(_ARGS, "one head diverges")),
-        ),
-        Experiment(
-            "augment-first-pick",
-            "4.2.6",
-            _swap(0.2, augment=0.05, limit=(0,)),
-            _lstm(3),
-            {},
-            (_m(_ACT, "~97"),),
-        ),
-        Experiment(
-            "augment-all", "4.2.6", _swap(0.2, augment=0.05), _lstm(3), {}, (_m(_ACT, "~97"),)
-        ),
-        Experiment(
-            "long-1x50",
-            "4.2.7",
-            _swap(0.2),
-            _lstm(1),
-            {},
-            (Metric("action acc. (long set, %)", ("long", "action_acc"), "85"),),
-        ),
-        Experiment(
-            "long-3x50",
-            "4.2.7",
-            _swap(0.2),
-            _lstm(3),
-            {},
-            (Metric("action acc. (long set, %)", ("long", "action_acc"), "91"),),
-        ),
-    ]
-}
+    ),
+    _disc(
+        "augment-first-pick",
+        "4.2.6",
+        _swap(0.2, augment=0.05, limit=(0,)),
+        _lstm(3),
+        {},
+        (_acc("test", "action_acc", ACT, "~97"),),
+    ),
+    _disc(
+        "augment-all",
+        "4.2.6",
+        _swap(0.2, augment=0.05),
+        _lstm(3),
+        {},
+        (_acc("test", "action_acc", ACT, "~97"),),
+    ),
+    Experiment(
+        "long-1x50",
+        "4.2.7",
+        _swap(0.2),
+        _lstm(1),
+        {},
+        (_acc("long", "action_acc", "action acc. (long set, %)", "85"),),
+    ),
+    Experiment(
+        "long-3x50",
+        "4.2.7",
+        _swap(0.2),
+        _lstm(3),
+        {},
+        (_acc("long", "action_acc", "action acc. (long set, %)", "91"),),
+    ),
+]
+
+BIG = _swap(0.2, augment=0.05, seed=11, episodes=100_000)  # free data: 100k episodes + limits
+CLOSED_P = (0.2, 0.45, 0.6)
+BEYOND_METRICS = (
+    _acc("stepwise_test", "step_acc", "step acc. §4.2.5 test (%)"),
+    _acc("stepwise_long", "step_acc", "step acc. long set (%)"),
+    *(_acc(f"closed_p{p}", "success", f"success p {p} (%)") for p in CLOSED_P),
+    *(_acc(f"closed_p{p}", "ci_low", f"95% low p {p}") for p in CLOSED_P),
+    _acc("closed_p0.6", "steps_over_expert", "steps / expert p 0.6"),
+    _acc("stress", "success", "stress success (%)"),
+)
+
+
+def _beyond(name: str, gen: GenConfig, model: dict, train: dict, view: str = "flat") -> Experiment:
+    return Experiment(
+        name, "beyond", gen, model, train, BEYOND_METRICS, view, "beyond", CLOSED_P, 10_000, True
+    )
+
+
+BEYOND = [
+    _beyond("thesis-lstm", _swap(0.2), _lstm(3), {}),
+    _beyond(
+        "lstm-more-data",
+        BIG,
+        _lstm(3),
+        {"epochs": 12, "batch_size": 64, "schedule": "cosine", "patience": 100},
+    ),
+    _beyond(
+        "npi",
+        _swap(0.2, seed=11, episodes=20_000),
+        _lstm(1, 128),
+        {"epochs": 20, "batch_size": 64, "schedule": "cosine", "patience": 100},
+        view="npi",
+    ),
+    _beyond(
+        "memory-mlp",
+        BIG,
+        {"core": "mlp", "layers": 2, "units": 256, "memory": True},
+        {"epochs": 25, "batch_size": 128, "schedule": "cosine", "patience": 100},
+    ),
+]
+EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND}
+GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
 HEADLINE = "discrete-p0.2-3x50"
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
+SECTION_425 = _swap(0.2)  # the dataset whose test split every design is scored on
 
 
-def _run_one(job: tuple[str, str, str, dict, dict]) -> dict:
-    """Generate (or reuse) the data, train, evaluate: one run in its own process."""
-    from neuroplanner.checkpoint import load_model
-    from neuroplanner.evaluate import evaluate
+def _data_dir(out: Path, gen: GenConfig) -> Path:
+    key = hashlib.sha256(json.dumps(asdict(gen), sort_keys=True).encode()).hexdigest()[:10]
+    return out / "data" / key
+
+
+def _ensure_data(out: Path, gen: GenConfig) -> Path:
+    path = _data_dir(out, gen)
+    if not is_dataset(path):
+        save(generate(gen), path, overwrite=True)
+    return path
+
+
+def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
+    """Train (or reuse, or resume) the run of ``e``; returns its directory and seconds spent."""
     from neuroplanner.model import ModelConfig
     from neuroplanner.tensors import task_spec
     from neuroplanner.train import TrainConfig, train
 
-    out_dir, key, data_dir, gen, spec = job
-    cfg = GenConfig.from_dict(gen)
-    ds = load(Path(data_dir))
-    run = Path(out_dir) / "runs" / key
+    ds = load(_data_dir(out, e.gen))
+    run = out / "runs" / e.run_key
     t0 = time.perf_counter()
     if not (run / "summary.json").exists():
-        ts = task_spec(ds.meta)
-        mc = ModelConfig(ts["n_input"], ts["heads"], **spec["model"])
-        tc = TrainConfig(**{**DEFAULT_TRAIN, **spec["train"], "seed": cfg.seed})
-        train(ds, run, mc, tc, resume=True)
-    seconds = time.perf_counter() - t0
+        spec = task_spec(ds.meta, e.view)
+        mc = ModelConfig(spec["n_input"], spec["heads"], **e.model)
+        tc = TrainConfig(**{**DEFAULT_TRAIN, **e.train, "seed": e.gen.seed})
+        train(ds, run, mc, tc, resume=True, view=e.view)
+        write_json(run / "train_seconds.json", {"seconds": round(time.perf_counter() - t0, 1)})
+    seconds = json.loads((run / "train_seconds.json").read_text())["seconds"]
+    return run, seconds
+
+
+def _train_one(job: tuple[str, str]) -> str:
+    out_s, name = job
+    return str(_train_run(Path(out_s), EXPERIMENTS[name])[0])
+
+
+def _run_one(job: tuple[str, str]) -> dict:
+    """Evaluate one (already trained) experiment in its own process."""
+    from neuroplanner.checkpoint import load_model
+    from neuroplanner.evaluate import evaluate
+
+    out_s, name = job
+    out, e = Path(out_s), EXPERIMENTS[name]
+    run, seconds = _train_run(out, e)
     model, meta = load_model(run)
-    res = evaluate(model, meta, ds)
-    res["train_seconds"] = round(seconds, 1)
-    res["run"] = str(run)
-    res["best_epoch"] = meta["epoch"]
-    write_json(run / "eval.json", res)
+    ds = load(_data_dir(out, e.gen))
+    res = evaluate(model, meta, ds if e.view == "flat" else None, long_set=e.view == "flat")
+    if e.closed_loop or e.group == "beyond":
+        res.update(_online(run, out, e))
+    res.update(train_seconds=seconds, run=str(run), best_epoch=meta["epoch"])
+    write_json(run / f"eval-{e.eval_key}.json", res)
     from neuroplanner.plots import training_curves
 
-    training_curves(json.loads((run / "metrics.json").read_text()), run, title=key)
+    training_curves(json.loads((run / "metrics.json").read_text()), run, title=name)
     return res
 
 
-def reproduce(names: list[str], out: Path, jobs: int = 2, log=print) -> str:  # noqa: ANN001
-    """Run the named experiments (all if empty); write ``results.md`` and ``results.json``."""
+def _online(run: Path, out: Path, e: Experiment) -> dict:
+    """Closed-loop success (shield off), stepwise accuracy through the planner API, stress."""
+    from neuroplanner.domain import FailureModel
+    from neuroplanner.evaluate import long_set_config
+    from neuroplanner.planner import load_planner
+    from neuroplanner.rollout import (
+        NetworkPolicy,
+        run_episodes,
+        stepwise_accuracy,
+        stress_suite,
+        summarize,
+    )
+
+    res: dict = {}
+    for p in e.closed_loop:
+        planner = load_planner(run, shield=False, batch=e.closed_episodes)
+        recs = run_episodes(
+            NetworkPolicy(planner), e.closed_episodes, FailureModel(p), 1000, seed=10_000
+        )
+        res[f"closed_p{p}"] = summarize(recs, planner.interventions, n_traces=1)
+    if e.group == "beyond":
+        planner = load_planner(run, shield=False)
+        test = load(_ensure_data(out, SECTION_425)).split("test")
+        res["stepwise_test"] = stepwise_accuracy(planner, test)
+        long = generate(long_set_config(planner.meta))
+        res["stepwise_long"] = stepwise_accuracy(planner, long.split("test"))
+    if e.stress:
+        res["stress"] = stress_suite(run)
+    return res
+
+
+def reproduce(
+    names: list[str],
+    out: Path,
+    jobs: int = 2,
+    group: str | None = None,
+    log: Callable[[str], None] = print,
+) -> str:
+    """Run the named experiments (default: the ``thesis`` group); write ``results-*.md``."""
+    if group is not None and group not in GROUPS:
+        raise NeuroplannerError(f"unknown group {group!r}: use one of {list(GROUPS)}")
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise NeuroplannerError(f"unknown experiment {unknown[0]!r}: use {list(EXPERIMENTS)}")
-    chosen = [EXPERIMENTS[n] for n in (names or list(EXPERIMENTS))]
+    chosen = [EXPERIMENTS[n] for n in (names or GROUPS[group or "thesis"])]
     out = Path(out)
-    runs: dict[str, tuple] = {}
-    for e in chosen:
-        gen = asdict(e.gen)
-        data_key = hashlib.sha256(json.dumps(gen, sort_keys=True).encode()).hexdigest()[:10]
-        runs[e.run_key] = (
-            str(out),
-            e.run_key,
-            str(out / "data" / data_key),
-            gen,
-            {"model": e.model, "train": e.train},
-        )
     t0 = time.perf_counter()
+    for gen in {json.dumps(asdict(e.gen), sort_keys=True): e.gen for e in chosen}.values():
+        _ensure_data(out, gen)  # serially: runs that share a dataset must not race to write it
+    if any(e.group == "beyond" for e in chosen):
+        _ensure_data(out, SECTION_425)
+    # First every distinct run is trained once, then every distinct evaluation is made.
+    runs = {e.run_key: e.name for e in chosen}
+    evals = {e.eval_key: e.name for e in chosen}
     results: dict[str, dict] = {}
-    # Runs that share a dataset must not generate it concurrently: generate first, serially.
-    for job in runs.values():
-        if not is_dataset(Path(job[2])):
-            save(generate(GenConfig.from_dict(job[3])), Path(job[2]), overwrite=True)
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        for key, res in zip(runs, pool.map(_run_one, runs.values()), strict=True):
-            results[key] = res
-            log(f"done {key} in {res['train_seconds']} s")
+        for name, run in zip(
+            runs.values(), pool.map(_train_one, [(str(out), n) for n in runs.values()]), strict=True
+        ):
+            log(f"trained {name} -> {run}")
+        for name, res in zip(
+            evals.values(), pool.map(_run_one, [(str(out), n) for n in evals.values()]), strict=True
+        ):
+            results[EXPERIMENTS[name].eval_key] = res
+            log(
+                f"evaluated {name} ({EXPERIMENTS[name].run_key}), trained in "
+                f"{res['train_seconds']} s"
+            )
     total = time.perf_counter() - t0
     rows = []
     for e in chosen:
-        res = results[e.run_key]
+        res = results[e.eval_key]
         for m in e.metrics:
             val = res.get(m.path[0], {}).get(m.path[1], float("nan"))
             rows.append(
@@ -259,15 +397,30 @@ def reproduce(names: list[str], out: Path, jobs: int = 2, log=print) -> str:  # 
                     "epoch": res["best_epoch"],
                 }
             )
-    table = _markdown(rows, total)
-    write_text(out / "results.md", table)
+    tag = group or ("custom" if names else "thesis")
+    table = _markdown(rows, total, wide=any(e.group == "beyond" for e in chosen))
+    write_text(out / f"results-{tag}.md", table)
     write_json(
-        out / "results.json", {"rows": rows, "total_seconds": round(total, 1), "runs": results}
+        out / f"results-{tag}.json",
+        {"rows": rows, "total_seconds": round(total, 1), "runs": results},
     )
     return table
 
 
-def _markdown(rows: list[dict], total: float) -> str:
+def _markdown(rows: list[dict], total: float, wide: bool) -> str:
+    if wide:  # one row per design, one column per metric
+        names = list(dict.fromkeys(r["experiment"] for r in rows))
+        metrics = list(dict.fromkeys(r["metric"] for r in rows))
+        val = {(r["experiment"], r["metric"]): r for r in rows}
+        head = "| design | " + " | ".join(metrics) + " | train s |\n"
+        head += "|---" * (len(metrics) + 2) + "|\n"
+        body = "".join(
+            f"| {n} | "
+            + " | ".join(_fmt(val[n, m]["ours"]) for m in metrics)
+            + f" | {val[n, metrics[0]]['train_s']} |\n"
+            for n in names
+        )
+        return head + body + f"\nwall time {total:.0f} s\n"
     head = "| experiment | § | metric | thesis | ours | seed | best epoch | train s |\n"
     head += "|---|---|---|---|---|---|---|---|\n"
     body = "".join(

@@ -177,24 +177,35 @@ class NumpyStepper:
         self.cfg = model.cfg
         sd = {k: v.detach().numpy().astype(np.float32) for k, v in model.state_dict().items()}
         self.sd = sd
-        self.head_w = {h.name: (sd[f"heads.{h.name}.weight"].T.copy(), sd[f"heads.{h.name}.bias"])
-                       for h in self.cfg.heads}
+        self.head_w = {
+            h.name: (sd[f"heads.{h.name}.weight"].T.copy(), sd[f"heads.{h.name}.bias"])
+            for h in self.cfg.heads
+        }
         if self.cfg.core == "mlp":
             n = len([k for k in sd if k.startswith("core.") and k.endswith(".weight")])
-            self.mlp = [(sd[f"core.{2 * i}.weight"].T.copy(), sd[f"core.{2 * i}.bias"])
-                        for i in range(n)]
+            self.mlp = [
+                (sd[f"core.{2 * i}.weight"].T.copy(), sd[f"core.{2 * i}.bias"]) for i in range(n)
+            ]
         else:
-            self.rnn = [(sd[f"core.weight_ih_l{i}"].T.copy(), sd[f"core.weight_hh_l{i}"].T.copy(),
-                         sd[f"core.bias_ih_l{i}"] + (0 if self.cfg.core == "gru" else
-                                                     sd[f"core.bias_hh_l{i}"]),
-                         sd[f"core.bias_hh_l{i}"]) for i in range(self.cfg.layers)]
+            self.rnn = [
+                (
+                    sd[f"core.weight_ih_l{i}"].T.copy(),
+                    sd[f"core.weight_hh_l{i}"].T.copy(),
+                    sd[f"core.bias_ih_l{i}"]
+                    + (0 if self.cfg.core == "gru" else sd[f"core.bias_hh_l{i}"]),
+                    sd[f"core.bias_hh_l{i}"],
+                )
+                for i in range(self.cfg.layers)
+            ]
 
     def initial_state(self, batch: int) -> tuple[np.ndarray, ...]:
-        return tuple(np.zeros(tuple(s.shape), np.float32)
-                     for s in PlannerNet.initial_state(self, batch))  # type: ignore[arg-type]
+        return tuple(
+            np.zeros(tuple(s.shape), np.float32) for s in PlannerNet.initial_state(self, batch)
+        )  # type: ignore[arg-type]
 
-    def step(self, x: np.ndarray, state: tuple[np.ndarray, ...]
-             ) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
+    def step(
+        self, x: np.ndarray, state: tuple[np.ndarray, ...]
+    ) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
         x0, seen = state[-2], state[-1]
         x0 = np.where(seen > 0, x0, x)
         seen = np.ones_like(seen)

@@ -20,6 +20,7 @@ from neuroplanner.domain import CUBE_NAMES, Action, Domain, Pos, State
 from neuroplanner.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.model import NumpyStepper, PlannerNet
+from neuroplanner.npi import NPIExecutor
 
 Observation = np.ndarray | Mapping[str, Any]
 
@@ -46,12 +47,19 @@ class Planner:
         self.encoding = Encoding(self.domain, enc.get("n_cubes", 2))
         self.shield = shield
         self.batch = batch
+        self.npi = (
+            NPIExecutor(self.net, self.encoding, batch, shield)
+            if enc.get("view") == "npi"
+            else None
+        )
         self.reset()
 
     # --- single-episode API ------------------------------------------------------------------
     def reset(self) -> None:
         """Start a new episode (all rows)."""
         self.state = self.net.initial_state(self.batch)
+        if self.npi is not None:
+            self.npi.reset()
         self.interventions = 0
         self.steps = 0
 
@@ -69,6 +77,8 @@ class Planner:
                 f"observation batch of shape {obs.shape}, expected (N, {self.encoding.n_obs})"
             )
         self._check_range(obs)
+        if self.npi is not None:
+            return self._act_npi(obs, rows)
         x = self.encoding.encode_obs(obs)
         if rows is None and len(obs) == self.batch:
             out, self.state = self.net.step(x, self.state)
@@ -83,6 +93,15 @@ class Planner:
                     s[idx] = n
         self.steps += 1
         return self._decide(obs, out)
+
+    def _act_npi(self, obs: np.ndarray, rows: np.ndarray | None) -> list[Decision]:
+        assert self.npi is not None
+        rows = np.arange(len(obs)) if rows is None else np.asarray(rows)
+        before = self.npi.interventions
+        out = self.npi.act_batch(obs, rows)
+        self.interventions += self.npi.interventions - before
+        self.steps += 1
+        return [Decision(self.encoding.action_of(c, (x, y)), sh) for c, x, y, sh in out]
 
     def _decide(self, obs: np.ndarray, out: dict[str, np.ndarray]) -> list[Decision]:
         enc = self.encoding
@@ -104,8 +123,9 @@ class Planner:
             for c, a, sh in zip(cls, args, shielded, strict=True)
         ]
 
-    def _place_args(self, obs: np.ndarray, out: dict[str, np.ndarray]
-                    ) -> tuple[np.ndarray, np.ndarray]:
+    def _place_args(
+        self, obs: np.ndarray, out: dict[str, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The most probable target cell; with the shield, the most probable *free* one."""
         if self.domain.continuous:
             return np.clip(out["args"], 0.0, 1.0), np.zeros(len(obs), dtype=bool)

@@ -21,7 +21,10 @@ from neuroplanner.planner import Planner
 from neuroplanner.render import listing
 
 STRESS: dict[str, FailureModel] = {
-    **{f"first-pick-x{k}": FailureModel(rule="first-pick", k=k) for k in (1, 5, 10, 20, 50, 100, 200)},
+    **{
+        f"first-pick-x{k}": FailureModel(rule="first-pick", k=k)
+        for k in (1, 5, 10, 20, 50, 100, 200)
+    },
     "every-place-x2": FailureModel(rule="every-place", k=2),
     "every-place-x3": FailureModel(rule="every-place", k=3),
     "late-failures": FailureModel(p=0.3, rule="first-pick", k=20, after_step=20),
@@ -184,3 +187,59 @@ def summarize(
         if not r.success
     ][:n_traces]
     return out
+
+
+def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
+    """Per-step accuracy through the online API: the planner is fed the expert's observations
+    one step at a time and its choice is compared with the expert's (any planner kind)."""
+    enc = planner.encoding
+    obs, act, args = (np.asarray(arrays[k]) for k in ("obs", "action", "args"))
+    lengths = np.asarray(arrays["length"]).astype(int)
+    n = len(lengths)
+    big = Planner(planner.model, planner.meta, shield=planner.shield, batch=n)
+    ok_a = np.zeros(obs.shape[:2], bool)
+    ok_s = np.zeros(obs.shape[:2], bool)
+    for t in range(int(lengths.max())):
+        rows = np.flatnonzero(lengths > t)
+        for r, d in zip(rows, big.act_batch(obs[rows, t], rows), strict=True):
+            want = enc.action_of(int(act[r, t]), tuple(args[r, t]))
+            ok_a[r, t] = d.action.kind == want.kind and d.action.cube == want.cube
+            ok_s[r, t] = d.action == want
+    mask = np.arange(obs.shape[1])[None] < lengths[:, None]
+    place = mask & (act == enc.place_class)
+    pct = lambda ok, m: round(100.0 * float((ok & m).sum()) / max(1, int(m.sum())), 3)  # noqa: E731
+    return {
+        "action_acc": pct(ok_a, mask),
+        "args_acc_place_steps": pct(ok_s, place),
+        "step_acc": pct(ok_s, mask),
+        "sequence_exact": round(100.0 * float((ok_s | ~mask).all(1).mean()), 3),
+        "steps": int(mask.sum()),
+    }
+
+
+def stress_suite(run, episodes: int = 100, seed: int = 50_000) -> dict:  # noqa: ANN001
+    """Every named stress pattern, plus the first pick failing k times for every k in 1..200;
+    shield off. Returns the overall success and each condition's."""
+    from neuroplanner.planner import load_planner
+
+    conds = {
+        **STRESS,
+        **{f"first-pick-k{k}": FailureModel(rule="first-pick", k=k) for k in range(1, 201)},
+    }
+    per: dict[str, float] = {}
+    ok = total = 0
+    for name, fm in conds.items():
+        n = episodes if name in STRESS else 5
+        planner = load_planner(run, shield=False, batch=n)
+        recs = run_episodes(NetworkPolicy(planner), n, fm, budget=1000, seed=seed)
+        k = sum(r.success for r in recs)
+        per[name] = round(100 * k / n, 3)
+        ok, total = ok + k, total + n
+    worst = min(per, key=per.get)  # type: ignore[arg-type]
+    return {
+        "success": round(100 * ok / total, 3),
+        "episodes": total,
+        "worst": worst,
+        "worst_success": per[worst],
+        "conditions": per,
+    }

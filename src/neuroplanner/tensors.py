@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from neuroplanner import npi
 from neuroplanner.data import Dataset
 from neuroplanner.encoding import Encoding, Head
 from neuroplanner.errors import NeuroplannerError
@@ -41,13 +42,30 @@ class Batch:
         )
 
 
-def task_spec(meta: dict) -> dict:
-    """What a model for this dataset looks like: input width, heads, encoding description."""
+VIEWS = ("flat", "npi")
+
+
+def task_spec(meta: dict, view: str = "flat") -> dict:
+    """What a model for this dataset looks like: input width, heads, encoding description.
+
+    ``view`` is how a swap dataset is read: ``flat`` (one sequence per episode, the thesis) or
+    ``npi`` (the execution traces of the hierarchical programs, see :mod:`neuroplanner.npi`).
+    """
     cfg = meta["config"]
     task = meta["task"]
+    if view not in VIEWS:
+        raise NeuroplannerError(f"unknown view {view!r}: use one of {list(VIEWS)}")
     if task == "swap":
         enc = Encoding(_domain(cfg))
+        if view == "npi":
+            return {
+                "n_input": enc.n_input + npi.extra_width(enc),
+                "heads": npi.heads(enc),
+                "encoding": {**enc.describe(), "view": "npi"},
+            }
         return {"n_input": enc.n_input, "heads": enc.heads, "encoding": enc.describe()}
+    if view != "flat":
+        raise NeuroplannerError(f"the {task} task has no {view} view")
     k = cfg["grid"]
     heads = {
         "echo": (1, Head("echo", "regress", 1)),
@@ -67,10 +85,20 @@ def _domain(cfg: dict):  # noqa: ANN202 - a Domain
     return Domain(cfg["grid"], cfg["continuous"])
 
 
-def to_batch(ds: Dataset, split: str) -> Batch:
+def to_batch(ds: Dataset, split: str, view: str = "flat") -> Batch:
     """The whole split as tensors."""
     a = ds.split(split)
     mask = np.asarray(a["mask"])
+    if view == "npi":
+        tr = npi.trace_arrays(Encoding(_domain(ds.meta["config"])), a)
+        m = tr.pop("mask")
+        x = tr.pop("x")
+        return Batch(
+            torch.from_numpy(x),
+            {k: torch.from_numpy(v) for k, v in tr.items()},
+            {k: torch.from_numpy(m.copy()) for k in tr},
+            torch.from_numpy(m),
+        )
     if ds.meta["task"] == "swap":
         enc = Encoding(_domain(ds.meta["config"]))
         x = enc.encode_obs(np.asarray(a["obs"]))
@@ -84,7 +112,7 @@ def to_batch(ds: Dataset, split: str) -> Batch:
         targets = {"echo": np.asarray(a["target"])}
         masks = {"echo": mask}
     return Batch(
-        torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)),
+        torch.from_numpy(np.array(x, dtype=np.float32)),
         {k: torch.from_numpy(np.array(v)) for k, v in targets.items()},
         {k: torch.from_numpy(np.array(v)) for k, v in masks.items()},
         torch.from_numpy(mask.copy()),
@@ -126,6 +154,7 @@ def head_metrics(model: PlannerNet, batch: Batch, chunk: int = 2048) -> dict[str
 def primary_metric(heads: tuple[Head, ...]) -> str:
     """Early stopping watches the action accuracy (or the first head's)."""
     names = [h.name for h in heads if h.kind == "class"]
-    if "action" in names:
-        return "action_acc"
+    for key in ("action", "call"):
+        if key in names:
+            return f"{key}_acc"
     return f"{names[0]}_acc" if names else f"{heads[0].name}_loss"

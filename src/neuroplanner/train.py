@@ -93,6 +93,7 @@ def train(
     resume: bool = False,
     progress: bool = False,
     stop_after: int | None = None,
+    view: str = "flat",
 ) -> dict:
     """Train on ``ds`` into run directory ``out``; returns the best epoch's record.
 
@@ -100,7 +101,7 @@ def train(
     """
     cfg.validate()
     out = Path(out)
-    spec = task_spec(ds.meta)
+    spec = task_spec(ds.meta, view)
     model_cfg = model_cfg or ModelConfig(spec["n_input"], spec["heads"])
     model_cfg = replace(model_cfg, n_input=spec["n_input"], heads=spec["heads"])
     if (out / BEST).exists() and not resume:
@@ -113,7 +114,7 @@ def train(
     state = {"epoch": 0, "best": -math.inf, "best_epoch": 0, "stale": 0, "history": []}
     if resume and (out / LAST).exists():
         state = _resume(out, model, opt, model_cfg, cfg, ds)
-    train_b, val_b = to_batch(ds, "train"), to_batch(ds, "val")
+    train_b, val_b = to_batch(ds, "train", view), to_batch(ds, "val", view)
     if len(train_b) == 0 or len(val_b) == 0:
         raise NeuroplannerError("the dataset needs at least one train and one validation episode")
     base_meta = {
