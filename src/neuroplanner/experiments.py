@@ -47,7 +47,8 @@ class Experiment:
 
     @property
     def run_key(self) -> str:
-        blob = json.dumps([asdict(self.gen), self.model, self.train, self.view], sort_keys=True)
+        parts = [asdict(self.gen), self.model, self.train]
+        blob = json.dumps(parts + ([self.view] if self.view != "flat" else []), sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
 
     @property
@@ -108,7 +109,9 @@ THESIS = [
         _acc("test", "mean_abs_error", "mean abs. error", "comparable to A.1.1"),
     ),
     _echo("echo-discrete", "A.1.2", _acc("test", "accuracy", "accuracy (%)", "100")),
-    _echo("echo-variable", "A.1.3", _acc("test", "accuracy", "accuracy (%)", "100")),
+    Experiment("echo-variable", "A.1.3", GenConfig(task="echo-variable", **ECHO_GEN), _lstm(1),
+               {"epochs": 60, "batch_size": 16},
+               (_acc("test", "accuracy", "accuracy (%)", "100"),)),
     Experiment(
         "continuous-errfree",
         "4.2.2",
@@ -281,8 +284,12 @@ def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
         tc = TrainConfig(**{**DEFAULT_TRAIN, **e.train, "seed": e.gen.seed})
         train(ds, run, mc, tc, resume=True, view=e.view)
         write_json(run / "train_seconds.json", {"seconds": round(time.perf_counter() - t0, 1)})
-    seconds = json.loads((run / "train_seconds.json").read_text())["seconds"]
-    return run, seconds
+    timing = run / "train_seconds.json"
+    if timing.exists():
+        return run, json.loads(timing.read_text())["seconds"]
+    # a run trained elsewhere: the sum of its epochs (no data loading) is the closest figure
+    history = json.loads((run / "metrics.json").read_text())
+    return run, round(sum(r["seconds"] for r in history), 1)
 
 
 def _train_one(job: tuple[str, str]) -> str:

@@ -111,7 +111,7 @@ def train(
     model = PlannerNet(model_cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     key = primary_metric(model_cfg.heads)
-    state = {"epoch": 0, "best": -math.inf, "best_epoch": 0, "stale": 0, "history": []}
+    state = {"epoch": 0, "best": [-math.inf, -math.inf], "best_epoch": 0, "stale": 0, "history": []}
     if resume and (out / LAST).exists():
         state = _resume(out, model, opt, model_cfg, cfg, ds)
     train_b, val_b = to_batch(ds, "train", view), to_batch(ds, "val", view)
@@ -139,7 +139,7 @@ def train(
         model.eval()
         tr = head_metrics(model, train_b)
         va = head_metrics(model, val_b)
-        score = va[key] if key.endswith("_acc") else -va[key]
+        score = _score(va, key)
         state["epoch"] += 1
         rec = {
             "epoch": state["epoch"],
@@ -172,6 +172,13 @@ def train(
     summary = {"best_epoch": state["best_epoch"], "epochs": state["epoch"], "best": best}
     write_json(out / "summary.json", summary)
     return summary
+
+
+def _score(val: dict[str, float], key: str) -> list[float]:
+    """Higher is better: the watched metric, ties broken by the total validation loss (so a
+    saturated action accuracy, as in the error-free tasks, still lets the arguments improve)."""
+    loss = sum(v for k, v in val.items() if k.endswith("_loss"))
+    return [round(val[key], 9) if key.endswith("_acc") else -val[key], -loss]
 
 
 def _jsonable(obj: object) -> object:
