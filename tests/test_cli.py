@@ -109,16 +109,27 @@ def test_reproduce_tabulates_a_tiny_experiment(tmp_path: Path, monkeypatch, caps
     from neuroplanner.data import GenConfig
 
     tiny = ex.Experiment(
-        "tiny", "4.2.5", GenConfig(episodes=40, seed=2), {"core": "lstm", "layers": 1, "units": 8},
-        {"epochs": 1, "batch_size": 8}, (ex._acc("test", "action_acc", ex.ACT, "97.3"),
-                                          ex._acc("stepwise_test", "step_acc", "step")),
-        group="beyond", closed_loop=(0.2,), closed_episodes=10,
+        "tiny",
+        "4.2.5",
+        GenConfig(episodes=40, seed=2),
+        {"core": "lstm", "layers": 1, "units": 8},
+        {"epochs": 1, "batch_size": 8},
+        (
+            ex._acc("test", "action_acc", ex.ACT, "97.3"),
+            ex._acc("stepwise_test", "step_acc", "step"),
+        ),
+        group="beyond",
+        closed_loop=(0.2,),
+        closed_episodes=10,
     )
     monkeypatch.setitem(ex.EXPERIMENTS, "tiny", tiny)
     monkeypatch.setattr(ex, "SECTION_425", GenConfig(episodes=30, seed=5))
-    monkeypatch.setattr("neuroplanner.evaluate.long_set_config",
-                        lambda meta, episodes=1000: GenConfig(episodes=10, p=0.45, maxlen=100,
-                                                              seed=4, split=(0.0, 0.0, 1.0)))
+    monkeypatch.setattr(
+        "neuroplanner.evaluate.long_set_config",
+        lambda meta, episodes=1000: GenConfig(
+            episodes=10, p=0.45, maxlen=100, seed=4, split=(0.0, 0.0, 1.0)
+        ),
+    )
     rc, out, _ = run(capsys, "reproduce", "tiny", "--out", tmp_path, "--jobs", "1")
     assert rc == 0 and "| tiny |" in out
     assert (tmp_path / "results-custom.md").exists()

@@ -9,7 +9,7 @@ from neuroplanner.expert import Expert
 
 
 def test_check_env_passes() -> None:
-    check_env(CubeSwap(), skip_render_check=False)
+    check_env(gym.make(neuroplanner.ENV_ID, render_mode="ansi").unwrapped, skip_render_check=False)
     check_env(CubeSwap(continuous=True))
 
 

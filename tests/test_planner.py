@@ -77,3 +77,20 @@ def test_budget_zero_is_refused() -> None:
 def test_wilson_interval() -> None:
     lo, hi = wilson(9990, 10000)
     assert 99.8 < lo < 99.9 < hi < 100.0
+
+
+def test_stepwise_accuracy_through_the_api_equals_teacher_forcing(
+    tiny_run: Path, tiny_data: Path
+) -> None:
+    from neuroplanner.checkpoint import load_model
+    from neuroplanner.data import load
+    from neuroplanner.evaluate import evaluate_batch
+    from neuroplanner.rollout import stepwise_accuracy
+    from neuroplanner.tensors import to_batch
+
+    ds = load(tiny_data)
+    model, meta = load_model(tiny_run)
+    forced = evaluate_batch(model, meta, to_batch(ds, "test"))
+    online = stepwise_accuracy(load_planner(tiny_run, shield=False), ds.split("test"))
+    for key in ("action_acc", "place_step_acc", "step_acc", "sequence_exact"):
+        assert online[key] == forced[key], key

@@ -2,6 +2,9 @@
 
 "all steps" includes the steps whose argument target is the "no argument" class, as the
 thesis's 99.5 % does; "place steps" counts only the steps where an argument matters.
+``place_step_acc`` is the whole decision on place steps: action Place and the right cell;
+``step_acc`` and ``sequence_exact`` judge the decision a planner would execute (the action, and
+on place steps the cell), so they equal what the online planner API scores.
 """
 
 from __future__ import annotations
@@ -29,6 +32,9 @@ def predictions(model: PlannerNet, batch: Batch, chunk: int = 1024) -> dict[str,
             p = predict(h, out[h.name]).numpy()
             pad = [(0, 0), (0, t_full - p.shape[1])] + [(0, 0)] * (p.ndim - 2)
             outs[h.name].append(np.pad(p, pad))
+            if h.name in ("arg_x", "arg_y"):  # the best real cell: what a planner would emit
+                cell = out[h.name][..., : h.size - 1].argmax(-1).numpy()
+                outs.setdefault(f"{h.name}_cell", []).append(np.pad(cell, pad))
     return {k: np.concatenate(v) for k, v in outs.items()}
 
 
@@ -74,13 +80,15 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
     else:
         x_ok, y_ok = pred["arg_x"] == tg["arg_x"], pred["arg_y"] == tg["arg_y"]
         arg_ok = x_ok & y_ok
+        cell_ok = (pred["arg_x_cell"] == tg["arg_x"]) & (pred["arg_y_cell"] == tg["arg_y"])
         res.update(
             arg_x_acc_all_steps=_pct(x_ok, mask),
             arg_y_acc_all_steps=_pct(y_ok, mask),
             args_acc_all_steps=_pct(arg_ok, mask),
             args_acc_place_steps=_pct(arg_ok, place),
+            place_step_acc=_pct(act_ok & cell_ok, place),
         )
-    step_ok = act_ok & arg_ok
+    step_ok = act_ok & (arg_ok if enc.domain.continuous else cell_ok | ~place)
     res["step_acc"] = _pct(step_ok, mask)
     res["sequence_exact"] = round(100.0 * float((step_ok | ~mask).all(1).mean()), 3)
     return res

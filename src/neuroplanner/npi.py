@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroplanner.encoding import Encoding, Head
+from neuroplanner.shield import place_cells
 
 PROGRAMS = ("SWAP", "MOVE")
 CALLS = ("END", "MOVE", "PICK", "PLACE")
@@ -213,9 +214,10 @@ class NPIExecutor:
             logits[PLACE] = logits[PLACE] if holding else -np.inf
         call = int(logits.argmax())
         cube = int(out["arg_cube"][: enc.n_cubes].argmax())
-        g = enc.domain.grid
-        x, y = int(out["arg_x"][:g].argmax()), int(out["arg_y"][:g].argmax())
-        shielded = call != raw
+        cell, moved = place_cells(out["arg_x"][None], out["arg_y"][None], o[None], enc.n_cubes,
+                                  enc.domain.grid, self.shield and call == PLACE)
+        x, y = int(cell[0, 0]), int(cell[0, 1])
+        shielded = call != raw or bool(moved[0])
         stack = self.stacks[row]
         f.prev, f.prev_args = (
             call,

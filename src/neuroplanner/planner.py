@@ -21,6 +21,7 @@ from neuroplanner.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.model import NumpyStepper, PlannerNet
 from neuroplanner.npi import NPIExecutor
+from neuroplanner.shield import place_cells
 
 Observation = np.ndarray | Mapping[str, Any]
 
@@ -129,20 +130,9 @@ class Planner:
         """The most probable target cell; with the shield, the most probable *free* one."""
         if self.domain.continuous:
             return np.clip(out["args"], 0.0, 1.0), np.zeros(len(obs), dtype=bool)
-        g = self.domain.grid
-        lx, ly = _log_softmax(out["arg_x"][:, :g]), _log_softmax(out["arg_y"][:, :g])
-        joint = lx[:, :, None] + ly[:, None, :]  # (N, G, G): log p(x) + log p(y)
-        flat = joint.reshape(len(obs), -1)
-        raw = flat.argmax(-1)
-        best = raw
-        if self.shield:
-            rows = np.arange(len(obs))
-            for c in range(self.encoding.n_cubes):
-                cx, cy = obs[:, 2 * c].astype(np.int64), obs[:, 2 * c + 1].astype(np.int64)
-                down = cx >= 0  # a held cube (-1) blocks nothing
-                flat[rows[down], (cx * g + cy)[down]] = -np.inf
-            best = flat.argmax(-1)
-        return np.stack([best // g, best % g], -1).astype(np.float32), best != raw
+        enc = self.encoding
+        return place_cells(out["arg_x"], out["arg_y"], obs, enc.n_cubes, self.domain.grid,
+                           self.shield)
 
     # --- observation formats --------------------------------------------------------------------
     def to_row(self, observation: Observation) -> np.ndarray:
@@ -200,11 +190,3 @@ def load_planner(path: Path | str, shield: bool = True, batch: int = 1) -> Plann
     model, meta = load_model(Path(path))
     return Planner(model, meta, shield=shield, batch=batch)
 
-
-def as_rows(observations: Sequence[np.ndarray]) -> np.ndarray:
-    return np.stack([np.asarray(o, dtype=np.float32) for o in observations])
-
-
-def _log_softmax(v: np.ndarray) -> np.ndarray:
-    v = v - v.max(-1, keepdims=True)
-    return v - np.log(np.exp(v).sum(-1, keepdims=True))

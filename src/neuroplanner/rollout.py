@@ -210,7 +210,7 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
     pct = lambda ok, m: round(100.0 * float((ok & m).sum()) / max(1, int(m.sum())), 3)  # noqa: E731
     return {
         "action_acc": pct(ok_a, mask),
-        "args_acc_place_steps": pct(ok_s, place),
+        "place_step_acc": pct(ok_s, place),
         "step_acc": pct(ok_s, mask),
         "sequence_exact": round(100.0 * float((ok_s | ~mask).all(1).mean()), 3),
         "steps": int(mask.sum()),
