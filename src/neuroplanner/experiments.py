@@ -109,9 +109,14 @@ THESIS = [
         _acc("test", "mean_abs_error", "mean abs. error", "comparable to A.1.1"),
     ),
     _echo("echo-discrete", "A.1.2", _acc("test", "accuracy", "accuracy (%)", "100")),
-    Experiment("echo-variable", "A.1.3", GenConfig(task="echo-variable", **ECHO_GEN), _lstm(1),
-               {"epochs": 60, "batch_size": 16},
-               (_acc("test", "accuracy", "accuracy (%)", "100"),)),
+    Experiment(
+        "echo-variable",
+        "A.1.3",
+        GenConfig(task="echo-variable", **ECHO_GEN),
+        _lstm(1),
+        {"epochs": 60, "batch_size": 16},
+        (_acc("test", "accuracy", "accuracy (%)", "100"),),
+    ),
     Experiment(
         "continuous-errfree",
         "4.2.2",

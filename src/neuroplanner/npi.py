@@ -214,8 +214,14 @@ class NPIExecutor:
             logits[PLACE] = logits[PLACE] if holding else -np.inf
         call = int(logits.argmax())
         cube = int(out["arg_cube"][: enc.n_cubes].argmax())
-        cell, moved = place_cells(out["arg_x"][None], out["arg_y"][None], o[None], enc.n_cubes,
-                                  enc.domain.grid, self.shield and call == PLACE)
+        cell, moved = place_cells(
+            out["arg_x"][None],
+            out["arg_y"][None],
+            o[None],
+            enc.n_cubes,
+            enc.domain.grid,
+            self.shield and call == PLACE,
+        )
         x, y = int(cell[0, 0]), int(cell[0, 1])
         shielded = call != raw or bool(moved[0])
         stack = self.stacks[row]

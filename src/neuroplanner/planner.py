@@ -8,7 +8,7 @@ network's choice is inapplicable, takes the most probable applicable one (logit 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -131,8 +131,9 @@ class Planner:
         if self.domain.continuous:
             return np.clip(out["args"], 0.0, 1.0), np.zeros(len(obs), dtype=bool)
         enc = self.encoding
-        return place_cells(out["arg_x"], out["arg_y"], obs, enc.n_cubes, self.domain.grid,
-                           self.shield)
+        return place_cells(
+            out["arg_x"], out["arg_y"], obs, enc.n_cubes, self.domain.grid, self.shield
+        )
 
     # --- observation formats --------------------------------------------------------------------
     def to_row(self, observation: Observation) -> np.ndarray:
@@ -189,4 +190,3 @@ def load_planner(path: Path | str, shield: bool = True, batch: int = 1) -> Plann
     """A :class:`Planner` from a run directory, a ``models/NAME`` directory or a checkpoint."""
     model, meta = load_model(Path(path))
     return Planner(model, meta, shield=shield, batch=batch)
-

@@ -10,8 +10,9 @@ def log_softmax(v: np.ndarray) -> np.ndarray:
     return v - np.log(np.exp(v).sum(-1, keepdims=True))
 
 
-def place_cells(arg_x: np.ndarray, arg_y: np.ndarray, obs: np.ndarray, n_cubes: int, grid: int,
-                shield: bool) -> tuple[np.ndarray, np.ndarray]:
+def place_cells(
+    arg_x: np.ndarray, arg_y: np.ndarray, obs: np.ndarray, n_cubes: int, grid: int, shield: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """Per row the most probable target cell (N, 2) under log p(x) + log p(y), and whether the
     shield moved it: with ``shield`` the cells occupied in ``obs`` are masked out."""
     lx, ly = log_softmax(arg_x[:, :grid]), log_softmax(arg_y[:, :grid])
