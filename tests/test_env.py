@@ -10,7 +10,7 @@ from neuroplanner.expert import Expert
 
 def test_check_env_passes() -> None:
     check_env(gym.make(neuroplanner.ENV_ID, render_mode="ansi").unwrapped, skip_render_check=False)
-    check_env(CubeSwap(continuous=True))
+    check_env(gym.make(neuroplanner.ENV_ID, continuous=True).unwrapped)
 
 
 def test_registered_and_renders() -> None:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from neuroplanner.domain import Domain, FailureModel, State, swap_task
+from neuroplanner.domain import Domain, FailureModel, State, random_swap_task, swap_task
 from neuroplanner.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.expert import Episode, run_expert
@@ -138,8 +138,7 @@ def _sample_clear(domain: Domain, rng: np.random.Generator, avoid: list[np.ndarr
     """For each row, a random position colliding with none of the rows of ``avoid``."""
     n = len(avoid[0]) if avoid else 0
     out = _sample_positions(domain, rng, n)
-    bad = np.ones(n, dtype=bool)
-    bad[:] = False
+    bad = np.zeros(n, dtype=bool)
     for a in avoid:
         bad |= _collide(domain, out, a)
     while bad.any():
@@ -149,6 +148,18 @@ def _sample_clear(domain: Domain, rng: np.random.Generator, avoid: list[np.ndarr
         for a in avoid:
             bad[idx] = bad[idx] | _collide(domain, out[idx], a[idx])
     return out
+
+
+def _padded(n: int, maxlen: int, enc: Encoding) -> dict[str, np.ndarray]:
+    """Empty episode arrays: null observations, -1 actions, nothing unmasked."""
+    return {
+        "obs": np.full((n, maxlen, enc.n_obs), NULL, dtype=np.float32),
+        "action": np.full((n, maxlen), -1, dtype=np.int8),
+        "args": np.full((n, maxlen, 2), NULL, dtype=np.float32),
+        "mask": np.zeros((n, maxlen), dtype=bool),
+        "failed": np.zeros((n, maxlen), dtype=bool),
+        "move": np.full((n, maxlen), -1, dtype=np.int8),
+    }
 
 
 def simulate_swap(
@@ -166,14 +177,7 @@ def simulate_swap(
     k = np.zeros(n, dtype=np.int64)
     live = np.ones(n, dtype=bool)
     rows = np.arange(n)
-    out = {
-        "obs": np.full((n, maxlen, enc.n_obs), NULL, dtype=np.float32),
-        "action": np.full((n, maxlen), -1, dtype=np.int8),
-        "args": np.full((n, maxlen, 2), NULL, dtype=np.float32),
-        "mask": np.zeros((n, maxlen), dtype=bool),
-        "failed": np.zeros((n, maxlen), dtype=bool),
-        "move": np.full((n, maxlen), -1, dtype=np.int8),
-    }
+    out = _padded(n, maxlen, enc)
     hm = enc.held_marker()
     for t in range(maxlen):
         obs = out["obs"][:, t]
@@ -213,14 +217,7 @@ def simulate_swap(
 def episodes_to_arrays(episodes: list[Episode], enc: Encoding, maxlen: int) -> dict:
     """Scalar :class:`Episode` objects -> the same padded arrays as :func:`simulate_swap`."""
     n = len(episodes)
-    out = {
-        "obs": np.full((n, maxlen, enc.n_obs), NULL, dtype=np.float32),
-        "action": np.full((n, maxlen), -1, dtype=np.int8),
-        "args": np.full((n, maxlen, 2), NULL, dtype=np.float32),
-        "mask": np.zeros((n, maxlen), dtype=bool),
-        "failed": np.zeros((n, maxlen), dtype=bool),
-        "move": np.full((n, maxlen), -1, dtype=np.int8),
-    }
+    out = _padded(n, maxlen, enc)
     for i, ep in enumerate(episodes):
         for t, (s, a) in enumerate(zip(ep.states[:maxlen], ep.actions[:maxlen], strict=True)):
             out["obs"][i, t] = enc.compact_obs(s, ep.task.temp if t == 0 else None)
@@ -240,8 +237,6 @@ def limit_case_episodes(cfg: GenConfig, count: int, rng: np.random.Generator) ->
     for i in range(count):
         j = cfg.limit_cases[i % len(cfg.limit_cases)]
         n_fail = cfg.maxlen - PLAN_STEPS if j % 2 == 0 else (cfg.maxlen - PLAN_STEPS) // 2
-        from neuroplanner.domain import random_swap_task
-
         task = random_swap_task(dom, rng)
         fm = FailureModel(0.0, rule=f"limit-{j}", k=n_fail)
         eps.append(run_expert(dom, task, fm, rng, max_steps=cfg.maxlen))
