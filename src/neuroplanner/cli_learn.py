@@ -53,6 +53,12 @@ def _add_train(p: argparse.ArgumentParser) -> None:
         default="constant",
         help="learning-rate schedule: constant (thesis, default) or cosine",
     )
+    p.add_argument(
+        "--monitor",
+        default="action",
+        help="early stopping watches the validation "
+        "action accuracy (action, default) or the mean of all class heads (all)",
+    )
     p.add_argument("--resume", action="store_true", help="continue a killed run in --out")
 
 

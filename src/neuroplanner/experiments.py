@@ -101,6 +101,10 @@ def _disc(
     return Experiment(name, section, gen, model, train, (*metrics, closed), closed_loop=(0.2,))
 
 
+# The validation accuracy of the error-prone runs sits on a plateau (~91 %) for 10-20 epochs
+# before the network learns to recover; a patience of 10 would stop it there.
+PLATEAU = 25
+THESIS_TRAIN = {"patience": PLATEAU}
 THESIS = [
     _echo("echo", "A.1.1", _acc("test", "mean_abs_error", "mean abs. error", "~2 sig. figures")),
     _echo(
@@ -122,7 +126,7 @@ THESIS = [
         "4.2.2",
         _swap(0.0, continuous=True),
         _lstm(1),
-        {"epochs": 30},
+        {"epochs": 30, "monitor": "all"},
         (
             _acc("test", "action_acc", ACT, "learned"),
             _acc("test", "args_within_cell_pct", CELL, "approximate"),
@@ -133,7 +137,7 @@ THESIS = [
         "4.2.3",
         _swap(0.2, continuous=True),
         _lstm(1),
-        {"epochs": 30},
+        {"epochs": 30, "patience": PLATEAU},
         (
             _acc("test", "action_acc", ACT, "worse than 4.2.2"),
             _acc("test", "args_within_cell_pct", CELL, "quite off"),
@@ -144,7 +148,7 @@ THESIS = [
         "4.2.4",
         _swap(0.0),
         _lstm(1),
-        {"epochs": 15},
+        {"epochs": 15, "monitor": "all"},
         (_acc("test", "action_acc", ACT, "~100"), _acc("test", "args_acc_all_steps", ARGS, "~100")),
     ),
     _disc(
@@ -152,7 +156,7 @@ THESIS = [
         "4.2.5",
         _swap(0.2),
         _lstm(1),
-        {},
+        THESIS_TRAIN,
         (
             _acc("test", "action_acc", ACT, "< 97.3"),
             _acc("test", "args_acc_all_steps", ARGS, "< 99.5"),
@@ -163,7 +167,7 @@ THESIS = [
         "4.2.5",
         _swap(0.2),
         _lstm(3),
-        {},
+        THESIS_TRAIN,
         (
             _acc("test", "action_acc", ACT, "97.3"),
             _acc("test", "args_acc_all_steps", ARGS, "99.5"),
@@ -175,7 +179,7 @@ THESIS = [
         "4.2.5",
         _swap(0.2),
         _lstm(5),
-        {},
+        THESIS_TRAIN,
         (
             _acc("test", "action_acc", ACT, "collapses"),
             _acc("test", "args_acc_all_steps", ARGS, "one head diverges"),
@@ -186,7 +190,7 @@ THESIS = [
         "4.2.6",
         _swap(0.2, augment=0.05, limit=(0,)),
         _lstm(3),
-        {},
+        THESIS_TRAIN,
         (_acc("test", "action_acc", ACT, "~97"),),
     ),
     _disc(
@@ -194,7 +198,7 @@ THESIS = [
         "4.2.6",
         _swap(0.2, augment=0.05),
         _lstm(3),
-        {},
+        THESIS_TRAIN,
         (_acc("test", "action_acc", ACT, "~97"),),
     ),
     Experiment(
@@ -202,7 +206,7 @@ THESIS = [
         "4.2.7",
         _swap(0.2),
         _lstm(1),
-        {},
+        THESIS_TRAIN,
         (_acc("long", "action_acc", "action acc. (long set, %)", "85"),),
     ),
     Experiment(
@@ -210,7 +214,7 @@ THESIS = [
         "4.2.7",
         _swap(0.2),
         _lstm(3),
-        {},
+        THESIS_TRAIN,
         (_acc("long", "action_acc", "action acc. (long set, %)", "91"),),
     ),
 ]
@@ -234,7 +238,7 @@ def _beyond(name: str, gen: GenConfig, model: dict, train: dict, view: str = "fl
 
 
 BEYOND = [
-    _beyond("thesis-lstm", _swap(0.2), _lstm(3), {}),
+    _beyond("thesis-lstm", _swap(0.2), _lstm(3), THESIS_TRAIN),
     _beyond(
         "lstm-more-data",
         BIG,
@@ -310,6 +314,9 @@ def _run_one(job: tuple[str, str]) -> dict:
     out_s, name = job
     out, e = Path(out_s), EXPERIMENTS[name]
     run, seconds = _train_run(out, e)
+    cached = run / f"eval-{e.eval_key}.json"
+    if cached.exists() and cached.stat().st_mtime > (run / "best.safetensors").stat().st_mtime:
+        return json.loads(cached.read_text())
     model, meta = load_model(run)
     ds = load(_data_dir(out, e.gen))
     res = evaluate(model, meta, ds if e.view == "flat" else None, long_set=e.view == "flat")

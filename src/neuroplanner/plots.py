@@ -25,7 +25,13 @@ def _save(fig, path: Path) -> None:  # noqa: ANN001
 def training_curves(history: list[dict], out_dir: Path, title: str = "") -> list[Path]:
     """One PNG per head: training and validation loss, and accuracy where the head has one."""
     plt = _plt()
-    heads = sorted({k.split("/")[1].rsplit("_", 1)[0] for k in history[0] if k.startswith("val/")})
+    heads = sorted(
+        {
+            k.split("/")[1].rsplit("_", 1)[0]
+            for k in history[0]
+            if k.startswith("val/") and k != "val/mean_acc"
+        }
+    )
     epochs = [r["epoch"] for r in history]
     paths = []
     for head in heads:

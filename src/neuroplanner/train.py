@@ -48,6 +48,9 @@ class TrainConfig:
     """torch CPU threads; tiny batches run fastest on one"""
     schedule: str = "constant"
     """learning-rate schedule over the epochs: constant (thesis) or cosine (decays to 0)"""
+    monitor: str = "action"
+    """what early stopping watches on validation: action (the action accuracy, thesis) or all
+    (the mean accuracy of every class head, for tasks whose action head saturates at once)"""
 
     def validate(self) -> None:
         if self.batch_size < 1:
@@ -58,6 +61,8 @@ class TrainConfig:
             raise NeuroplannerError(f"learning rate must be positive, got {self.lr}")
         if self.schedule not in ("constant", "cosine"):
             raise NeuroplannerError(f"schedule must be constant or cosine, got {self.schedule!r}")
+        if self.monitor not in ("action", "all"):
+            raise NeuroplannerError(f"monitor must be action or all, got {self.monitor!r}")
         if self.patience < 1:
             raise NeuroplannerError(f"patience must be at least 1, got {self.patience}")
 
@@ -110,7 +115,7 @@ def train(
     torch.manual_seed(cfg.seed)
     model = PlannerNet(model_cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    key = primary_metric(model_cfg.heads)
+    key = primary_metric(model_cfg.heads) if cfg.monitor == "action" else "mean_acc"
     state = {"epoch": 0, "best": [-math.inf, -math.inf], "best_epoch": 0, "stale": 0, "history": []}
     if resume and (out / LAST).exists():
         state = _resume(out, model, opt, model_cfg, cfg, ds)
@@ -139,6 +144,8 @@ def train(
         model.eval()
         tr = head_metrics(model, train_b)
         va = head_metrics(model, val_b)
+        accs = [v for k, v in va.items() if k.endswith("_acc")]
+        va["mean_acc"] = sum(accs) / max(1, len(accs))
         score = _score(va, key)
         state["epoch"] += 1
         rec = {
