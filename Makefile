@@ -1,11 +1,12 @@
 # Set-up and the main jobs. Every target installs what it needs into .venv first.
+SHELL := /bin/bash
 VENV  ?= .venv
 PY    := $(VENV)/bin/python
 NP    := $(VENV)/bin/neuroplanner
 STAMP := $(VENV)/.installed-stamp
 OUT   ?= out
 
-.PHONY: install test lint demo bench reproduce clean
+.PHONY: install test lint demo bench reproduce model clean
 
 $(STAMP): pyproject.toml .ci/constraints.txt
 	python3 -m venv $(VENV)
@@ -38,6 +39,19 @@ bench: install
 
 reproduce: install
 	$(NP) reproduce --out $(OUT)/reproduce
+	$(NP) reproduce --group beyond --out $(OUT)/reproduce
+
+# Rebuild the shipped default model (the memory-mlp design) from scratch, timed.
+model: install
+	$(NP) generate --out $(OUT)/data-100k --episodes 100000 --p 0.2 --maxlen 30 --augment 0.05 \
+		--seed 11 --overwrite
+	rm -rf $(OUT)/swap-memory
+	time $(NP) train --data $(OUT)/data-100k --out $(OUT)/swap-memory --core mlp --memory \
+		--layers 2 --units 256 --batch-size 128 --epochs 25 --schedule cosine --patience 100 \
+		--threads 2 --seed 11
+	mkdir -p models/swap-memory
+	cp $(OUT)/swap-memory/best.safetensors $(OUT)/swap-memory/config.json \
+		$(OUT)/swap-memory/metrics.csv $(OUT)/swap-memory/curves_*.png models/swap-memory/
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache

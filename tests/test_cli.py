@@ -69,6 +69,8 @@ def test_generate_show_train_evaluate_rollout(tmp_path: Path, capsys) -> None:  
         (["train", "--data", "{t}/missing", "--out", "{t}/r"], "no dataset"),
         (["reproduce", "nonsense", "--out", "{t}/o"], "unknown experiment"),
         (["rollout", "expert", "--budget", "0"], "at least 1"),
+        (["rollout", "{t}/missing"], "no checkpoint"),
+        (["export", "{t}/missing", "--onnx", "{t}/m.onnx"], "no checkpoint"),
         (["rollout", "expert", "--stress", "nope"], "unknown stress"),
     ],
 )
@@ -84,6 +86,17 @@ def test_existing_dataset_is_not_touched_without_overwrite(tmp_path: Path, capsy
     before = (d / "obs.npy").read_bytes()
     rc, _, err = run(capsys, "generate", "--out", d, "--episodes", "30")
     assert rc == 2 and "--overwrite" in err and (d / "obs.npy").read_bytes() == before
+
+
+def test_zero_batch_size_is_refused_before_anything_is_written(
+    tmp_path: Path,
+    capsys,  # noqa: ANN001
+    tiny_data,
+) -> None:  # noqa: ANN001
+    rc, _, err = run(
+        capsys, "train", "--data", tiny_data, "--out", tmp_path / "r", "--batch-size", "0"
+    )
+    assert rc == 2 and "batch size" in err and not (tmp_path / "r").exists()
 
 
 def test_train_refuses_data_of_another_grid_for_evaluate(tmp_path: Path, capsys, tiny_run) -> None:  # noqa: ANN001

@@ -243,7 +243,7 @@ BEYOND = [
         "lstm-more-data",
         BIG,
         _lstm(3),
-        {"epochs": 12, "batch_size": 64, "schedule": "cosine", "patience": 100},
+        {"epochs": 10, "batch_size": 16, "patience": 100},
     ),
     _beyond(
         "npi",

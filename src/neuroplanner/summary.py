@@ -83,7 +83,8 @@ def format_episode(ds: Dataset, i: int, boards: bool = True) -> str:
     dom = ds.config.domain
     head = f"episode {i}: {len(ep['actions'])} steps"
     if task is not None:
-        head += f", A0 {task.start[0]}, B0 {task.start[1]}, temp {task.temp}"
+        a0, b0, tmp = (_pos(p) for p in (task.start[0], task.start[1], task.temp))
+        head += f", A0 {a0}, B0 {b0}, temp {tmp}"
     parts = [head, listing(ep["actions"], ep["failed"])]
     if boards:
         parts += ["initial board:", board(dom, ep["states"][0], task.temp if task else None)]
@@ -110,3 +111,7 @@ def plot_lengths(s: dict, path: Path) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
+
+
+def _pos(p: tuple[float, float]) -> str:
+    return "(" + ",".join(str(int(v)) if float(v).is_integer() else f"{v:.3f}" for v in p) + ")"

@@ -136,6 +136,7 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "config.json", base_meta)
     weights = dict(cfg.weights)
+    board = _tensorboard(out)
     bar = tqdm(total=cfg.epochs, initial=state["epoch"], desc="epochs", disable=not progress)
     epochs_run = 0
     while state["epoch"] < cfg.epochs and state["stale"] < cfg.patience:
@@ -169,12 +170,18 @@ def train(
             {**meta, "optimizer_groups": groups, "loop": _loop_state(state)},
         )
         _write_history(out, state["history"])
+        if board is not None:
+            for k, v in rec.items():
+                if k != "epoch":
+                    board.add_scalar(k, v, rec["epoch"])
         bar.update(1)
         bar.set_postfix({key: f"{va[key]:.4f}"})
         epochs_run += 1
         if stop_after is not None and epochs_run >= stop_after:
             break
     bar.close()
+    if board is not None:
+        board.close()
     best = state["history"][state["best_epoch"] - 1] if state["history"] else {}
     summary = {"best_epoch": state["best_epoch"], "epochs": state["epoch"], "best": best}
     write_json(out / "summary.json", summary)
@@ -186,6 +193,15 @@ def _score(val: dict[str, float], key: str) -> list[float]:
     saturated action accuracy, as in the error-free tasks, still lets the arguments improve)."""
     loss = sum(v for k, v in val.items() if k.endswith("_loss"))
     return [round(val[key], 9) if key.endswith("_acc") else -val[key], -loss]
+
+
+def _tensorboard(out: Path):  # noqa: ANN202 - a SummaryWriter, or None
+    """TensorBoard event files in ``out/tb`` when the tensorboard package is installed."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(out / "tb"))
 
 
 def _jsonable(obj: object) -> object:
