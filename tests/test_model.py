@@ -53,3 +53,60 @@ def test_numpy_stepper_equals_the_torch_step(core: str, memory: bool) -> None:
             got, ns = fast.step(x[:, t].numpy(), ns)
             for k in ref:
                 torch.testing.assert_close(torch.from_numpy(got[k]), ref[k], atol=1e-5, rtol=1e-5)
+
+
+def test_pointer_heads_copy_a_seen_cell_and_match_numpy() -> None:
+    from neuroplanner.domain import Domain, State
+    from neuroplanner.encoding import Encoding
+    from neuroplanner.model import NumpyStepper
+
+    enc = Encoding(Domain(10))
+    slots = enc.cell_slots(memory=True)
+    assert len(slots) == 6 and slots[3] == (61, 71)
+    torch.manual_seed(0)
+    cfg = ModelConfig(
+        enc.n_input, enc.heads, core="mlp", layers=2, units=16, memory=True, pointer=slots
+    )
+    net = PlannerNet(cfg).eval()
+    row = enc.compact_obs(State(((3.0, 7.0), (5.0, 1.0))), (0.0, 9.0))
+    x = torch.from_numpy(enc.encode_obs(row))[None]
+    with torch.no_grad():
+        out, _ = net.step(x, net.initial_state(1))
+    px = out["arg_x"].exp()[0]
+    assert set(torch.nonzero(px > 1e-6).flatten().tolist()) <= {3, 5, 0, 10}  # seen x + none
+    torch.testing.assert_close(px.sum(), torch.tensor(1.0), atol=1e-5, rtol=0)
+    got, _ = NumpyStepper(net).step(x.numpy(), NumpyStepper(net).initial_state(1))
+    torch.testing.assert_close(torch.from_numpy(got["arg_x"]), out["arg_x"], atol=1e-5, rtol=1e-5)
+    restored = ModelConfig.from_dict(cfg.to_dict())
+    assert restored == cfg
+
+
+def test_compare_features_flag_equal_cells_and_match_numpy() -> None:
+    from neuroplanner.domain import Domain, State
+    from neuroplanner.encoding import Encoding
+    from neuroplanner.model import NumpyStepper
+
+    enc = Encoding(Domain(10))
+    cfg = ModelConfig(
+        enc.n_input,
+        enc.heads,
+        core="mlp",
+        layers=1,
+        units=8,
+        memory=True,
+        pointer=enc.cell_slots(True),
+        compare=True,
+    )
+    net = PlannerNet(cfg).eval()
+    row = enc.compact_obs(State(((3.0, 7.0), (3.0, 1.0))), (0.0, 9.0))
+    x = torch.from_numpy(enc.encode_obs(row))[None]
+    inp = torch.cat([x, x], -1)
+    sims = net._compare(inp)[0]
+    assert sims.tolist()[:2] == [1.0, 0.0]  # A vs B share x only; A vs temp share nothing
+    assert sims[2].item() == 2.0  # A now vs A at t = 0: the same cell
+    with torch.no_grad():
+        ref, _ = net.step(x, net.initial_state(1))
+    fast = NumpyStepper(net)
+    got, _ = fast.step(x.numpy(), fast.initial_state(1))
+    for k in ref:
+        torch.testing.assert_close(torch.from_numpy(got[k]), ref[k], atol=1e-5, rtol=1e-5)

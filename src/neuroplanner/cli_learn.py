@@ -31,6 +31,16 @@ def _add_train(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="feed the first observation back at every step (external task memory)",
     )
+    p.add_argument(
+        "--pointer",
+        action="store_true",
+        help="argument heads point at a cell the network has seen (discrete swap)",
+    )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="with --pointer: feed the core the pairwise dot products of those cells",
+    )
     p.add_argument("--batch-size", type=int, default=4, help="batch size (thesis: 4)")
     p.add_argument("--epochs", type=int, default=100, help="maximum epochs (default 100)")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
@@ -67,7 +77,7 @@ def _train(a: argparse.Namespace) -> int:
     from neuroplanner.data import load
     from neuroplanner.model import ModelConfig
     from neuroplanner.plots import training_curves
-    from neuroplanner.tensors import task_spec
+    from neuroplanner.tensors import pointer_slots, task_spec
     from neuroplanner.train import TrainConfig, train
 
     if not a.data.exists():
@@ -76,7 +86,12 @@ def _train(a: argparse.Namespace) -> int:
         raise NeuroplannerError("--core mlp has no memory of the task: add --memory")
     ds = load(a.data)
     spec = task_spec(ds.meta)
-    mc = ModelConfig(spec["n_input"], spec["heads"], a.core, a.layers, a.units, a.memory)
+    slots = pointer_slots(ds.meta, a.memory) if a.pointer else ()
+    if a.compare and not a.pointer:
+        raise NeuroplannerError("--compare needs --pointer")
+    mc = ModelConfig(
+        spec["n_input"], spec["heads"], a.core, a.layers, a.units, a.memory, slots, a.compare
+    )
     tc = TrainConfig(
         a.batch_size, a.epochs, a.lr, a.patience, a.seed, a.weights, a.threads, a.schedule
     )

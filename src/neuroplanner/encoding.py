@@ -75,6 +75,15 @@ class Encoding:
             Head("arg_y", "class", g),
         )
 
+    def cell_slots(self, memory: bool) -> tuple[tuple[int, int], ...]:
+        """(x, y) one-hot offsets of every cell in the network input: each cube, then the temp
+        cell; with ``memory`` the first observation's copy (after the current one) too."""
+        g, n = self.domain.grid, self.n_cubes
+        one = [(2 * c * g, (2 * c + 1) * g) for c in range(n)]
+        one.append((2 * n * g + 1, (2 * n + 1) * g + 1))
+        copies = (0, self.n_input) if memory else (0,)
+        return tuple((x + k, y + k) for k in copies for x, y in one)
+
     @property
     def vocabulary(self) -> list[str]:
         from neuroplanner.domain import CUBE_NAMES

@@ -231,6 +231,11 @@ BEYOND_METRICS = (
 )
 
 
+MEMORY = {"core": "mlp", "layers": 2, "units": 256, "memory": True}
+FAST = {"epochs": 12, "batch_size": 128, "schedule": "cosine", "patience": 100}
+DEFAULT_DESIGN = "memory-pointer-compare"  # shipped as models/swap-memory
+
+
 def _beyond(name: str, gen: GenConfig, model: dict, train: dict, view: str = "flat") -> Experiment:
     return Experiment(
         name, "beyond", gen, model, train, BEYOND_METRICS, view, "beyond", CLOSED_P, 10_000, True
@@ -258,6 +263,13 @@ BEYOND = [
         {"core": "mlp", "layers": 2, "units": 256, "memory": True},
         {"epochs": 25, "batch_size": 128, "schedule": "cosine", "patience": 100},
     ),
+    _beyond("memory-pointer", BIG, {**MEMORY, "pointer": True}, FAST),
+    _beyond(
+        "memory-pointer-compare",
+        BIG,
+        {**MEMORY, "pointer": True, "compare": True},
+        {**FAST, "epochs": 4},
+    ),
 ]
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND}
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
@@ -281,7 +293,7 @@ def _ensure_data(out: Path, gen: GenConfig) -> Path:
 def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
     """Train (or reuse, or resume) the run of ``e``; returns its directory and seconds spent."""
     from neuroplanner.model import ModelConfig
-    from neuroplanner.tensors import task_spec
+    from neuroplanner.tensors import pointer_slots, task_spec
     from neuroplanner.train import TrainConfig, train
 
     ds = load(_data_dir(out, e.gen))
@@ -289,7 +301,10 @@ def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
     t0 = time.perf_counter()
     if not (run / "summary.json").exists():
         spec = task_spec(ds.meta, e.view)
-        mc = ModelConfig(spec["n_input"], spec["heads"], **e.model)
+        model = dict(e.model)
+        if model.pop("pointer", False):
+            model["pointer"] = pointer_slots(ds.meta, model.get("memory", False))
+        mc = ModelConfig(spec["n_input"], spec["heads"], **model)
         tc = TrainConfig(**{**DEFAULT_TRAIN, **e.train, "seed": e.gen.seed})
         train(ds, run, mc, tc, resume=True, view=e.view)
         write_json(run / "train_seconds.json", {"seconds": round(time.perf_counter() - t0, 1)})

@@ -36,6 +36,12 @@ class ModelConfig:
     """units per layer (thesis: 50)"""
     memory: bool = False
     """feed the first observation back at every step: an external memory of the task"""
+    pointer: tuple[tuple[int, int], ...] = ()
+    """if set, arg_x/arg_y point at one of these cells of the core input, (x, y) one-hot
+    offsets, instead of classifying the grid: the argument is copied from what was seen"""
+    compare: bool = False
+    """also feed the core the dot products of every pair of those cells (the scores a
+    dot-product attention over the seen cells computes): 2 means the same cell"""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -44,6 +50,7 @@ class ModelConfig:
     def from_dict(cls, d: dict) -> ModelConfig:
         d = dict(d)
         d["heads"] = tuple(Head(**h) for h in d["heads"])
+        d["pointer"] = tuple(tuple(p) for p in d.get("pointer", ()))
         return cls(**d)
 
 
@@ -65,6 +72,10 @@ class PlannerNet(nn.Module):
             raise NeuroplannerError("layers and units must be at least 1")
         self.cfg = cfg
         n_in = cfg.n_input * (2 if cfg.memory else 1)
+        if cfg.compare:
+            if not cfg.pointer:
+                raise NeuroplannerError("compare needs the cells of a pointer model")
+            n_in += len(cfg.pointer) * (len(cfg.pointer) - 1) // 2
         if cfg.core == "mlp":
             dims = [n_in] + [cfg.units] * cfg.layers
             mods: list[nn.Module] = []
@@ -73,7 +84,15 @@ class PlannerNet(nn.Module):
             self.core: nn.Module = nn.Sequential(*mods)
         else:
             self.core = CORES[cfg.core](n_in, cfg.units, cfg.layers, batch_first=True)
-        self.heads = nn.ModuleDict({h.name: nn.Linear(cfg.units, h.size) for h in cfg.heads})
+        self.heads = nn.ModuleDict(
+            {
+                h.name: nn.Linear(cfg.units, h.size)
+                for h in cfg.heads
+                if not (cfg.pointer and h.name in POINTED)
+            }
+        )
+        if cfg.pointer:  # one choice among the cells, plus "no argument"
+            self.ptr = nn.Linear(cfg.units, len(cfg.pointer) + 1)
 
     # --- state -------------------------------------------------------------------------------
     def initial_state(self, batch: int) -> State:
@@ -98,11 +117,12 @@ class PlannerNet(nn.Module):
     ) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
         if self.cfg.memory:
             x = torch.cat([x, x[:, :1].expand_as(x)], dim=-1)  # (B, T, 2F)
+        core_in = torch.cat([x, self._compare(x)], -1) if self.cfg.compare else x
         if self.cfg.core == "mlp":
-            h = self.core(x)
+            h = self.core(core_in)
         else:
-            h, _ = self.core(x)  # (B, T, U)
-        out = {name: head(h) for name, head in self.heads.items()}
+            h, _ = self.core(core_in)  # (B, T, U)
+        out = self._heads(h, x)
         if targets is None:
             return out, None
         assert masks is not None
@@ -131,19 +151,48 @@ class PlannerNet(nn.Module):
         x0 = torch.where(seen > 0, x0, x)  # the first observation is remembered
         seen = torch.ones_like(seen)
         inp = torch.cat([x, x0], -1) if cfg.memory else x
+        core_in = torch.cat([inp, self._compare(inp)], -1) if cfg.compare else inp
         if cfg.core == "mlp":
-            h = self.core(inp)
+            h = self.core(core_in)
             new: State = (x0, seen)
         elif cfg.core == "lstm":
-            y, (hh, cc) = self.core(inp[:, None], (state[0], state[1]))
+            y, (hh, cc) = self.core(core_in[:, None], (state[0], state[1]))
             h, new = y[:, 0], (hh, cc, x0, seen)
         else:
-            y, hh = self.core(inp[:, None], state[0])
+            y, hh = self.core(core_in[:, None], state[0])
             h, new = y[:, 0], (hh, x0, seen)
-        return {name: head(h) for name, head in self.heads.items()}, new
+        return self._heads(h, inp), new
+
+    def _compare(self, inp: torch.Tensor) -> torch.Tensor:
+        cells = self._cells(inp)  # (..., S, 2G)
+        sims = cells @ cells.transpose(-1, -2)  # (..., S, S)
+        i, j = torch.triu_indices(len(self.cfg.pointer), len(self.cfg.pointer), 1)
+        return sims[..., i, j]
+
+    def _cells(self, inp: torch.Tensor) -> torch.Tensor:
+        g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+        return torch.stack(
+            [
+                torch.cat([inp[..., x : x + g], inp[..., y : y + g]], -1)
+                for x, y in self.cfg.pointer
+            ],
+            -2,
+        )
+
+    def _heads(self, h: torch.Tensor, inp: torch.Tensor) -> dict[str, torch.Tensor]:
+        out = {name: head(h) for name, head in self.heads.items()}
+        if self.cfg.pointer:
+            g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+            pi = torch.softmax(self.ptr(h), -1)  # (..., S + 1)
+            for name, k in (("arg_x", 0), ("arg_y", 1)):
+                cells = torch.stack([inp[..., o[k] : o[k] + g] for o in self.cfg.pointer], -2)
+                p = torch.cat([(pi[..., :-1, None] * cells).sum(-2), pi[..., -1:]], -1)
+                out[name] = torch.log(p + 1e-9)  # (..., G + 1) log-probabilities
+        return out
 
 
 CORES = {"lstm": nn.LSTM, "gru": nn.GRU, "mlp": None}
+POINTED = ("arg_x", "arg_y")
 
 
 def head_loss(
@@ -180,7 +229,10 @@ class NumpyStepper:
         self.head_w = {
             h.name: (sd[f"heads.{h.name}.weight"].T.copy(), sd[f"heads.{h.name}.bias"])
             for h in self.cfg.heads
+            if f"heads.{h.name}.weight" in sd
         }
+        if self.cfg.pointer:
+            self.ptr = (sd["ptr.weight"].T.copy(), sd["ptr.bias"])
         if self.cfg.core == "mlp":
             n = len([k for k in sd if k.startswith("core.") and k.endswith(".weight")])
             self.mlp = [
@@ -209,7 +261,18 @@ class NumpyStepper:
         x0, seen = state[-2], state[-1]
         x0 = np.where(seen > 0, x0, x)
         seen = np.ones_like(seen)
-        h = np.concatenate([x, x0], -1) if self.cfg.memory else x
+        h = inp = np.concatenate([x, x0], -1) if self.cfg.memory else x
+        if self.cfg.compare:
+            g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+            cells = np.stack(
+                [
+                    np.concatenate([inp[..., a : a + g], inp[..., b : b + g]], -1)
+                    for a, b in self.cfg.pointer
+                ],
+                -2,
+            )
+            i, j = np.triu_indices(len(self.cfg.pointer), 1)
+            h = np.concatenate([inp, (cells @ np.swapaxes(cells, -1, -2))[..., i, j]], -1)
         if self.cfg.core == "mlp":
             for w, b in self.mlp:
                 h = np.maximum(h @ w + b, 0.0)
@@ -234,7 +297,17 @@ class NumpyStepper:
                 n = np.tanh(in_ + r * hn)
                 hs[i] = h = (1 - z) * n + z * hs[i]
             new = (hs, x0, seen)
-        return {k: h @ w + b for k, (w, b) in self.head_w.items()}, new
+        out = {k: h @ w + b for k, (w, b) in self.head_w.items()}
+        if self.cfg.pointer:
+            z = h @ self.ptr[0] + self.ptr[1]
+            z = np.exp(z - z.max(-1, keepdims=True))
+            pi = z / z.sum(-1, keepdims=True)
+            g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+            for name, k in (("arg_x", 0), ("arg_y", 1)):
+                cells = np.stack([inp[..., o[k] : o[k] + g] for o in self.cfg.pointer], -2)
+                p = np.concatenate([(pi[..., :-1, None] * cells).sum(-2), pi[..., -1:]], -1)
+                out[name] = np.log(p + 1e-9)
+        return out, new
 
 
 def _sigmoid(v: np.ndarray) -> np.ndarray:

@@ -79,6 +79,14 @@ def task_spec(meta: dict, view: str = "flat") -> dict:
     return {"n_input": n_in, "heads": (head,), "encoding": {"kind": task, "grid": k}}
 
 
+def pointer_slots(meta: dict, memory: bool) -> tuple[tuple[int, int], ...]:
+    """The cells a pointer head may copy from, for a discrete swap dataset."""
+    cfg = meta["config"]
+    if meta["task"] != "swap" or cfg["continuous"]:
+        raise NeuroplannerError("pointer heads need the discrete swap task")
+    return Encoding(_domain(cfg)).cell_slots(memory)
+
+
 def _domain(cfg: dict):  # noqa: ANN202 - a Domain
     from neuroplanner.domain import Domain
 
