@@ -10,6 +10,7 @@ domain, raw values in the continuous one) and back, exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -152,14 +153,26 @@ class Encoding:
             return obs.astype(np.float32, copy=True)
         g = self.domain.grid
         n_coord = 2 * self.n_cubes
-        coords = np.concatenate([obs[..., :n_coord], obs[..., -2:]], axis=-1).astype(np.int64)
-        if coords.min(initial=0) < -1 or coords.max(initial=0) >= g:
+        flat = obs.reshape(-1, self.n_obs)
+        coords = flat[:, self._coord_cols].astype(np.int64)  # (N, 2n + 2)
+        if coords.size and (coords.min() < -1 or coords.max() >= g):
             raise NeuroplannerError(f"observation has a cell outside the {g}x{g} grid")
-        hot = np.zeros((*coords.shape, g + 1), dtype=np.float32)
-        np.put_along_axis(hot, np.where(coords < 0, g, coords)[..., None], 1.0, axis=-1)
-        hot = hot[..., :g].reshape(*obs.shape[:-1], -1)  # the null value is all zeros
-        k = n_coord * g
-        return np.concatenate([hot[..., :k], obs[..., n_coord : n_coord + 1], hot[..., k:]], -1)
+        out = np.zeros((len(flat), self.n_input), dtype=np.float32)
+        rows, k = np.nonzero(coords >= 0)  # the null value (-1) stays all zeros
+        out[rows, self._offsets[k] + coords[rows, k]] = 1.0
+        out[:, n_coord * g] = flat[:, n_coord]  # the gripper bit
+        return out.reshape(*obs.shape[:-1], self.n_input)
+
+    @cached_property
+    def _coord_cols(self) -> np.ndarray:
+        n = 2 * self.n_cubes
+        return np.r_[0:n, n + 1 : n + 3]
+
+    @cached_property
+    def _offsets(self) -> np.ndarray:
+        """Where each coordinate's one-hot starts in the network input."""
+        g, n = self.domain.grid, 2 * self.n_cubes
+        return np.array([i * g for i in range(n)] + [n * g + 1, (n + 1) * g + 1])
 
     def decode_obs(self, x: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`encode_obs`."""

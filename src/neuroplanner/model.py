@@ -233,6 +233,11 @@ class NumpyStepper:
         }
         if self.cfg.pointer:
             self.ptr = (sd["ptr.weight"].T.copy(), sd["ptr.bias"])
+            g = self._grid = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+            self._cell_idx = np.array(  # (S, 2G): each seen cell's x then y one-hot
+                [[*range(x, x + g), *range(y, y + g)] for x, y in self.cfg.pointer]
+            )
+            self._pairs = np.triu_indices(len(self.cfg.pointer), 1)
         if self.cfg.core == "mlp":
             n = len([k for k in sd if k.startswith("core.") and k.endswith(".weight")])
             self.mlp = [
@@ -263,16 +268,9 @@ class NumpyStepper:
         seen = np.ones_like(seen)
         h = inp = np.concatenate([x, x0], -1) if self.cfg.memory else x
         if self.cfg.compare:
-            g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
-            cells = np.stack(
-                [
-                    np.concatenate([inp[..., a : a + g], inp[..., b : b + g]], -1)
-                    for a, b in self.cfg.pointer
-                ],
-                -2,
-            )
-            i, j = np.triu_indices(len(self.cfg.pointer), 1)
-            h = np.concatenate([inp, (cells @ np.swapaxes(cells, -1, -2))[..., i, j]], -1)
+            cells = inp[..., self._cell_idx]  # (B, S, 2G), one gather
+            sims = cells @ np.swapaxes(cells, -1, -2)
+            h = np.concatenate([inp, sims[..., self._pairs[0], self._pairs[1]]], -1)
         if self.cfg.core == "mlp":
             for w, b in self.mlp:
                 h = np.maximum(h @ w + b, 0.0)
@@ -302,9 +300,9 @@ class NumpyStepper:
             z = h @ self.ptr[0] + self.ptr[1]
             z = np.exp(z - z.max(-1, keepdims=True))
             pi = z / z.sum(-1, keepdims=True)
-            g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+            g = self._grid
             for name, k in (("arg_x", 0), ("arg_y", 1)):
-                cells = np.stack([inp[..., o[k] : o[k] + g] for o in self.cfg.pointer], -2)
+                cells = inp[..., self._cell_idx[:, k * g : (k + 1) * g]]  # (B, S, G)
                 p = np.concatenate([(pi[..., :-1, None] * cells).sum(-2), pi[..., -1:]], -1)
                 out[name] = np.log(p + 1e-9)
         return out, new
