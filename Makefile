@@ -21,8 +21,8 @@ test: install
 	$(PY) -m pytest
 
 lint: install
-	$(VENV)/bin/ruff check src tests bench
-	$(VENV)/bin/ruff format --check src tests bench
+	$(VENV)/bin/ruff check src tests bench examples
+	$(VENV)/bin/ruff format --check src tests bench examples
 
 # The main job on built-in defaults: the dataset, the thesis's headline experiment (§4.2.5,
 # 3x50 LSTM) against the thesis's numbers, and both planners in closed loop under failures.
@@ -41,14 +41,14 @@ reproduce: install
 	$(NP) reproduce --out $(OUT)/reproduce
 	$(NP) reproduce --group beyond --out $(OUT)/reproduce
 
-# Rebuild the shipped default model (the memory-mlp design) from scratch, timed.
+# Rebuild the shipped default model (the memory-pointer-compare design) from scratch, timed.
 model: install
 	$(NP) generate --out $(OUT)/data-100k --episodes 100000 --p 0.2 --maxlen 30 --augment 0.05 \
 		--seed 11 --overwrite
 	rm -rf $(OUT)/swap-memory
 	time $(NP) train --data $(OUT)/data-100k --out $(OUT)/swap-memory --core mlp --memory \
-		--layers 2 --units 256 --batch-size 128 --epochs 25 --schedule cosine --patience 100 \
-		--threads 2 --seed 11
+		--pointer --compare --layers 2 --units 256 --batch-size 128 --epochs 4 \
+		--schedule cosine --patience 100 --threads 2 --seed 11
 	mkdir -p models/swap-memory
 	cp $(OUT)/swap-memory/best.safetensors $(OUT)/swap-memory/config.json \
 		$(OUT)/swap-memory/metrics.csv $(OUT)/swap-memory/curves_*.png models/swap-memory/

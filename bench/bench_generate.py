@@ -29,7 +29,9 @@ def vectorised(n: int, seed: int) -> tuple[int, float]:
 def plain_loop(n: int, seed: int) -> tuple[int, float]:
     dom, rng = Domain(10), np.random.default_rng(seed)
     t = time.perf_counter()
-    eps = [run_expert(dom, random_swap_task(dom, rng), FailureModel(0.2), rng, 30) for _ in range(n)]
+    eps = [
+        run_expert(dom, random_swap_task(dom, rng), FailureModel(0.2), rng, 30) for _ in range(n)
+    ]
     out = episodes_to_arrays(eps, Encoding(dom), 30)
     return int(out["mask"].sum()), time.perf_counter() - t
 
@@ -54,8 +56,10 @@ def main() -> None:
         "cores": 1,
     }
     print(json.dumps(res, indent=2))
-    print(f"vectorised {v_rate / 1e6:.2f} M timesteps/s, plain loop {l_rate / 1e3:.1f} k/s: "
-          f"{v_rate / l_rate:.0f}x (best of {args.repeats}, one core)")
+    print(
+        f"vectorised {v_rate / 1e6:.2f} M timesteps/s, plain loop {l_rate / 1e3:.1f} k/s: "
+        f"{v_rate / l_rate:.0f}x (best of {args.repeats}, one core)"
+    )
 
 
 if __name__ == "__main__":

@@ -49,8 +49,11 @@ def _time(fn, items, repeat: int = 1) -> np.ndarray:  # noqa: ANN001
 
 
 def _stats(us: np.ndarray) -> dict:
-    return {"median_us": round(float(np.median(us)), 1), "p99_us": round(float(np.percentile(us, 99)), 1),
-            "n": int(len(us))}
+    return {
+        "median_us": round(float(np.median(us)), 1),
+        "p99_us": round(float(np.percentile(us, 99)), 1),
+        "n": int(len(us)),
+    }
 
 
 def main() -> None:
@@ -111,7 +114,8 @@ def main() -> None:
         work = Path(tempfile.mkdtemp())
         items = obs[: args.pyperplan]
         res["pyperplan replanning (GBFS h_FF)"] = _stats(
-            _time(lambda o: plan(Domain(), o[1], o[2].goal, work), items))
+            _time(lambda o: plan(Domain(), o[1], o[2].goal, work), items)
+        )
     except ImportError:
         pass
 
@@ -120,13 +124,16 @@ def main() -> None:
     t = time.perf_counter()
     for _ in range(20):
         big.act_batch(rows)
-    res["throughput"] = {"batch": 1024,
-                         "decisions_per_s": round(20 * 1024 / (time.perf_counter() - t))}
+    res["throughput"] = {
+        "batch": 1024,
+        "decisions_per_s": round(20 * 1024 / (time.perf_counter() - t)),
+    }
 
     net = res["network (Planner.act, shield on)"]["median_us"]
     if "pyperplan replanning (GBFS h_FF)" in res:
         res["speedup_vs_pyperplan"] = {
-            "x": round(res["pyperplan replanning (GBFS h_FF)"]["median_us"] / net)}
+            "x": round(res["pyperplan replanning (GBFS h_FF)"]["median_us"] / net)
+        }
     print(json.dumps(res, indent=2))
     for k, v in res.items():
         print(f"{k:38s} {v}")

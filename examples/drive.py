@@ -19,8 +19,10 @@ while True:
     if terminated or truncated:
         break
 print(listing(actions, failed))
-print(f"solved: {info['solved']}, steps: {len(actions)}, shield interventions: "
-      f"{planner.interventions}")
+print(
+    f"solved: {info['solved']}, steps: {len(actions)}, shield interventions: "
+    f"{planner.interventions}"
+)
 
 # A plain dict works too: cube positions (None while held), the held cube, the temp cell.
 planner.reset()
