@@ -60,7 +60,9 @@ def _policies(a: argparse.Namespace):  # noqa: ANN202 - list of (policy, episode
     else:
         planner = load_planner(a.run, shield=not a.no_shield, batch=a.episodes)
         enc = planner.encoding
-        tag = "network" + ("" if a.no_shield else "+shield")
+        run = Path(a.run)
+        name = run.name if run.is_dir() else run.parent.name
+        tag = name + ("" if a.no_shield else "+shield")
         out.append((NetworkPolicy(planner, tag), a.episodes))
     names = [b for b in a.baseline.split(",") if b]
     if a.run == "expert" or "expert" in names:
@@ -95,10 +97,22 @@ def _conditions(a: argparse.Namespace) -> list[tuple[str, float, object]]:
 
 @command("rollout", "closed-loop task success under failures")(_add_rollout)
 def _rollout(a: argparse.Namespace) -> int:
-    from neuroplanner.rollout import run_episodes, summarize
+    from neuroplanner.rollout import run_episodes, stress_suite, summarize
 
     if a.episodes < 1 or a.budget < 1:
         raise NeuroplannerError("episodes and budget must be at least 1")
+    if a.stress == "suite":
+        if a.run == "expert":
+            raise NeuroplannerError("--stress suite scores a trained planner, not the expert")
+        res = stress_suite(a.run, episodes=a.episodes)
+        if a.json:
+            print(json.dumps(res, indent=2))
+        else:
+            print(
+                f"stress suite: {res['episodes']} episodes, success {res['success']} %, "
+                f"worst {res['worst']} at {res['worst_success']} %"
+            )
+        return 0
     conds = _conditions(a)
     policies, enc = _policies(a)
     budgets = tuple(sorted({30, 100, a.budget})) if a.sweep else ()

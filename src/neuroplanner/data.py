@@ -23,6 +23,7 @@ from neuroplanner.domain import Domain, FailureModel, State, random_swap_task, s
 from neuroplanner.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.expert import Episode, run_expert
+from neuroplanner.io import _umask
 
 FORMAT_VERSION = 1
 SWAP_ARRAYS = ("obs", "action", "args", "mask", "failed", "move", "length")
@@ -358,6 +359,7 @@ def save(ds: Dataset, out: Path, overwrite: bool = False) -> None:
         raise NeuroplannerError(f"{out} already holds files: pass --overwrite to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
     try:
         for name, arr in ds.arrays.items():
             np.save(tmp / f"{name}.npy", arr, allow_pickle=False)

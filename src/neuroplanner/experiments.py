@@ -432,6 +432,7 @@ def reproduce(
                 }
             )
     tag = group or ("custom" if names else "thesis")
+    _plot_closed_loop(chosen, results, out / f"success-{tag}.png")
     table = _markdown(rows, total, wide=any(e.group == "beyond" for e in chosen))
     write_text(out / f"results-{tag}.md", table)
     write_json(
@@ -439,6 +440,19 @@ def reproduce(
         {"rows": rows, "total_seconds": round(total, 1), "runs": results},
     )
     return table
+
+
+def _plot_closed_loop(chosen: list[Experiment], results: dict[str, dict], path: Path) -> None:
+    """Success against p for every design that was rolled out at more than one p."""
+    from neuroplanner.plots import success_vs_p
+
+    rows = [
+        {"planner": e.name, "p": p, **{k: results[e.eval_key][f"closed_p{p}"][k]
+                                       for k in ("success", "ci_low", "ci_high")}}
+        for e in chosen if len(e.closed_loop) > 1 for p in e.closed_loop
+    ]
+    if rows:
+        success_vs_p(rows, path)
 
 
 def _markdown(rows: list[dict], total: float, wide: bool) -> str:
