@@ -447,9 +447,14 @@ def _plot_closed_loop(chosen: list[Experiment], results: dict[str, dict], path: 
     from neuroplanner.plots import success_vs_p
 
     rows = [
-        {"planner": e.name, "p": p, **{k: results[e.eval_key][f"closed_p{p}"][k]
-                                       for k in ("success", "ci_low", "ci_high")}}
-        for e in chosen if len(e.closed_loop) > 1 for p in e.closed_loop
+        {
+            "planner": e.name,
+            "p": p,
+            **{k: results[e.eval_key][f"closed_p{p}"][k] for k in ("success", "ci_low", "ci_high")},
+        }
+        for e in chosen
+        if len(e.closed_loop) > 1
+        for p in e.closed_loop
     ]
     if rows:
         success_vs_p(rows, path)
