@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from neuroplanner.domain import Domain, FailureModel, State, random_swap_task, swap_task
+from neuroplanner.domain import Domain, FailureModel, random_swap_task, swap_task
 from neuroplanner.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.expert import Episode, run_expert
@@ -430,4 +430,4 @@ def swap_episode(ds: Dataset, i: int) -> dict:
     }
 
 
-__all__ = ["Dataset", "GenConfig", "State", "generate", "load", "save", "simulate_swap"]
+__all__ = ["Dataset", "GenConfig", "generate", "load", "save", "simulate_swap"]

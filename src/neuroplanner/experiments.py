@@ -233,7 +233,6 @@ BEYOND_METRICS = (
 
 MEMORY = {"core": "mlp", "layers": 2, "units": 256, "memory": True}
 FAST = {"epochs": 12, "batch_size": 128, "schedule": "cosine", "patience": 100}
-DEFAULT_DESIGN = "memory-pointer-compare"  # shipped as models/swap-memory
 
 
 def _beyond(name: str, gen: GenConfig, model: dict, train: dict, view: str = "flat") -> Experiment:
@@ -273,7 +272,6 @@ BEYOND = [
 ]
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND}
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
-HEADLINE = "discrete-p0.2-3x50"
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
 SECTION_425 = _swap(0.2)  # the dataset whose test split every design is scored on
 

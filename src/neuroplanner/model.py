@@ -7,7 +7,7 @@ proves it). Shapes: B batch, T time, F input features, U units.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
@@ -52,13 +52,6 @@ class ModelConfig:
         d["heads"] = tuple(Head(**h) for h in d["heads"])
         d["pointer"] = tuple(tuple(p) for p in d.get("pointer", ()))
         return cls(**d)
-
-
-@dataclass
-class Outputs:
-    """Per-head raw outputs: logits for class heads, values for regression heads."""
-
-    heads: dict[str, torch.Tensor] = field(default_factory=dict)
 
 
 class PlannerNet(nn.Module):
