@@ -47,5 +47,17 @@ def test_out_of_grid_observation_is_refused() -> None:
     enc = Encoding(Domain(10))
     row = enc.compact_obs(State(((3.0, 7.0), (1.0, 1.0))), None)
     row[0] = 12
-    with pytest.raises(NeuroplannerError, match="outside"):
+    with pytest.raises(NeuroplannerError, match="not on the 10x10 grid"):
         enc.encode_obs(row)
+
+
+def test_single_row_encoding_equals_the_batch_encoding() -> None:
+    ds = generate(GenConfig(episodes=30, p=0.4, seed=8))
+    enc = Encoding(Domain(10))
+    obs = np.asarray(ds.arrays["obs"])[np.asarray(ds.arrays["mask"])]
+    for row in obs:
+        np.testing.assert_array_equal(enc.encode_row(row), enc.encode_obs(row[None]))
+    bad = obs[0].copy()
+    bad[0] = 2.5
+    with pytest.raises(NeuroplannerError, match="not on the 10x10 grid"):
+        enc.encode_row(bad)

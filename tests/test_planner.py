@@ -37,7 +37,7 @@ def test_planner_accepts_env_vectors_and_plain_dicts(tiny_run: Path) -> None:
     "bad,match",
     [
         (np.zeros(5), "shape"),
-        (np.array([3, 4, 12, 0, 0, -1, -1], dtype=np.float32), "outside"),
+        (np.array([3, 4, 12, 0, 0, -1, -1], dtype=np.float32), "not on the 10x10 grid"),
         (np.array([3, 4, 5, 0, 0.5, -1, -1], dtype=np.float32), "gripper"),
         ({"A": (1, 1)}, "lacks cube B"),
         ({"A": (1, 1), "B": (2, 2), "held": "A"}, "held"),
@@ -94,3 +94,20 @@ def test_stepwise_accuracy_through_the_api_equals_teacher_forcing(
     online = stepwise_accuracy(load_planner(tiny_run, shield=False), ds.split("test"))
     for key in ("action_acc", "place_step_acc", "step_acc", "sequence_exact"):
         assert online[key] == forced[key], key
+
+
+def test_single_step_fast_path_decides_as_the_batch_path(tiny_run: Path) -> None:
+    one = load_planner(tiny_run, shield=True, batch=1)
+    many = load_planner(tiny_run, shield=True, batch=2)
+    env = CubeSwap(p=0.3)
+    obs, _ = env.reset(seed=11)
+    for _ in range(25):
+        a = one.act(obs)
+        b = many.act_batch(np.stack([obs, obs]))[0].action
+        assert a == b
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            obs, _ = env.reset(seed=12)
+            one.reset()
+            many.reset()
+    assert one.interventions * 2 == many.interventions

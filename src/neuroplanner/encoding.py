@@ -154,14 +154,34 @@ class Encoding:
         g = self.domain.grid
         n_coord = 2 * self.n_cubes
         flat = obs.reshape(-1, self.n_obs)
-        coords = flat[:, self._coord_cols].astype(np.int64)  # (N, 2n + 2)
-        if coords.size and (coords.min() < -1 or coords.max() >= g):
-            raise NeuroplannerError(f"observation has a cell outside the {g}x{g} grid")
+        raw = flat[:, self._coord_cols]
+        coords = raw.astype(np.int64)  # (N, 2n + 2)
+        if coords.size and (coords.min() < -1 or coords.max() >= g or (coords != raw).any()):
+            raise NeuroplannerError(f"observation has a cell that is not on the {g}x{g} grid")
         out = np.zeros((len(flat), self.n_input), dtype=np.float32)
         rows, k = np.nonzero(coords >= 0)  # the null value (-1) stays all zeros
         out[rows, self._offsets[k] + coords[rows, k]] = 1.0
         out[:, n_coord * g] = flat[:, n_coord]  # the gripper bit
         return out.reshape(*obs.shape[:-1], self.n_input)
+
+    def encode_row(self, row: np.ndarray) -> np.ndarray:
+        """:meth:`encode_obs` for one discrete row, in plain Python: a robot loop's hot path
+        (a test holds the two equal)."""
+        g = self.domain.grid
+        out = np.zeros((1, self.n_input), dtype=np.float32)
+        hot = []
+        for off, v in zip(self._offset_list, row[self._coord_cols].tolist(), strict=True):
+            if v != int(v) or not -1 <= v < g:
+                raise NeuroplannerError(f"observation has a cell that is not on the {g}x{g} grid")
+            if v >= 0:
+                hot.append(off + int(v))
+        out[0, hot] = 1.0
+        out[0, 2 * self.n_cubes * g] = row[2 * self.n_cubes]
+        return out
+
+    @cached_property
+    def _offset_list(self) -> list[int]:
+        return self._offsets.tolist()
 
     @cached_property
     def _coord_cols(self) -> np.ndarray:

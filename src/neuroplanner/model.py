@@ -257,16 +257,19 @@ class NumpyStepper:
         self, x: np.ndarray, state: tuple[np.ndarray, ...]
     ) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
         x0, seen = state[-2], state[-1]
-        x0 = np.where(seen > 0, x0, x)
-        seen = np.ones_like(seen)
+        if not seen.all():  # some row's first observation: remember it
+            x0 = np.where(seen > 0, x0, x)
+            seen = np.ones_like(seen)
         h = inp = np.concatenate([x, x0], -1) if self.cfg.memory else x
+        cells = inp[:, self._cell_idx] if self.cfg.pointer else None  # (B, S, 2G)
         if self.cfg.compare:
-            cells = inp[..., self._cell_idx]  # (B, S, 2G), one gather
             sims = cells @ np.swapaxes(cells, -1, -2)
-            h = np.concatenate([inp, sims[..., self._pairs[0], self._pairs[1]]], -1)
+            h = np.concatenate([inp, sims[:, self._pairs[0], self._pairs[1]]], -1)
         if self.cfg.core == "mlp":
             for w, b in self.mlp:
-                h = np.maximum(h @ w + b, 0.0)
+                h = h @ w
+                h += b
+                np.maximum(h, 0.0, out=h)
             new: tuple[np.ndarray, ...] = (x0, seen)
         elif self.cfg.core == "lstm":
             hs, cs = state[0].copy(), state[1].copy()
@@ -290,14 +293,18 @@ class NumpyStepper:
             new = (hs, x0, seen)
         out = {k: h @ w + b for k, (w, b) in self.head_w.items()}
         if self.cfg.pointer:
-            z = h @ self.ptr[0] + self.ptr[1]
-            z = np.exp(z - z.max(-1, keepdims=True))
-            pi = z / z.sum(-1, keepdims=True)
+            z = h @ self.ptr[0]
+            z += self.ptr[1]
+            z -= z.max(-1, keepdims=True)
+            pi = np.exp(z, out=z)
+            pi /= pi.sum(-1, keepdims=True)
             g = self._grid
-            for name, k in (("arg_x", 0), ("arg_y", 1)):
-                cells = inp[..., self._cell_idx[:, k * g : (k + 1) * g]]  # (B, S, G)
-                p = np.concatenate([(pi[..., :-1, None] * cells).sum(-2), pi[..., -1:]], -1)
-                out[name] = np.log(p + 1e-9)
+            pxy = np.einsum("bs,bsk->bk", pi[:, :-1], cells)  # (B, 2G)
+            pxy += 1e-9
+            np.log(pxy, out=pxy)
+            none = np.log(pi[:, -1:] + 1e-9)
+            out["arg_x"] = np.concatenate([pxy[:, :g], none], -1)
+            out["arg_y"] = np.concatenate([pxy[:, g:], none], -1)
         return out, new
 
 

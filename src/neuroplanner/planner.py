@@ -48,6 +48,8 @@ class Planner:
         self.encoding = Encoding(self.domain, enc.get("n_cubes", 2))
         self.shield = shield
         self.batch = batch
+        n = 2 * self.encoding.n_cubes
+        self._coord_cols = np.r_[0:n, n + 1 : n + 3]
         self.npi = (
             NPIExecutor(self.net, self.encoding, batch, shield)
             if enc.get("view") == "npi"
@@ -66,8 +68,40 @@ class Planner:
 
     def act(self, observation: Observation) -> Action:
         """The next action for one observation (a CubeSwap vector or a dict, see ``to_row``)."""
-        row = self.to_row(observation)[None]
-        return self.act_batch(row)[0].action
+        row = self.to_row(observation)
+        if self.batch != 1 or self.npi is not None or self.domain.continuous:
+            return self.act_batch(row[None])[0].action
+        return self._act_one(row)
+
+    def _act_one(self, row: np.ndarray) -> Action:
+        """``act_batch`` for one discrete row, without the batch bookkeeping (same decisions,
+        a test holds them equal): a robot loop pays for every microsecond here."""
+        enc = self.encoding
+        self._check_range(row[None])
+        out, self.state = self.net.step(enc.encode_row(row), self.state)
+        self.steps += 1
+        logits = out["action"][0]
+        raw = cls = int(logits.argmax())
+        n = enc.n_cubes
+        if self.shield:
+            masked = logits.copy()
+            if row[2 * n] < 0.5:  # an empty hand: Place is impossible
+                masked[enc.place_class] = -np.inf
+            else:  # a held cube: no Pick
+                masked[:n] = -np.inf
+            cls = int(masked.argmax())
+        shielded = cls != raw
+        args: tuple[float, float] = (0.0, 0.0)
+        if cls == enc.place_class:
+            g = self.domain.grid
+            args = (float(out["arg_x"][0, :g].argmax()), float(out["arg_y"][0, :g].argmax()))
+            cubes = row[: 2 * n].tolist()
+            if self.shield and any((cubes[2 * c], cubes[2 * c + 1]) == args for c in range(n)):
+                # the choice sits on a cube: take the most probable free cell
+                cell, _ = place_cells(out["arg_x"], out["arg_y"], row[None], n, g, True)
+                args, shielded = (float(cell[0, 0]), float(cell[0, 1])), True
+        self.interventions += shielded
+        return enc.action_of(cls, args)
 
     # --- batched API ---------------------------------------------------------------------------
     def act_batch(self, obs: np.ndarray, rows: np.ndarray | None = None) -> list[Decision]:
@@ -173,14 +207,12 @@ class Planner:
         return self.encoding.compact_obs(State(tuple(positions), held_i), temp)
 
     def _check_range(self, obs: np.ndarray) -> None:
+        """Coordinates on the table (discrete cells are checked by the encoding), gripper 0/1."""
         enc = self.encoding
-        coords = np.concatenate([obs[:, : 2 * enc.n_cubes], obs[:, -2:]], axis=1)
-        hi = 1.0 if self.domain.continuous else self.domain.grid - 1
-        ok_int = self.domain.continuous or np.all(coords == np.round(coords))
-        if not ok_int or coords.min() < -1 or coords.max() > hi:
-            raise NeuroplannerError(
-                f"observation holds a coordinate outside the table (grid {self.domain.grid})"
-            )
+        if self.domain.continuous:
+            coords = obs[:, self._coord_cols]
+            if coords.min() < -1 or coords.max() > 1.0:
+                raise NeuroplannerError("observation holds a coordinate outside the table [0,1]")
         grip = obs[:, 2 * enc.n_cubes]
         if not ((grip == 0.0) | (grip == 1.0)).all():
             raise NeuroplannerError("the gripper bit must be 0 or 1")
