@@ -64,7 +64,6 @@ class Planner:
         if self.npi is not None:
             self.npi.reset()
         self.interventions = 0
-        self.steps = 0
 
     def act(self, observation: Observation) -> Action:
         """The next action for one observation (a CubeSwap vector or a dict, see ``to_row``)."""
@@ -79,7 +78,6 @@ class Planner:
         enc = self.encoding
         self._check_range(row[None])
         out, self.state = self.net.step(enc.encode_row(row), self.state)
-        self.steps += 1
         logits = out["action"][0]
         raw = cls = int(logits.argmax())
         n = enc.n_cubes
@@ -126,7 +124,6 @@ class Planner:
                     s[:, idx] = n
                 else:
                     s[idx] = n
-        self.steps += 1
         return self._decide(obs, out)
 
     def _act_npi(self, obs: np.ndarray, rows: np.ndarray | None) -> list[Decision]:
@@ -135,7 +132,6 @@ class Planner:
         before = self.npi.interventions
         out = self.npi.act_batch(obs, rows)
         self.interventions += self.npi.interventions - before
-        self.steps += 1
         return [Decision(self.encoding.action_of(c, (x, y)), sh) for c, x, y, sh in out]
 
     def _decide(self, obs: np.ndarray, out: dict[str, np.ndarray]) -> list[Decision]:
