@@ -30,7 +30,7 @@ demo: install
 	$(NP) generate --out $(OUT)/demo-data --overwrite
 	$(NP) show $(OUT)/demo-data --episode 0 --plot $(OUT)/demo-lengths.png
 	$(NP) reproduce discrete-p0.2-3x50 --out $(OUT)/reproduce
-	$(NP) rollout $(OUT)/reproduce/runs/$$($(PY) -c "from neuroplanner.experiments import EXPERIMENTS as E; print(E['discrete-p0.2-3x50'].run_key)") --no-shield --episodes 2000 --p 0.2 --traces 1
+	$(NP) rollout $(OUT)/reproduce/runs/$$($(PY) -c "from neuroplanner.experiments.registry import EXPERIMENTS as E; print(E['discrete-p0.2-3x50'].run_key)") --no-shield --episodes 2000 --p 0.2 --traces 1
 	$(NP) rollout models/swap-memory --no-shield --episodes 2000 --p 0.45 --baseline expert --gif $(OUT)/demo-episode.gif --traces 1
 
 bench: install

@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 
-from neuroplanner.data import episodes_to_arrays, simulate_swap
-from neuroplanner.domain import Domain, FailureModel, random_swap_task
-from neuroplanner.encoding import Encoding
-from neuroplanner.expert import run_expert
+from neuroplanner.data.dataset import episodes_to_arrays, simulate_swap
+from neuroplanner.data.encoding import Encoding
+from neuroplanner.world.domain import Domain, FailureModel, random_swap_task
+from neuroplanner.world.expert import run_expert
 
 
 def vectorised(n: int, seed: int) -> tuple[int, float]:

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from neuroplanner.domain import Domain, FailureModel
-from neuroplanner.env import CubeSwap
-from neuroplanner.expert import Expert
-from neuroplanner.planner import load_planner
+from neuroplanner.online.planner import load_planner
+from neuroplanner.world.domain import Domain, FailureModel
+from neuroplanner.world.env import CubeSwap
+from neuroplanner.world.expert import Expert
 
 
 def _observations(n: int, seed: int = 0) -> list[tuple[np.ndarray, object, object]]:
@@ -83,7 +83,7 @@ def main() -> None:
     try:
         import onnxruntime as ort
 
-        from neuroplanner.export import export_onnx, state_names
+        from neuroplanner.online.export import export_onnx, state_names
 
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "m.onnx"

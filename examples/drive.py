@@ -3,7 +3,7 @@
 import gymnasium as gym
 
 import neuroplanner
-from neuroplanner.render import listing
+from neuroplanner.world.render import listing
 
 env = gym.make(neuroplanner.ENV_ID, p=0.45)  # every primitive fails with probability 0.45
 planner = neuroplanner.load_planner("models/swap-memory")

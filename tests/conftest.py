@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from neuroplanner.data import GenConfig, generate, save
+from neuroplanner.data.dataset import GenConfig, generate, save
 
 
 @pytest.fixture(scope="session")
@@ -18,10 +18,10 @@ def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory, tiny_data: Path) -> Path:
-    from neuroplanner.data import load
-    from neuroplanner.model import ModelConfig
-    from neuroplanner.tensors import task_spec
-    from neuroplanner.train import TrainConfig, train
+    from neuroplanner.data.dataset import load
+    from neuroplanner.networks.model import ModelConfig
+    from neuroplanner.training.tensors import task_spec
+    from neuroplanner.training.train import TrainConfig, train
 
     ds = load(tiny_data)
     spec = task_spec(ds.meta)

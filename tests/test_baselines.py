@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from neuroplanner.baselines.pddl import DOMAIN_PDDL, problem_pddl
-from neuroplanner.domain import Domain, State
+from neuroplanner.world.domain import Domain, State
 
 pytest.importorskip("pyperplan")
 
@@ -17,9 +17,9 @@ def test_problem_export_names_every_fact() -> None:
 
 def test_pyperplan_replanner_solves_a_swap_with_failures() -> None:
     from neuroplanner.baselines.replan import ReplanPolicy
-    from neuroplanner.domain import FailureModel
-    from neuroplanner.encoding import Encoding
-    from neuroplanner.rollout import BatchPolicy, run_episodes
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.evaluation.rollout import BatchPolicy, run_episodes
+    from neuroplanner.world.domain import FailureModel
 
     dom = Domain(4)
     rp = ReplanPolicy(dom)

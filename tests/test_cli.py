@@ -118,8 +118,8 @@ def test_every_verb_has_help(capsys) -> None:  # noqa: ANN001
 
 
 def test_reproduce_tabulates_a_tiny_experiment(tmp_path: Path, monkeypatch, capsys) -> None:  # noqa: ANN001
-    from neuroplanner import experiments as ex
-    from neuroplanner.data import GenConfig
+    from neuroplanner.data.dataset import GenConfig
+    from neuroplanner.experiments import registry as ex
 
     tiny = ex.Experiment(
         "tiny",
@@ -138,7 +138,7 @@ def test_reproduce_tabulates_a_tiny_experiment(tmp_path: Path, monkeypatch, caps
     monkeypatch.setitem(ex.EXPERIMENTS, "tiny", tiny)
     monkeypatch.setattr(ex, "SECTION_425", GenConfig(episodes=30, seed=5))
     monkeypatch.setattr(
-        "neuroplanner.evaluate.long_set_config",
+        "neuroplanner.evaluation.metrics.long_set_config",
         lambda meta, episodes=1000: GenConfig(
             episodes=10, p=0.45, maxlen=100, seed=4, split=(0.0, 0.0, 1.0)
         ),

@@ -4,16 +4,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from neuroplanner.data import GenConfig, generate, load, save, simulate_swap
-from neuroplanner.domain import Domain, Primitive
-from neuroplanner.encoding import Encoding
+from neuroplanner.data.dataset import GenConfig, generate, load, save, simulate_swap
+from neuroplanner.data.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.expert import Expert
+from neuroplanner.world.domain import Domain, Primitive
+from neuroplanner.world.expert import Expert
 
 
 def _replay_ok(enc: Encoding, arrays: dict, i: int) -> None:
     """Every step of vectorised episode i is what the scalar expert and domain would do."""
-    from neuroplanner.domain import swap_task
+    from neuroplanner.world.domain import swap_task
 
     dom = enc.domain
     n = int(arrays["length"][i])

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from neuroplanner.domain import (
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import (
     DONE,
     Attempt,
     AttemptTracker,
@@ -15,7 +16,6 @@ from neuroplanner.domain import (
     random_swap_task,
     swap_task,
 )
-from neuroplanner.errors import NeuroplannerError
 
 D = Domain(10)
 S0 = State(((1.0, 1.0), (5.0, 5.0)), None)

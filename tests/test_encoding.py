@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from neuroplanner.data import GenConfig, generate
-from neuroplanner.domain import Domain, State, pick, place
-from neuroplanner.encoding import NULL, Encoding
+from neuroplanner.data.dataset import GenConfig, generate
+from neuroplanner.data.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import Domain, State, pick, place
 
 
 @pytest.mark.parametrize("continuous", [False, True])

@@ -3,9 +3,9 @@ import numpy as np
 from gymnasium.utils.env_checker import check_env
 
 import neuroplanner
-from neuroplanner.domain import FailureModel, parse_script, swap_task
-from neuroplanner.env import CubeSwap
-from neuroplanner.expert import Expert
+from neuroplanner.world.domain import FailureModel, parse_script, swap_task
+from neuroplanner.world.env import CubeSwap
+from neuroplanner.world.expert import Expert
 
 
 def test_check_env_passes() -> None:
@@ -49,7 +49,7 @@ def test_environment_decides_success_and_reports_failures() -> None:
     assert [t[2] for t in trace[1:3]] == [True, True]
     assert trace[-1][1] == 1.0  # Done in a solved state
     env.reset(seed=1)
-    _, r, term, _, info = env.step(neuroplanner.domain.DONE)
+    _, r, term, _, info = env.step(neuroplanner.world.domain.DONE)
     assert term and r == 0.0 and not info["solved"]
 
 
@@ -58,7 +58,7 @@ def test_temp_is_shown_at_reset_only_and_inapplicable_is_reported() -> None:
     task = swap_task((1.0, 1.0), (2.0, 2.0), (3.0, 3.0))
     obs, _ = env.reset(seed=0, options={"task": task})
     assert tuple(obs[-2:]) == (3.0, 3.0)
-    obs, *_, info = env.step(neuroplanner.domain.place(5, 5))
+    obs, *_, info = env.step(neuroplanner.world.domain.place(5, 5))
     assert tuple(obs[-2:]) == (-1.0, -1.0)
     assert "holding" in info["inapplicable"]
 
@@ -67,5 +67,5 @@ def test_budget_truncates() -> None:
     env = CubeSwap(max_steps=3)
     env.reset(seed=0)
     for _ in range(2):
-        assert not env.step(neuroplanner.domain.pick(0))[3] or False
-    assert env.step(neuroplanner.domain.pick(0))[3]
+        assert not env.step(neuroplanner.world.domain.pick(0))[3] or False
+    assert env.step(neuroplanner.world.domain.pick(0))[3]

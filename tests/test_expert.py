@@ -2,9 +2,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from neuroplanner.domain import Domain, FailureModel, Primitive, random_swap_task, swap_task
-from neuroplanner.expert import expected_length, plan_moves, run_expert
-from neuroplanner.render import listing
+from neuroplanner.world.domain import Domain, FailureModel, Primitive, random_swap_task, swap_task
+from neuroplanner.world.expert import expected_length, plan_moves, run_expert
+from neuroplanner.world.render import listing
 
 D = Domain(10)
 
@@ -45,7 +45,7 @@ def test_listing_4_2_failed_pick_and_failed_place_then_failed_repick() -> None:
 
 
 def test_three_cube_cycle_is_broken_through_the_temp_cell() -> None:
-    from neuroplanner.domain import Task
+    from neuroplanner.world.domain import Task
 
     task = Task(
         start=((0.0, 0.0), (1.0, 0.0), (2.0, 0.0)),

@@ -1,8 +1,8 @@
 import pytest
 import torch
 
-from neuroplanner.encoding import Head
-from neuroplanner.model import ModelConfig, PlannerNet
+from neuroplanner.data.encoding import Head
+from neuroplanner.networks.model import ModelConfig, PlannerNet
 
 HEADS = (Head("action", "class", 4), Head("arg_x", "class", 11), Head("args", "regress", 2))
 
@@ -40,7 +40,7 @@ def test_padded_steps_do_not_change_the_loss() -> None:
 
 @pytest.mark.parametrize("core,memory", [("lstm", False), ("gru", True), ("mlp", True)])
 def test_numpy_stepper_equals_the_torch_step(core: str, memory: bool) -> None:
-    from neuroplanner.model import NumpyStepper
+    from neuroplanner.networks.model import NumpyStepper
 
     torch.manual_seed(1)
     net = PlannerNet(ModelConfig(9, HEADS, core=core, layers=2, units=12, memory=memory)).eval()
@@ -56,9 +56,9 @@ def test_numpy_stepper_equals_the_torch_step(core: str, memory: bool) -> None:
 
 
 def test_pointer_heads_copy_a_seen_cell_and_match_numpy() -> None:
-    from neuroplanner.domain import Domain, State
-    from neuroplanner.encoding import Encoding
-    from neuroplanner.model import NumpyStepper
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.networks.model import NumpyStepper
+    from neuroplanner.world.domain import Domain, State
 
     enc = Encoding(Domain(10))
     slots = enc.cell_slots(memory=True)
@@ -82,9 +82,9 @@ def test_pointer_heads_copy_a_seen_cell_and_match_numpy() -> None:
 
 
 def test_compare_features_flag_equal_cells_and_match_numpy() -> None:
-    from neuroplanner.domain import Domain, State
-    from neuroplanner.encoding import Encoding
-    from neuroplanner.model import NumpyStepper
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.networks.model import NumpyStepper
+    from neuroplanner.world.domain import Domain, State
 
     enc = Encoding(Domain(10))
     cfg = ModelConfig(

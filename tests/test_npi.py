@@ -2,11 +2,11 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroplanner.data import GenConfig, episodes_to_arrays, generate, load
-from neuroplanner.domain import Domain, FailureModel, parse_script, swap_task
-from neuroplanner.encoding import Encoding
-from neuroplanner.expert import run_expert
-from neuroplanner.npi import END, MOVE, PICK, PLACE, NPIExecutor, episode_frames
+from neuroplanner.data.dataset import GenConfig, episodes_to_arrays, generate, load
+from neuroplanner.data.encoding import Encoding
+from neuroplanner.networks.npi import END, MOVE, PICK, PLACE, NPIExecutor, episode_frames
+from neuroplanner.world.domain import Domain, FailureModel, parse_script, swap_task
+from neuroplanner.world.expert import run_expert
 
 ENC = Encoding(Domain(10))
 
@@ -70,12 +70,12 @@ def test_call_pushes_and_return_restores_the_callers_state() -> None:
 
 
 def test_a_trained_tiny_npi_drives_the_world(tmp_path: Path) -> None:
-    from neuroplanner.data import save
-    from neuroplanner.model import ModelConfig
-    from neuroplanner.planner import load_planner
-    from neuroplanner.rollout import NetworkPolicy, run_episodes
-    from neuroplanner.tensors import task_spec
-    from neuroplanner.train import TrainConfig, train
+    from neuroplanner.data.dataset import save
+    from neuroplanner.evaluation.rollout import NetworkPolicy, run_episodes
+    from neuroplanner.networks.model import ModelConfig
+    from neuroplanner.online.planner import load_planner
+    from neuroplanner.training.tensors import task_spec
+    from neuroplanner.training.train import TrainConfig, train
 
     save(generate(GenConfig(episodes=40, seed=1)), tmp_path / "d")
     ds = load(tmp_path / "d")

@@ -4,11 +4,17 @@ import numpy as np
 import pytest
 
 import neuroplanner
-from neuroplanner.domain import FailureModel, Primitive
-from neuroplanner.env import CubeSwap
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.planner import load_planner
-from neuroplanner.rollout import NetworkPolicy, expert_policy, run_episodes, summarize, wilson
+from neuroplanner.evaluation.rollout import (
+    NetworkPolicy,
+    expert_policy,
+    run_episodes,
+    summarize,
+    wilson,
+)
+from neuroplanner.online.planner import load_planner
+from neuroplanner.world.domain import FailureModel, Primitive
+from neuroplanner.world.env import CubeSwap
 
 
 def test_shield_never_emits_an_inapplicable_action(tiny_run: Path) -> None:
@@ -60,8 +66,8 @@ def test_checkpoint_that_is_not_ours_is_refused(tmp_path: Path) -> None:
 
 
 def test_expert_oracle_always_succeeds_in_the_harness() -> None:
-    from neuroplanner.domain import Domain
-    from neuroplanner.encoding import Encoding
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.world.domain import Domain
 
     recs = run_episodes(expert_policy(Encoding(Domain())), 200, FailureModel(0.45), 1000, seed=5)
     s = summarize(recs, 0)
@@ -82,11 +88,11 @@ def test_wilson_interval() -> None:
 def test_stepwise_accuracy_through_the_api_equals_teacher_forcing(
     tiny_run: Path, tiny_data: Path
 ) -> None:
-    from neuroplanner.checkpoint import load_model
-    from neuroplanner.data import load
-    from neuroplanner.evaluate import evaluate_batch
-    from neuroplanner.rollout import stepwise_accuracy
-    from neuroplanner.tensors import to_batch
+    from neuroplanner.data.dataset import load
+    from neuroplanner.evaluation.metrics import evaluate_batch
+    from neuroplanner.evaluation.rollout import stepwise_accuracy
+    from neuroplanner.training.checkpoint import load_model
+    from neuroplanner.training.tensors import to_batch
 
     ds = load(tiny_data)
     model, meta = load_model(tiny_run)

@@ -4,12 +4,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from neuroplanner.checkpoint import load_model, load_tensors, read_meta
-from neuroplanner.data import GenConfig, generate, load
+from neuroplanner.data.dataset import GenConfig, generate, load
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.model import ModelConfig
-from neuroplanner.tensors import task_spec
-from neuroplanner.train import TrainConfig, train
+from neuroplanner.networks.model import ModelConfig
+from neuroplanner.training.checkpoint import load_model, load_tensors, read_meta
+from neuroplanner.training.tensors import task_spec
+from neuroplanner.training.train import TrainConfig, train
 
 
 def _cfgs(ds):  # noqa: ANN001, ANN202
@@ -58,7 +58,7 @@ def test_existing_run_is_not_overwritten(tiny_run: Path) -> None:
 
 
 def test_checkpoint_of_another_shape_or_corrupt_is_refused(tiny_run: Path, tmp_path: Path) -> None:
-    from neuroplanner.checkpoint import save_checkpoint
+    from neuroplanner.training.checkpoint import save_checkpoint
 
     meta = read_meta(tiny_run)
     meta["model"]["units"] = 32

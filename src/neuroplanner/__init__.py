@@ -2,19 +2,19 @@
 
 from gymnasium.envs.registration import register, registry
 
-from neuroplanner.domain import Action, Domain, FailureModel, State, Task, swap_task
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import Action, Domain, FailureModel, State, Task, swap_task
 
 __version__ = "0.1.0"
 ENV_ID = "neuroplanner/CubeSwap-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="neuroplanner.env:CubeSwap")
+    register(id=ENV_ID, entry_point="neuroplanner.world.env:CubeSwap")
 
 
 def load_planner(path, **kwargs):  # noqa: ANN001, ANN201 - thin re-export, typed in planner.py
     """Load a trained planner from a run directory or checkpoint (see ``planner.py``)."""
-    from neuroplanner.planner import load_planner as _load
+    from neuroplanner.online.planner import load_planner as _load
 
     return _load(path, **kwargs)
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from neuroplanner.domain import CUBE_NAMES, Domain, Pos, State
+from neuroplanner.world.domain import CUBE_NAMES, Domain, Pos, State
 
 DOMAIN_PDDL = """(define (domain cubeswap)
   (:requirements :strips :typing)

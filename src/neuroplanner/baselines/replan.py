@@ -11,8 +11,8 @@ import tempfile
 from pathlib import Path
 
 from neuroplanner.baselines.pddl import DOMAIN_PDDL, problem_pddl
-from neuroplanner.domain import CUBE_NAMES, DONE, Action, Domain, Pos, State, pick, place
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import CUBE_NAMES, DONE, Action, Domain, Pos, State, pick, place
 
 
 def _pyperplan():  # noqa: ANN202 - the pyperplan modules we use

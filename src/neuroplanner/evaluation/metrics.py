@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from neuroplanner.data import Dataset, GenConfig, generate
-from neuroplanner.encoding import Encoding
-from neuroplanner.model import PlannerNet, predict
-from neuroplanner.tensors import Batch, check_compatible, task_spec, to_batch
+from neuroplanner.data.dataset import Dataset, GenConfig, generate
+from neuroplanner.data.encoding import Encoding
+from neuroplanner.networks.model import PlannerNet, predict
+from neuroplanner.training.tensors import Batch, check_compatible, task_spec, to_batch
 
 LONG_SEED = 4_270_000  # the fixed seed of the §4.2.7 generalization set, disjoint from training
 
@@ -95,7 +95,7 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
 
 
 def _domain(enc: dict):  # noqa: ANN202 - a Domain
-    from neuroplanner.domain import Domain
+    from neuroplanner.world.domain import Domain
 
     return Domain(enc["grid"], enc["continuous"])
 

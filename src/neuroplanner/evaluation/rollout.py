@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from neuroplanner.domain import Action, FailureModel, Pos, Primitive, State, swap_task
-from neuroplanner.env import CubeSwap
-from neuroplanner.expert import Expert, expected_length
-from neuroplanner.planner import Planner
-from neuroplanner.render import listing
+from neuroplanner.online.planner import Planner
+from neuroplanner.world.domain import Action, FailureModel, Pos, Primitive, State, swap_task
+from neuroplanner.world.env import CubeSwap
+from neuroplanner.world.expert import Expert, expected_length
+from neuroplanner.world.render import listing
 
 STRESS: dict[str, FailureModel] = {
     **{
@@ -220,7 +220,7 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
 def stress_suite(run, episodes: int = 100, seed: int = 50_000) -> dict:  # noqa: ANN001
     """Every named stress pattern, plus the first pick failing k times for every k in 1..200;
     shield off. Returns the overall success and each condition's."""
-    from neuroplanner.planner import load_planner
+    from neuroplanner.online.planner import load_planner
 
     conds = {
         **STRESS,

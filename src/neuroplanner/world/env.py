@@ -13,7 +13,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from neuroplanner.domain import (
+from neuroplanner.data.encoding import Encoding
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import (
     Action,
     AttemptTracker,
     Domain,
@@ -22,9 +24,7 @@ from neuroplanner.domain import (
     Task,
     random_swap_task,
 )
-from neuroplanner.encoding import Encoding
-from neuroplanner.errors import NeuroplannerError
-from neuroplanner.render import board, frame
+from neuroplanner.world.render import board, frame
 
 
 class CubeSwap(gym.Env):

@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from neuroplanner.data import GenConfig, generate, is_dataset, load, save
+from neuroplanner.data.dataset import GenConfig, generate, is_dataset, load, save
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json, write_text
 
@@ -290,9 +290,9 @@ def _ensure_data(out: Path, gen: GenConfig) -> Path:
 
 def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
     """Train (or reuse, or resume) the run of ``e``; returns its directory and seconds spent."""
-    from neuroplanner.model import ModelConfig
-    from neuroplanner.tensors import pointer_slots, task_spec
-    from neuroplanner.train import TrainConfig, train
+    from neuroplanner.networks.model import ModelConfig
+    from neuroplanner.training.tensors import pointer_slots, task_spec
+    from neuroplanner.training.train import TrainConfig, train
 
     ds = load(_data_dir(out, e.gen))
     run = out / "runs" / e.run_key
@@ -321,8 +321,8 @@ def _train_one(job: tuple[str, str]) -> str:
 
 def _run_one(job: tuple[str, str]) -> dict:
     """Evaluate one (already trained) experiment in its own process."""
-    from neuroplanner.checkpoint import load_model
-    from neuroplanner.evaluate import evaluate
+    from neuroplanner.evaluation.metrics import evaluate
+    from neuroplanner.training.checkpoint import load_model
 
     out_s, name = job
     out, e = Path(out_s), EXPERIMENTS[name]
@@ -345,16 +345,16 @@ def _run_one(job: tuple[str, str]) -> dict:
 
 def _online(run: Path, out: Path, e: Experiment) -> dict:
     """Closed-loop success (shield off), stepwise accuracy through the planner API, stress."""
-    from neuroplanner.domain import FailureModel
-    from neuroplanner.evaluate import long_set_config
-    from neuroplanner.planner import load_planner
-    from neuroplanner.rollout import (
+    from neuroplanner.evaluation.metrics import long_set_config
+    from neuroplanner.evaluation.rollout import (
         NetworkPolicy,
         run_episodes,
         stepwise_accuracy,
         stress_suite,
         summarize,
     )
+    from neuroplanner.online.planner import load_planner
+    from neuroplanner.world.domain import FailureModel
 
     res: dict = {}
     for p in e.closed_loop:

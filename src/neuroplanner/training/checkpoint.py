@@ -15,7 +15,7 @@ from safetensors.torch import load_file, safe_open, save_file
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path
-from neuroplanner.model import ModelConfig, PlannerNet
+from neuroplanner.networks.model import ModelConfig, PlannerNet
 
 FORMAT = "neuroplanner-checkpoint-1"
 BEST = "best.safetensors"

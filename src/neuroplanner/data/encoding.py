@@ -14,8 +14,8 @@ from functools import cached_property
 
 import numpy as np
 
-from neuroplanner.domain import DONE, Action, Domain, Pos, Primitive, State, pick, place
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import DONE, Action, Domain, Pos, Primitive, State, pick, place
 
 NULL = -1.0
 
@@ -87,7 +87,7 @@ class Encoding:
 
     @property
     def vocabulary(self) -> list[str]:
-        from neuroplanner.domain import CUBE_NAMES
+        from neuroplanner.world.domain import CUBE_NAMES
 
         return [f"Pick{CUBE_NAMES[c]}" for c in range(self.n_cubes)] + ["Place", "Done"]
 

@@ -49,10 +49,10 @@ def _add_rollout(p: argparse.ArgumentParser) -> None:
 
 
 def _policies(a: argparse.Namespace):  # noqa: ANN202 - list of (policy, episodes)
-    from neuroplanner.domain import Domain
-    from neuroplanner.encoding import Encoding
-    from neuroplanner.planner import load_planner
-    from neuroplanner.rollout import BatchPolicy, NetworkPolicy, expert_policy
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.evaluation.rollout import BatchPolicy, NetworkPolicy, expert_policy
+    from neuroplanner.online.planner import load_planner
+    from neuroplanner.world.domain import Domain
 
     out = []
     if a.run == "expert":
@@ -79,8 +79,8 @@ def _policies(a: argparse.Namespace):  # noqa: ANN202 - list of (policy, episode
 
 
 def _conditions(a: argparse.Namespace) -> list[tuple[str, float, object]]:
-    from neuroplanner.domain import FailureModel, parse_script
-    from neuroplanner.rollout import STRESS, SWEEP_P
+    from neuroplanner.evaluation.rollout import STRESS, SWEEP_P
+    from neuroplanner.world.domain import FailureModel, parse_script
 
     if a.stress is not None:
         if a.stress == "all":
@@ -97,7 +97,7 @@ def _conditions(a: argparse.Namespace) -> list[tuple[str, float, object]]:
 
 @command("rollout", "closed-loop task success under failures")(_add_rollout)
 def _rollout(a: argparse.Namespace) -> int:
-    from neuroplanner.rollout import run_episodes, stress_suite, summarize
+    from neuroplanner.evaluation.rollout import run_episodes, stress_suite, summarize
 
     if a.episodes < 1 or a.budget < 1:
         raise NeuroplannerError("episodes and budget must be at least 1")
@@ -177,8 +177,8 @@ def _gif(rec, seed: int, fm, enc, path: Path) -> None:  # noqa: ANN001
     """Replay episode 0's actions in a fresh env of the same seed and save the frames."""
     from PIL import Image
 
-    from neuroplanner.env import CubeSwap
     from neuroplanner.io import atomic_path
+    from neuroplanner.world.env import CubeSwap
 
     env = CubeSwap(enc.domain.grid, enc.domain.continuous, render_mode="rgb_array")
     env.reset(seed=seed, options={"failures": fm})
@@ -201,7 +201,7 @@ def _add_export(p: argparse.ArgumentParser) -> None:
 
 @command("export", "export the stepping model to ONNX")(_add_export)
 def _export(a: argparse.Namespace) -> int:
-    from neuroplanner.export import export_onnx
+    from neuroplanner.online.export import export_onnx
 
     if a.onnx.exists():
         raise NeuroplannerError(f"{a.onnx} exists: remove it or choose another path")

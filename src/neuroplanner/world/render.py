@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from neuroplanner.domain import CUBE_NAMES, Action, Domain, Pos, State
+from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, State
 
 COLOURS = np.array([[220, 60, 50], [50, 110, 220], [40, 170, 80], [230, 170, 30]], np.uint8)
 

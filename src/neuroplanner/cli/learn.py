@@ -74,11 +74,11 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 
 @command("train", "train a planner network on a dataset")(_add_train)
 def _train(a: argparse.Namespace) -> int:
-    from neuroplanner.data import load
-    from neuroplanner.model import ModelConfig
+    from neuroplanner.data.dataset import load
+    from neuroplanner.networks.model import ModelConfig
     from neuroplanner.plots import training_curves
-    from neuroplanner.tensors import pointer_slots, task_spec
-    from neuroplanner.train import TrainConfig, train
+    from neuroplanner.training.tensors import pointer_slots, task_spec
+    from neuroplanner.training.train import TrainConfig, train
 
     if not a.data.exists():
         raise NeuroplannerError(f"no dataset at {a.data}: run `neuroplanner generate` first")
@@ -120,9 +120,9 @@ def _add_evaluate(p: argparse.ArgumentParser) -> None:
 
 @command("evaluate", "per-step accuracy on the test split and the long set")(_add_evaluate)
 def _evaluate(a: argparse.Namespace) -> int:
-    from neuroplanner.checkpoint import load_model
-    from neuroplanner.data import load
-    from neuroplanner.evaluate import evaluate
+    from neuroplanner.data.dataset import load
+    from neuroplanner.evaluation.metrics import evaluate
+    from neuroplanner.training.checkpoint import load_model
 
     if not a.run.exists():
         raise NeuroplannerError(f"no run at {a.run}")
@@ -138,7 +138,7 @@ def _evaluate(a: argparse.Namespace) -> int:
 
 
 def _add_reproduce(p: argparse.ArgumentParser) -> None:
-    from neuroplanner.experiments import EXPERIMENTS
+    from neuroplanner.experiments.registry import EXPERIMENTS
 
     p.add_argument(
         "names", nargs="*", help=f"experiments (default: the --group): {', '.join(EXPERIMENTS)}"
@@ -155,7 +155,7 @@ def _add_reproduce(p: argparse.ArgumentParser) -> None:
 
 @command("reproduce", "re-run the thesis's experiments and tabulate")(_add_reproduce)
 def _reproduce(a: argparse.Namespace) -> int:
-    from neuroplanner.experiments import reproduce
+    from neuroplanner.experiments.registry import reproduce
 
     if a.jobs < 1:
         raise NeuroplannerError("--jobs must be at least 1")

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuroplanner.domain import (
+from neuroplanner.world.domain import (
     DONE,
     Action,
     AttemptTracker,

@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from neuroplanner.domain import Domain, FailureModel, random_swap_task, swap_task
-from neuroplanner.encoding import NULL, Encoding
+from neuroplanner.data.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.expert import Episode, run_expert
 from neuroplanner.io import _umask
+from neuroplanner.world.domain import Domain, FailureModel, random_swap_task, swap_task
+from neuroplanner.world.expert import Episode, run_expert
 
 FORMAT_VERSION = 1
 SWAP_ARRAYS = ("obs", "action", "args", "mask", "failed", "move", "length")

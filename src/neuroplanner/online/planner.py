@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from neuroplanner.checkpoint import load_model
-from neuroplanner.domain import CUBE_NAMES, Action, Domain, Pos, State
-from neuroplanner.encoding import Encoding
+from neuroplanner.data.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.model import NumpyStepper, PlannerNet
-from neuroplanner.npi import NPIExecutor
-from neuroplanner.shield import place_cells
+from neuroplanner.networks.model import NumpyStepper, PlannerNet
+from neuroplanner.networks.npi import NPIExecutor
+from neuroplanner.online.shield import place_cells
+from neuroplanner.training.checkpoint import load_model
+from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, State
 
 Observation = np.ndarray | Mapping[str, Any]
 

@@ -96,8 +96,8 @@ def _add_generate(p: argparse.ArgumentParser) -> None:
 
 @command("generate", "generate an expert dataset (thesis §4.2.1)")(_add_generate)
 def _generate(a: argparse.Namespace) -> int:
-    from neuroplanner.data import GenConfig, generate, is_dataset, save
-    from neuroplanner.summary import format_summary, summarize
+    from neuroplanner.data.dataset import GenConfig, generate, is_dataset, save
+    from neuroplanner.data.summary import format_summary, summarize
 
     if a.out.exists() and not a.overwrite and (is_dataset(a.out) or any(a.out.iterdir())):
         raise NeuroplannerError(f"{a.out} already holds files: pass --overwrite to replace it")
@@ -132,8 +132,8 @@ def _add_show(p: argparse.ArgumentParser) -> None:
 
 @command("show", "summarise a dataset and render an episode")(_add_show)
 def _show(a: argparse.Namespace) -> int:
-    from neuroplanner.data import load
-    from neuroplanner.summary import format_episode, format_summary, plot_lengths, summarize
+    from neuroplanner.data.dataset import load
+    from neuroplanner.data.summary import format_episode, format_summary, plot_lengths, summarize
 
     ds = load(a.data)
     s = summarize(ds)
@@ -167,7 +167,7 @@ def _load_commands() -> None:
     """Import the modules that register further verbs."""
     import importlib
 
-    for mod in ("neuroplanner.cli_learn", "neuroplanner.cli_online"):
+    for mod in ("neuroplanner.cli.learn", "neuroplanner.cli.online"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as e:

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from neuroplanner.encoding import Head
+from neuroplanner.data.encoding import Head
 from neuroplanner.errors import NeuroplannerError
 
 State = tuple[torch.Tensor, ...]

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuroplanner.encoding import Encoding, Head
-from neuroplanner.shield import place_cells
+from neuroplanner.data.encoding import Encoding, Head
+from neuroplanner.online.shield import place_cells
 
 PROGRAMS = ("SWAP", "MOVE")
 CALLS = ("END", "MOVE", "PICK", "PLACE")

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from neuroplanner import npi
-from neuroplanner.data import Dataset
-from neuroplanner.encoding import Encoding, Head
+from neuroplanner.data.dataset import Dataset
+from neuroplanner.data.encoding import Encoding, Head
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.model import ModelConfig, PlannerNet, head_loss, predict
+from neuroplanner.networks import npi
+from neuroplanner.networks.model import ModelConfig, PlannerNet, head_loss, predict
 
 
 @dataclass
@@ -49,7 +49,8 @@ def task_spec(meta: dict, view: str = "flat") -> dict:
     """What a model for this dataset looks like: input width, heads, encoding description.
 
     ``view`` is how a swap dataset is read: ``flat`` (one sequence per episode, the thesis) or
-    ``npi`` (the execution traces of the hierarchical programs, see :mod:`neuroplanner.npi`).
+    ``npi`` (the execution traces of the hierarchical programs, see
+    :mod:`neuroplanner.networks.npi`).
     """
     cfg = meta["config"]
     task = meta["task"]
@@ -88,7 +89,7 @@ def pointer_slots(meta: dict, memory: bool) -> tuple[tuple[int, int], ...]:
 
 
 def _domain(cfg: dict):  # noqa: ANN202 - a Domain
-    from neuroplanner.domain import Domain
+    from neuroplanner.world.domain import Domain
 
     return Domain(cfg["grid"], cfg["continuous"])
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroplanner.data import Dataset, swap_episode
-from neuroplanner.render import board, listing
+from neuroplanner.data.dataset import Dataset, swap_episode
+from neuroplanner.world.render import board, listing
 
 
 def summarize(ds: Dataset) -> dict:

@@ -8,10 +8,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from neuroplanner.checkpoint import load_model
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path
-from neuroplanner.model import PlannerNet
+from neuroplanner.networks.model import PlannerNet
+from neuroplanner.training.checkpoint import load_model
 
 
 class Stepper(nn.Module):

@@ -18,12 +18,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from neuroplanner.checkpoint import BEST, load_tensors, read_meta, save_checkpoint
-from neuroplanner.data import Dataset
+from neuroplanner.data.dataset import Dataset
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json, write_text
-from neuroplanner.model import ModelConfig, PlannerNet, n_params
-from neuroplanner.tensors import Batch, head_metrics, primary_metric, task_spec, to_batch
+from neuroplanner.networks.model import ModelConfig, PlannerNet, n_params
+from neuroplanner.training.checkpoint import BEST, load_tensors, read_meta, save_checkpoint
+from neuroplanner.training.tensors import Batch, head_metrics, primary_metric, task_spec, to_batch
 
 LAST = "last.safetensors"
 
