@@ -1,0 +1,874 @@
+"""Closed-loop evaluation of rearrangement planners: thousands of episodes at once, in numpy.
+
+Every planner (a learned one, the optimal expert, a classical replanner) runs through
+:func:`run_condition` on the same seeded tasks. The world is held as arrays over episodes
+(cube cells, the gripper, an occupancy grid), so the big conditions (128 cubes on 32x32,
+1,000 episodes) cost seconds, not hours.
+
+Same draws for every planner. Whether an attempt fails, and where a failed place drops its
+cube, is a pure function of (episode seed, attempt index); whether a disturbance happens at a
+step, which cube it moves and where, of (episode seed, step). Two planners that take equally
+good actions therefore meet the same failures, and ``steps_over_expert`` compares each planner
+with the expert on the same episodes and draws. ``steps_over_optimal`` is the exact version of
+the same question: the steps an optimal planner needs along *this* planner's trajectory (the
+optimal cost from the start, plus what each failure and disturbance it met added), so it is
+1.0 exactly when every successful primitive moved the optimal cost-to-go down by one.
+
+A cell is stored as its index ``x * G + y``; a held cube's cell is -1. Primitive kinds are the
+values of :class:`~neuroplanner.world.domain.Primitive` (Pick 0, Place 1, Done 2).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.rollout import wilson
+from neuroplanner.world.domain import (
+    DONE,
+    Action,
+    Domain,
+    Pos,
+    Primitive,
+    State,
+    Task,
+    pick,
+    place,
+    random_swap_task,
+)
+from neuroplanner.world.rearrange import random_task
+
+PICK, PLACE, STOP = int(Primitive.PICK), int(Primitive.PLACE), int(Primitive.DONE)
+EVAL_SEED = 7_000_000  # episode e of a condition is seeded EVAL_SEED + e: far from training seeds
+
+
+# --- batched tasks, states and actions -------------------------------------------------------
+@dataclass(frozen=True)
+class TaskBatch:
+    """``E`` tasks of ``N`` cubes on one ``grid``: start and goal cells (E, N), buffers (E,)."""
+
+    grid: int
+    start: np.ndarray
+    goal: np.ndarray
+    buffer: np.ndarray
+    seeds: np.ndarray
+
+    @property
+    def episodes(self) -> int:
+        return len(self.goal)
+
+    @property
+    def n_cubes(self) -> int:
+        return int(self.goal.shape[1])
+
+    @property
+    def domain(self) -> Domain:
+        return Domain(self.grid)
+
+    def task(self, e: int) -> Task:
+        """Episode ``e`` as a plain :class:`Task` (the buffer is its ``temp``)."""
+        g = self.grid
+        return Task(
+            start=tuple(cell_pos(c, g) for c in self.start[e]),
+            goal=tuple(cell_pos(c, g) for c in self.goal[e]),
+            temp=cell_pos(self.buffer[e], g),
+        )
+
+    def take(self, rows: np.ndarray) -> TaskBatch:
+        return TaskBatch(
+            self.grid, self.start[rows], self.goal[rows], self.buffer[rows], self.seeds[rows]
+        )
+
+
+@dataclass
+class StateBatch:
+    """Cube cells (E, N), -1 while held, and the held cube (E,), -1 for an empty hand."""
+
+    pos: np.ndarray
+    held: np.ndarray
+
+    def state(self, e: int, grid: int) -> State:
+        h = int(self.held[e])
+        return State(
+            tuple(None if c < 0 else cell_pos(c, grid) for c in self.pos[e]), h if h >= 0 else None
+        )
+
+    def take(self, rows: np.ndarray) -> StateBatch:
+        return StateBatch(self.pos[rows].copy(), self.held[rows].copy())
+
+
+@dataclass(frozen=True)
+class ActionBatch:
+    """One action per row: ``kind`` (Primitive value), ``cube`` for Pick, ``cell`` for Place."""
+
+    kind: np.ndarray
+    cube: np.ndarray
+    cell: np.ndarray
+
+    @staticmethod
+    def of(actions: Sequence[Action], grid: int) -> ActionBatch:
+        kind = np.array([int(a.kind) for a in actions], dtype=np.int64)
+        cube = np.array([-1 if a.cube is None else a.cube for a in actions], dtype=np.int64)
+        cell = np.array([pos_cell(a.target, grid) for a in actions], dtype=np.int64)
+        return ActionBatch(kind, cube, cell)
+
+    def action(self, b: int, grid: int) -> Action:
+        k = int(self.kind[b])
+        if k == PICK:
+            return pick(int(self.cube[b]))
+        if k == PLACE:
+            return place(*cell_pos(int(self.cell[b]), grid))
+        return DONE
+
+
+def cell_pos(c: int, grid: int) -> Pos:
+    return (float(int(c) // grid), float(int(c) % grid))
+
+
+def pos_cell(p: Pos | None, grid: int) -> int:
+    """The cell index of ``p``; -1 for no target or a point off the grid."""
+    if p is None:
+        return -1
+    x, y = p
+    if not (float(x).is_integer() and float(y).is_integer() and 0 <= x < grid and 0 <= y < grid):
+        return -1
+    return int(x) * grid + int(y)
+
+
+def occupancy(pos: np.ndarray, cells: int) -> np.ndarray:
+    """(E, cells) grid of which cube stands where, -1 for a free cell."""
+    e, n = pos.shape
+    occ = np.full((e, cells), -1, dtype=np.int16)  # at most 4096 cells on a 64x64 grid
+    rr, cc = np.nonzero(pos >= 0)
+    occ[rr, pos[rr, cc]] = cc
+    return occ
+
+
+# --- tasks for a condition -------------------------------------------------------------------
+def make_tasks(
+    n_cubes: int, grid: int, episodes: int, seed: int, kind: str = "rearrange"
+) -> TaskBatch:
+    """Episode ``e`` is :func:`random_task` (or the thesis's swap) drawn with seed ``seed + e``,
+    so any other harness that seeds the same way meets the same tasks."""
+    dom = Domain(grid)
+    if kind not in ("rearrange", "swap"):
+        raise NeuroplannerError(f"unknown task kind {kind!r}: use rearrange or swap")
+    if kind == "swap" and n_cubes != 2:
+        raise NeuroplannerError("the swap task has exactly 2 cubes")
+    seeds = seed + np.arange(episodes, dtype=np.int64)
+    start = np.empty((episodes, n_cubes), np.int64)
+    goal = np.empty((episodes, n_cubes), np.int64)
+    buffer = np.empty(episodes, np.int64)
+    for e, s in enumerate(seeds):
+        rng = np.random.default_rng(int(s))
+        t = random_swap_task(dom, rng) if kind == "swap" else random_task(dom, n_cubes, rng)
+        start[e] = [pos_cell(p, grid) for p in t.start]
+        goal[e] = [pos_cell(p, grid) for p in t.goal]
+        buffer[e] = pos_cell(t.temp, grid)
+    return TaskBatch(grid, start, goal, buffer, seeds)
+
+
+def tasks_from(tasks: Sequence[Task], grid: int, seeds: np.ndarray | None = None) -> TaskBatch:
+    """A :class:`TaskBatch` from plain tasks (all with the same number of cubes)."""
+    start = np.array([[pos_cell(p, grid) for p in t.start] for t in tasks], np.int64)
+    goal = np.array([[pos_cell(p, grid) for p in t.goal] for t in tasks], np.int64)
+    buffer = np.array([pos_cell(t.temp, grid) for t in tasks], np.int64)
+    seeds = np.arange(len(tasks), dtype=np.int64) if seeds is None else seeds
+    return TaskBatch(grid, start, goal, buffer, seeds)
+
+
+# --- the optimal expert's reasoning, batched (held equal to world.rearrange by tests) --------
+@dataclass(frozen=True)
+class BatchStructure:
+    """world.rearrange.structure over rows: which cubes are misplaced, who blocks whose goal,
+    chain heads, cycle members and the number of cycles (see :func:`chain_heads`)."""
+
+    misplaced: np.ndarray  # (E, N) bool
+    blocker: np.ndarray  # (E, N) the cube on i's goal, -1 if free or i is home
+    heads: np.ndarray  # (E, N) bool: misplaced, on the table, goal free
+    in_cycle: np.ndarray  # (E, N) bool
+    n_cycles: np.ndarray  # (E,)
+
+
+def _rows(orow: np.ndarray | None, e: int) -> np.ndarray:
+    return np.arange(e) if orow is None else np.asarray(orow)
+
+
+def batch_structure(
+    goal: np.ndarray, pos: np.ndarray, occ: np.ndarray, orow: np.ndarray | None = None
+) -> BatchStructure:
+    """Chains and cycles by pointer doubling: each cube points at the cube on its goal.
+
+    ``occ`` is an occupancy grid; row ``i`` of ``goal``/``pos`` is row ``orow[i]`` of it (all
+    rows in order by default), so the loop never copies the big grid. A cell is the goal of one
+    cube at most, so every cube is pointed at by at most one other: the pointer graph is
+    disjoint paths and cycles. Only unresolved nodes are doubled, and doubling stops as soon
+    as one round resolves no path node and changes no cycle's running minimum: then every
+    path end is found (a path holds nodes at every distance below its longest) and every
+    cycle is covered.
+    """
+    e, n = goal.shape
+    m = n + 1  # node n of each row is the sentinel "end of path"; nodes are flat indices
+    r = _rows(orow, e)
+    misplaced = pos != goal
+    cells = occ.shape[1]
+    blocker = np.where(misplaced, occ.ravel()[r[:, None] * cells + goal], -1).astype(np.int64)
+    heads = misplaced & (blocker < 0) & (pos >= 0)
+    off = (np.arange(e) * m)[:, None]
+    nxt = np.empty((e, m), np.int64)
+    nxt[:, :n] = np.where(blocker >= 0, blocker, n) + off
+    nxt[:, n] = off[:, 0] + n
+    nxt = nxt.ravel()
+    low = np.arange(e * m)  # running minimum of the flat indices ahead (same row: same order)
+    pend = np.flatnonzero(np.pad(blocker >= 0, ((0, 0), (0, 1))).ravel())
+    cyc = np.empty(0, np.int64)
+    while len(pend):
+        j = nxt[pend]
+        new_low, new_nxt = np.minimum(low[pend], low[j]), nxt[j]
+        moved = bool((new_low != low[pend]).any())
+        low[pend], nxt[pend] = new_low, new_nxt
+        resolved = new_nxt % m == n
+        if not resolved.any() and not moved:
+            cyc = pend
+            break
+        pend = pend[~resolved]
+    in_cycle = np.zeros(e * m, bool)
+    in_cycle[cyc] = True
+    n_cycles = np.bincount(cyc[low[cyc] == cyc] // m, minlength=e)
+    return BatchStructure(misplaced, blocker, heads, in_cycle.reshape(e, m)[:, :n], n_cycles)
+
+
+def chain_heads(s: BatchStructure, cubes: np.ndarray) -> np.ndarray:
+    """The head of each row's ``cubes[row]`` chain (the cube itself when its goal is free):
+    follow goal blockers to a cube whose goal is free. Never call it for a cycle member."""
+    r = np.arange(len(cubes))
+    cur = cubes.copy()
+    nxt = s.blocker[r, cur]
+    go = np.flatnonzero(nxt >= 0)
+    while len(go):
+        cur[go] = nxt[go]
+        nxt[go] = s.blocker[go, cur[go]]
+        go = go[nxt[go] >= 0]
+    return cur
+
+
+def _rows_of(s: BatchStructure, rows: np.ndarray) -> BatchStructure:
+    return BatchStructure(
+        s.misplaced[rows], s.blocker[rows], s.heads[rows], s.in_cycle[rows], s.n_cycles[rows]
+    )
+
+
+def structure_cost(s: BatchStructure, pos: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """world.rearrange.optimal_cost from a structure: 2 (misplaced on the table + cycles), plus
+    1 for a held cube that can go home, 3 for one that must be parked and re-picked."""
+    cost = 2 * ((s.misplaced & (pos >= 0)).sum(1) + s.n_cycles)
+    h = np.maximum(held, 0)
+    blocked = s.blocker[np.arange(len(held)), h] >= 0
+    return cost + np.where(held >= 0, np.where(blocked, 3, 1), 0)
+
+
+def batch_optimal_cost(
+    goal: np.ndarray,
+    pos: np.ndarray,
+    held: np.ndarray,
+    occ: np.ndarray,
+    orow: np.ndarray | None = None,
+) -> np.ndarray:
+    """world.rearrange.optimal_cost per row: primitives to the goal without failures, no Done."""
+    return structure_cost(batch_structure(goal, pos, occ, orow), pos, held)
+
+
+def expert_batch(
+    tasks: TaskBatch, states: StateBatch, occ: np.ndarray | None = None
+) -> ActionBatch:
+    """world.rearrange.expert_action per row: chain heads before cycles, lowest index first;
+    a held cube goes home if it can, else to the first parking cell (buffer first)."""
+    goal, pos, held = tasks.goal, states.pos, states.held
+    e = len(goal)
+    occ = occupancy(pos, tasks.grid**2) if occ is None else occ
+    s = batch_structure(goal, pos, occ)
+    kind = np.full(e, STOP, np.int64)
+    cube = np.full(e, -1, np.int64)
+    cell = np.full(e, -1, np.int64)
+    empty = held < 0
+    any_head, any_cyc = s.heads.any(1), s.in_cycle.any(1)
+    pick_rows = empty & (any_head | any_cyc)
+    first = np.where(any_head, s.heads.argmax(1), s.in_cycle.argmax(1))
+    kind[pick_rows], cube[pick_rows] = PICK, first[pick_rows]
+    hr = np.flatnonzero(~empty)
+    if len(hr):
+        kind[hr] = PLACE
+        cell[hr] = _expert_place(tasks.take(hr), held[hr], occ[hr], s, hr)
+    return ActionBatch(kind, cube, cell)
+
+
+def _expert_place(
+    tasks: TaskBatch, held: np.ndarray, occ: np.ndarray, s: BatchStructure, srow: np.ndarray
+) -> np.ndarray:
+    """Home if free; else the buffer if free; else the first free cell that is no goal and not
+    the buffer (row-major); else the first free goal, in cube order, other than the head's."""
+    e = len(held)
+    r = np.arange(e)
+    home = tasks.goal[r, held]
+    out = home.copy()
+    blocked = occ[r, home] >= 0
+    buf_free = occ[r, tasks.buffer] < 0
+    out[blocked & buf_free] = tasks.buffer[blocked & buf_free]
+    rest = np.flatnonzero(blocked & ~buf_free)
+    if len(rest):
+        plain = occ[rest] < 0
+        plain[np.arange(len(rest))[:, None], tasks.goal[rest]] = False
+        plain[np.arange(len(rest)), tasks.buffer[rest]] = False
+        ok = plain.any(1)
+        out[rest[ok]] = plain[ok].argmax(1)
+        for i in np.flatnonzero(~ok):  # crowded tables only: free goals other than the head's
+            row = rest[i]
+            head = int(chain_heads(_rows_of(s, srow[row : row + 1]), held[row : row + 1])[0])
+            for j, g in enumerate(tasks.goal[row]):
+                if j != head and occ[row, g] < 0:
+                    out[row] = g
+                    break
+    return out
+
+
+def optimal_mask(
+    tasks: TaskBatch,
+    states: StateBatch,
+    acts: ActionBatch,
+    occ: np.ndarray,
+    orow: np.ndarray | None = None,
+    s: BatchStructure | None = None,
+) -> np.ndarray:
+    """world.rearrange.is_optimal per row (inapplicable actions are never optimal)."""
+    goal, pos, held = tasks.goal, states.pos, states.held
+    e, n = goal.shape
+    s = batch_structure(goal, pos, occ, orow) if s is None else s
+    r, o = np.arange(e), _rows(orow, e)
+    empty = held < 0
+    c = np.clip(acts.cube, 0, n - 1)
+    good_pick = (
+        (acts.kind == PICK)
+        & empty
+        & (acts.cube >= 0)
+        & (acts.cube < n)
+        & (s.heads | s.in_cycle)[r, c]
+    )
+    good_done = (acts.kind == STOP) & empty & ~s.misplaced.any(1)
+    h = np.maximum(held, 0)
+    t = np.clip(acts.cell, 0, occ.shape[1] - 1)
+    free_t = (acts.cell >= 0) & (acts.cell < occ.shape[1]) & (occ[o, t] < 0)
+    home = goal[r, h]
+    home_free = occ[o, home] < 0
+    head_goal = goal[r, chain_heads(s, h)]
+    good_place = (
+        (acts.kind == PLACE) & ~empty & free_t & np.where(home_free, t == home, t != head_goal)
+    )
+    return good_pick | good_done | good_place
+
+
+# --- policies --------------------------------------------------------------------------------
+class RearrangePolicy(Protocol):
+    """What the harness drives: the task specification at reset only, then states.
+
+    ``reset(tasks)`` starts one episode per row of ``tasks``; ``act_batch(states, rows)`` gets
+    the current states of episodes ``rows`` (indices into the reset batch) and returns their
+    actions. Nothing that the world derives from the goal is passed after reset.
+    """
+
+    name: str
+
+    def reset(self, tasks: TaskBatch) -> None: ...
+
+    def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch: ...
+
+
+class ExpertPolicy:
+    """The optimal expert, vectorised: world.rearrange.expert_action for every row at once."""
+
+    name = "expert"
+
+    def reset(self, tasks: TaskBatch) -> None:
+        self.tasks = tasks
+
+    def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch:
+        return expert_batch(self.tasks.take(rows), states)
+
+
+class StepPolicy(Protocol):
+    """A per-episode planner as the issue's Python API has it: ``reset(task)``, ``act(state)``."""
+
+    def reset(self, task: Task) -> None: ...
+
+    def act(self, observation: State) -> Action: ...
+
+
+class RowPolicy:
+    """Drives one per-episode planner per row (the scalar expert, a replanner, any planner with
+    ``reset(task)`` / ``act(observation)``); ``make()`` builds a fresh one for each episode."""
+
+    def __init__(self, name: str, make: Callable[[Domain], StepPolicy]) -> None:
+        self.name, self._make = name, make
+        self._rows: list[StepPolicy] = []
+
+    def reset(self, tasks: TaskBatch) -> None:
+        self.tasks = tasks
+        self._rows = []
+        for e in range(tasks.episodes):
+            pol = self._make(tasks.domain)
+            pol.reset(tasks.task(e))
+            self._rows.append(pol)
+
+    def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch:
+        g = self.tasks.grid
+        acts = [self._rows[int(r)].act(states.state(i, g)) for i, r in enumerate(rows)]
+        return ActionBatch.of(acts, g)
+
+
+class ScalarExpert:
+    """world.rearrange.expert_action behind the per-episode API (for RowPolicy and tests)."""
+
+    def __init__(self, domain: Domain) -> None:
+        self.domain = domain
+
+    def reset(self, task: Task) -> None:
+        self.task = task
+
+    def act(self, observation: State) -> Action:
+        from neuroplanner.world.rearrange import expert_action
+
+        return expert_action(self.domain, self.task, observation)
+
+
+class GreedyPolicy:
+    """A deliberately weak planner that never parks: it moves a cube whose goal is free and
+    says Done when none is (so it gives up on every cycle). A yardstick for the harness."""
+
+    name = "greedy-no-park"
+
+    def reset(self, tasks: TaskBatch) -> None:
+        self.tasks = tasks
+
+    def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch:
+        t = self.tasks.take(rows)
+        occ = occupancy(states.pos, t.grid**2)
+        s = batch_structure(t.goal, states.pos, occ)
+        e = len(rows)
+        kind = np.full(e, STOP, np.int64)
+        cube = np.full(e, -1, np.int64)
+        cell = np.full(e, -1, np.int64)
+        empty = states.held < 0
+        pr = empty & s.heads.any(1)
+        kind[pr], cube[pr] = PICK, s.heads.argmax(1)[pr]
+        hr = ~empty
+        kind[hr] = PLACE
+        cell[hr] = t.goal[np.flatnonzero(hr), states.held[hr]]
+        return ActionBatch(kind, cube, cell)
+
+
+# --- the draws: pure functions of (episode seed, index) --------------------------------------
+_FAIL, _DROP, _DIST, _DIST_CUBE, _DIST_CELL = range(5)
+_M = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    z = z + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def uniform(seeds: np.ndarray, index: np.ndarray, stream: int) -> np.ndarray:
+    """A uniform [0, 1) number per row that depends only on (seed, index, stream) (splitmix64)."""
+    with np.errstate(over="ignore"):
+        z = _mix(np.asarray(seeds, np.int64).astype(np.uint64) + np.uint64(stream << 56))
+        z = _mix(z ^ np.asarray(index, np.int64).astype(np.uint64))
+    return (z >> np.uint64(11)).astype(np.float64) * 2.0**-53
+
+
+def _kth_true(mask: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Per row, the index of the ``floor(u * count)``-th True entry of ``mask`` (E, M)."""
+    count = mask.sum(1)
+    k = np.minimum((u * count).astype(np.int64), np.maximum(count - 1, 0))
+    csum = np.cumsum(mask, 1)
+    return (csum > k[:, None]).argmax(1)
+
+
+# --- the closed loop --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Condition:
+    """One cell of the table: N cubes on a G x G grid, failure p, disturbance q, episodes."""
+
+    n_cubes: int
+    grid: int
+    p: float = 0.0
+    q: float = 0.0
+    episodes: int = 1000
+    seed: int = EVAL_SEED
+    task: str = "rearrange"
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.p < 1.0 or not 0.0 <= self.q < 1.0:
+            raise NeuroplannerError(f"p {self.p} and q {self.q} must lie in [0, 1)")
+        if self.episodes < 1:
+            raise NeuroplannerError(f"episodes must be at least 1, got {self.episodes}")
+        if self.n_cubes > self.grid**2 - 1:
+            raise NeuroplannerError(
+                f"{self.n_cubes} cubes do not fit a {self.grid}x{self.grid} grid with a buffer"
+            )
+
+    @property
+    def budget(self) -> int:
+        return 20 * self.n_cubes + 100
+
+    @property
+    def name(self) -> str:
+        base = "swap" if self.task == "swap" else f"N={self.n_cubes} G={self.grid}"
+        return f"{base} p={self.p} q={self.q}"
+
+
+@dataclass
+class Episodes:
+    """Per-episode outcome arrays of one policy on one condition (index = episode)."""
+
+    success: np.ndarray
+    steps: np.ndarray
+    optimal_ref: np.ndarray  # steps an optimal planner needs along this trajectory, Done included
+    failures: np.ndarray
+    disturbances: np.ndarray
+    inapplicable: np.ndarray
+    suboptimal: np.ndarray  # decisions that were not optimal
+    done_unsolved: np.ndarray  # 1 where the episode ended with Done on an unsolved table
+    truncated: np.ndarray
+    seconds: float = 0.0
+    policy_seconds: float = 0.0  # of ``seconds``, the time spent inside the policy
+    trace: dict[int, list[tuple[str, bool]]] = field(default_factory=dict)
+
+
+def run_condition(
+    policy: RearrangePolicy, cond: Condition, traces: int = 3, progress: bool = False
+) -> Episodes:
+    """Every episode of ``cond`` at once, until Done or the step budget 20 N + 100."""
+    tasks = make_tasks(cond.n_cubes, cond.grid, cond.episodes, cond.seed, cond.task)
+    return run_tasks(policy, tasks, cond.p, cond.q, cond.budget, traces, progress)
+
+
+def run_tasks(
+    policy: RearrangePolicy,
+    tasks: TaskBatch,
+    p: float,
+    q: float,
+    budget: int,
+    traces: int = 3,
+    progress: bool = False,
+) -> Episodes:
+    """The batched closed loop over ``tasks`` (see the module docstring for the draws)."""
+    e, g = tasks.episodes, tasks.grid
+    cells = g * g
+    pos = tasks.start.copy()
+    held = np.full(e, -1, np.int64)
+    occ = occupancy(pos, cells)
+    attempts = np.zeros(e, np.int64)
+    out = Episodes(
+        success=np.zeros(e, bool),
+        steps=np.zeros(e, np.int64),
+        optimal_ref=batch_optimal_cost(tasks.goal, pos, held, occ) + 1,
+        failures=np.zeros(e, np.int64),
+        disturbances=np.zeros(e, np.int64),
+        inapplicable=np.zeros(e, np.int64),
+        suboptimal=np.zeros(e, np.int64),
+        done_unsolved=np.zeros(e, np.int64),
+        truncated=np.zeros(e, bool),
+    )
+    log = _Log(e, budget)
+    live = np.ones(e, bool)
+    t0 = time.perf_counter()
+    policy.reset(tasks)
+    world = _World(tasks, pos, held, occ)
+    while live.any():
+        rows = np.flatnonzero(live)
+        state = StateBatch(pos[rows], held[rows])
+        tp = time.perf_counter()
+        acts = policy.act_batch(state.take(np.arange(len(rows))), rows)
+        out.policy_seconds += time.perf_counter() - tp
+        if len(acts.kind) != len(rows):
+            raise NeuroplannerError(
+                f"{policy.name} returned {len(acts.kind)} actions for {len(rows)} rows"
+            )
+        sub = tasks.take(rows)
+        s = batch_structure(sub.goal, state.pos, occ, rows)
+        out.suboptimal[rows] += ~optimal_mask(sub, state, acts, occ, rows, s)
+        cost = structure_cost(s, state.pos, state.held)
+        out.steps[rows] += 1
+        log.write(rows, out.steps[rows] - 1, acts)
+        stop = acts.kind == STOP
+        solved = world.solved(rows)
+        out.success[rows[stop]] = solved[stop]
+        out.done_unsolved[rows[stop & ~solved]] += 1
+        live[rows[stop]] = False
+        act_rows = rows[~stop]
+        failed = world.step(act_rows, _take(acts, ~stop), cost[~stop], attempts, p, out)
+        log.failed[failed, out.steps[failed] - 1] = True
+        world.disturb(act_rows, out.steps[act_rows] - 1, q, out)
+        over = live & (out.steps >= budget)
+        out.truncated[over] = True
+        live[over] = False
+        if progress:
+            print(f"\r{policy.name}: {int(live.sum())} live", end="", flush=True)
+    if progress:
+        print()
+    out.seconds = time.perf_counter() - t0
+    for r in np.flatnonzero(~out.success)[:traces]:
+        out.trace[int(r)] = log.episode(int(r), int(out.steps[r]), g)
+    return out
+
+
+class _Log:
+    """Every decision of every episode, as arrays (E, budget), for the failing traces."""
+
+    def __init__(self, episodes: int, budget: int) -> None:
+        self.kind = np.zeros((episodes, budget), np.int8)
+        self.cube = np.zeros((episodes, budget), np.int32)
+        self.cell = np.zeros((episodes, budget), np.int32)
+        self.failed = np.zeros((episodes, budget), bool)
+
+    def write(self, rows: np.ndarray, t: np.ndarray, acts: ActionBatch) -> None:
+        self.kind[rows, t], self.cube[rows, t], self.cell[rows, t] = acts.kind, acts.cube, acts.cell
+
+    def episode(self, r: int, steps: int, grid: int) -> list[tuple[str, bool]]:
+        acts = ActionBatch(self.kind[r, :steps], self.cube[r, :steps], self.cell[r, :steps])
+        return [(str(acts.action(i, grid)), bool(self.failed[r, i])) for i in range(steps)]
+
+
+def _take(acts: ActionBatch, m: np.ndarray) -> ActionBatch:
+    return ActionBatch(acts.kind[m], acts.cube[m], acts.cell[m])
+
+
+@dataclass
+class _World:
+    """The arrays the loop mutates: cube cells, the gripper, the occupancy grid."""
+
+    tasks: TaskBatch
+    pos: np.ndarray
+    held: np.ndarray
+    occ: np.ndarray
+
+    def solved(self, rows: np.ndarray) -> np.ndarray:
+        return (self.held[rows] < 0) & (self.pos[rows] == self.tasks.goal[rows]).all(1)
+
+    def cost(self, rows: np.ndarray) -> np.ndarray:
+        goal = self.tasks.goal[rows]
+        return batch_optimal_cost(goal, self.pos[rows], self.held[rows], self.occ, rows)
+
+    def step(
+        self,
+        rows: np.ndarray,
+        acts: ActionBatch,
+        cost: np.ndarray,
+        attempts: np.ndarray,
+        p: float,
+        out: Episodes,
+    ) -> np.ndarray:
+        """Apply Pick/Place to ``rows``; inapplicable ones change nothing (shield off).
+        Returns the rows whose attempt failed."""
+        n, cells = self.tasks.n_cubes, self.tasks.grid**2
+        empty = self.held[rows] < 0
+        is_pick = (acts.kind == PICK) & empty & (acts.cube >= 0) & (acts.cube < n)
+        t = np.clip(acts.cell, 0, cells - 1)
+        is_place = (acts.kind == PLACE) & ~empty & (acts.cell >= 0) & (self.occ[rows, t] < 0)
+        ok = is_pick | is_place
+        out.inapplicable[rows[~ok]] += 1
+        rows, acts, is_pick, t, cost = rows[ok], _take(acts, ok), is_pick[ok], t[ok], cost[ok]
+        seeds = self.tasks.seeds[rows]
+        fail = uniform(seeds, attempts[rows], _FAIL) < p
+        drop_u = uniform(seeds, attempts[rows], _DROP)
+        attempts[rows] += 1
+        out.failures[rows] += fail
+        before = cost[fail]
+        pk = rows[is_pick & ~fail]  # a failed pick changes nothing
+        cubes = acts.cube[is_pick & ~fail]
+        self.occ[pk, self.pos[pk, cubes]] = -1
+        self.pos[pk, cubes] = -1
+        self.held[pk] = cubes
+        pl = ~is_pick
+        target = t[pl].copy()
+        fr = fail[pl]
+        if fr.any():  # a failed place: a uniformly random free cell other than the target
+            free = self.occ[rows[pl][fr]] < 0
+            free[np.arange(int(fr.sum())), target[fr]] = False
+            target[fr] = _kth_true(free, drop_u[pl][fr])
+        prow = rows[pl]
+        hc = self.held[prow]
+        self.pos[prow, hc] = target
+        self.occ[prow, target] = hc
+        self.held[prow] = -1
+        out.optimal_ref[rows[fail]] += 1 + self.cost(rows[fail]) - before
+        return rows[fail]
+
+    def disturb(self, rows: np.ndarray, step: np.ndarray, q: float, out: Episodes) -> None:
+        """With probability q per step, one table cube moves to a uniformly random free cell."""
+        if q == 0.0 or not len(rows):
+            return
+        seeds = self.tasks.seeds[rows]
+        hit = uniform(seeds, step, _DIST) < q
+        hit[hit] = (self.pos[rows[hit]] >= 0).any(1)  # someone must be on the table
+        rows, seeds, step = rows[hit], seeds[hit], step[hit]
+        if not len(rows):
+            return
+        before = self.cost(rows)
+        cube = _kth_true(self.pos[rows] >= 0, uniform(seeds, step, _DIST_CUBE))
+        dest = _kth_true(self.occ[rows] < 0, uniform(seeds, step, _DIST_CELL))
+        self.occ[rows, self.pos[rows, cube]] = -1
+        self.pos[rows, cube] = dest
+        self.occ[rows, dest] = cube
+        out.disturbances[rows] += 1
+        out.optimal_ref[rows] += self.cost(rows) - before
+
+
+# --- the record ------------------------------------------------------------------------------
+def summarize(ep: Episodes, expert: Episodes | None = None, interventions: int = 0) -> dict:
+    """The rollout record (same keys as evaluation.rollout.summarize) plus the rearrangement
+    measures: steps over the optimal steps on this trajectory, suboptimal decisions, Done on
+    an unsolved table, truncations, disturbances."""
+    n = len(ep.success)
+    ok = ep.success
+    lo, hi = wilson(int(ok.sum()), n)
+    if expert is not None:
+        both = ok & expert.success
+        over_expert = float(ep.steps[both].sum() / max(1, expert.steps[both].sum()))
+        extra = float((ep.steps[both] - expert.steps[both]).mean()) if both.any() else 0.0
+    else:
+        over_expert, extra = float("nan"), float("nan")
+    decisions = int(ep.steps.sum())
+    return {
+        "episodes": n,
+        "success": round(100 * float(ok.mean()), 3),
+        "ci_low": round(lo, 3),
+        "ci_high": round(hi, 3),
+        "mean_steps": round(float(ep.steps.mean()), 3),
+        "steps_over_expert": round(over_expert, 4),
+        "extra_steps_mean": round(extra, 3),
+        "steps_over_optimal": round(
+            float(ep.steps[ok].sum() / max(1, ep.optimal_ref[ok].sum())), 4
+        ),
+        "failures_recovered": int(ep.failures[ok].sum()),
+        "failures_total": int(ep.failures.sum()),
+        "disturbances_total": int(ep.disturbances.sum()),
+        "shield_interventions": int(interventions),
+        "inapplicable": int(ep.inapplicable.sum()),
+        "suboptimal_decisions": int(ep.suboptimal.sum()),
+        "optimal_decisions_pct": round(100 * (1 - ep.suboptimal.sum() / max(1, decisions)), 4),
+        "done_unsolved": int(ep.done_unsolved.sum()),
+        "truncated": int(ep.truncated.sum()),
+        "seconds": round(ep.seconds, 3),
+        "policy_seconds": round(ep.policy_seconds, 3),
+        "failing_traces": [
+            {
+                "episode": r,
+                "steps": int(ep.steps[r]),
+                "listing": "\n".join(f"{a};" + ("  // failed!" if f else "") for a, f in tr),
+            }
+            for r, tr in ep.trace.items()
+        ],
+    }
+
+
+# --- the table ---------------------------------------------------------------------------------
+SEEN = ((2, 10), (4, 10))
+UNSEEN = ((8, 10), (16, 10), (32, 16), (64, 16), (64, 32), (128, 32))
+TABLE_P = (0.0, 0.2, 0.45)
+TABLE_Q = (0.0, 0.05)
+
+
+def table_conditions(
+    sizes: Sequence[tuple[int, int]] = SEEN + UNSEEN,
+    ps: Sequence[float] = TABLE_P,
+    qs: Sequence[float] = TABLE_Q,
+    episodes: int = 1000,
+    swap_episodes: int = 10_000,
+) -> list[Condition]:
+    """The issue's table: every size at every p and q, then the thesis's swap at p 0.6."""
+    out = [Condition(n, g, p, q, episodes) for n, g in sizes for p in ps for q in qs]
+    if swap_episodes:
+        out.append(Condition(2, 10, 0.6, 0.0, swap_episodes, task="swap"))
+    return out
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A planner in the table: ``make(cond)`` builds it for a condition, or returns None where
+    it cannot run (a fixed-input network at another N); ``max_episodes`` caps slow ones and
+    ``max_cubes`` skips sizes they cannot finish."""
+
+    name: str
+    make: Callable[[Condition], RearrangePolicy | None]
+    max_episodes: int | None = None
+    max_cubes: int | None = None
+    interventions: Callable[[RearrangePolicy], int] = lambda _pol: 0
+
+
+def build_table(
+    entries: Sequence[Entry],
+    conditions: Sequence[Condition],
+    progress: Callable[[str], None] | None = None,
+) -> list[dict]:
+    """One row per (condition, planner), all on the same seeds; the expert runs on each
+    condition (and on each reduced episode count) to give ``steps_over_expert``."""
+    rows: list[dict] = []
+    for cond in conditions:
+        experts: dict[int, Episodes] = {}
+        for ent in entries:
+            row = {
+                "planner": ent.name,
+                "condition": cond.name,
+                "task": cond.task,
+                "n_cubes": cond.n_cubes,
+                "grid": cond.grid,
+                "p": cond.p,
+                "q": cond.q,
+                "budget": cond.budget,
+            }
+            pol = None if ent.max_cubes and cond.n_cubes > ent.max_cubes else ent.make(cond)
+            if pol is None:
+                rows.append({**row, "episodes": 0, "skipped": True})
+                continue
+            c = (
+                cond
+                if not ent.max_episodes
+                else replace(cond, episodes=min(cond.episodes, ent.max_episodes))
+            )
+            if c.episodes not in experts:
+                experts[c.episodes] = run_condition(ExpertPolicy(), c, traces=0)
+            ep = run_condition(pol, c)
+            rows.append({**row, **summarize(ep, experts[c.episodes], ent.interventions(pol))})
+            if progress:
+                r = rows[-1]
+                progress(
+                    f"{cond.name} {ent.name}: {r['success']} % ({r['ci_low']}) in {r['seconds']} s"
+                )
+    return rows
+
+
+def table_markdown(rows: Sequence[dict]) -> str:
+    """The README table: one line per condition and planner."""
+    head = (
+        "| condition | planner | episodes | success % | 95% CI | steps / expert | "
+        "steps / optimal | optimal decisions % | Done unsolved | inapplicable |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        if r.get("skipped"):
+            lines.append(f"| {r['condition']} | {r['planner']} | — | — | — | — | — | — | — | — |")
+            continue
+        lines.append(
+            f"| {r['condition']} | {r['planner']} | {r['episodes']} | {r['success']} | "
+            f"{r['ci_low']:.2f}-{r['ci_high']:.2f} | {r['steps_over_expert']} | "
+            f"{r['steps_over_optimal']} | {r['optimal_decisions_pct']} | {r['done_unsolved']} | "
+            f"{r['inapplicable']} |"
+        )
+    return head + "\n".join(lines) + "\n"
