@@ -107,10 +107,9 @@ def test_train_refuses_data_of_another_grid_for_evaluate(tmp_path: Path, capsys,
 
 
 def test_every_verb_has_help(capsys) -> None:  # noqa: ANN001
-    from neuroplanner.cli import COMMANDS, build_parser
+    from neuroplanner.cli import VERBS
 
-    build_parser()
-    for verb in COMMANDS:
+    for verb in VERBS:
         with pytest.raises(SystemExit) as e:
             main([verb, "--help"])
         assert e.value.code == 0

@@ -9,7 +9,7 @@ from neuroplanner.evaluation.rollout import (
     NetworkPolicy,
     expert_policy,
     run_episodes,
-    summarize,
+    summarize_rollouts,
     wilson,
 )
 from neuroplanner.online.planner import load_planner
@@ -70,7 +70,7 @@ def test_expert_oracle_always_succeeds_in_the_harness() -> None:
     from neuroplanner.world.domain import Domain
 
     recs = run_episodes(expert_policy(Encoding(Domain())), 200, FailureModel(0.45), 1000, seed=5)
-    s = summarize(recs, 0)
+    s = summarize_rollouts(recs, 0)
     assert s["success"] == 100.0 and s["steps_over_expert"] == 1.0
     assert s["failures_recovered"] == s["failures_total"] > 0
 

@@ -1,9 +1,9 @@
 """Generate, save and load datasets: a directory of ``meta.json`` plus one ``.npy`` per array.
 
-Swap episodes are simulated for all episodes at once with numpy (one vector step per timestep),
-with exactly the semantics of :func:`neuroplanner.expert.run_expert`; a test replays every
-generated episode through the scalar domain and expert to prove it. Episodes are split by
-episode (train | val | test, in that order on disk).
+Swap episodes come from :func:`neuroplanner.data.simulate.simulate_swap`, a vectorised copy of
+the scalar expert and failure model (a test replays every episode through them); the limit cases
+come from the scalar expert itself. Episodes are split by episode (train | val | test, in that
+order on disk).
 """
 
 from __future__ import annotations
@@ -19,7 +19,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from neuroplanner.data.encoding import NULL, Encoding
+from neuroplanner.data.encoding import Encoding
+from neuroplanner.data.simulate import padded, simulate_swap
+from neuroplanner.data.spec import TASKS
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import _umask
 from neuroplanner.world.domain import Domain, FailureModel, random_swap_task, swap_task
@@ -27,8 +29,6 @@ from neuroplanner.world.expert import Episode, run_expert
 
 FORMAT_VERSION = 1
 SWAP_ARRAYS = ("obs", "action", "args", "mask", "failed", "move", "length")
-ECHO_TASKS = ("echo", "echo-single", "echo-discrete", "echo-variable")
-TASKS = ("swap", *ECHO_TASKS)
 OVERLONG = ("resample", "truncate")
 PLAN_STEPS = 7  # six primitives and Done
 
@@ -37,7 +37,7 @@ PLAN_STEPS = 7  # six primitives and Done
 class GenConfig:
     """Everything that decides a dataset's bytes."""
 
-    task: str = "swap"
+    task: str = field(default="swap", metadata={"choices": TASKS})
     """swap, or one of the App. A.1 echo tasks: echo, echo-single, echo-discrete, echo-variable"""
     continuous: bool = False
     """continuous domain [0,1]^2 instead of the grid"""
@@ -51,13 +51,13 @@ class GenConfig:
     """padded sequence length (thesis: 30; 100 for the long test)"""
     seed: int = 0
     """seed of every random draw"""
-    split: tuple[float, float, float] = (0.6, 0.2, 0.2)
+    split: tuple[float, float, float] = field(default=(0.6, 0.2, 0.2), metadata={"sep": "/"})
     """train / validation / test fractions, by episode"""
     augment: float = 0.0
     """fraction of limit-case episodes added to the training split (thesis §4.2.6: up to 0.05)"""
     limit_cases: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     """which plan primitives (0..5) the limit cases make fail"""
-    overlong: str = "resample"
+    overlong: str = field(default="resample", metadata={"choices": OVERLONG})
     """episodes longer than maxlen: resample (drop and draw another) or truncate (keep, no Done)"""
     delay: int = 3
     """echo tasks: output delay in steps"""
@@ -122,103 +122,10 @@ class Dataset:
         return hashlib.sha256(json.dumps(self.meta["sha256"], sort_keys=True).encode()).hexdigest()
 
 
-# --- vectorised swap simulation -------------------------------------------------------------------
-def _sample_positions(domain: Domain, rng: np.random.Generator, n: int) -> np.ndarray:
-    if domain.continuous:
-        return rng.random((n, 2), dtype=np.float32)
-    return rng.integers(0, domain.grid, size=(n, 2)).astype(np.float32)
-
-
-def _collide(domain: Domain, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    if domain.continuous:
-        return (np.abs(a - b) < domain.cell_width).all(-1)
-    return (a == b).all(-1)
-
-
-def _sample_clear(domain: Domain, rng: np.random.Generator, avoid: list[np.ndarray]) -> np.ndarray:
-    """For each row, a random position colliding with none of the rows of ``avoid``."""
-    n = len(avoid[0]) if avoid else 0
-    out = _sample_positions(domain, rng, n)
-    bad = np.zeros(n, dtype=bool)
-    for a in avoid:
-        bad |= _collide(domain, out, a)
-    while bad.any():
-        idx = np.flatnonzero(bad)
-        out[idx] = _sample_positions(domain, rng, len(idx))
-        bad[:] = False
-        for a in avoid:
-            bad[idx] = bad[idx] | _collide(domain, out[idx], a[idx])
-    return out
-
-
-def _padded(n: int, maxlen: int, enc: Encoding) -> dict[str, np.ndarray]:
-    """Empty episode arrays: null observations, -1 actions, nothing unmasked."""
-    return {
-        "obs": np.full((n, maxlen, enc.n_obs), NULL, dtype=np.float32),
-        "action": np.full((n, maxlen), -1, dtype=np.int8),
-        "args": np.full((n, maxlen, 2), NULL, dtype=np.float32),
-        "mask": np.zeros((n, maxlen), dtype=bool),
-        "failed": np.zeros((n, maxlen), dtype=bool),
-        "move": np.full((n, maxlen), -1, dtype=np.int8),
-    }
-
-
-def simulate_swap(
-    domain: Domain, n: int, p: float, maxlen: int, rng: np.random.Generator
-) -> dict[str, np.ndarray]:
-    """``n`` swap episodes of the expert under Bernoulli(p) failures, ``maxlen`` steps at most."""
-    enc = Encoding(domain)
-    a0 = _sample_positions(domain, rng, n)
-    b0 = _sample_clear(domain, rng, [a0])
-    temp = _sample_clear(domain, rng, [a0, b0])
-    pos = np.stack([a0, b0], 1)  # (n, 2 cubes, 2)
-    mcube = np.array([0, 1, 0])
-    mtarget = np.stack([temp, a0, b0], 1)  # (n, 3 moves, 2)
-    held = np.full(n, -1, dtype=np.int64)
-    k = np.zeros(n, dtype=np.int64)
-    live = np.ones(n, dtype=bool)
-    rows = np.arange(n)
-    out = _padded(n, maxlen, enc)
-    hm = enc.held_marker()
-    for t in range(maxlen):
-        obs = out["obs"][:, t]
-        for c in range(2):
-            obs[:, 2 * c : 2 * c + 2] = np.where((held == c)[:, None], hm, pos[:, c])
-        obs[:, 4] = held >= 0
-        if t == 0:
-            obs[:, 5:7] = temp
-        kc = np.minimum(k, 2)
-        target = mtarget[rows, kc]
-        holding = held >= 0
-        act = np.where(holding, enc.place_class, np.where(k >= 3, enc.done_class, mcube[kc]))
-        fail = (rng.random(n) < p) & live & (act != enc.done_class)
-        out["action"][:, t] = np.where(live, act, -1)
-        out["move"][:, t] = np.where(live, k, -1)
-        out["mask"][:, t] = live
-        out["failed"][:, t] = fail
-        is_place = live & holding
-        out["args"][:, t] = np.where(is_place[:, None], target, NULL)
-        ok_pick = live & ~holding & (k < 3) & ~fail
-        ok_place = is_place & ~fail
-        bad_place = is_place & fail
-        held_c = np.maximum(held, 0)
-        if bad_place.any():
-            idx = np.flatnonzero(bad_place)
-            other = pos[idx, 1 - held_c[idx]]
-            pos[idx, held_c[idx]] = _sample_clear(domain, rng, [target[idx], other])
-        pos[ok_place, held_c[ok_place]] = target[ok_place]
-        k = k + ok_place
-        held = np.where(ok_pick, mcube[kc], np.where(is_place, -1, held))
-        live = live & (act != enc.done_class)
-    out["length"] = out["mask"].sum(1).astype(np.int16)
-    out["finished"] = ~live
-    return out
-
-
 def episodes_to_arrays(episodes: list[Episode], enc: Encoding, maxlen: int) -> dict:
     """Scalar :class:`Episode` objects -> the same padded arrays as :func:`simulate_swap`."""
     n = len(episodes)
-    out = _padded(n, maxlen, enc)
+    out = padded(n, maxlen, enc)
     for i, ep in enumerate(episodes):
         for t, (s, a) in enumerate(zip(ep.states[:maxlen], ep.actions[:maxlen], strict=True)):
             out["obs"][i, t] = enc.compact_obs(s, ep.task.temp if t == 0 else None)
@@ -352,6 +259,19 @@ def is_dataset(path: Path) -> bool:
     return (Path(path) / "meta.json").exists()
 
 
+def generate_to(
+    cfg: GenConfig, out: Path, *, overwrite: bool = False, progress: bool = False
+) -> Dataset:
+    """Generate ``cfg``'s dataset and save it at ``out``; an occupied ``out`` is refused before
+    any episode is simulated (unless ``overwrite``)."""
+    out = Path(out)
+    if out.exists() and not overwrite and (is_dataset(out) or any(out.iterdir())):
+        raise NeuroplannerError(f"{out} already holds files: pass --overwrite to replace it")
+    ds = generate(cfg, progress=progress)
+    save(ds, out, overwrite=overwrite)
+    return ds
+
+
 def save(ds: Dataset, out: Path, overwrite: bool = False) -> None:
     """Write atomically: a temp directory beside ``out``, renamed into place when complete."""
     out = Path(out)
@@ -430,4 +350,4 @@ def swap_episode(ds: Dataset, i: int) -> dict:
     }
 
 
-__all__ = ["Dataset", "GenConfig", "generate", "load", "save", "simulate_swap"]
+__all__ = ["Dataset", "GenConfig", "generate", "generate_to", "load", "save", "simulate_swap"]

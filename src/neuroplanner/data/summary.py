@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
-from neuroplanner.data.dataset import Dataset, swap_episode
+from neuroplanner.data.dataset import Dataset, load, swap_episode
+from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.render import board, listing
 
 
-def summarize(ds: Dataset) -> dict:
+def summarize_dataset(ds: Dataset) -> dict:
     """Counts per split, episode-length histogram and failure statistics, as plain data."""
     meta = ds.meta
     out = {
@@ -90,6 +92,28 @@ def format_episode(ds: Dataset, i: int, boards: bool = True) -> str:
         parts += ["initial board:", board(dom, ep["states"][0], task.temp if task else None)]
         parts += ["final board (before Done):", board(dom, ep["states"][-1])]
     return "\n".join(parts)
+
+
+def show(
+    data: Path, *, episode: int | None = None, plot: Path | None = None, as_json: bool = False
+) -> tuple[str, list[Path]]:
+    """What ``neuroplanner show`` prints (the summary, as text or JSON, and an episode) and the
+    files it wrote (the length histogram)."""
+    ds = load(data)
+    s = summarize_dataset(ds)
+    if episode is not None and not 0 <= episode < ds.meta["episodes"]:
+        raise NeuroplannerError(f"episode {episode} out of range 0..{ds.meta['episodes'] - 1}")
+    if as_json:
+        text = json.dumps(s, indent=2)
+    else:
+        text = format_summary(s)
+        if episode is not None and ds.meta["task"] == "swap":
+            text += "\n" + format_episode(ds, episode)
+    written = []
+    if plot is not None and "length" in s:
+        plot_lengths(s, plot)
+        written.append(plot)
+    return text, written
 
 
 def plot_lengths(s: dict, path: Path) -> None:

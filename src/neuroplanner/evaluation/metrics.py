@@ -9,13 +9,16 @@ on place steps the cell), so they equal what the online planner API scores.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
 from neuroplanner.data.dataset import Dataset, GenConfig, generate
-from neuroplanner.data.encoding import Encoding
+from neuroplanner.data.spec import TaskSpec
+from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import PlannerNet, predict
-from neuroplanner.training.tensors import Batch, check_compatible, task_spec, to_batch
+from neuroplanner.training.tensors import Batch, check_compatible, to_batch
 
 LONG_SEED = 4_270_000  # the fixed seed of the §4.2.7 generalization set, disjoint from training
 
@@ -63,7 +66,7 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
                 within_0_01=round(100 * float((err < 0.01).mean()), 3),
             )
         return res
-    enc = Encoding(_domain(meta["encoding"]))
+    enc = TaskSpec.of_checkpoint(meta).encoding
     act_ok = pred["action"] == tg["action"]
     place = mask & (tg["action"] == enc.place_class)
     res["action_acc"] = _pct(act_ok, mask)
@@ -94,18 +97,12 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
     return res
 
 
-def _domain(enc: dict):  # noqa: ANN202 - a Domain
-    from neuroplanner.world.domain import Domain
-
-    return Domain(enc["grid"], enc["continuous"])
-
-
 def long_set_config(meta: dict, episodes: int = 1000) -> GenConfig:
     """The §4.2.7 generalization set: maxlen 100, p 0.45, a fixed seed."""
-    enc = meta["encoding"]
+    spec = TaskSpec.of_checkpoint(meta)
     return GenConfig(
-        grid=enc["grid"],
-        continuous=enc["continuous"],
+        grid=spec.grid,
+        continuous=spec.continuous,
         episodes=episodes,
         p=0.45,
         maxlen=100,
@@ -118,9 +115,22 @@ def evaluate(model: PlannerNet, meta: dict, ds: Dataset | None, long_set: bool =
     """Test-split metrics, plus the long generalization set for swap models."""
     out: dict = {}
     if ds is not None:
-        check_compatible(model.cfg, task_spec(ds.meta))
+        check_compatible(model.cfg, TaskSpec.of_dataset(ds.meta))
         out["test"] = evaluate_batch(model, meta, to_batch(ds, "test"))
     if long_set and meta["encoding"]["kind"] == "swap":
         long_ds = generate(long_set_config(meta))
         out["long"] = evaluate_batch(model, meta, to_batch(long_ds, "test"))
     return out
+
+
+def evaluate_run(run: Path, data: Path | None = None, long_set: bool = True) -> dict:
+    """``neuroplanner evaluate``: the checkpoint at ``run`` on ``data``'s test split and on the
+    long set."""
+    from neuroplanner.data.dataset import load
+    from neuroplanner.training.checkpoint import load_model
+
+    if not Path(run).exists():
+        raise NeuroplannerError(f"no run at {run}")
+    model, meta = load_model(run)
+    ds = load(data) if data is not None else None
+    return evaluate(model, meta, ds, long_set=long_set)

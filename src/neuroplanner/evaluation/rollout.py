@@ -8,16 +8,16 @@ as long as two planners take the same actions. Network decisions are batched acr
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm import tqdm
 
+from neuroplanner.evaluation.policies import BatchPolicy, NetworkPolicy, Policy, expert_policy
 from neuroplanner.online.planner import Planner
-from neuroplanner.world.domain import Action, FailureModel, Pos, Primitive, State, swap_task
+from neuroplanner.world.domain import Action, FailureModel, Primitive
 from neuroplanner.world.env import CubeSwap
-from neuroplanner.world.expert import Expert, expected_length
+from neuroplanner.world.expert import expected_length
 from neuroplanner.world.render import listing
 
 STRESS: dict[str, FailureModel] = {
@@ -32,61 +32,6 @@ STRESS: dict[str, FailureModel] = {
     "alternating": FailureModel(rule="alternating"),
 }
 SWEEP_P = (0.0, 0.1, 0.2, 0.3, 0.45, 0.6)
-
-
-class BatchPolicy:
-    """Adapts a per-row decision function (expert, replanner) to the batched harness."""
-
-    def __init__(
-        self,
-        name: str,
-        decide: Callable[[int, State, Pos | None], Action],
-        reset: Callable[[], None],
-        encoding,
-    ) -> None:  # noqa: ANN001
-        self.name, self._decide, self._reset, self.encoding = name, decide, reset, encoding
-        self.interventions = 0
-
-    def reset(self) -> None:
-        self._reset()
-
-    def act(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
-        out = []
-        for r, o in zip(rows, obs, strict=True):
-            state, temp = self.encoding.state_of(o)
-            out.append(self._decide(int(r), state, temp))
-        return out
-
-
-class NetworkPolicy:
-    name = "network"
-
-    def __init__(self, planner: Planner, name: str = "network") -> None:
-        self.planner, self.name = planner, name
-
-    def reset(self) -> None:
-        self.planner.reset()
-
-    @property
-    def interventions(self) -> int:
-        return self.planner.interventions
-
-    def act(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
-        return [d.action for d in self.planner.act_batch(obs, rows)]
-
-
-def expert_policy(encoding) -> BatchPolicy:  # noqa: ANN001
-    """The oracle: the expert, its task read off each episode's first observation."""
-    experts: dict[int, Expert] = {}
-
-    def decide(row: int, state: State, temp: Pos | None) -> Action:
-        if row not in experts:
-            experts[row] = Expert(encoding.domain)
-            a0, b0 = state.positions[0], state.positions[1]
-            experts[row].reset(swap_task(a0, b0, temp))  # type: ignore[arg-type]
-        return experts[row].act(state)
-
-    return BatchPolicy("expert", decide, experts.clear, encoding)
 
 
 @dataclass
@@ -112,11 +57,11 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def run_episodes(
-    policy,
+    policy: Policy,
     n: int,
     failures: FailureModel,
     budget: int,
-    seed: int,  # noqa: ANN001
+    seed: int,
     grid: int = 10,
     continuous: bool = False,
     progress: bool = False,
@@ -156,7 +101,7 @@ def run_episodes(
     return recs
 
 
-def summarize(
+def summarize_rollouts(
     recs: list[EpisodeRecord], interventions: int, budgets: tuple[int, ...] = (), n_traces: int = 3
 ) -> dict:
     """Success with its 95 % interval, steps against the expert's, recoveries, traces."""
@@ -243,3 +188,19 @@ def stress_suite(run, episodes: int = 100, seed: int = 50_000) -> dict:  # noqa:
         "worst_success": per[worst],
         "conditions": per,
     }
+
+
+__all__ = [
+    "STRESS",
+    "SWEEP_P",
+    "BatchPolicy",
+    "EpisodeRecord",
+    "NetworkPolicy",
+    "Policy",
+    "expert_policy",
+    "run_episodes",
+    "stepwise_accuracy",
+    "stress_suite",
+    "summarize_rollouts",
+    "wilson",
+]

@@ -290,19 +290,16 @@ def _ensure_data(out: Path, gen: GenConfig) -> Path:
 
 def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
     """Train (or reuse, or resume) the run of ``e``; returns its directory and seconds spent."""
-    from neuroplanner.networks.model import ModelConfig
-    from neuroplanner.training.tensors import pointer_slots, task_spec
-    from neuroplanner.training.train import TrainConfig, train
+    from neuroplanner.data.spec import TaskSpec
+    from neuroplanner.networks.config import Architecture, ModelConfig
+    from neuroplanner.training.config import TrainConfig
+    from neuroplanner.training.train import train
 
     ds = load(_data_dir(out, e.gen))
     run = out / "runs" / e.run_key
     t0 = time.perf_counter()
     if not (run / "summary.json").exists():
-        spec = task_spec(ds.meta, e.view)
-        model = dict(e.model)
-        if model.pop("pointer", False):
-            model["pointer"] = pointer_slots(ds.meta, model.get("memory", False))
-        mc = ModelConfig(spec["n_input"], spec["heads"], **model)
+        mc = ModelConfig.build(TaskSpec.of_dataset(ds.meta, e.view), Architecture(**e.model))
         tc = TrainConfig(**{**DEFAULT_TRAIN, **e.train, "seed": e.gen.seed})
         train(ds, run, mc, tc, resume=True, view=e.view)
         write_json(run / "train_seconds.json", {"seconds": round(time.perf_counter() - t0, 1)})
@@ -345,24 +342,16 @@ def _run_one(job: tuple[str, str]) -> dict:
 
 def _online(run: Path, out: Path, e: Experiment) -> dict:
     """Closed-loop success (shield off), stepwise accuracy through the planner API, stress."""
+    from neuroplanner.evaluation.closed_loop import RolloutConfig, closed_loop
     from neuroplanner.evaluation.metrics import long_set_config
-    from neuroplanner.evaluation.rollout import (
-        NetworkPolicy,
-        run_episodes,
-        stepwise_accuracy,
-        stress_suite,
-        summarize,
-    )
+    from neuroplanner.evaluation.rollout import stepwise_accuracy, stress_suite
     from neuroplanner.online.planner import load_planner
-    from neuroplanner.world.domain import FailureModel
 
     res: dict = {}
     for p in e.closed_loop:
-        planner = load_planner(run, shield=False, batch=e.closed_episodes)
-        recs = run_episodes(
-            NetworkPolicy(planner), e.closed_episodes, FailureModel(p), 1000, seed=10_000
-        )
-        res[f"closed_p{p}"] = summarize(recs, planner.interventions, n_traces=1)
+        cfg = RolloutConfig(episodes=e.closed_episodes, p=p, shield=False, seed=10_000, traces=1)
+        (row,) = closed_loop(str(run), cfg).rows
+        res[f"closed_p{p}"] = row
     if e.group == "beyond":
         planner = load_planner(run, shield=False)
         test = load(_ensure_data(out, SECTION_425)).split("test")

@@ -7,8 +7,6 @@ proves it). Shapes: B batch, T time, F input features, U units.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -16,42 +14,9 @@ from torch import nn
 
 from neuroplanner.data.encoding import Head
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.networks.config import ModelConfig
 
 State = tuple[torch.Tensor, ...]
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """The architecture; saved with every checkpoint so that it describes itself."""
-
-    n_input: int
-    """width of the encoded observation"""
-    heads: tuple[Head, ...]
-    """output heads: the action softmax and the argument heads"""
-    core: str = "lstm"
-    """lstm | gru (thesis App. A) | mlp (feed-forward, needs memory=True to see the task)"""
-    layers: int = 3
-    """stacked recurrent layers (thesis: 1, 3, 5)"""
-    units: int = 50
-    """units per layer (thesis: 50)"""
-    memory: bool = False
-    """feed the first observation back at every step: an external memory of the task"""
-    pointer: tuple[tuple[int, int], ...] = ()
-    """if set, arg_x/arg_y point at one of these cells of the core input, (x, y) one-hot
-    offsets, instead of classifying the grid: the argument is copied from what was seen"""
-    compare: bool = False
-    """also feed the core the dot products of every pair of those cells (the scores a
-    dot-product attention over the seen cells computes): 2 means the same cell"""
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> ModelConfig:
-        d = dict(d)
-        d["heads"] = tuple(Head(**h) for h in d["heads"])
-        d["pointer"] = tuple(tuple(p) for p in d.get("pointer", ()))
-        return cls(**d)
 
 
 class PlannerNet(nn.Module):

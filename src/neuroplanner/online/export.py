@@ -33,10 +33,12 @@ def state_names(model: PlannerNet) -> list[str]:
     return [*rec, "first_obs", "seen"]
 
 
-def export_onnx(run: Path, path: Path) -> dict:
+def export_onnx(run: Path, path: Path, *, overwrite: bool = False) -> dict:
     """Write the ONNX file and check it against torch on random inputs (tolerance 1e-5)."""
     import warnings
 
+    if Path(path).exists() and not overwrite:
+        raise NeuroplannerError(f"{path} exists: remove it or choose another path")
     try:
         import onnxruntime as ort
     except ImportError:

@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from neuroplanner.data.encoding import Encoding
+from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import NumpyStepper, PlannerNet
-from neuroplanner.networks.npi import NPIExecutor
+from neuroplanner.online.npi import NPIExecutor
 from neuroplanner.online.shield import place_cells
 from neuroplanner.training.checkpoint import load_model
-from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, State
+from neuroplanner.world.domain import CUBE_NAMES, Action, Pos, State
 
 Observation = np.ndarray | Mapping[str, Any]
 
@@ -38,22 +38,21 @@ class Planner:
     """Batched online planner over ``batch`` independent episodes (``act`` uses row 0)."""
 
     def __init__(self, model: PlannerNet, meta: dict, shield: bool = True, batch: int = 1):
-        enc = meta["encoding"]
-        if enc.get("kind") != "swap":
-            raise NeuroplannerError(f"this checkpoint was trained on {enc.get('kind')!r}, not swap")
+        spec = TaskSpec.of_checkpoint(meta)
+        if not spec.is_swap:
+            raise NeuroplannerError(f"this checkpoint was trained on {spec.task!r}, not swap")
         self.model = model
         self.net = NumpyStepper(model)
         self.meta = meta
-        self.domain = Domain(enc["grid"], enc["continuous"])
-        self.encoding = Encoding(self.domain, enc.get("n_cubes", 2))
+        self.spec = spec
+        self.domain = spec.domain
+        self.encoding = spec.encoding
         self.shield = shield
         self.batch = batch
         n = 2 * self.encoding.n_cubes
         self._coord_cols = np.r_[0:n, n + 1 : n + 3]
         self.npi = (
-            NPIExecutor(self.net, self.encoding, batch, shield)
-            if enc.get("view") == "npi"
-            else None
+            NPIExecutor(self.net, self.encoding, batch, shield) if spec.view == "npi" else None
         )
         self.reset()
 

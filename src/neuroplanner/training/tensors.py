@@ -7,10 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from neuroplanner.data import npi_traces
 from neuroplanner.data.dataset import Dataset
-from neuroplanner.data.encoding import Encoding, Head
+from neuroplanner.data.encoding import Head
+from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks import npi
 from neuroplanner.networks.model import ModelConfig, PlannerNet, head_loss, predict
 
 
@@ -42,64 +43,25 @@ class Batch:
         )
 
 
-VIEWS = ("flat", "npi")
-
-
 def task_spec(meta: dict, view: str = "flat") -> dict:
-    """What a model for this dataset looks like: input width, heads, encoding description.
-
-    ``view`` is how a swap dataset is read: ``flat`` (one sequence per episode, the thesis) or
-    ``npi`` (the execution traces of the hierarchical programs, see
-    :mod:`neuroplanner.networks.npi`).
-    """
-    cfg = meta["config"]
-    task = meta["task"]
-    if view not in VIEWS:
-        raise NeuroplannerError(f"unknown view {view!r}: use one of {list(VIEWS)}")
-    if task == "swap":
-        enc = Encoding(_domain(cfg))
-        if view == "npi":
-            return {
-                "n_input": enc.n_input + npi.extra_width(enc),
-                "heads": npi.heads(enc),
-                "encoding": {**enc.describe(), "view": "npi"},
-            }
-        return {"n_input": enc.n_input, "heads": enc.heads, "encoding": enc.describe()}
-    if view != "flat":
-        raise NeuroplannerError(f"the {task} task has no {view} view")
-    k = cfg["grid"]
-    heads = {
-        "echo": (1, Head("echo", "regress", 1)),
-        "echo-single": (1, Head("echo", "regress", 1)),
-        "echo-discrete": (k, Head("echo", "class", k)),
-        "echo-variable": (k + 1, Head("echo", "class", k + 1)),
-    }
-    if task not in heads:
-        raise NeuroplannerError(f"unknown task {task!r} in dataset metadata")
-    n_in, head = heads[task]
-    return {"n_input": n_in, "heads": (head,), "encoding": {"kind": task, "grid": k}}
+    """The dataset's :class:`TaskSpec` as the dict older callers read (``n_input``, ``heads``,
+    ``encoding``); new code uses ``TaskSpec.of_dataset`` directly."""
+    spec = TaskSpec.of_dataset(meta, view)
+    return {"n_input": spec.n_input, "heads": spec.heads, "encoding": spec.describe()}
 
 
 def pointer_slots(meta: dict, memory: bool) -> tuple[tuple[int, int], ...]:
     """The cells a pointer head may copy from, for a discrete swap dataset."""
-    cfg = meta["config"]
-    if meta["task"] != "swap" or cfg["continuous"]:
-        raise NeuroplannerError("pointer heads need the discrete swap task")
-    return Encoding(_domain(cfg)).cell_slots(memory)
-
-
-def _domain(cfg: dict):  # noqa: ANN202 - a Domain
-    from neuroplanner.world.domain import Domain
-
-    return Domain(cfg["grid"], cfg["continuous"])
+    return TaskSpec.of_dataset(meta).pointer_slots(memory)
 
 
 def to_batch(ds: Dataset, split: str, view: str = "flat") -> Batch:
     """The whole split as tensors."""
     a = ds.split(split)
     mask = np.asarray(a["mask"])
+    spec = TaskSpec.of_dataset(ds.meta, view)
     if view == "npi":
-        tr = npi.trace_arrays(Encoding(_domain(ds.meta["config"])), a)
+        tr = npi_traces.trace_arrays(spec.encoding, a)
         m = tr.pop("mask")
         x = tr.pop("x")
         return Batch(
@@ -108,8 +70,8 @@ def to_batch(ds: Dataset, split: str, view: str = "flat") -> Batch:
             {k: torch.from_numpy(m.copy()) for k in tr},
             torch.from_numpy(m),
         )
-    if ds.meta["task"] == "swap":
-        enc = Encoding(_domain(ds.meta["config"]))
+    if spec.is_swap:
+        enc = spec.encoding
         x = enc.encode_obs(np.asarray(a["obs"]))
         action = np.where(mask, np.asarray(a["action"]), 0)
         targets = enc.targets(action, np.asarray(a["args"]))
@@ -128,11 +90,11 @@ def to_batch(ds: Dataset, split: str, view: str = "flat") -> Batch:
     )
 
 
-def check_compatible(model_cfg: ModelConfig, spec: dict) -> None:
+def check_compatible(model_cfg: ModelConfig, spec: TaskSpec) -> None:
     """A dataset of another domain, grid or task than the model is refused."""
-    if model_cfg.n_input != spec["n_input"] or tuple(model_cfg.heads) != tuple(spec["heads"]):
+    if model_cfg.n_input != spec.n_input or tuple(model_cfg.heads) != tuple(spec.heads):
         raise NeuroplannerError(
-            f"the data ({spec['encoding']}) does not match the model "
+            f"the data ({spec.describe()}) does not match the model "
             f"(input {model_cfg.n_input}, heads {[f'{h.name}:{h.size}' for h in model_cfg.heads]})"
         )
 

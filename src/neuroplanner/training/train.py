@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -19,52 +19,16 @@ import torch
 from tqdm import tqdm
 
 from neuroplanner.data.dataset import Dataset
+from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json, write_text
-from neuroplanner.networks.model import ModelConfig, PlannerNet, n_params
+from neuroplanner.networks.config import Architecture, ModelConfig
+from neuroplanner.networks.model import PlannerNet, n_params
 from neuroplanner.training.checkpoint import BEST, load_tensors, read_meta, save_checkpoint
-from neuroplanner.training.tensors import Batch, head_metrics, primary_metric, task_spec, to_batch
+from neuroplanner.training.config import TrainConfig
+from neuroplanner.training.tensors import Batch, head_metrics, primary_metric, to_batch
 
 LAST = "last.safetensors"
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """How to train; saved in every checkpoint."""
-
-    batch_size: int = 4
-    """examples per step (thesis: 4)"""
-    epochs: int = 100
-    """maximum epochs (thesis: 100, early-stopped around 25)"""
-    lr: float = 1e-3
-    """Adam learning rate (Keras default 0.001)"""
-    patience: int = 10
-    """epochs without a better validation score before stopping"""
-    seed: int = 0
-    """seed of the initial weights and of the batch order"""
-    weights: tuple[tuple[str, float], ...] = ()
-    """loss weight per head, e.g. (("action", 1.0), ("arg_x", 0.5))"""
-    threads: int = 1
-    """torch CPU threads; tiny batches run fastest on one"""
-    schedule: str = "constant"
-    """learning-rate schedule over the epochs: constant (thesis) or cosine (decays to 0)"""
-    monitor: str = "action"
-    """what early stopping watches on validation: action (the action accuracy, thesis) or all
-    (the mean accuracy of every class head, for tasks whose action head saturates at once)"""
-
-    def validate(self) -> None:
-        if self.batch_size < 1:
-            raise NeuroplannerError(f"batch size must be at least 1, got {self.batch_size}")
-        if self.epochs < 1:
-            raise NeuroplannerError(f"epochs must be at least 1, got {self.epochs}")
-        if not self.lr > 0:
-            raise NeuroplannerError(f"learning rate must be positive, got {self.lr}")
-        if self.schedule not in ("constant", "cosine"):
-            raise NeuroplannerError(f"schedule must be constant or cosine, got {self.schedule!r}")
-        if self.monitor not in ("action", "all"):
-            raise NeuroplannerError(f"monitor must be action or all, got {self.monitor!r}")
-        if self.patience < 1:
-            raise NeuroplannerError(f"patience must be at least 1, got {self.patience}")
 
 
 def _opt_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], list]:
@@ -94,7 +58,7 @@ def train(
     ds: Dataset,
     out: Path,
     model_cfg: ModelConfig | None = None,
-    cfg: TrainConfig = TrainConfig(),
+    cfg: TrainConfig | None = None,
     resume: bool = False,
     progress: bool = False,
     stop_after: int | None = None,
@@ -104,11 +68,12 @@ def train(
 
     ``stop_after`` ends the run after that many epochs as if it had been killed (for tests).
     """
+    cfg = cfg or TrainConfig()
     cfg.validate()
     out = Path(out)
-    spec = task_spec(ds.meta, view)
-    model_cfg = model_cfg or ModelConfig(spec["n_input"], spec["heads"])
-    model_cfg = replace(model_cfg, n_input=spec["n_input"], heads=spec["heads"])
+    spec = TaskSpec.of_dataset(ds.meta, view)
+    model_cfg = model_cfg or ModelConfig.build(spec, Architecture())
+    model_cfg = replace(model_cfg, n_input=spec.n_input, heads=spec.heads)
     if (out / BEST).exists() and not resume:
         raise NeuroplannerError(f"{out} already holds a run: pass --resume or choose another --out")
     torch.set_num_threads(cfg.threads)
@@ -124,7 +89,7 @@ def train(
         raise NeuroplannerError("the dataset needs at least one train and one validation episode")
     base_meta = {
         "model": model_cfg.to_dict(),
-        "encoding": spec["encoding"],
+        "encoding": spec.describe(),
         "train": asdict(cfg),
         "data": {
             "fingerprint": ds.fingerprint,
@@ -185,6 +150,33 @@ def train(
     best = state["history"][state["best_epoch"] - 1] if state["history"] else {}
     summary = {"best_epoch": state["best_epoch"], "epochs": state["epoch"], "best": best}
     write_json(out / "summary.json", summary)
+    return summary
+
+
+def train_run(
+    data: Path,
+    out: Path,
+    arch: Architecture,
+    cfg: TrainConfig,
+    *,
+    view: str = "flat",
+    resume: bool = False,
+    progress: bool = False,
+) -> dict:
+    """``neuroplanner train``: load the dataset at ``data``, resolve ``arch`` against it, train
+    into ``out`` and draw the training curves; returns :func:`train`'s summary."""
+    from neuroplanner.data.dataset import load
+    from neuroplanner.plots import training_curves
+
+    if not Path(data).exists():
+        raise NeuroplannerError(f"no dataset at {data}: run `neuroplanner generate` first")
+    arch.validate()
+    cfg.validate()
+    ds = load(data)
+    model_cfg = ModelConfig.build(TaskSpec.of_dataset(ds.meta, view), arch)
+    summary = train(ds, out, model_cfg, cfg, resume=resume, progress=progress, view=view)
+    history = json.loads((Path(out) / "metrics.json").read_text())
+    training_curves(history, Path(out), title=str(out))
     return summary
 
 

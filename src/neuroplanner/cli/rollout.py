@@ -1,0 +1,33 @@
+"""``neuroplanner rollout``: closed-loop task success under failures, every option a
+:class:`~neuroplanner.evaluation.closed_loop.RolloutConfig` field."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from neuroplanner.cli.flags import add_flags, build
+from neuroplanner.evaluation.closed_loop import RolloutConfig
+
+HELP = "closed-loop task success under failures"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run", help="run directory, models/NAME or checkpoint; or 'expert'")
+    add_flags(p, RolloutConfig)
+    p.add_argument("--plot", type=Path, default=None, help="with --sweep: PNG of success vs p")
+    p.add_argument("--gif", type=Path, default=None, help="write episode 0 as an animated GIF")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def run(a: argparse.Namespace) -> int:
+    from neuroplanner.evaluation.closed_loop import closed_loop
+
+    report = closed_loop(
+        a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot, progress=sys.stderr.isatty()
+    )
+    for line in report.written:
+        print(line, file=sys.stderr)
+    print(report.to_json() if a.json else report.text())
+    return 0

@@ -1,0 +1,48 @@
+"""``neuroplanner train``: a planner network on a dataset. The defaults are the thesis's §4.2.5
+setup (a 3x50 LSTM, batch 4, Adam 1e-3, early stopping with patience 25)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from neuroplanner.cli.flags import add_flags, build
+from neuroplanner.data.spec import VIEWS
+from neuroplanner.networks.config import Architecture
+from neuroplanner.training.config import TrainConfig
+
+HELP = "train a planner network on a dataset"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", type=Path, required=True, help="dataset directory")
+    p.add_argument("--out", type=Path, required=True, help="run directory to write")
+    add_flags(p.add_argument_group("network"), Architecture)
+    add_flags(p.add_argument_group("training"), TrainConfig)
+    p.add_argument(
+        "--view",
+        default="flat",
+        choices=VIEWS,
+        help="how a swap dataset is read: flat (one sequence per episode, the thesis) or npi "
+        "(the hierarchical programs' execution traces, thesis §5.0.2) (default: flat)",
+    )
+    p.add_argument("--resume", action="store_true", help="continue a killed run in --out")
+
+
+def run(a: argparse.Namespace) -> int:
+    from neuroplanner.training.train import train_run
+
+    summary = train_run(
+        a.data,
+        a.out,
+        build(Architecture, a),
+        build(TrainConfig, a),
+        view=a.view,
+        resume=a.resume,
+        progress=sys.stderr.isatty(),
+    )
+    shown = {k: round(v, 4) for k, v in summary["best"].items() if k.startswith("val/")}
+    print(f"best epoch {summary['best_epoch']} of {summary['epochs']}: {shown}")
+    print(f"wrote {a.out}/best.safetensors, metrics.csv and curves_*.png")
+    return 0
