@@ -16,6 +16,14 @@ Its reasoning, for the discrete grid (each cell holds one cube, goals are distin
   is optimal except the goal of the head of ``h``'s own chain (that would close a cycle).
   The buffer is never a goal, so it is always a safe parking cell.
 
+The continuous domain ([0,1]^2, two cubes collide when closer than a cell width ``w`` in both
+axes) uses the same rules with two changes. A cube is *on its goal* within :data:`TOLERANCE`
+cell widths (Chebyshev distance), and a goal is *blocked* by every cube that collides with it,
+so one goal may be blocked by two cubes and one cube may block two goals. The expert places on
+the exact goal point, parks on points that block no goal, and when no goal is free it picks a
+cube that blocks one (a cycle member first). Its plans there are not proved optimal;
+:func:`optimal_cost` is then the length of its failure-free plan.
+
 :func:`optimal_actions` lists every optimal action (metrics count any of them as right);
 :func:`expert_action` picks one deterministically; :func:`optimal_cost` is the number of
 primitives an optimal plan needs without failures, ``Done`` excluded.
@@ -31,8 +39,10 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import DONE, Action, Domain, Pos, State, Task, pick, place
 
+TOLERANCE = 0.25  # continuous domain: on its goal within a quarter cell width (Chebyshev)
 
-# --- tasks -----------------------------------------------------------------------------------
+
+# --- tasks and states ------------------------------------------------------------------------
 def random_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
     """Uniform random start and goal arrangements of ``n_cubes`` plus a buffer free in both.
 
@@ -47,21 +57,33 @@ def random_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
             f"use at most {domain.grid**2 - 1}"
         )
     empty = State((), None)
-    start = _clear_positions(domain, rng, n_cubes, empty, [])
-    goal = _clear_positions(domain, rng, n_cubes, empty, [])
+    start = _clear_positions(domain, rng, n_cubes)
+    goal = _clear_positions(domain, rng, n_cubes)
     buffer = domain.random_free(rng, empty, avoid=[*start, *goal])
     return Task(start=tuple(start), goal=tuple(goal), temp=buffer)
 
 
-def _clear_positions(
-    domain: Domain, rng: np.random.Generator, n: int, state: State, avoid: list[Pos]
-) -> list[Pos]:
+def random_state(
+    domain: Domain, n_cubes: int, rng: np.random.Generator, p_held: float = 0.5
+) -> State:
+    """A uniformly random legal state: cubes on mutually clear positions (the buffer and other
+    cubes' goals included), one of them held with probability ``p_held``."""
+    pos: list[Pos | None] = list(_clear_positions(domain, rng, n_cubes))
+    held = None
+    if rng.random() < p_held:
+        held = int(rng.integers(n_cubes))
+        pos[held] = None
+    return State(tuple(pos), held)
+
+
+def _clear_positions(domain: Domain, rng: np.random.Generator, n: int) -> list[Pos]:
     if not domain.continuous:  # sample cells without replacement: exact and fast at any density
         cells = rng.choice(domain.grid**2, size=n, replace=False)
         return [(float(c // domain.grid), float(c % domain.grid)) for c in cells]
     out: list[Pos] = []
+    empty = State((), None)
     for _ in range(n):
-        out.append(domain.random_free(rng, state, avoid=[*avoid, *out]))
+        out.append(domain.random_free(rng, empty, avoid=out))
     return out
 
 
@@ -86,6 +108,23 @@ def check_task(domain: Domain, task: Task) -> None:
         )
 
 
+def at_goal(domain: Domain, task: Task, state: State, cube: int) -> bool:
+    """Whether ``cube`` is on the table on its goal (within :data:`TOLERANCE` if continuous)."""
+    p = state.positions[cube]
+    if p is None:
+        return False
+    g = task.goal[cube]
+    if domain.continuous:
+        tol = TOLERANCE * domain.cell_width
+        return abs(p[0] - g[0]) <= tol and abs(p[1] - g[1]) <= tol
+    return p[0] == g[0] and p[1] == g[1]
+
+
+def solved(domain: Domain, task: Task, state: State) -> bool:
+    """Hand empty and every cube on its goal: the success test of a rearrangement episode."""
+    return state.hand_empty and all(at_goal(domain, task, state, i) for i in range(task.n_cubes))
+
+
 # --- the optimal expert ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class Structure:
@@ -94,33 +133,48 @@ class Structure:
     misplaced: tuple[int, ...]
     heads: tuple[int, ...]
     cycles: tuple[tuple[int, ...], ...]
-    blocker: dict[int, int]  # misplaced cube -> the cube standing on its goal
+    blocker: dict[int, int]  # misplaced cube -> the (lowest) cube standing on its goal
+    blockers: dict[int, tuple[int, ...]]  # misplaced cube -> every cube standing on its goal
 
     @property
     def in_cycles(self) -> tuple[int, ...]:
         return tuple(c for cyc in self.cycles for c in cyc)
 
 
-def _occupant(domain: Domain, state: State, p: Pos, skip: int) -> int | None:
-    for j, q in enumerate(state.positions):
-        if j != skip and q is not None and domain.collide(p, q):
-            return j
-    return None
+class _Occupancy:
+    """Which cubes stand on a position: a dict lookup on the grid, a scan in the continuous
+    domain (the expert runs at N = 128, G = 64, so O(N) per query would be O(N^2) per step)."""
+
+    def __init__(self, domain: Domain, state: State) -> None:
+        self.domain, self.state = domain, state
+        self.cells = (
+            {}
+            if domain.continuous
+            else {p: i for i, p in enumerate(state.positions) if p is not None}
+        )
+
+    def at(self, p: Pos, skip: int | None = None) -> tuple[int, ...]:
+        if not self.domain.continuous:
+            j = self.cells.get((p[0], p[1]))
+            return () if j is None or j == skip else (j,)
+        return tuple(
+            j
+            for j, q in enumerate(self.state.positions)
+            if j != skip and q is not None and self.domain.collide(p, q)
+        )
+
+    def free(self, p: Pos) -> bool:
+        return self.domain.in_bounds(p) and not self.at(p)
 
 
 def structure(domain: Domain, task: Task, state: State) -> Structure:
     """Chains and cycles among the cubes on the table (the held cube points, nobody at it)."""
+    occ = _Occupancy(domain, state)
     n = task.n_cubes
-    misplaced = tuple(
-        i
-        for i in range(n)
-        if state.positions[i] is None or not domain.collide(state.positions[i], task.goal[i])
-    )
-    blocker: dict[int, int] = {}
-    for i in misplaced:
-        j = _occupant(domain, state, task.goal[i], skip=i)
-        if j is not None:
-            blocker[i] = j
+    misplaced = tuple(i for i in range(n) if not at_goal(domain, task, state, i))
+    mis = set(misplaced)
+    blockers = {i: b for i in misplaced if (b := occ.at(task.goal[i], skip=i))}
+    blocker = {i: b[0] for i, b in blockers.items()}
     heads = tuple(i for i in misplaced if i not in blocker and state.positions[i] is not None)
     cycles: list[tuple[int, ...]] = []
     seen: set[int] = set()
@@ -129,18 +183,21 @@ def structure(domain: Domain, task: Task, state: State) -> Structure:
             continue
         path: list[int] = []
         j: int | None = i
-        while j is not None and j not in seen and j not in path:
+        while j is not None and j in mis and j not in seen and j not in path:
             path.append(j)
             j = blocker.get(j)
         if j is not None and j in path:
             cycles.append(tuple(path[path.index(j) :]))
         seen.update(path)
-    return Structure(misplaced, heads, tuple(cycles), blocker)
+    return Structure(misplaced, heads, tuple(cycles), blocker, blockers)
 
 
 def chain_head(domain: Domain, task: Task, state: State, cube: int) -> int | None:
     """The head of ``cube``'s chain: follow goal-blockers until a cube whose goal is free."""
-    s = structure(domain, task, state)
+    return _head(structure(domain, task, state), cube)
+
+
+def _head(s: Structure, cube: int) -> int | None:
     seen = {cube}
     j = s.blocker.get(cube)
     while j is not None and j not in seen:
@@ -152,62 +209,109 @@ def chain_head(domain: Domain, task: Task, state: State, cube: int) -> int | Non
 
 
 def optimal_cost(domain: Domain, task: Task, state: State) -> int:
-    """Primitives an optimal plan needs from ``state`` without failures, ``Done`` excluded."""
+    """Primitives an optimal plan needs from ``state`` without failures, ``Done`` excluded
+    (continuous domain: the length of the expert's failure-free plan)."""
+    if domain.continuous:
+        return _expert_plan_length(domain, task, state)
     s = structure(domain, task, state)
     table = [i for i in s.misplaced if state.positions[i] is not None]
     cost = 2 * (len(table) + len(s.cycles))
     if state.held is not None:
-        blocked = _occupant(domain, state, task.goal[state.held], skip=state.held) is not None
-        cost += 3 if blocked else 1
+        cost += 3 if state.held in s.blocker else 1
     return cost
+
+
+def _expert_plan_length(domain: Domain, task: Task, state: State) -> int:
+    steps = 0
+    limit = 6 * task.n_cubes + 6  # each cube is moved at most twice (parked, then placed)
+    while (a := expert_action(domain, task, state)) != DONE:
+        state = domain.apply(state, a)
+        steps += 1
+        if steps > limit:
+            raise AssertionError("the continuous expert did not finish its own plan")
+    return steps
 
 
 def parking_cells(domain: Domain, task: Task, state: State) -> Iterator[Pos]:
     """Free cells where the held cube can wait without closing a cycle: the buffer first, then
-    free cells that are nobody's goal, then goals other than the held cube's chain head's."""
+    free cells that block no goal, then goals other than the held cube's chain head's."""
     assert state.held is not None
-    yield from _free(domain, state, [task.temp])
-    goals = set(task.goal)
-    grid_cells = _all_cells(domain)
-    yield from _free(domain, state, [c for c in grid_cells if c not in goals and c != task.temp])
-    head = chain_head(domain, task, state, state.held)
-    yield from _free(domain, state, [g for i, g in enumerate(task.goal) if i != head])
+    occ = _Occupancy(domain, state)
+    if occ.free(task.temp):
+        yield task.temp
+    buffer = (task.temp[0], task.temp[1])
+    yield from (
+        c
+        for c in _points(domain)
+        if c != buffer and occ.free(c) and not _blocks_goal(domain, task, c)
+    )
+    if domain.continuous:  # points that block only goals whose cubes are already placed
+        yield from (
+            c for c in _points(domain) if occ.free(c) and _blocks_placed(domain, task, state, c)
+        )
+        return
+    head = _head(structure(domain, task, state), state.held)
+    yield from (g for i, g in enumerate(task.goal) if i != head and occ.free(g))
 
 
-def _all_cells(domain: Domain) -> list[Pos]:
+def _blocks_goal(domain: Domain, task: Task, c: Pos) -> bool:
+    if not domain.continuous:
+        return c in _goal_set(task)
+    return any(domain.collide(c, g) for g in task.goal)
+
+
+def _blocks_placed(domain: Domain, task: Task, state: State, c: Pos) -> bool:
+    hit = [i for i, g in enumerate(task.goal) if domain.collide(c, g)]
+    return bool(hit) and all(at_goal(domain, task, state, i) for i in hit)
+
+
+def _goal_set(task: Task) -> set[Pos]:
+    return {(g[0], g[1]) for g in task.goal}
+
+
+def _points(domain: Domain) -> Iterator[Pos]:
+    """Candidate parking positions: every cell, or a half-cell lattice of [0,1]^2."""
     g = domain.grid
-    if domain.continuous:  # the lattice of cell centres stands in for "any free point"
-        return [((x + 0.5) / g, (y + 0.5) / g) for x in range(g) for y in range(g)]
-    return [(float(x), float(y)) for x in range(g) for y in range(g)]
-
-
-def _free(domain: Domain, state: State, cells: list[Pos]) -> Iterator[Pos]:
-    for c in cells:
-        if domain.in_bounds(c) and domain.is_free(state, c):
-            yield c
+    if domain.continuous:  # a lattice at half a cell width stands in for "any free point"
+        k = 2 * g
+        for x in range(k):
+            for y in range(k):
+                yield ((x + 0.5) / k, (y + 0.5) / k)
+        return
+    for x in range(g):
+        for y in range(g):
+            yield (float(x), float(y))
 
 
 def optimal_actions(domain: Domain, task: Task, state: State) -> list[Action]:
-    """Every action that keeps the plan optimal (parking lists the buffer and a few cells)."""
-    s = structure(domain, task, state)
+    """Every action that keeps the plan optimal (parking lists every allowed cell; in the
+    continuous domain, the expert's candidate points)."""
     if state.held is not None:
         h = state.held
-        if _occupant(domain, state, task.goal[h], skip=h) is None:
+        if _Occupancy(domain, state).free(task.goal[h]):
             return [place(*task.goal[h])]
         return [place(*c) for c in parking_cells(domain, task, state)]
+    s = structure(domain, task, state)
     if not s.misplaced:
         return [DONE]
-    return [pick(i) for i in sorted({*s.heads, *s.in_cycles})]
+    if s.heads or s.cycles or not domain.continuous:
+        return [pick(i) for i in sorted({*s.heads, *s.in_cycles})]
+    return [pick(i) for i in sorted({j for b in s.blockers.values() for j in b})]
 
 
 def is_optimal(domain: Domain, task: Task, state: State, action: Action) -> bool:
-    """Whether ``action`` is one of the optimal actions (a parking place is checked by rule)."""
+    """Whether ``action`` is one of the optimal actions (a place is checked by rule: on the
+    goal, within :data:`TOLERANCE` if continuous, or a parking cell that closes no cycle)."""
     if state.held is not None and action.target is not None:
         h, t = state.held, action.target
-        if _occupant(domain, state, task.goal[h], skip=h) is None:
-            return domain.collide(t, task.goal[h]) and domain.is_free(state, t)
-        if not (domain.in_bounds(t) and domain.is_free(state, t)):
+        occ = _Occupancy(domain, state)
+        if not occ.free(t):
             return False
+        if occ.free(task.goal[h]):
+            moved = State(tuple(t if i == h else p for i, p in enumerate(state.positions)))
+            return at_goal(domain, task, moved, h)
+        if domain.continuous:
+            return not _blocks_goal(domain, task, t) or _blocks_placed(domain, task, state, t)
         head = chain_head(domain, task, state, h)
         return head is None or not domain.collide(t, task.goal[head])
     return action in optimal_actions(domain, task, state)
@@ -215,14 +319,29 @@ def is_optimal(domain: Domain, task: Task, state: State, action: Action) -> bool
 
 def expert_action(domain: Domain, task: Task, state: State) -> Action:
     """The expert's choice: chain heads before cycles, lowest index first; park on the buffer."""
-    s = structure(domain, task, state)
     if state.held is not None:
-        return optimal_actions(domain, task, state)[0]
+        return next(iter(_held_actions(domain, task, state)))
+    s = structure(domain, task, state)
     if not s.misplaced:
         return DONE
     if s.heads:
         return pick(min(s.heads))
-    return pick(min(s.in_cycles))
+    if s.cycles:
+        return pick(min(s.in_cycles))
+    # continuous only: every goal is blocked, by placed cubes or outside the first-blocker graph
+    mis = [j for b in s.blockers.values() for j in b if j in set(s.misplaced)]
+    return pick(min(mis or [j for b in s.blockers.values() for j in b]))
+
+
+def _held_actions(domain: Domain, task: Task, state: State) -> Iterator[Action]:
+    h = state.held
+    assert h is not None
+    if _Occupancy(domain, state).free(task.goal[h]):
+        yield place(*task.goal[h])
+        return
+    for c in parking_cells(domain, task, state):
+        yield place(*c)
+    raise NeuroplannerError("no free position to park the held cube")
 
 
 # --- disturbances ----------------------------------------------------------------------------
@@ -237,6 +356,7 @@ class Disturbance:
             raise NeuroplannerError(f"disturbance probability {self.q} is out of range: use [0, 1)")
 
     def apply(self, domain: Domain, state: State, rng: np.random.Generator) -> State:
+        """The state after this step's disturbance draw (unchanged with probability 1 - q)."""
         if self.q == 0.0 or rng.random() >= self.q:
             return state
         on_table = [i for i, p in enumerate(state.positions) if p is not None]
