@@ -21,6 +21,11 @@ CUBE_NAMES = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
 MIN_GRID, MAX_GRID = 3, 64
 
 
+def cube_name(i: int) -> str:
+    """``A`` .. ``Z`` for the first 26 cubes, then ``A1`` .. ``Z1``, ``A2``, ... (any N)."""
+    return CUBE_NAMES[i % 26] + (str(i // 26) if i >= 26 else "")
+
+
 class PreconditionError(NeuroplannerError):
     """An action was applied in a state that violates one of its preconditions."""
 
@@ -41,7 +46,7 @@ class Action:
 
     def __str__(self) -> str:
         if self.kind is Primitive.PICK:
-            return f"Pick{CUBE_NAMES[self.cube or 0]}()"
+            return f"Pick{cube_name(self.cube or 0)}()"
         if self.kind is Primitive.PLACE:
             x, y = self.target or (0, 0)
             return f"Place({_fmt(x)},{_fmt(y)})"
@@ -132,7 +137,7 @@ class Domain:
             c = action.cube
             if c is None or not 0 <= c < len(state.positions):
                 return [(f"cube index {c} exists", False)]
-            name = CUBE_NAMES[c]
+            name = cube_name(c)
             return [
                 ("handempty", state.hand_empty),
                 (f"ontable({name})", state.positions[c] is not None),
@@ -178,12 +183,12 @@ class Domain:
 
     def facts(self, state: State) -> frozenset[str]:
         """The state as ground STRIPS facts (discrete domain), as PDDL would name them."""
-        out = {"handempty"} if state.hand_empty else {f"holding {CUBE_NAMES[state.held]}"}
+        out = {"handempty"} if state.hand_empty else {f"holding {cube_name(state.held)}"}
         occupied = set()
         for i, p in enumerate(state.positions):
             if p is not None:
                 occupied.add((int(p[0]), int(p[1])))
-                out.add(f"at {CUBE_NAMES[i]} c{int(p[0])}_{int(p[1])}")
+                out.add(f"at {cube_name(i)} c{int(p[0])}_{int(p[1])}")
         for x in range(self.grid):
             for y in range(self.grid):
                 if (x, y) not in occupied:

@@ -47,7 +47,8 @@ def random_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
     """Uniform random start and goal arrangements of ``n_cubes`` plus a buffer free in both.
 
     Goals are drawn independently of starts, so chains and cycles of every length occur; the
-    buffer is a position clear of every start and every goal.
+    buffer is drawn first and every start and goal keeps clear of it (uniform over legal tasks
+    on the grid, even when starts and goals together cover every other cell).
     """
     if n_cubes < 1:
         raise NeuroplannerError(f"a rearrangement needs at least one cube, got {n_cubes}")
@@ -56,10 +57,9 @@ def random_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
             f"{n_cubes} cubes do not fit a {domain.grid}x{domain.grid} grid with a free buffer: "
             f"use at most {domain.grid**2 - 1}"
         )
-    empty = State((), None)
-    start = _clear_positions(domain, rng, n_cubes)
-    goal = _clear_positions(domain, rng, n_cubes)
-    buffer = domain.random_free(rng, empty, avoid=[*start, *goal])
+    buffer = domain.random_pos(rng)  # first, so that dense grids always leave it free
+    start = _clear_positions(domain, rng, n_cubes, buffer)
+    goal = _clear_positions(domain, rng, n_cubes, buffer)
     return Task(start=tuple(start), goal=tuple(goal), temp=buffer)
 
 
@@ -76,14 +76,21 @@ def random_state(
     return State(tuple(pos), held)
 
 
-def _clear_positions(domain: Domain, rng: np.random.Generator, n: int) -> list[Pos]:
+def _clear_positions(
+    domain: Domain, rng: np.random.Generator, n: int, avoid: Pos | None = None
+) -> list[Pos]:
+    """``n`` mutually clear positions, all clear of ``avoid``, uniformly at random."""
     if not domain.continuous:  # sample cells without replacement: exact and fast at any density
-        cells = rng.choice(domain.grid**2, size=n, replace=False)
-        return [(float(c // domain.grid), float(c % domain.grid)) for c in cells]
+        g = domain.grid
+        cells = np.arange(g * g)
+        if avoid is not None:
+            cells = np.delete(cells, int(avoid[0]) * g + int(avoid[1]))
+        picked = rng.choice(cells, size=n, replace=False)
+        return [(float(c // g), float(c % g)) for c in picked]
     out: list[Pos] = []
     empty = State((), None)
     for _ in range(n):
-        out.append(domain.random_free(rng, empty, avoid=out))
+        out.append(domain.random_free(rng, empty, avoid=[*out, *([avoid] if avoid else [])]))
     return out
 
 
