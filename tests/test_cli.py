@@ -145,3 +145,98 @@ def test_reproduce_tabulates_a_tiny_experiment(tmp_path: Path, monkeypatch, caps
     rc, out, _ = run(capsys, "reproduce", "tiny", "--out", tmp_path, "--jobs", "1")
     assert rc == 0 and "| tiny |" in out
     assert (tmp_path / "results-custom.md").exists()
+
+
+def _train_tiny(capsys: pytest.CaptureFixture, data: Path, out: Path, *extra: str) -> int:
+    flags = ["--layers", "1", "--units", "8", "--epochs", "1", "--batch-size", "8", *extra]
+    return run(capsys, "train", "--data", data, "--out", out, *flags)[0]
+
+
+def test_train_records_the_monitor_flag_and_refuses_an_unknown_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture, tiny_data: Path
+) -> None:
+    import json
+
+    assert _train_tiny(capsys, tiny_data, tmp_path / "r", "--monitor", "all") == 0
+    assert json.loads((tmp_path / "r/config.json").read_text())["train"]["monitor"] == "all"
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "x"), "--monitor", "foo"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and len(err.strip().splitlines()) == 1 and "'foo'" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_evaluate_without_data_scores_the_dataset_it_was_trained_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    import json
+
+    d, r = tmp_path / "d", tmp_path / "r"
+    run(capsys, "generate", "--out", d, "--episodes", "30", "--seed", "4")
+    assert _train_tiny(capsys, d, r) == 0
+    rc, out, _ = run(capsys, "evaluate", r, "--no-long")
+    assert rc == 0 and out.startswith("[test] episodes 6 ") and "action_acc" in out
+    rc, out, _ = run(capsys, "evaluate", r, "--no-long", "--json")
+    assert rc == 0 and json.loads(out)["test"]["episodes"] == 6
+    d.rename(tmp_path / "moved")
+    rc, out, err = run(capsys, "evaluate", r, "--no-long")
+    assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1 and "is gone" in err
+
+
+def test_evaluate_refuses_a_dataset_that_changed_since_training(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    d, r = tmp_path / "d", tmp_path / "r"
+    run(capsys, "generate", "--out", d, "--episodes", "30", "--seed", "4")
+    assert _train_tiny(capsys, d, r) == 0
+    run(capsys, "generate", "--out", d, "--episodes", "30", "--seed", "5", "--overwrite")
+    rc, _, err = run(capsys, "evaluate", r, "--no-long")
+    assert rc == 2 and "has changed" in err
+
+
+def test_python_m_neuroplanner_runs_the_cli_and_reports_its_version(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    import os
+    import subprocess
+    import sys
+
+    import neuroplanner
+
+    src = str(Path(neuroplanner.__file__).parents[1])
+    env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    for mod in ("neuroplanner", "neuroplanner.cli"):
+        done = subprocess.run(
+            [sys.executable, "-m", mod, "--version"], capture_output=True, text=True, env=env
+        )
+        assert done.returncode == 0 and done.stdout == f"neuroplanner {neuroplanner.__version__}\n"
+    done = subprocess.run(
+        [sys.executable, "-m", "neuroplanner", "show", "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert done.returncode == 0 and done.stdout.startswith("usage: neuroplanner show")
+
+
+def test_train_defaults_are_the_thesis_setup() -> None:
+    """`train --layers 3 --units 50` with every other flag left alone is the thesis's §4.2.5
+    run, as `reproduce discrete-p0.2-3x50` trains it (but for the seed), on the data
+    `generate` makes by default (but for the seed)."""
+    from dataclasses import replace
+
+    from neuroplanner.cli import build_parser
+    from neuroplanner.cli.flags import build
+    from neuroplanner.data.dataset import GenConfig
+    from neuroplanner.experiments.registry import DEFAULT_TRAIN, EXPERIMENTS
+    from neuroplanner.networks.config import Architecture
+    from neuroplanner.training.config import TrainConfig
+
+    args = build_parser().parse_args(
+        ["train", "--data", "d", "--out", "r", "--layers", "3", "--units", "50"]
+    )
+    e = EXPERIMENTS["discrete-p0.2-3x50"]
+    assert build(Architecture, args) == Architecture(**e.model)
+    thesis = TrainConfig(**{**DEFAULT_TRAIN, **e.train, "seed": e.gen.seed})
+    assert build(TrainConfig, args) == replace(thesis, seed=0) == TrainConfig()
+    assert replace(e.gen, seed=0) == GenConfig()

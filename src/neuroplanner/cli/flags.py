@@ -163,7 +163,7 @@ def add_flags(
         default = f.default
         if default is dataclasses.MISSING:
             raise TypeError(f"{cls.__name__}.{f.name} needs a default to become a flag")
-        doc = docs.get(f.name, f.name.replace("_", " "))
+        doc = docs.get(f.name, f.name.replace("_", " ")).replace("%", "%%")  # argparse formats
         tp = hints[f.name]
         if tp is bool:
             if default:  # the docstring says what --no-NAME does

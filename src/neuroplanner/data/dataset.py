@@ -104,6 +104,8 @@ class Dataset:
 
     arrays: dict[str, np.ndarray]
     meta: dict = field(default_factory=dict)
+    path: Path | None = None
+    """where it was loaded from (None: generated in memory); a run records it"""
 
     @property
     def config(self) -> GenConfig:
@@ -325,7 +327,7 @@ def load(path: Path, verify: bool = True) -> Dataset:
         if verify and hashlib.sha256(arr.tobytes()).hexdigest() != meta["sha256"][name]:
             raise NeuroplannerError(f"{path}/{name}.npy does not match its checksum: corrupt")
         arrays[name] = arr
-    return Dataset(arrays, meta)
+    return Dataset(arrays, meta, path=path.resolve())
 
 
 def swap_episode(ds: Dataset, i: int) -> dict:

@@ -124,13 +124,35 @@ def evaluate(model: PlannerNet, meta: dict, ds: Dataset | None, long_set: bool =
 
 
 def evaluate_run(run: Path, data: Path | None = None, long_set: bool = True) -> dict:
-    """``neuroplanner evaluate``: the checkpoint at ``run`` on ``data``'s test split and on the
-    long set."""
+    """``neuroplanner evaluate``: the checkpoint at ``run`` on the test split of ``data``
+    (default: the dataset it was trained on, found where the run recorded it and checked by its
+    fingerprint) and on the long set."""
     from neuroplanner.data.dataset import load
     from neuroplanner.training.checkpoint import load_model
 
     if not Path(run).exists():
         raise NeuroplannerError(f"no run at {run}")
     model, meta = load_model(run)
-    ds = load(data) if data is not None else None
+    ds = load(data) if data is not None else training_dataset(meta)
     return evaluate(model, meta, ds, long_set=long_set)
+
+
+def training_dataset(meta: dict) -> Dataset:
+    """The dataset a checkpoint was trained on, if it is still where training read it and still
+    the same (its fingerprint); otherwise an error that says so and asks for ``--data``."""
+    from neuroplanner.data.dataset import is_dataset, load
+
+    data = meta.get("data", {})
+    where = data.get("path")
+    if where is None:
+        raise NeuroplannerError("this run does not record where its dataset is: pass --data DIR")
+    if not is_dataset(Path(where)):
+        raise NeuroplannerError(
+            f"the dataset this run was trained on ({where}) is gone: pass --data DIR"
+        )
+    ds = load(Path(where))
+    if ds.fingerprint != data.get("fingerprint"):
+        raise NeuroplannerError(
+            f"the dataset at {where} has changed since this run was trained: pass --data DIR"
+        )
+    return ds

@@ -13,7 +13,12 @@ MONITORS = ("action", "all")
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """How to train; saved in every checkpoint."""
+    """How to train; saved in every checkpoint.
+
+    The defaults are the thesis's §4.2.5 setup, the ``discrete-p0.2-3x50`` experiment of
+    :mod:`neuroplanner.experiments.registry` (a test holds the two equal): ``neuroplanner train
+    --layers 3 --units 50`` on a thesis dataset is the thesis's headline run.
+    """
 
     batch_size: int = 4
     """examples per step (thesis: 4)"""
@@ -21,8 +26,9 @@ class TrainConfig:
     """maximum epochs (thesis: 100, early-stopped around 25)"""
     lr: float = 1e-3
     """Adam learning rate (Keras default 0.001)"""
-    patience: int = 10
-    """epochs without a better validation score before stopping"""
+    patience: int = 25
+    """epochs without a better validation score before stopping (the error-prone runs sit on a
+    ~91 % plateau for 10-20 epochs before they learn to recover: 10 would stop them there)"""
     seed: int = 0
     """seed of the initial weights and of the batch order"""
     weights: tuple[tuple[str, float], ...] = ()

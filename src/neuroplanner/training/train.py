@@ -95,6 +95,7 @@ def train(
             "fingerprint": ds.fingerprint,
             "config": ds.meta["config"],
             "task": ds.meta["task"],
+            "path": None if ds.path is None else str(ds.path),
         },
         "n_params": n_params(model),
     }
