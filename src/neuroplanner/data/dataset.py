@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from neuroplanner.data.encoding import Encoding
 from neuroplanner.data.simulate import padded, simulate_swap
-from neuroplanner.data.spec import TASKS
+from neuroplanner.data.spec import TASKS, TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import _umask
 from neuroplanner.world.domain import Domain, FailureModel, random_swap_task, swap_task
@@ -90,12 +90,17 @@ class GenConfig:
         return cls(**{**d, "split": tuple(d["split"]), "limit_cases": tuple(d["limit_cases"])})
 
     @property
+    def spec(self) -> TaskSpec:
+        """The task these episodes are for (see :mod:`neuroplanner.data.spec`)."""
+        return TaskSpec(task=self.task, grid=self.grid, continuous=self.continuous)
+
+    @property
     def domain(self) -> Domain:
-        return Domain(self.grid, self.continuous)
+        return self.spec.domain
 
     @property
     def encoding(self) -> Encoding:
-        return Encoding(self.domain)
+        return self.spec.encoding
 
 
 @dataclass
@@ -110,6 +115,11 @@ class Dataset:
     @property
     def config(self) -> GenConfig:
         return GenConfig.from_dict(self.meta["config"])
+
+    @property
+    def spec(self) -> TaskSpec:
+        """The task of these episodes, rebuilt from the metadata (:meth:`TaskSpec.of_dataset`)."""
+        return TaskSpec.of_dataset(self.meta)
 
     def split(self, name: str) -> dict[str, np.ndarray]:
         """The arrays of one split: ``train``, ``val`` or ``test``."""
@@ -332,7 +342,7 @@ def load(path: Path, verify: bool = True) -> Dataset:
 
 def swap_episode(ds: Dataset, i: int) -> dict:
     """One episode as lists for rendering: task, states, actions and failure flags."""
-    enc = ds.config.encoding
+    enc = ds.spec.encoding
     a = ds.arrays
     n = int(a["length"][i])
     states, actions = [], []
@@ -342,8 +352,8 @@ def swap_episode(ds: Dataset, i: int) -> dict:
         temp = tp if t == 0 else temp
         states.append(s)
         actions.append(enc.action_of(int(a["action"][i, t]), tuple(a["args"][i, t])))
-    s0 = states[0]
-    task = swap_task(s0.positions[0], s0.positions[1], temp) if temp else None
+    a0, b0 = states[0].positions[0], states[0].positions[1]
+    task = swap_task(a0, b0, temp) if a0 and b0 and temp else None
     return {
         "task": task,
         "states": states,

@@ -61,11 +61,14 @@ def features(
 
 
 NO_ARGS = (-1, -1, -1)
+Args = tuple[int, int, int]  # (cube, x, y); -1 = none
+Target = tuple[int, int, int, int]  # (call, cube, x, y)
+TraceFrame = tuple[int, Args, list[tuple[np.ndarray, Target]]]  # program, its args, its rows
 
 
-def episode_frames(enc: Encoding, a: dict, i: int) -> list[tuple[list[np.ndarray], list[tuple]]]:
-    """Episode ``i`` as frame sequences: (observation rows, (call, cube, x, y) targets), with
-    the frame's static features prepended to each row later by :func:`trace_arrays`."""
+def episode_frames(enc: Encoding, a: dict, i: int) -> list[TraceFrame]:
+    """Episode ``i`` as frames: (program, its arguments, rows of (observation, target call)),
+    the SWAP frame first; :func:`trace_arrays` adds each row's static features."""
     n = int(a["length"][i])
     move = np.asarray(a["move"][i, :n])
     act = np.asarray(a["action"][i, :n])
@@ -73,15 +76,15 @@ def episode_frames(enc: Encoding, a: dict, i: int) -> list[tuple[list[np.ndarray
     obs = np.asarray(a["obs"][i, :n])
     k_max = int(move.max()) if n else 0
     starts = [int(np.argmax(move == k)) for k in range(k_max)] + [n - 1]
-    frames = []
-    swap_rows = []
+    frames: list[TraceFrame] = []
+    swap_rows: list[tuple[np.ndarray, Target]] = []
     for k in range(k_max):
         t0, t1 = starts[k], starts[k + 1]
         cube = int(act[t0]) if act[t0] < enc.n_cubes else -1
         place_t = [t for t in range(t0, t1) if act[t] == enc.place_class]
         tx, ty = (int(args[place_t[0], 0]), int(args[place_t[0], 1])) if place_t else (-1, -1)
         swap_rows.append((obs[t0], (MOVE, cube, tx, ty)))
-        rows = []
+        rows: list[tuple[np.ndarray, Target]] = []
         for t in range(t0, t1):
             if act[t] < enc.n_cubes:
                 rows.append((obs[t], (PICK, int(act[t]), -1, -1)))
@@ -91,32 +94,30 @@ def episode_frames(enc: Encoding, a: dict, i: int) -> list[tuple[list[np.ndarray
         frames.append((1, (cube, tx, ty), rows))
     swap_rows.append((obs[n - 1], (END, -1, -1, -1)))
     frames.insert(0, (0, NO_ARGS, swap_rows))
-    return frames  # type: ignore[return-value]
+    return frames
 
 
 def trace_arrays(enc: Encoding, a: dict) -> dict[str, np.ndarray]:
     """All episodes' frames as padded sequences: inputs (S, T, F), targets, mask."""
-    seqs = []
+    seqs: list[tuple[np.ndarray, np.ndarray]] = []
     for i in range(len(a["length"])):
         for program, fargs, rows in episode_frames(enc, a, i):
-            xs, tg = [], []
+            inputs: list[np.ndarray] = []
+            targets: list[Target] = []
             prev, prev_args = -1, NO_ARGS
-            for o, (call, cube, x, y) in rows:
-                xs.append(
-                    np.concatenate(
-                        [enc.encode_obs(o), features(enc, program, fargs, prev, prev_args)]
-                    )
-                )
-                tg.append((call, cube, x, y))
-                prev, prev_args = call, (cube, x, y)
-            seqs.append((np.stack(xs), np.asarray(tg)))
-    t_max = max(len(x) for x, _ in seqs)
+            for o, (call, cube, cx, cy) in rows:
+                feats = features(enc, program, fargs, prev, prev_args)
+                inputs.append(np.concatenate([enc.encode_obs(o), feats]))
+                targets.append((call, cube, cx, cy))
+                prev, prev_args = call, (cube, cx, cy)
+            seqs.append((np.stack(inputs), np.asarray(targets)))
+    t_max = max(len(xs) for xs, _ in seqs)
     s, f = len(seqs), seqs[0][0].shape[1]
     x = np.zeros((s, t_max, f), np.float32)
     tg = np.zeros((s, t_max, 4), np.int64)
     mask = np.zeros((s, t_max), bool)
-    for j, (xs, t) in enumerate(seqs):
-        x[j, : len(xs)], tg[j, : len(xs)], mask[j, : len(xs)] = xs, t, True
+    for j, (xs, ts) in enumerate(seqs):
+        x[j, : len(xs)], tg[j, : len(xs)], mask[j, : len(xs)] = xs, ts, True
     g, nc = enc.domain.grid, enc.n_cubes
     return {
         "x": x,

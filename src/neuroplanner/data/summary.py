@@ -23,14 +23,14 @@ def summarize_dataset(ds: Dataset) -> dict:
         "config": meta["config"],
         **meta.get("counts", {}),
     }
-    if meta["task"] != "swap":
+    if not ds.spec.is_swap:
         return out
     a = ds.arrays
     lengths = np.asarray(a["length"]).astype(int)
     values, counts = np.unique(lengths, return_counts=True)
     failed = np.asarray(a["failed"]) & np.asarray(a["mask"])
     act = np.asarray(a["action"])
-    enc = ds.config.encoding
+    enc = ds.spec.encoding
     picks = (act >= 0) & (act < enc.place_class)
     places = act == enc.place_class
     out.update(
@@ -82,7 +82,7 @@ def format_summary(s: dict) -> str:
 def format_episode(ds: Dataset, i: int, boards: bool = True) -> str:
     ep = swap_episode(ds, i)
     task = ep["task"]
-    dom = ds.config.domain
+    dom = ds.spec.domain
     head = f"episode {i}: {len(ep['actions'])} steps"
     if task is not None:
         a0, b0, tmp = (_pos(p) for p in (task.start[0], task.start[1], task.temp))
@@ -107,7 +107,7 @@ def show(
         text = json.dumps(s, indent=2)
     else:
         text = format_summary(s)
-        if episode is not None and ds.meta["task"] == "swap":
+        if episode is not None and ds.spec.is_swap:
             text += "\n" + format_episode(ds, episode)
     written = []
     if plot is not None and "length" in s:

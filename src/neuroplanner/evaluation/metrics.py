@@ -36,7 +36,7 @@ def predictions(model: PlannerNet, batch: Batch, chunk: int = 1024) -> dict[str,
             pad = [(0, 0), (0, t_full - p.shape[1])] + [(0, 0)] * (p.ndim - 2)
             outs[h.name].append(np.pad(p, pad))
             if h.name in ("arg_x", "arg_y"):  # the best real cell: what a planner would emit
-                cell = out[h.name][..., : h.size - 1].argmax(-1).numpy()
+                cell = out[h.name][..., : model.cfg.cell_width].argmax(-1).numpy()
                 outs.setdefault(f"{h.name}_cell", []).append(np.pad(cell, pad))
     return {k: np.concatenate(v) for k, v in outs.items()}
 
@@ -53,7 +53,8 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
     tg = {k: v.numpy() for k, v in batch.targets.items()}
     n_ep = int(len(batch))
     res: dict = {"episodes": n_ep, "steps": int(mask.sum())}
-    if meta["encoding"]["kind"] != "swap":
+    spec = TaskSpec.of_checkpoint(meta)
+    if not spec.is_swap:
         (head,) = model.cfg.heads
         m = batch.masks[head.name].numpy()
         if head.kind == "class":
@@ -66,7 +67,7 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
                 within_0_01=round(100 * float((err < 0.01).mean()), 3),
             )
         return res
-    enc = TaskSpec.of_checkpoint(meta).encoding
+    enc = spec.encoding
     act_ok = pred["action"] == tg["action"]
     place = mask & (tg["action"] == enc.place_class)
     res["action_acc"] = _pct(act_ok, mask)
@@ -117,7 +118,7 @@ def evaluate(model: PlannerNet, meta: dict, ds: Dataset | None, long_set: bool =
     if ds is not None:
         check_compatible(model.cfg, TaskSpec.of_dataset(ds.meta))
         out["test"] = evaluate_batch(model, meta, to_batch(ds, "test"))
-    if long_set and meta["encoding"]["kind"] == "swap":
+    if long_set and TaskSpec.of_checkpoint(meta).is_swap:
         long_ds = generate(long_set_config(meta))
         out["long"] = evaluate_batch(model, meta, to_batch(long_ds, "test"))
     return out

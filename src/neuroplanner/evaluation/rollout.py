@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -108,7 +109,7 @@ def summarize_rollouts(
     n = len(recs)
     ok = [r for r in recs if r.success]
     lo, hi = wilson(len(ok), n)
-    out = {
+    out: dict[str, Any] = {
         "episodes": n,
         "success": round(100 * len(ok) / n, 3),
         "ci_low": round(lo, 3),

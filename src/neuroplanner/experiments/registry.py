@@ -15,6 +15,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from neuroplanner.data.dataset import GenConfig, generate, is_dataset, load, save
 from neuroplanner.errors import NeuroplannerError
@@ -84,7 +85,7 @@ ACT = "action acc. (test, %)"
 ARGS = "args acc. all steps (test, %)"
 CELL = "args within one cell (test, %)"
 CLOSED = "closed-loop success p 0.2 (%)"
-ECHO_GEN = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
+ECHO_GEN: dict[str, Any] = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
 ECHO_TRAIN = {"epochs": 20, "batch_size": 16}
 
 

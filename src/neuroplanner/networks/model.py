@@ -14,7 +14,7 @@ from torch import nn
 
 from neuroplanner.data.encoding import Head
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks.config import ModelConfig
+from neuroplanner.networks.config import CORES, ModelConfig
 
 State = tuple[torch.Tensor, ...]
 
@@ -41,7 +41,8 @@ class PlannerNet(nn.Module):
                 mods += [nn.Linear(a, b), nn.ReLU()]
             self.core: nn.Module = nn.Sequential(*mods)
         else:
-            self.core = CORES[cfg.core](n_in, cfg.units, cfg.layers, batch_first=True)
+            rnn = nn.LSTM if cfg.core == "lstm" else nn.GRU
+            self.core = rnn(n_in, cfg.units, cfg.layers, batch_first=True)
         self.heads = nn.ModuleDict(
             {
                 h.name: nn.Linear(cfg.units, h.size)
@@ -55,15 +56,7 @@ class PlannerNet(nn.Module):
     # --- state -------------------------------------------------------------------------------
     def initial_state(self, batch: int) -> State:
         """Zeros; the memory slot (last) is filled by the first observation."""
-        cfg = self.cfg
-        h = torch.zeros(cfg.layers, batch, cfg.units)
-        x0 = torch.zeros(batch, cfg.n_input)
-        seen = torch.zeros(batch, 1)
-        if cfg.core == "lstm":
-            return (h, h.clone(), x0, seen)
-        if cfg.core == "gru":
-            return (h, x0, seen)
-        return (x0, seen)
+        return tuple(torch.zeros(shape) for shape in state_shapes(self.cfg, batch))
 
     # --- whole sequence ------------------------------------------------------------------------
     def forward(
@@ -128,7 +121,7 @@ class PlannerNet(nn.Module):
         return sims[..., i, j]
 
     def _cells(self, inp: torch.Tensor) -> torch.Tensor:
-        g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+        g = self.cfg.cell_width
         return torch.stack(
             [
                 torch.cat([inp[..., x : x + g], inp[..., y : y + g]], -1)
@@ -140,7 +133,7 @@ class PlannerNet(nn.Module):
     def _heads(self, h: torch.Tensor, inp: torch.Tensor) -> dict[str, torch.Tensor]:
         out = {name: head(h) for name, head in self.heads.items()}
         if self.cfg.pointer:
-            g = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+            g = self.cfg.cell_width
             pi = torch.softmax(self.ptr(h), -1)  # (..., S + 1)
             for name, k in (("arg_x", 0), ("arg_y", 1)):
                 cells = torch.stack([inp[..., o[k] : o[k] + g] for o in self.cfg.pointer], -2)
@@ -149,8 +142,15 @@ class PlannerNet(nn.Module):
         return out
 
 
-CORES = {"lstm": nn.LSTM, "gru": nn.GRU, "mlp": None}
 POINTED = ("arg_x", "arg_y")
+
+
+def state_shapes(cfg: ModelConfig, batch: int) -> list[tuple[int, ...]]:
+    """The shapes of the carried state: the recurrent state (LSTM: h and c, GRU: h, MLP:
+    none), then the remembered first observation and the "seen it" flag."""
+    h = (cfg.layers, batch, cfg.units)
+    rec = {"lstm": [h, h], "gru": [h]}.get(cfg.core, [])
+    return [*rec, (batch, cfg.n_input), (batch, 1)]
 
 
 def head_loss(
@@ -191,7 +191,7 @@ class NumpyStepper:
         }
         if self.cfg.pointer:
             self.ptr = (sd["ptr.weight"].T.copy(), sd["ptr.bias"])
-            g = self._grid = next(hd.size for hd in self.cfg.heads if hd.name == "arg_x") - 1
+            g = self._grid = self.cfg.cell_width
             self._cell_idx = np.array(  # (S, 2G): each seen cell's x then y one-hot
                 [[*range(x, x + g), *range(y, y + g)] for x, y in self.cfg.pointer]
             )
@@ -214,9 +214,7 @@ class NumpyStepper:
             ]
 
     def initial_state(self, batch: int) -> tuple[np.ndarray, ...]:
-        return tuple(
-            np.zeros(tuple(s.shape), np.float32) for s in PlannerNet.initial_state(self, batch)
-        )  # type: ignore[arg-type]
+        return tuple(np.zeros(shape, np.float32) for shape in state_shapes(self.cfg, batch))
 
     def step(
         self, x: np.ndarray, state: tuple[np.ndarray, ...]
@@ -228,6 +226,7 @@ class NumpyStepper:
         h = inp = np.concatenate([x, x0], -1) if self.cfg.memory else x
         cells = inp[:, self._cell_idx] if self.cfg.pointer else None  # (B, S, 2G)
         if self.cfg.compare:
+            assert cells is not None  # compare needs pointer (checked by PlannerNet)
             sims = cells @ np.swapaxes(cells, -1, -2)
             h = np.concatenate([inp, sims[:, self._pairs[0], self._pairs[1]]], -1)
         if self.cfg.core == "mlp":
@@ -264,6 +263,7 @@ class NumpyStepper:
             pi = np.exp(z, out=z)
             pi /= pi.sum(-1, keepdims=True)
             g = self._grid
+            assert cells is not None
             pxy = np.einsum("bs,bsk->bk", pi[:, :-1], cells)  # (B, 2G)
             pxy += 1e-9
             np.log(pxy, out=pxy)

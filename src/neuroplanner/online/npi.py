@@ -17,12 +17,27 @@ The programs, the core's extra input features and the training traces are in
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 from neuroplanner.data.encoding import Encoding
-from neuroplanner.data.npi_traces import END, MOVE, NO_ARGS, PICK, PLACE, features
-from neuroplanner.online.shield import place_cells
+from neuroplanner.data.npi_traces import CALLS, END, MOVE, NO_ARGS, PICK, PLACE, features
+from neuroplanner.online.shield import gripper, hand_penalty, place_cells
+
+
+class Core(Protocol):
+    """What the executor steps: a :class:`~neuroplanner.networks.model.NumpyStepper`, or a
+    stand-in in tests."""
+
+    def initial_state(self, batch: int) -> tuple[np.ndarray, ...]: ...
+
+    def step(
+        self, x: np.ndarray, state: tuple[np.ndarray, ...]
+    ) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]: ...
+
+
+HAND_PENALTY = hand_penalty(len(CALLS), [PICK], [PLACE])  # the shield's hand rule for calls
 
 
 @dataclass
@@ -40,7 +55,7 @@ class Frame:
 class NPIExecutor:
     """Runs the stacks of ``batch`` episodes on a numpy core; ``act_batch`` returns primitives."""
 
-    net: object  # a NumpyStepper
+    net: Core
     encoding: Encoding
     batch: int = 1
     shield: bool = True
@@ -54,7 +69,7 @@ class NPIExecutor:
         self.interventions = self.guard_trips = 0
 
     def _zero(self) -> tuple[np.ndarray, ...]:
-        return self.net.initial_state(1)  # type: ignore[attr-defined]
+        return self.net.initial_state(1)
 
     def act_batch(self, obs: np.ndarray, rows: np.ndarray) -> list[tuple[int, float, float, bool]]:
         """For each row: (action class, x, y, shielded) — a primitive, or Done."""
@@ -74,7 +89,7 @@ class NPIExecutor:
                 np.concatenate([f.state[s] for f in frames], axis=1 if proto.ndim == 3 else 0)
                 for s, proto in enumerate(frames[0].state)
             )
-            out, new = self.net.step(x, state)  # type: ignore[attr-defined]
+            out, new = self.net.step(x, state)
             still = []
             for b, (j, f) in enumerate(zip(pending, frames, strict=True)):
                 f.state = tuple(s[:, b : b + 1] if s.ndim == 3 else s[b : b + 1] for s in new)
@@ -93,13 +108,10 @@ class NPIExecutor:
         self, j: int, row: int, o: np.ndarray, f: Frame, out: dict[str, np.ndarray], result: dict
     ) -> bool:
         enc = self.encoding
-        logits = out["call"].copy()
-        raw = int(logits.argmax())
-        holding = o[2 * enc.n_cubes] > 0.5
+        logits = out["call"]
+        raw = call = int(logits.argmax())
         if self.shield:
-            logits[PICK] = logits[PICK] if not holding else -np.inf
-            logits[PLACE] = logits[PLACE] if holding else -np.inf
-        call = int(logits.argmax())
+            call = int((logits + HAND_PENALTY[int(gripper(o, enc.n_cubes))]).argmax())
         cube = int(out["arg_cube"][: enc.n_cubes].argmax())
         cell, moved = place_cells(
             out["arg_x"][None],

@@ -19,7 +19,7 @@ from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import NumpyStepper, PlannerNet
 from neuroplanner.online.npi import NPIExecutor
-from neuroplanner.online.shield import place_cells
+from neuroplanner.online.shield import gripper, hand_penalty, on_a_cube, place_cells
 from neuroplanner.training.checkpoint import load_model
 from neuroplanner.world.domain import CUBE_NAMES, Action, Pos, State
 
@@ -49,8 +49,9 @@ class Planner:
         self.encoding = spec.encoding
         self.shield = shield
         self.batch = batch
-        n = 2 * self.encoding.n_cubes
-        self._coord_cols = np.r_[0:n, n + 1 : n + 3]
+        n = self.encoding.n_cubes
+        self._coord_cols = np.r_[0 : 2 * n, 2 * n + 1 : 2 * n + 3]
+        self._penalty = hand_penalty(self.encoding.n_actions, range(n), [self.encoding.place_class])
         self.npi = (
             NPIExecutor(self.net, self.encoding, batch, shield) if spec.view == "npi" else None
         )
@@ -81,19 +82,13 @@ class Planner:
         raw = cls = int(logits.argmax())
         n = enc.n_cubes
         if self.shield:
-            masked = logits.copy()
-            if row[2 * n] < 0.5:  # an empty hand: Place is impossible
-                masked[enc.place_class] = -np.inf
-            else:  # a held cube: no Pick
-                masked[:n] = -np.inf
-            cls = int(masked.argmax())
+            cls = int((logits + self._penalty[int(row[2 * n] > 0.5)]).argmax())
         shielded = cls != raw
         args: tuple[float, float] = (0.0, 0.0)
         if cls == enc.place_class:
             g = self.domain.grid
             args = (float(out["arg_x"][0, :g].argmax()), float(out["arg_y"][0, :g].argmax()))
-            cubes = row[: 2 * n].tolist()
-            if self.shield and any((cubes[2 * c], cubes[2 * c + 1]) == args for c in range(n)):
+            if self.shield and on_a_cube(row[: 2 * n].tolist(), n, args):
                 # the choice sits on a cube: take the most probable free cell
                 cell, _ = place_cells(out["arg_x"], out["arg_y"], row[None], n, g, True)
                 args, shielded = (float(cell[0, 0]), float(cell[0, 1])), True
@@ -139,12 +134,8 @@ class Planner:
         logits = out["action"]
         raw_cls = logits.argmax(-1)
         cls = raw_cls
-        empty = obs[:, 2 * n] < 0.5
         if self.shield:
-            allowed = np.ones_like(logits, dtype=bool)
-            allowed[:, :n] = empty[:, None]  # Pick needs an empty hand (the cube is then down)
-            allowed[:, enc.place_class] = ~empty  # Place needs a held cube
-            cls = np.where(allowed, logits, -np.inf).argmax(-1)
+            cls = (logits + self._penalty[gripper(obs, n)]).argmax(-1)
         args, arg_shielded = self._place_args(obs, out)
         shielded = (cls != raw_cls) | ((cls == enc.place_class) & arg_shielded)
         self.interventions += int(shielded.sum())

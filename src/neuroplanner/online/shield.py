@@ -1,8 +1,40 @@
-"""The safety shield's logit masking, shared by the flat and the hierarchical planners."""
+"""The safety shield: the one definition of which choices an observation rules out.
+
+The rules are the STRIPS preconditions of :mod:`neuroplanner.world.domain`, as far as the
+observation shows them: a Pick needs an empty hand, a Place needs a held cube, and a Place's
+target must be a free cell. The shield masks the network's logits with them and takes the most
+probable choice left. Every planner calls these functions: the flat planner's batch-1 path and
+batch path, and the NPI executor (whose PICK / PLACE calls obey the same hand rule).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
+
+
+def hand_penalty(n_classes: int, picks: Iterable[int], places: Iterable[int]) -> np.ndarray:
+    """The hand rule as a table (2, ``n_classes``): row ``g`` is added to the action logits
+    when the gripper bit is ``g``. It is 0 where the class is applicable and -inf where it is
+    not: ``picks`` need an empty hand (g = 0), ``places`` a held cube (g = 1). A lookup and an
+    add, so the batch-1 path pays no more than a hand-written mask, and batches index it by
+    their gripper column."""
+    table = np.zeros((2, n_classes), np.float32)
+    table[1, list(picks)] = -np.inf
+    table[0, list(places)] = -np.inf
+    return table
+
+
+def gripper(obs: np.ndarray, n_cubes: int) -> np.ndarray:
+    """The gripper bit of compact observations (..., n_obs) as a row index of the table."""
+    return (obs[..., 2 * n_cubes] > 0.5).astype(np.intp)
+
+
+def on_a_cube(cubes: list[float], n_cubes: int, cell: tuple[float, float]) -> bool:
+    """Whether ``cell`` holds one of the cubes (``cubes``: the observation's first 2n values;
+    a held cube's -1 matches no cell): the scalar form of the test in :func:`place_cells`."""
+    return any((cubes[2 * c], cubes[2 * c + 1]) == cell for c in range(n_cubes))
 
 
 def log_softmax(v: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ import math
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -81,7 +82,13 @@ def train(
     model = PlannerNet(model_cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     key = primary_metric(model_cfg.heads) if cfg.monitor == "action" else "mean_acc"
-    state = {"epoch": 0, "best": [-math.inf, -math.inf], "best_epoch": 0, "stale": 0, "history": []}
+    state: dict[str, Any] = {
+        "epoch": 0,
+        "best": [-math.inf, -math.inf],
+        "best_epoch": 0,
+        "stale": 0,
+        "history": [],
+    }
     if resume and (out / LAST).exists():
         state = _resume(out, model, opt, model_cfg, cfg, ds)
     train_b, val_b = to_batch(ds, "train", view), to_batch(ds, "val", view)

@@ -103,7 +103,7 @@ class CubeSwap(gym.Env):
             else:
                 self.state = self.domain.apply(self.state, act)
         self.t += 1
-        solved = self.task.solved(self.state, self.domain)  # type: ignore[union-attr]
+        solved = self._task.solved(self.state, self.domain)
         if terminated and solved:
             reward = 1.0
         info["solved"] = solved
@@ -120,7 +120,13 @@ class CubeSwap(gym.Env):
 
     # --- helpers ---------------------------------------------------------------------------------
     def _obs(self, first: bool) -> np.ndarray:
-        return self.encoding.compact_obs(self.state, self.task.temp if first else None)
+        return self.encoding.compact_obs(self.state, self._task.temp if first else None)
+
+    @property
+    def _task(self) -> Task:
+        if self.task is None:
+            raise NeuroplannerError("call reset() before step()")
+        return self.task
 
     def to_action(self, action: Any) -> Action:
         """Accept an :class:`Action` or the action space's dict."""

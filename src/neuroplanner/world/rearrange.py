@@ -114,13 +114,13 @@ def structure(domain: Domain, task: Task, state: State) -> Structure:
     misplaced = tuple(
         i
         for i in range(n)
-        if state.positions[i] is None or not domain.collide(state.positions[i], task.goal[i])
+        if (p := state.positions[i]) is None or not domain.collide(p, task.goal[i])
     )
     blocker: dict[int, int] = {}
     for i in misplaced:
-        j = _occupant(domain, state, task.goal[i], skip=i)
-        if j is not None:
-            blocker[i] = j
+        occupant = _occupant(domain, state, task.goal[i], skip=i)
+        if occupant is not None:
+            blocker[i] = occupant
     heads = tuple(i for i in misplaced if i not in blocker and state.positions[i] is not None)
     cycles: list[tuple[int, ...]] = []
     seen: set[int] = set()
