@@ -36,7 +36,7 @@ def predictions(model: PlannerNet, batch: Batch, chunk: int = 1024) -> dict[str,
             pad = [(0, 0), (0, t_full - p.shape[1])] + [(0, 0)] * (p.ndim - 2)
             outs[h.name].append(np.pad(p, pad))
             if h.name in ("arg_x", "arg_y"):  # the best real cell: what a planner would emit
-                cell = out[h.name][..., : h.size - 1].argmax(-1).numpy()
+                cell = out[h.name][..., : model.cfg.cell_width].argmax(-1).numpy()
                 outs.setdefault(f"{h.name}_cell", []).append(np.pad(cell, pad))
     return {k: np.concatenate(v) for k, v in outs.items()}
 
@@ -53,7 +53,8 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
     tg = {k: v.numpy() for k, v in batch.targets.items()}
     n_ep = int(len(batch))
     res: dict = {"episodes": n_ep, "steps": int(mask.sum())}
-    if meta["encoding"]["kind"] != "swap":
+    spec = TaskSpec.of_checkpoint(meta)
+    if not spec.is_swap:
         (head,) = model.cfg.heads
         m = batch.masks[head.name].numpy()
         if head.kind == "class":
@@ -66,7 +67,7 @@ def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
                 within_0_01=round(100 * float((err < 0.01).mean()), 3),
             )
         return res
-    enc = TaskSpec.of_checkpoint(meta).encoding
+    enc = spec.encoding
     act_ok = pred["action"] == tg["action"]
     place = mask & (tg["action"] == enc.place_class)
     res["action_acc"] = _pct(act_ok, mask)
@@ -117,20 +118,42 @@ def evaluate(model: PlannerNet, meta: dict, ds: Dataset | None, long_set: bool =
     if ds is not None:
         check_compatible(model.cfg, TaskSpec.of_dataset(ds.meta))
         out["test"] = evaluate_batch(model, meta, to_batch(ds, "test"))
-    if long_set and meta["encoding"]["kind"] == "swap":
+    if long_set and TaskSpec.of_checkpoint(meta).is_swap:
         long_ds = generate(long_set_config(meta))
         out["long"] = evaluate_batch(model, meta, to_batch(long_ds, "test"))
     return out
 
 
 def evaluate_run(run: Path, data: Path | None = None, long_set: bool = True) -> dict:
-    """``neuroplanner evaluate``: the checkpoint at ``run`` on ``data``'s test split and on the
-    long set."""
+    """``neuroplanner evaluate``: the checkpoint at ``run`` on the test split of ``data``
+    (default: the dataset it was trained on, found where the run recorded it and checked by its
+    fingerprint) and on the long set."""
     from neuroplanner.data.dataset import load
     from neuroplanner.training.checkpoint import load_model
 
     if not Path(run).exists():
         raise NeuroplannerError(f"no run at {run}")
     model, meta = load_model(run)
-    ds = load(data) if data is not None else None
+    ds = load(data) if data is not None else training_dataset(meta)
     return evaluate(model, meta, ds, long_set=long_set)
+
+
+def training_dataset(meta: dict) -> Dataset:
+    """The dataset a checkpoint was trained on, if it is still where training read it and still
+    the same (its fingerprint); otherwise an error that says so and asks for ``--data``."""
+    from neuroplanner.data.dataset import is_dataset, load
+
+    data = meta.get("data", {})
+    where = data.get("path")
+    if where is None:
+        raise NeuroplannerError("this run does not record where its dataset is: pass --data DIR")
+    if not is_dataset(Path(where)):
+        raise NeuroplannerError(
+            f"the dataset this run was trained on ({where}) is gone: pass --data DIR"
+        )
+    ds = load(Path(where))
+    if ds.fingerprint != data.get("fingerprint"):
+        raise NeuroplannerError(
+            f"the dataset at {where} has changed since this run was trained: pass --data DIR"
+        )
+    return ds
