@@ -183,7 +183,7 @@ class Domain:
 
     def facts(self, state: State) -> frozenset[str]:
         """The state as ground STRIPS facts (discrete domain), as PDDL would name them."""
-        out = {"handempty"} if state.hand_empty else {f"holding {cube_name(state.held)}"}
+        out = {"handempty"} if state.held is None else {f"holding {cube_name(state.held)}"}
         occupied = set()
         for i, p in enumerate(state.positions):
             if p is not None:
