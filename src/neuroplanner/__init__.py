@@ -10,6 +10,10 @@ ENV_ID = "neuroplanner/CubeSwap-v0"
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="neuroplanner.world.env:CubeSwap")
+if "neuroplanner/Rearrange-v0" not in registry:
+    register(
+        id="neuroplanner/Rearrange-v0", entry_point="neuroplanner.world.rearrange_env:RearrangeEnv"
+    )
 
 
 def load_planner(path, **kwargs):  # noqa: ANN001, ANN201 - thin re-export, typed in planner.py
