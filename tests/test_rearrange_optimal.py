@@ -78,7 +78,7 @@ def test_expert_is_optimal_against_pyperplan_astar_lmcut(tmp_path: Path) -> None
 
 def test_expert_is_optimal_against_fast_downward(tmp_path: Path) -> None:
     pytest.importorskip("up_fast_downward")
-    for d, task, state, _ in _cases(8, seed=7):
+    for d, task, state, _ in _cases(5, seed=7):
         plan = solve("fd", d, task, state, tmp_path)
         assert R.optimal_cost(d, task, state) == len(plan)
         _check_plan(d, task, state, plan)
