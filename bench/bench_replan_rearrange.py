@@ -46,7 +46,11 @@ def _states(n: int, grid: int, k: int, seed: int) -> tuple[Task, list[State]]:
 def _child(planner: str, grid: int, task: Task, state: State, optimal: bool, q: Any) -> None:
     pol = RearrangeReplanner(planner, Domain(grid), optimal)
     pol.reset(task)
-    pol.act(state)
+    try:
+        pol.act(state)
+    except Exception as e:  # noqa: BLE001 - reported to the parent, which raises it
+        q.put(f"{type(e).__name__}: {e}")
+        return
     q.put(pol.last_seconds)
 
 
@@ -63,7 +67,10 @@ def decision_seconds(
         p.kill()  # pyperplan in process; Fast Downward's search dies with its parent's pipe
         p.join()
         return None
-    return float(q.get()) if not q.empty() else None
+    got = q.get() if not q.empty() else None
+    if isinstance(got, str):
+        raise RuntimeError(f"{planner} failed on a decision at N = {len(state.positions)}: {got}")
+    return None if got is None else float(got)
 
 
 def measure(

@@ -14,14 +14,18 @@ Every pick and place costs 1, so the optimal plan length is the optimal number o
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from neuroplanner.baselines.pddl import DOMAIN_PDDL, cell_name
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import Action, Domain, State, Task, cube_name, pick, place
+from neuroplanner.world.domain import DONE, Action, Domain, State, Task, cube_name, pick, place
 
 
 def problem_pddl(domain: Domain, task: Task, state: State, name: str = "rearrange") -> str:
@@ -105,7 +109,9 @@ def fd_plan(
     dom_file, prob_file = _write(workdir, domain, task, state)
     problem = PDDLReader().parse_problem(str(dom_file), str(prob_file))
     name = "fast-downward-opt" if optimal else "fast-downward"
-    with ups.OneshotPlanner(name=name) as planner:
+    # Fast Downward's translator writes output.sas into the working directory: run it in ours,
+    # or two planners started from one directory overwrite each other's task
+    with contextlib.chdir(workdir), ups.OneshotPlanner(name=name) as planner:
         result = planner.solve(problem)
     if result.plan is None:
         raise NeuroplannerError(f"Fast Downward found no plan ({result.status.name})")
@@ -135,3 +141,90 @@ def solve(
         return PLANNERS[planner](domain, task, state, workdir, optimal)
     with tempfile.TemporaryDirectory(prefix="neuroplanner-pddl-") as tmp:
         return PLANNERS[planner](domain, task, state, Path(tmp), optimal)
+
+
+# --- the optimality proof --------------------------------------------------------------------
+Case = tuple[Domain, Task, State, str]
+
+
+def proof_cases(
+    n: int, seed: int, max_cubes: int = 6, grids: tuple[int, ...] = (3, 3, 4, 4, 5)
+) -> list[Case]:
+    """``n`` (domain, task, state, kind) with N <= ``max_cubes`` on small dense grids, the state
+    reached three ways in turn: the task's start, a uniformly random legal state (a cube held,
+    cubes on the buffer or on other goals), and a state midway through an expert episode with
+    failures (p = 0.45) and disturbances (q = 0.2)."""
+    from neuroplanner.world.rearrange import random_state, random_task
+    from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+
+    rng = np.random.default_rng(seed)
+    out: list[Case] = []
+    for k in range(n):
+        grid = int(rng.choice(grids))
+        cubes = int(rng.integers(1, max_cubes + 1))
+        d = Domain(grid)
+        task = random_task(d, cubes, rng)
+        kind = ("start", "random", "episode")[k % 3]
+        if kind == "start":
+            state = task.initial_state
+        elif kind == "random":
+            state = random_state(d, cubes, rng)
+        else:
+            env = RearrangeEnv(cubes, grid, p=0.45, q=0.2)
+            ep = run_episode(ExpertPolicy(d), env, seed=int(rng.integers(2**31)), task=task)
+            state = ep.states[int(rng.integers(len(ep.states)))]
+        out.append((d, task, state, kind))
+    return out
+
+
+def check_optimality(planner: str, cases: list[Case], workdir: Path) -> dict[str, Any]:
+    """Hold the expert to an optimal planner on every case; return counts and mismatches.
+
+    Per case: the planner's optimal plan length must equal :func:`optimal_cost`; along that plan
+    (every suffix of an optimal plan is optimal) the formula must count down one per step and
+    :func:`is_optimal` must accept each planner action; and the expert's action must start an
+    optimal plan (it is the planner's first action, or a second planner call from the state
+    after it is one step shorter).
+    """
+    from neuroplanner.world.rearrange import expert_action, is_optimal, optimal_cost, solved
+
+    out: dict[str, Any] = {
+        "planner": planner,
+        "tasks": len(cases),
+        "states_on_plans": 0,
+        "second_calls": 0,
+        "held": 0,
+        "buffer_occupied": 0,
+        "after_failures": 0,
+        "mismatches": [],
+    }
+    bad = out["mismatches"]
+    for d, task, state, kind in cases:
+        out["held"] += state.held is not None
+        out["buffer_occupied"] += not d.is_free(state, task.temp)
+        out["after_failures"] += kind == "episode"
+        plan = solve(planner, d, task, state, workdir)
+        s = state
+        for i, a in enumerate(plan + [None]):
+            out["states_on_plans"] += 1
+            if optimal_cost(d, task, s) != len(plan) - i:
+                bad.append(
+                    {"what": "cost", "task": repr(task), "state": repr(s), "plan": len(plan)}
+                )
+            if a is None:
+                break
+            if not is_optimal(d, task, s, a):
+                bad.append({"what": "is_optimal", "state": repr(s), "action": str(a)})
+            s = d.apply(s, a)
+        if not solved(d, task, s):
+            bad.append({"what": "plan does not solve", "task": repr(task)})
+        a = expert_action(d, task, state)
+        if (a == DONE) != (plan == []):
+            bad.append({"what": "done", "task": repr(task), "state": repr(state)})
+        if a == DONE or (plan and a == plan[0]):
+            continue
+        out["second_calls"] += 1
+        rest = solve(planner, d, task, d.apply(state, a), workdir)
+        if len(rest) != len(plan) - 1:
+            bad.append({"what": "expert", "task": repr(task), "state": repr(state), "a": str(a)})
+    return out
