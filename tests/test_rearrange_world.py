@@ -265,3 +265,21 @@ def test_continuous_parking_points_are_free_and_block_no_goal() -> None:
             assert a.target is not None and d.is_free(s, a.target)
         a = R.expert_action(d, task, s)
         assert d.applicable(s, a)
+
+
+def test_continuous_goal_blocked_by_a_cube_already_on_its_own_goal() -> None:
+    # B sits within tolerance of its goal, yet close enough to A's goal to block it
+    d = Domain(10, continuous=True)
+    task = Task(start=((0.1, 0.1), (0.524, 0.5)), goal=((0.62, 0.5), (0.5, 0.5)), temp=(0.9, 0.9))
+    R.check_task(d, task)
+    s = task.initial_state
+    assert R.at_goal(d, task, s, 1) and R.structure(d, task, s).blockers == {0: (1,)}
+    ep = run_episode(ExpertPolicy(d), RearrangeEnv(2, 10, continuous=True), 0, task=task)
+    assert [str(a) for a in ep.actions] == [
+        "PickB()",
+        "Place(0.500,0.500)",
+        "PickA()",
+        "Place(0.620,0.500)",
+        "Done()",
+    ]
+    assert ep.success and R.optimal_cost(d, task, s) == 4
