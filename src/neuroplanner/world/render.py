@@ -115,15 +115,14 @@ def frame(
     if temp is not None:
         _buffer(draw, box(temp), px, small)
     for i, gp in enumerate(goals or ()):
-        x0, y0 = box(gp)
+        gx, gy = box(gp)
         c = _colour(i)
         lw = max(2, px // 10)
-        draw.rectangle([x0 + 1, y0 + 1, x0 + px - 2, y0 + px - 2], outline=c, width=lw)
-        draw.text((x0 + lw + 1, y0 + lw), cube_name(i), fill=c, font=small)
+        draw.rectangle([gx + 1, gy + 1, gx + px - 2, gy + px - 2], outline=c, width=lw)
+        draw.text((gx + lw + 1, gy + lw), cube_name(i), fill=c, font=small)
     for i, p in enumerate(state.positions):
         if p is not None:
-            x0, y0 = box(p)
-            _cube(draw, (x0, y0), px, i, font)
+            _cube(draw, box(p), px, i, font)
     # the gripper panel
     draw.text((6, 4), "gripper:", fill=(40, 40, 40), font=font)
     at = 12 + int(font.getlength("gripper:"))
