@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from neuroplanner.data.encoding import Encoding
+from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import NumpyStepper, PlannerNet
-from neuroplanner.networks.npi import NPIExecutor
-from neuroplanner.online.shield import place_cells
+from neuroplanner.online.npi import NPIExecutor
+from neuroplanner.online.shield import gripper, hand_penalty, on_a_cube, place_cells
 from neuroplanner.training.checkpoint import load_model
-from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, State
+from neuroplanner.world.domain import CUBE_NAMES, Action, Pos, State
 
 Observation = np.ndarray | Mapping[str, Any]
 
@@ -38,22 +38,22 @@ class Planner:
     """Batched online planner over ``batch`` independent episodes (``act`` uses row 0)."""
 
     def __init__(self, model: PlannerNet, meta: dict, shield: bool = True, batch: int = 1):
-        enc = meta["encoding"]
-        if enc.get("kind") != "swap":
-            raise NeuroplannerError(f"this checkpoint was trained on {enc.get('kind')!r}, not swap")
+        spec = TaskSpec.of_checkpoint(meta)
+        if not spec.is_swap:
+            raise NeuroplannerError(f"this checkpoint was trained on {spec.task!r}, not swap")
         self.model = model
         self.net = NumpyStepper(model)
         self.meta = meta
-        self.domain = Domain(enc["grid"], enc["continuous"])
-        self.encoding = Encoding(self.domain, enc.get("n_cubes", 2))
+        self.spec = spec
+        self.domain = spec.domain
+        self.encoding = spec.encoding
         self.shield = shield
         self.batch = batch
-        n = 2 * self.encoding.n_cubes
-        self._coord_cols = np.r_[0:n, n + 1 : n + 3]
+        n = self.encoding.n_cubes
+        self._coord_cols = np.r_[0 : 2 * n, 2 * n + 1 : 2 * n + 3]
+        self._penalty = hand_penalty(self.encoding.n_actions, range(n), [self.encoding.place_class])
         self.npi = (
-            NPIExecutor(self.net, self.encoding, batch, shield)
-            if enc.get("view") == "npi"
-            else None
+            NPIExecutor(self.net, self.encoding, batch, shield) if spec.view == "npi" else None
         )
         self.reset()
 
@@ -82,19 +82,13 @@ class Planner:
         raw = cls = int(logits.argmax())
         n = enc.n_cubes
         if self.shield:
-            masked = logits.copy()
-            if row[2 * n] < 0.5:  # an empty hand: Place is impossible
-                masked[enc.place_class] = -np.inf
-            else:  # a held cube: no Pick
-                masked[:n] = -np.inf
-            cls = int(masked.argmax())
+            cls = int((logits + self._penalty[int(row[2 * n] > 0.5)]).argmax())
         shielded = cls != raw
         args: tuple[float, float] = (0.0, 0.0)
         if cls == enc.place_class:
             g = self.domain.grid
             args = (float(out["arg_x"][0, :g].argmax()), float(out["arg_y"][0, :g].argmax()))
-            cubes = row[: 2 * n].tolist()
-            if self.shield and any((cubes[2 * c], cubes[2 * c + 1]) == args for c in range(n)):
+            if self.shield and on_a_cube(row[: 2 * n].tolist(), n, args):
                 # the choice sits on a cube: take the most probable free cell
                 cell, _ = place_cells(out["arg_x"], out["arg_y"], row[None], n, g, True)
                 args, shielded = (float(cell[0, 0]), float(cell[0, 1])), True
@@ -140,12 +134,8 @@ class Planner:
         logits = out["action"]
         raw_cls = logits.argmax(-1)
         cls = raw_cls
-        empty = obs[:, 2 * n] < 0.5
         if self.shield:
-            allowed = np.ones_like(logits, dtype=bool)
-            allowed[:, :n] = empty[:, None]  # Pick needs an empty hand (the cube is then down)
-            allowed[:, enc.place_class] = ~empty  # Place needs a held cube
-            cls = np.where(allowed, logits, -np.inf).argmax(-1)
+            cls = (logits + self._penalty[gripper(obs, n)]).argmax(-1)
         args, arg_shielded = self._place_args(obs, out)
         shielded = (cls != raw_cls) | ((cls == enc.place_class) & arg_shielded)
         self.interventions += int(shielded.sum())
