@@ -9,7 +9,7 @@ import pytest
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation import rearrange as R
-from neuroplanner.evaluation.rollout import summarize as swap_summarize
+from neuroplanner.evaluation.rollout import summarize_rollouts as swap_summarize
 from neuroplanner.world.domain import DONE, Domain, State, pick, place
 from neuroplanner.world.rearrange import (
     expert_action,

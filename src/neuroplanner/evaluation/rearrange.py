@@ -727,7 +727,7 @@ class _World:
 
 # --- the record ------------------------------------------------------------------------------
 def summarize(ep: Episodes, expert: Episodes | None = None, interventions: int = 0) -> dict:
-    """The rollout record (same keys as evaluation.rollout.summarize) plus the rearrangement
+    """The rollout record (same keys as evaluation.rollout.summarize_rollouts) plus the rearrangement
     measures: steps over the optimal steps on this trajectory, suboptimal decisions, Done on
     an unsolved table, truncations, disturbances."""
     n = len(ep.success)
