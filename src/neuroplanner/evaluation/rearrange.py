@@ -23,7 +23,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -470,6 +470,50 @@ class GreedyPolicy:
         return ActionBatch(kind, cube, cell)
 
 
+class PlannerPolicy:
+    """A learned rearrangement planner (online.rearrange.RearrangePlanner) in the harness.
+
+    It uses the planner's array API ``decide_cells(goal, buffer, pos, held)`` where it has one
+    (cells as in this module, thousands of rows per call), else its stateless
+    ``act_batch(tasks, states)``. The planner's domain is set to each condition's grid.
+    """
+
+    def __init__(self, planner: Any, name: str) -> None:
+        self.planner, self.name = planner, name
+
+    def reset(self, tasks: TaskBatch) -> None:
+        self.tasks = tasks
+        self.planner.domain = tasks.domain
+        self.cells = getattr(self.planner, "fast", None) is not None and hasattr(
+            self.planner, "decide_cells"
+        )
+
+    def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch:
+        t = self.tasks.take(rows)
+        if self.cells:
+            kind, cube, cell = self.planner.decide_cells(t.goal, t.buffer, states.pos, states.held)
+            return ActionBatch(np.asarray(kind), np.asarray(cube), np.asarray(cell))
+        g = t.grid
+        tasks = [t.task(i) for i in range(len(rows))]
+        acts = self.planner.act_batch(tasks, [states.state(i, g) for i in range(len(rows))])
+        return ActionBatch.of(acts, g)
+
+    def bound(self, domain: Domain) -> StepPolicy:
+        """The planner's batch-1 API on ``domain`` (``reset(task)``, ``act(state)``)."""
+        return _Bound(self.planner, domain)
+
+
+class _Bound:
+    def __init__(self, planner: Any, domain: Domain) -> None:
+        self.planner, self.domain = planner, domain
+
+    def reset(self, task: Task) -> None:
+        self.planner.reset(task, self.domain)
+
+    def act(self, observation: State) -> Action:
+        return self.planner.act(observation)
+
+
 # --- the draws: pure functions of (episode seed, index) --------------------------------------
 _FAIL, _DROP, _DIST, _DIST_CUBE, _DIST_CELL = range(5)
 _M = np.uint64(0xFFFFFFFFFFFFFFFF)
@@ -727,9 +771,9 @@ class _World:
 
 # --- the record ------------------------------------------------------------------------------
 def summarize(ep: Episodes, expert: Episodes | None = None, interventions: int = 0) -> dict:
-    """The rollout record (same keys as evaluation.rollout.summarize_rollouts) plus the rearrangement
-    measures: steps over the optimal steps on this trajectory, suboptimal decisions, Done on
-    an unsolved table, truncations, disturbances."""
+    """The rollout record (the keys of evaluation.rollout.summarize_rollouts) plus the
+    rearrangement measures: steps over the optimal steps on this trajectory, suboptimal
+    decisions, Done on an unsolved table, truncations, disturbances."""
     n = len(ep.success)
     ok = ep.success
     lo, hi = wilson(int(ok.sum()), n)
@@ -766,11 +810,20 @@ def summarize(ep: Episodes, expert: Episodes | None = None, interventions: int =
             {
                 "episode": r,
                 "steps": int(ep.steps[r]),
-                "listing": "\n".join(f"{a};" + ("  // failed!" if f else "") for a, f in tr),
+                "listing": _listing(tr),
             }
             for r, tr in ep.trace.items()
         ],
     }
+
+
+def _listing(trace: list[tuple[str, bool]], limit: int = 200) -> str:
+    """The thesis's listing, clipped to its last ``limit`` lines (where an episode goes wrong
+    is usually at its end)."""
+    lines = [f"{a};" + ("  // failed!" if f else "") for a, f in trace]
+    if len(lines) > limit:
+        lines = [f"... {len(lines) - limit} earlier steps", *lines[-limit:]]
+    return "\n".join(lines)
 
 
 # --- the table ---------------------------------------------------------------------------------
@@ -975,6 +1028,24 @@ def _applicable(st: StateBatch, acts: ActionBatch, occ: np.ndarray, n: int) -> n
         & (occ[np.arange(len(t)), t] < 0)
     )
     return ok_pick | ok_place | (acts.kind == STOP)
+
+
+SCAN_SIZES = ((2, 10), (8, 10), (32, 16))  # the issue's N = 2, 8 and 32, on table grids
+
+
+def scan_markdown(scans: Sequence[dict]) -> str:
+    """The Done-scan table: premature Done among all unsolved and hand-empty unsolved states."""
+    head = (
+        "| planner | N, G | states | Done on unsolved | Done on hand-empty unsolved | "
+        "optimal decisions % | inapplicable |\n|---|---|---|---|---|---|---|\n"
+    )
+    return head + "".join(
+        f"| {s['planner']} | {s['n_cubes']}, {s['grid']} | {s['states']} | "
+        f"{s['done_unsolved']} / {s['unsolved']} | "
+        f"{s['done_hand_empty_unsolved']} / {s['hand_empty_unsolved']} | {s['optimal_pct']} | "
+        f"{s['inapplicable']} |\n"
+        for s in scans
+    )
 
 
 # --- latency at batch 1 ----------------------------------------------------------------------
