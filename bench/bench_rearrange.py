@@ -97,6 +97,7 @@ def entries(plan: Plan) -> list[R.Entry]:
                 lambda c, nm=name: _replanner(nm) if (c.p, c.q) in REPLAN_PQ else None,
                 max_episodes=plan.replan_episodes,
                 max_cubes=plan.replan_max_cubes,
+                hide_skipped=True,
             )
         )
     return out
@@ -150,15 +151,17 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     ap.add_argument("--replan-max-cubes", type=int, default=4, help="largest N for replanners")
     ap.add_argument("--replanners", nargs="*", default=["pyperplan", "fd"])
     ap.add_argument("--scan-states", type=int, default=1_000_000, help="states per Done scan")
+    ap.add_argument("--expert-scan-states", type=int, default=100_000, help="the expert's scan")
     ap.add_argument("--sweep-cubes", action="store_true", help="latency against N and the plot")
     ap.add_argument("--replan-json", type=Path, default=None, help="reuse replanner latencies")
     ap.add_argument("--sizes", default=None, help="only these N/G pairs, e.g. 2/10,64/16")
     ap.add_argument("--quick", action="store_true", help="100 episodes, 10^4 scan states")
     ap.add_argument("--workers", type=int, default=2, help="processes (one per core)")
     ap.add_argument("--out", type=Path, default=Path("out/rearrange-bench"))
+    if "--quick" in sys.argv:  # smaller defaults; explicit flags still win
+        ap.set_defaults(episodes=100, swap_episodes=1000, scan_states=10_000)
+        ap.set_defaults(expert_scan_states=10_000)
     a = ap.parse_args()
-    if a.quick:
-        a.episodes, a.swap_episodes, a.scan_states = 100, 1000, 10_000
     model = a.model if Path(a.model).exists() else None
     if model is None:
         print(f"no model at {a.model}: expert and replanners only", file=sys.stderr)
@@ -180,7 +183,12 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     with ProcessPoolExecutor(a.workers) as pool:
         order = sorted(range(len(conds)), key=lambda i: -_cost(conds[i]))  # longest first
         jobs = {i: pool.submit(_condition_rows, plan, conds[i]) for i in order}
-        scan_jobs = [pool.submit(_scan, plan, w, n, g, a.scan_states) for w, n, g in scans]
+        scan_jobs = [
+            pool.submit(
+                _scan, plan, w, n, g, a.expert_scan_states if w == "expert" else a.scan_states
+            )
+            for w, n, g in scans
+        ]
         rows = [r for i in range(len(conds)) for r in jobs[i].result()]
         scan = [j.result() for j in scan_jobs]
     table_s = round(time.time() - t0, 1)
@@ -208,13 +216,17 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     }
     a.out.mkdir(parents=True, exist_ok=True)
     write_json(a.out / "table.json", record)
-    write_text(a.out / "table.md", R.table_markdown(rows))
+    names = [e.name for e in entries(plan)]
+    write_text(
+        a.out / "table.md",
+        R.table_compact(rows, names) + "\n" + R.table_markdown(rows),
+    )
     write_json(a.out / "scan.json", scan)
     write_text(a.out / "scan.md", R.scan_markdown(scan))
     if a.sweep_cubes:
         write_json(a.out / "latency.json", latency)
         R.sweep_plot(rows, latency, a.out / "sweep.png")
-    print(R.table_markdown(rows))
+    print(R.table_compact(rows, names))
     print(R.scan_markdown(scan))
     print(f"wrote {a.out} in {record['wall_seconds']} s (load {record['load_after']})")
 

@@ -858,6 +858,7 @@ class Entry:
     max_episodes: int | None = None
     max_cubes: int | None = None
     interventions: Callable[[RearrangePolicy], int] = lambda _pol: 0
+    hide_skipped: bool = False  # leave conditions it does not run out of the table
 
 
 def build_table(
@@ -883,7 +884,8 @@ def build_table(
             }
             pol = None if ent.max_cubes and cond.n_cubes > ent.max_cubes else ent.make(cond)
             if pol is None:
-                rows.append({**row, "episodes": 0, "skipped": True})
+                if not ent.hide_skipped:
+                    rows.append({**row, "episodes": 0, "skipped": True})
                 continue
             c = (
                 cond
@@ -900,6 +902,47 @@ def build_table(
                     f"{cond.name} {ent.name}: {r['success']} % ({r['ci_low']}) in {r['seconds']} s"
                 )
     return rows
+
+
+def table_compact(rows: Sequence[dict], planners: Sequence[str]) -> str:
+    """One line per planner and size, one column per (p, q): success % and, in brackets, the
+    95 % lower bound; then the worst lower bound and the worst steps over optimal."""
+    pq = list(dict.fromkeys((r["p"], r["q"]) for r in rows if r["task"] == "rearrange"))
+    head = "| planner | N, G | " + " | ".join(f"p {p}, q {q}" for p, q in pq) + " |\n"
+    head += "|---|---|" + "---|" * len(pq) + "\n"
+    lines = []
+    for name in planners:
+        mine = [r for r in rows if r["planner"] == name and not r.get("skipped")]
+        sizes = dict.fromkeys((r["n_cubes"], r["grid"]) for r in mine if r["task"] == "rearrange")
+        for n, g in sizes:
+            cell = {
+                (r["p"], r["q"]): f"{r['success']:g} ({r['ci_low']:.1f}; {r['episodes']})"
+                for r in mine
+                if r["task"] == "rearrange" and (r["n_cubes"], r["grid"]) == (n, g)
+            }
+            lines.append(
+                f"| {name} | {n}, {g} | " + " | ".join(cell.get(k, "—") for k in pq) + " |"
+            )
+    out = head + "\n".join(lines) + "\n"
+    out += "\nCells: success % (95 % Wilson lower bound; episodes).\n"
+    for name in planners:
+        mine = [r for r in rows if r["planner"] == name and not r.get("skipped")]
+        if mine:
+            worst = min(mine, key=lambda r: r["ci_low"])
+            steps = max(r["steps_over_optimal"] for r in mine)
+            over = max(r["steps_over_expert"] for r in mine)
+            swap = [r for r in mine if r["task"] == "swap"]
+            out += (
+                f"- {name}: worst lower bound {worst['ci_low']:.2f} % ({worst['condition']}); "
+                f"steps / optimal at most {steps}; steps / expert at most {over}"
+                + (
+                    f"; swap p 0.6: {swap[0]['success']:g} % of {swap[0]['episodes']}"
+                    if swap
+                    else ""
+                )
+                + "\n"
+            )
+    return out
 
 
 def table_markdown(rows: Sequence[dict]) -> str:
@@ -1144,7 +1187,11 @@ def sweep_plot(
 
     plt = _plt()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    rows = [r for r in table if not r.get("skipped") and r.get("task") == "rearrange"]
+    rows = [
+        r
+        for r in table
+        if not r.get("skipped") and r.get("task") == "rearrange" and r["episodes"] >= 100
+    ]
     for name in dict.fromkeys(r["planner"] for r in rows):
         pts = sorted(
             (r["n_cubes"], r["grid"], r["success"], r["ci_low"], r["ci_high"])
@@ -1159,7 +1206,7 @@ def sweep_plot(
         a1.errorbar(x, y, yerr=err, marker="o", capsize=3, label=name)
     a1.set_xlabel("cubes / grid")
     a1.set_ylabel("success % (95 % Wilson interval)")
-    a1.set_title(f"closed-loop success, p={p}, q={q}, shield off")
+    a1.set_title(f"closed-loop success, p={p}, q={q}, shield off (>= 100 episodes)")
     a1.legend(fontsize=8)
     for name in dict.fromkeys(r["planner"] for r in latency):
         pts = sorted(
