@@ -111,7 +111,27 @@ def _replanner(name: str) -> R.RowPolicy:
 
 
 def _condition_rows(plan: Plan, cond: R.Condition) -> list[dict]:
-    rows = R.build_table(entries(plan), [cond])
+    try:
+        rows = R.build_table(entries(plan), [cond])
+    except Exception:  # noqa: BLE001 - one planner's crash must not lose the others' rows
+        rows = []
+        for ent in entries(plan):
+            try:
+                rows += R.build_table([ent], [cond])
+            except Exception as e:  # noqa: BLE001 - recorded in the table instead
+                rows.append(
+                    {
+                        "planner": ent.name,
+                        "condition": cond.name,
+                        "task": cond.task,
+                        "n_cubes": cond.n_cubes,
+                        "grid": cond.grid,
+                        "p": cond.p,
+                        "q": cond.q,
+                        "skipped": True,
+                        "error": f"{type(e).__name__}: {e}",
+                    }
+                )
     print(f"[{os.getpid()}] {cond.name}: done", file=sys.stderr, flush=True)
     return rows
 
