@@ -22,7 +22,7 @@ import platform
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,7 @@ class Plan:
     replanners: tuple[str, ...] = ("pyperplan", "fd")
     replan_episodes: int = 5
     replan_max_cubes: int = 4
+    fd_max_cubes: int = 2  # Fast Downward pays seconds per decision even at N = 2
     other_episodes: int | None = None
 
 
@@ -96,7 +97,7 @@ def entries(plan: Plan) -> list[R.Entry]:
                 f"{name}-replan",
                 lambda c, nm=name: _replanner(nm) if (c.p, c.q) in REPLAN_PQ else None,
                 max_episodes=plan.replan_episodes,
-                max_cubes=plan.replan_max_cubes,
+                max_cubes=plan.fd_max_cubes if name == "fd" else plan.replan_max_cubes,
                 hide_skipped=True,
             )
         )
@@ -169,7 +170,11 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     ap.add_argument("--other-episodes", type=int, default=None, help="cap for --compare designs")
     ap.add_argument("--replan-episodes", type=int, default=5, help="episodes for replanners")
     ap.add_argument("--replan-max-cubes", type=int, default=4, help="largest N for replanners")
+    ap.add_argument("--fd-max-cubes", type=int, default=2, help="largest N for Fast Downward")
     ap.add_argument("--replanners", nargs="*", default=["pyperplan", "fd"])
+    ap.add_argument(
+        "--big-episodes", type=int, default=None, help="episodes per condition at N >= 64"
+    )
     ap.add_argument("--scan-states", type=int, default=1_000_000, help="states per Done scan")
     ap.add_argument("--expert-scan-states", type=int, default=100_000, help="the expert's scan")
     ap.add_argument("--sweep-cubes", action="store_true", help="latency against N and the plot")
@@ -192,12 +197,15 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
         tuple(a.replanners),
         a.replan_episodes,
         a.replan_max_cubes,
+        a.fd_max_cubes,
         a.other_episodes,
     )
     sizes = R.SEEN + R.UNSEEN
     if a.sizes:
         sizes = tuple(tuple(int(v) for v in s.split("/")) for s in a.sizes.split(","))  # type: ignore[misc]
     conds = R.table_conditions(sizes, episodes=a.episodes, swap_episodes=a.swap_episodes)
+    if a.big_episodes:  # the machine is shared: fewer episodes where N is large, as stated
+        conds = [replace(c, episodes=a.big_episodes) if c.n_cubes >= 64 else c for c in conds]
     t0, load0 = time.time(), os.getloadavg()
     scans = [(w, n, g) for w in ([model] if model else []) + ["expert"] for n, g in R.SCAN_SIZES]
     with ProcessPoolExecutor(a.workers) as pool:
@@ -217,7 +225,6 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
         if model:
             pol = R.PlannerPolicy(_load(model), label(model))
             latency += R.latency_sweep(label(model), pol.bound, decisions=100, runs=5)
-        latency += R.latency_sweep("expert", R.ScalarExpert, decisions=100, runs=5)
         if a.replan_json:
             latency += json.loads(a.replan_json.read_text())["rows"]
         elif a.replanners:

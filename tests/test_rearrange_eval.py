@@ -258,6 +258,8 @@ def test_bad_conditions_are_user_errors() -> None:
         R.Condition(4, 10, p=1.0)
     with pytest.raises(NeuroplannerError):
         R.Condition(9, 3)
+    with pytest.raises(NeuroplannerError):
+        R.Condition(0, 10)
 
 
 def test_done_scan_counts_premature_dones() -> None:
@@ -317,3 +319,13 @@ def test_latency_and_sweep_plot(tmp_path) -> None:  # noqa: ANN001
     png = tmp_path / "sweep.png"
     R.sweep_plot(rows, lat, png)
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_rollout_record_and_sweep_for_the_expert(tmp_path) -> None:  # noqa: ANN001
+    rec = R.rollout("expert", R.Condition(8, 10, 0.45, 0.05, episodes=20))
+    assert rec["success"] == 100.0 and rec["steps_over_expert"] == 1.0 and rec["budget"] == 260
+    out = R.sweep_cubes(
+        "expert", tmp_path / "s.png", ((2, 10), (4, 10)), episodes=100, latency_sizes=(2, 8)
+    )
+    assert (tmp_path / "s.png").exists() and len(out["rows"]) == 2
+    assert [r["n_cubes"] for r in out["latency"]] == [2, 8]

@@ -558,6 +558,8 @@ class Condition:
     def __post_init__(self) -> None:
         if not 0.0 <= self.p < 1.0 or not 0.0 <= self.q < 1.0:
             raise NeuroplannerError(f"p {self.p} and q {self.q} must lie in [0, 1)")
+        if self.n_cubes < 1:
+            raise NeuroplannerError(f"a rearrangement needs at least one cube, got {self.n_cubes}")
         if self.episodes < 1:
             raise NeuroplannerError(f"episodes must be at least 1, got {self.episodes}")
         if self.n_cubes > self.grid**2 - 1:
@@ -1209,14 +1211,14 @@ def sweep_plot(
     a1.set_title(f"closed-loop success, p={p}, q={q}, shield off (>= 100 episodes)")
     a1.legend(fontsize=8)
     for name in dict.fromkeys(r["planner"] for r in latency):
-        pts = sorted(
+        lat = sorted(
             (r["n_cubes"], r["median_s"], r["min_s"], r["max_s"])
             for r in latency
-            if r["planner"] == name
+            if r["planner"] == name and r["median_s"] is not None
         )
-        n = np.array([t[0] for t in pts])
-        med = np.array([t[1] for t in pts])
-        err = np.array([[t[1] - t[2] for t in pts], [t[3] - t[1] for t in pts]])
+        n = np.array([t[0] for t in lat])
+        med = np.array([t[1] for t in lat])
+        err = np.array([[t[1] - t[2] for t in lat], [t[3] - t[1] for t in lat]])
         a2.errorbar(n, med, yerr=err, marker="o", capsize=3, label=name)
     a2.axhline(10.0, color="grey", ls=":", lw=1)
     a2.set_xscale("log", base=2)
@@ -1227,3 +1229,61 @@ def sweep_plot(
     a2.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, Path(str(path)))
+
+
+# --- entry points for the CLI ------------------------------------------------------------------
+def load_policy(run: str) -> tuple[RearrangePolicy, Any]:
+    """``"expert"`` or a learned planner's model directory, as a harness policy (and the
+    planner object, None for the expert)."""
+    if run == "expert":
+        return ExpertPolicy(), None
+    try:
+        from neuroplanner.online.rearrange import load_rearrange_planner  # type: ignore[import-not-found]
+    except ImportError:
+        raise NeuroplannerError(
+            "this install has no learned rearrangement planner: use 'expert'"
+        ) from None
+    planner = load_rearrange_planner(run)
+    return PlannerPolicy(planner, str(run)), planner
+
+
+def rollout(run: str, cond: Condition, traces: int = 3) -> dict:
+    """``neuroplanner rollout RUN --cubes N --grid G --p P --disturb Q``: the record of one
+    condition, with the expert on the same episodes for ``steps_over_expert``."""
+    pol, _ = load_policy(run)
+    ex = run_condition(ExpertPolicy(), cond, traces=0)
+    ep = ex if run == "expert" else run_condition(pol, cond, traces)
+    return {
+        "planner": run,
+        "condition": cond.name,
+        "n_cubes": cond.n_cubes,
+        "grid": cond.grid,
+        "p": cond.p,
+        "q": cond.q,
+        "budget": cond.budget,
+        "seed": cond.seed,
+        **summarize(ep, ex),
+    }
+
+
+def sweep_cubes(
+    run: str,
+    path: str | object,
+    sizes: Sequence[tuple[int, int]] = SEEN + UNSEEN,
+    p: float = 0.45,
+    q: float = 0.05,
+    episodes: int = 1000,
+    replan: Sequence[dict] = (),
+    latency_sizes: Sequence[int] = (2, 4, 8, 16, 32, 64, 128),
+) -> dict:
+    """``--sweep-cubes``: success against N at (p, q) and batch-1 latency against N, beside
+    the replanners' rows ``replan`` (bench/bench_replan_rearrange.py's ``measure``), as a PNG."""
+    pol, planner = load_policy(run)
+    rows = [
+        {"planner": run, **rollout(run, Condition(n, g, p, q, episodes)), "task": "rearrange"}
+        for n, g in sizes
+    ]
+    make = ScalarExpert if planner is None else pol.bound  # type: ignore[attr-defined]
+    latency = [*latency_sweep(run, make, latency_sizes), *replan]
+    sweep_plot(rows, latency, path, p, q)
+    return {"rows": rows, "latency": latency}
