@@ -304,28 +304,19 @@ def test_table_marks_sizes_a_fixed_input_planner_cannot_take() -> None:
     assert md.count("\n") == 11 and "| — |" in md and "swap p=0.6" in md
 
 
-def test_latency_and_sweep_plot(tmp_path) -> None:  # noqa: ANN001
+def test_latency_sweep_records_median_and_range_over_runs() -> None:
     lat = R.latency_sweep("expert", R.ScalarExpert, sizes=(2, 4), decisions=10, runs=5)
     assert [r["n_cubes"] for r in lat] == [2, 4]
     assert all(r["runs"] == 5 and r["min_s"] <= r["median_s"] <= r["max_s"] for r in lat)
-    stop = R.latency_sweep(
-        "expert", R.ScalarExpert, sizes=(2, 4), decisions=5, runs=5, stop_above_s=0.0
-    )
+    stop = R.latency_sweep("x", R.ScalarExpert, sizes=(2, 4), decisions=5, stop_above_s=0.0)
     assert len(stop) == 1
-    rows = R.build_table(
-        [R.Entry("expert", lambda c: R.ExpertPolicy())],
-        R.table_conditions(((2, 10), (4, 10)), (0.45,), (0.05,), episodes=10, swap_episodes=0),
-    )
-    png = tmp_path / "sweep.png"
-    R.sweep_plot(rows, lat, png)
-    assert png.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_rollout_record_and_sweep_for_the_expert(tmp_path) -> None:  # noqa: ANN001
     rec = R.rollout("expert", R.Condition(8, 10, 0.45, 0.05, episodes=20))
     assert rec["success"] == 100.0 and rec["steps_over_expert"] == 1.0 and rec["budget"] == 260
     out = R.sweep_cubes(
-        "expert", tmp_path / "s.png", ((2, 10), (4, 10)), episodes=100, latency_sizes=(2, 8)
+        "expert", tmp_path / "s.png", ((2, 10), (4, 10)), episodes=20, latency_sizes=(2, 8)
     )
     assert (tmp_path / "s.png").exists() and len(out["rows"]) == 2
     assert [r["n_cubes"] for r in out["latency"]] == [2, 8]

@@ -1209,7 +1209,8 @@ def sweep_plot(
     a1.set_xlabel("cubes / grid")
     a1.set_ylabel("success % (95 % Wilson interval)")
     a1.set_title(f"closed-loop success, p={p}, q={q}, shield off (>= 100 episodes)")
-    a1.legend(fontsize=8)
+    if a1.lines:
+        a1.legend(fontsize=8)
     for name in dict.fromkeys(r["planner"] for r in latency):
         lat = sorted(
             (r["n_cubes"], r["median_s"], r["min_s"], r["max_s"])
