@@ -160,6 +160,20 @@ def replan_latency(sizes: tuple[int, ...], decisions: int) -> list[dict]:
     return list(mod.measure(ns=sizes, decisions=decisions))
 
 
+def _record(a: argparse.Namespace, plan: Plan, rows: list[dict], t0: float, load0: Any) -> dict:
+    return {
+        "command": " ".join(sys.argv),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+        "load_before": [round(x, 2) for x in load0],
+        "load_after": [round(x, 2) for x in os.getloadavg()],
+        "table_seconds": round(time.time() - t0, 1),
+        "plan": asdict(plan),
+        "seed": R.EVAL_SEED,
+        "rows": rows,
+    }
+
+
 def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="models/rearrange", help="the learned planner's directory")
@@ -207,7 +221,10 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     if a.big_episodes:  # the machine is shared: fewer episodes where N is large, as stated
         conds = [replace(c, episodes=a.big_episodes) if c.n_cubes >= 64 else c for c in conds]
     t0, load0 = time.time(), os.getloadavg()
-    scans = [(w, n, g) for w in ([model] if model else []) + ["expert"] for n, g in R.SCAN_SIZES]
+    names = [e.name for e in entries(plan)]
+    who = ([model] if model else []) + ["expert"]
+    scans = [(w, n, g) for w in who for n, g in R.SCAN_SIZES] if a.scan_states else []
+    a.out.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(a.workers) as pool:
         order = sorted(range(len(conds)), key=lambda i: -_cost(conds[i]))  # longest first
         jobs = {i: pool.submit(_condition_rows, plan, conds[i]) for i in order}
@@ -218,10 +235,15 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
             for w, n, g in scans
         ]
         rows = [r for i in range(len(conds)) for r in jobs[i].result()]
+        record = _record(a, plan, rows, t0, load0)
+        write_json(a.out / "table.json", record)  # before the scans end: nothing is lost
+        write_text(a.out / "table.md", R.table_compact(rows, names) + "\n" + R.table_markdown(rows))
         scan = [j.result() for j in scan_jobs]
-    table_s = round(time.time() - t0, 1)
-    latency: list[dict] = []
+    if scan:
+        write_json(a.out / "scan.json", {"load_after": os.getloadavg(), "scans": scan})
+        write_text(a.out / "scan.md", R.scan_markdown(scan))
     if a.sweep_cubes:
+        latency: list[dict] = []
         if model:
             pol = R.PlannerPolicy(_load(model), label(model))
             latency += R.latency_sweep(label(model), pol.bound, decisions=100, runs=5)
@@ -229,33 +251,12 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
             latency += json.loads(a.replan_json.read_text())["rows"]
         elif a.replanners:
             latency += replan_latency((2, 4, 8, 16, 32), decisions=5)
-    record = {
-        "command": " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-        "load_before": [round(x, 2) for x in load0],
-        "load_after": [round(x, 2) for x in os.getloadavg()],
-        "table_seconds": table_s,
-        "wall_seconds": round(time.time() - t0, 1),
-        "plan": asdict(plan),
-        "seed": R.EVAL_SEED,
-        "rows": rows,
-    }
-    a.out.mkdir(parents=True, exist_ok=True)
-    write_json(a.out / "table.json", record)
-    names = [e.name for e in entries(plan)]
-    write_text(
-        a.out / "table.md",
-        R.table_compact(rows, names) + "\n" + R.table_markdown(rows),
-    )
-    write_json(a.out / "scan.json", scan)
-    write_text(a.out / "scan.md", R.scan_markdown(scan))
-    if a.sweep_cubes:
-        write_json(a.out / "latency.json", latency)
+        write_json(a.out / "latency.json", {"load_after": os.getloadavg(), "rows": latency})
         R.sweep_plot(rows, latency, a.out / "sweep.png")
     print(R.table_compact(rows, names))
-    print(R.scan_markdown(scan))
-    print(f"wrote {a.out} in {record['wall_seconds']} s (load {record['load_after']})")
+    if scan:
+        print(R.scan_markdown(scan))
+    print(f"wrote {a.out} in {round(time.time() - t0, 1)} s (load {os.getloadavg()})")
 
 
 if __name__ == "__main__":
