@@ -1,0 +1,343 @@
+"""Train a rearrangement planner on expert decisions from far more than expert trajectories.
+
+Data (all at N <= 4, G = 10, failures p <= 0.2, no disturbances): random legal states (hand
+empty and holding, cubes on goals, the buffer taken), every state of expert episodes with
+failures, then DAgger: the learner's own greedy rollouts with failures, each visited state
+labelled with the set of optimal actions. Same seed, same weights: every draw flows from the
+seed, torch runs on one thread, and batches are drawn from a seeded generator.
+
+``python -m neuroplanner.training.rearrange --out models/rearrange`` rebuilds the shipped model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from neuroplanner.data.rearrange import (
+    Example,
+    Spec,
+    action_of,
+    advance,
+    collate,
+    example,
+    flat_rows,
+    output_index,
+    pack,
+    random_state,
+    spec_of,
+)
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.io import atomic_path, write_json
+from neuroplanner.networks.flat import FlatConfig, FlatNet
+from neuroplanner.networks.relational import RearrangeNet, RelConfig
+from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
+from neuroplanner.world.rearrange import expert_action, random_task
+
+WEIGHTS, CONFIG = "weights.safetensors", "config.json"
+Net = RearrangeNet | FlatNet
+Policy = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
+"""A batched decision rule: rows of (task, spec, state) -> one action each."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run; saved in ``config.json`` beside the weights."""
+
+    design: str = "relational"
+    """relational (shipped) | deepset (no pairwise relations) | flat (thesis-style, N = 4)"""
+    seed: int = 0
+    cubes: tuple[int, ...] = (1, 2, 3, 4)
+    """cube counts trained on (flat: exactly one)"""
+    grid: int = 10
+    p_max: float = 0.2
+    """failure probability of the expert and DAgger episodes, drawn uniformly in [0, p_max]"""
+    random_states: int = 40_000
+    expert_episodes: int = 2_000
+    dagger_rounds: int = 2
+    dagger_episodes: int = 1_000
+    steps: int = 1_500
+    """optimizer steps before DAgger and after each round"""
+    batch: int = 256
+    lr: float = 3e-3
+    hidden: int = 32
+    """width of the object-centric designs (flat: units per layer)"""
+
+    def __post_init__(self) -> None:
+        if self.design not in ("relational", "deepset", "flat"):
+            raise NeuroplannerError(f"unknown design {self.design!r}: relational|deepset|flat")
+        if self.design == "flat" and len(self.cubes) != 1:
+            raise NeuroplannerError("the flat baseline takes exactly one cube count: --cubes 4")
+
+
+def make_net(cfg: TrainConfig) -> Net:
+    if cfg.design == "flat":
+        return FlatNet(FlatConfig(n_cubes=cfg.cubes[0], grid=cfg.grid, units=max(cfg.hidden, 64)))
+    return RearrangeNet(RelConfig(design=cfg.design, hidden=cfg.hidden))
+
+
+# --- deciding ----------------------------------------------------------------------------------
+def decide(net: Net, specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
+    """Greedy actions of ``net`` for a batch of (spec, state) rows of any cube counts."""
+    if not specs:
+        return []
+    with torch.no_grad():
+        if isinstance(net, FlatNet):
+            return _decide_flat(net, specs, states)
+        n = max(s.n_cubes for s in specs)
+        x = {k: torch.from_numpy(v) for k, v in pack(specs, states, n).items()}
+        logits, _ = net(x)
+        best = logits.argmax(-1).tolist()
+    return [
+        action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(specs, best, strict=True)
+    ]
+
+
+def _decide_flat(net: FlatNet, specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
+    cfg = net.cfg
+    x = torch.from_numpy(flat_rows(specs, states, cfg.n_cubes, cfg.grid))
+    (cls, ax, ay), _ = net({"flat": x})
+    out: list[Action] = []
+    for c, gx, gy in zip(cls.argmax(-1).tolist(), ax.argmax(-1).tolist(), ay.argmax(-1).tolist()):
+        if c < cfg.n_cubes:
+            out.append(Action(Primitive.PICK, cube=c))
+        elif c == cfg.n_cubes:
+            out.append(Action(Primitive.DONE))
+        else:
+            out.append(Action(Primitive.PLACE, target=(float(gx), float(gy))))
+    return out
+
+
+def policy_of(net: Net) -> Policy:
+    """The network's greedy decisions (it needs the task only through the spec)."""
+    return lambda tasks, specs, states: decide(net, specs, states)
+
+
+def expert_policy(domain: Domain) -> Policy:
+    """The optimal expert as a :data:`Policy`."""
+
+    def run(tasks: Sequence[Task], specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
+        return [expert_action(domain, t, s) for t, s in zip(tasks, states, strict=True)]
+
+    return run
+
+
+# --- closed loop -------------------------------------------------------------------------------
+@dataclass
+class Episode:
+    """One closed-loop episode: whether it ended with Done on a solved table, its primitives."""
+
+    task: Task
+    success: bool = False
+    steps: int = 0
+    ended: bool = False
+    states: list[State] = field(default_factory=list)
+
+
+def rollout(
+    domain: Domain,
+    policy: Policy,
+    tasks: Sequence[Task],
+    p: float | Sequence[float],
+    rngs: Sequence[np.random.Generator],
+    q: float = 0.0,
+    budget: int | None = None,
+    keep_states: bool = False,
+) -> list[Episode]:
+    """Run every task in lockstep until Done, an inapplicable action or the step budget
+    (default ``20 N + 100``). Episode ``i`` draws its failures and disturbances from
+    ``rngs[i]`` only, so two policies that act alike see the same draws; ``p`` is one failure
+    probability or one per task."""
+    from neuroplanner.world.rearrange import Disturbance
+
+    disturb = Disturbance(q)
+    eps = [Episode(t) for t in tasks]
+    specs = [spec_of(domain, t) for t in tasks]
+    states = [t.initial_state for t in tasks]
+    limits = [budget if budget is not None else 20 * t.n_cubes + 100 for t in tasks]
+    ps = [float(p)] * len(tasks) if isinstance(p, float | int) else [float(v) for v in p]
+    live = list(range(len(tasks)))
+    while live:
+        acts = policy(
+            [tasks[i] for i in live], [specs[i] for i in live], [states[i] for i in live]
+        )
+        still: list[int] = []
+        for i, a in zip(live, acts, strict=True):
+            ep = eps[i]
+            if keep_states:
+                ep.states.append(states[i])
+            if a.kind is Primitive.DONE:
+                ep.success, ep.ended = tasks[i].solved(states[i], domain), True
+                continue
+            nxt = advance(domain, states[i], a, ps[i], rngs[i])
+            ep.steps += 1
+            if nxt is None or ep.steps >= limits[i]:
+                ep.ended = nxt is None
+                continue
+            states[i] = disturb.apply(domain, nxt, rngs[i])
+            still.append(i)
+        live = still
+    return eps
+
+
+# --- data --------------------------------------------------------------------------------------
+def _tasks(cfg: TrainConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
+    return [random_task(domain, int(rng.choice(cfg.cubes)), rng) for _ in range(k)]
+
+
+def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> list[Example]:
+    """Random legal states plus every state of expert episodes with failures p <= p_max."""
+    data = []
+    for _ in range(cfg.random_states):
+        task = random_task(domain, int(rng.choice(cfg.cubes)), rng)
+        data.append(example(domain, task, random_state(domain, task, rng)))
+    tasks = _tasks(cfg, domain, rng, cfg.expert_episodes)
+    data += _visited(cfg, domain, expert_policy(domain), tasks, rng)
+    return data
+
+
+def _visited(
+    cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
+) -> list[Example]:
+    """Every state ``policy`` visits on ``tasks`` with failures p ~ U[0, p_max], labelled."""
+    p = rng.uniform(0.0, cfg.p_max, size=len(tasks))
+    rngs = [np.random.default_rng(int(s)) for s in rng.integers(0, 2**63 - 1, size=len(tasks))]
+    eps = rollout(domain, policy, tasks, p.tolist(), rngs, keep_states=True)
+    return [example(domain, ep.task, s) for ep in eps for s in ep.states]
+
+
+def tensors_of(cfg: TrainConfig, domain: Domain, data: Sequence[Example]) -> dict:
+    """The whole dataset as torch tensors in the layout the design trains on."""
+    if cfg.design != "flat":
+        return {k: torch.from_numpy(v) for k, v in collate(domain, data).items()}
+    n = cfg.cubes[0]
+    specs = [spec_of(domain, e.task) for e in data]
+    flat = flat_rows(specs, [e.state for e in data], n, cfg.grid)
+    cls = np.zeros((len(data), n + 2), dtype=bool)
+    cell = np.zeros((len(data), 2), dtype=np.int64)
+    for b, e in enumerate(data):
+        cls[b, : n + 1] = e.label[: n + 1]
+        cls[b, n + 1] = e.label[n + 1 :].any()
+        if e.state.held is not None:
+            t = expert_action(domain, e.task, e.state).target
+            assert t is not None
+            cell[b] = (int(t[0]), int(t[1]))
+    return {
+        "flat": torch.from_numpy(flat),
+        "cls_label": torch.from_numpy(cls),
+        "cell": torch.from_numpy(cell),
+        "is_place": torch.from_numpy(cls[:, n + 1].copy()),
+    }
+
+
+# --- training ----------------------------------------------------------------------------------
+def fit(
+    net: Net, data: dict, cfg: TrainConfig, steps: int, gen: torch.Generator, opt: torch.optim.Optimizer
+) -> float:
+    """``steps`` Adam steps on random minibatches of ``data``; the last loss."""
+    size = len(next(iter(data.values())))
+    loss_v = float("nan")
+    net.train()
+    for _ in range(steps):
+        idx = torch.randint(0, size, (cfg.batch,), generator=gen)
+        batch = {k: v[idx] for k, v in data.items()}
+        _, loss = net(batch)
+        assert loss is not None
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        loss_v = float(loss.detach())
+    net.eval()
+    return loss_v
+
+
+def train(cfg: TrainConfig, log: Callable[[str], None] = print) -> tuple[Net, dict]:
+    """Train one design from scratch; the net and a record of what was done."""
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    domain = Domain(cfg.grid)
+    t0 = time.perf_counter()
+    net = make_net(cfg)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    examples = initial_data(cfg, domain, rng)
+    log(f"data: {len(examples)} decisions ({time.perf_counter() - t0:.1f} s)")
+    record: dict = {"phases": []}
+    loss = fit(net, tensors_of(cfg, domain, examples), cfg, cfg.steps, gen, opt)
+    record["phases"].append({"decisions": len(examples), "loss": loss})
+    log(f"phase 0: loss {loss:.4f} ({time.perf_counter() - t0:.1f} s)")
+    for r in range(cfg.dagger_rounds):
+        tasks = _tasks(cfg, domain, rng, cfg.dagger_episodes)
+        new = _visited(cfg, domain, policy_of(net), tasks, rng)
+        examples += new
+        loss = fit(net, tensors_of(cfg, domain, examples), cfg, cfg.steps, gen, opt)
+        record["phases"].append({"dagger_states": len(new), "decisions": len(examples), "loss": loss})
+        log(f"dagger {r + 1}: +{len(new)} states, loss {loss:.4f} ({time.perf_counter() - t0:.1f} s)")
+    record["train_seconds"] = round(time.perf_counter() - t0, 1)
+    return net, record
+
+
+# --- checkpoints -------------------------------------------------------------------------------
+def save(out: Path, net: Net, cfg: TrainConfig, record: dict) -> None:
+    """``weights.safetensors`` and ``config.json`` (model, training config with the seed)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
+    with atomic_path(out / WEIGHTS) as tmp:
+        save_file(tensors, str(tmp))
+    meta = {
+        "format": "neuroplanner-rearrange-1",
+        "model": net.cfg.to_dict(),
+        "train": {**asdict(cfg), "cubes": list(cfg.cubes)},
+        "record": record,
+    }
+    write_json(out / CONFIG, meta)
+
+
+def load(path: Path | str) -> tuple[Net, dict]:
+    """A saved planner network and its config; a clear error for anything else."""
+    path = Path(path)
+    if not (path / WEIGHTS).exists() or not (path / CONFIG).exists():
+        raise NeuroplannerError(
+            f"{path} holds no rearrangement model ({WEIGHTS} + {CONFIG}): train one with "
+            "`python -m neuroplanner.training.rearrange --out DIR`"
+        )
+    meta = json.loads((path / CONFIG).read_text())
+    if meta.get("format") != "neuroplanner-rearrange-1":
+        raise NeuroplannerError(f"{path / CONFIG} is not a rearrangement model config")
+    m = dict(meta["model"])
+    design = m.pop("design")
+    net: Net = (
+        FlatNet(FlatConfig(**m)) if design == "flat" else RearrangeNet(RelConfig(design, **m))
+    )
+    net.load_state_dict(load_file(str(path / WEIGHTS)), strict=True)
+    net.eval()
+    return net, meta
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description="Train a rearrangement planner (N <= 4, G = 10).")
+    ap.add_argument("--out", type=Path, required=True, help="directory for weights + config")
+    ap.add_argument("--design", default="relational", help="relational | deepset | flat")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
+    args = ap.parse_args(argv)
+    cfg = TrainConfig(
+        design=args.design, seed=args.seed, cubes=tuple(int(c) for c in args.cubes.split(","))
+    )
+    net, record = train(cfg)
+    save(args.out, net, cfg, record)
+    print(f"saved {args.out} ({record['train_seconds']} s)")
+
+
+if __name__ == "__main__":
+    main()
