@@ -214,6 +214,15 @@ def _pool(code: torch.Tensor, ok: torch.Tensor, table: torch.Tensor) -> torch.Te
     return (present[..., None] * table).amax(2)  # (B, R, H)
 
 
+TIE = 1e-4  # outputs within this of the best are ties (equal signatures, float noise apart)
+
+
+def first_best(logits: np.ndarray) -> np.ndarray:
+    """Per row the first output within :data:`TIE` of the best: ties between equal signatures
+    (two chain heads, say) go to the lowest index on every path, float32 or float64."""
+    return (logits >= logits.max(-1, keepdims=True) - TIE).argmax(-1)
+
+
 # --- numpy inference ---------------------------------------------------------------------------
 class NumpyRelational:
     """The relational design in numpy for fast batch-1 decisions (a test holds it equal to
@@ -266,6 +275,20 @@ class NumpyRelational:
         cell = np.where(cand_valid, cell, NEG)
         return np.concatenate([pick, [self.done_w * empty + self.done_b], cell])
 
+    def token_logit(self, own: tuple[float, ...], codes: frozenset[int]) -> float:
+        """A cube token's Pick logit from its own bits and the relation codes present."""
+        m = np.zeros(self.t_cube.shape[1])
+        for c in codes:
+            m = np.maximum(m, self.t_cube[c])
+        return float(self.cube(np.concatenate([own, m])[None])[0, 0])
+
+    def cell_logit(self, own: tuple[float, ...], codes: frozenset[int]) -> float:
+        """A candidate cell's Place logit from its own bits and the relation codes present."""
+        m = np.zeros(self.t_cand.shape[1])
+        for c in codes:
+            m = np.maximum(m, self.t_cand[c])
+        return float(self.cell(np.concatenate([own, m])[None])[0, 0])
+
 
 def _np_pool(code: np.ndarray, table: np.ndarray) -> np.ndarray:
     present = np.zeros((code.shape[0], 8))
@@ -288,3 +311,105 @@ def _np_mlp(seq: nn.Sequential) -> Callable[[np.ndarray], np.ndarray]:
         return x
 
     return run
+
+
+# --- the certificate: every local situation, at any N ----------------------------------------
+def _subsets(codes: tuple[int, ...]) -> list[frozenset[int]]:
+    return [
+        frozenset(c for k, c in enumerate(codes) if mask >> k & 1) for mask in range(2**len(codes))
+    ]
+
+
+def _at_most_one(s: frozenset[int], group: set[int]) -> bool:
+    return len(s & group) <= 1
+
+
+def cube_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]]]:
+    """Every (own bits, relation codes present) a cube token can show in a legal grid state,
+    by what the expert makes of it. Own bits: held, on its goal, on the buffer, hand empty.
+    Codes (bit 0 j on my goal, bit 1 I am on j's goal, bit 2 j held): 1, 2, 3, 4, 6; each
+    relation holds for at most one j, because a cell holds one cube and goals are distinct."""
+    out: dict[str, list[tuple[tuple[float, ...], frozenset[int]]]] = {
+        "head": [], "blocked": [], "on_goal": [], "holding": []
+    }
+    for s in _subsets((1, 2, 3, 4, 6)):
+        if not (_at_most_one(s, {1, 3}) and _at_most_one(s, {2, 3, 6})):
+            continue
+        if not _at_most_one(s, {4, 6}):
+            continue
+        held_other = bool(s & {4, 6})
+        for held_i, on_goal, on_buf in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 0, 0)):
+            if held_i and (held_other or s & {2, 3}):
+                continue  # a held cube stands nowhere and is the only one held
+            if on_goal and s & {1, 2, 3, 6}:
+                continue  # on its own goal: nobody on it, and not on another goal
+            if on_buf and s & {2, 3, 6}:
+                continue  # the buffer is nobody's goal
+            empty = 0 if (held_i or held_other) else 1
+            own = (float(held_i), float(on_goal), float(on_buf), float(empty))
+            if not empty:
+                out["holding"].append((own, s))
+            elif on_goal:
+                out["on_goal"].append((own, s))
+            elif s & {1, 3}:
+                out["blocked"].append((own, s))
+            else:
+                out["head"].append((own, s))
+    return out
+
+
+def cell_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]]]:
+    """Every (own bits, codes) a candidate cell can show while a cube is held, by category.
+    Own bits: is the buffer, hand empty. Codes (bit 0 j stands on c, bit 1 c is j's goal,
+    bit 2 j held): 1, 2, 3, 4, 6. Also the cells while the hand is empty ("idle")."""
+    out: dict[str, list[tuple[tuple[float, ...], frozenset[int]]]] = {
+        "held_goal_free": [], "free_non_goal": [], "free_goal": [], "taken": [], "idle": []
+    }
+    for s in _subsets((1, 2, 3, 4, 6)):
+        if not (_at_most_one(s, {1, 3}) and _at_most_one(s, {2, 3, 6})):
+            continue
+        if not _at_most_one(s, {4, 6}):
+            continue
+        for buf in (0.0, 1.0):
+            if buf and s & {2, 3, 6}:
+                continue
+            if not s & {4, 6}:
+                out["idle"].append(((buf, 1.0), s))
+                continue
+            key = (
+                "taken" if s & {1, 3}
+                else "held_goal_free" if 6 in s
+                else "free_goal" if 2 in s
+                else "free_non_goal"
+            )
+            out[key].append(((buf, 0.0), s))
+    return out
+
+
+def certify(fast: NumpyRelational) -> dict[str, float]:
+    """Margins of the orderings that make the argmax the expert's rule in *every* legal grid
+    state of *any* size (each must exceed :data:`TIE`); the free-cell margin assumes one of
+    the candidate cells is free and nobody's goal (the buffer, or a cell next to it).
+
+    - hand empty: every chain head above every blocked misplaced cube (if no head exists, all
+      misplaced cubes are in cycles and any is optimal), both above Done, Done above every cube
+      on its goal and every Place;
+    - holding: the held cube's free goal above every other cell, a free non-goal cell above a
+      free goal (perhaps the own chain head's), a taken cell, every Pick and Done.
+    """
+    cubes = {k: [fast.token_logit(o, s) for o, s in v] for k, v in cube_signatures().items()}
+    cells = {k: [fast.cell_logit(o, s) for o, s in v] for k, v in cell_signatures().items()}
+    d_empty, d_held = fast.done_w + fast.done_b, fast.done_b
+    worst_hold = max([*cubes["holding"], d_held])
+    return {
+        "head > blocked": min(cubes["head"]) - max(cubes["blocked"]),
+        "blocked > done": min(cubes["blocked"]) - d_empty,
+        "done > on_goal": d_empty - max(cubes["on_goal"]),
+        "done > idle place": d_empty - max(cells["idle"]),
+        "goal > other cells": min(cells["held_goal_free"])
+        - max(cells["free_non_goal"] + cells["free_goal"] + cells["taken"]),
+        "goal > pick, done": min(cells["held_goal_free"]) - worst_hold,
+        "free > free goal, taken": min(cells["free_non_goal"])
+        - max(cells["free_goal"] + cells["taken"]),
+        "free > pick, done": min(cells["free_non_goal"]) - worst_hold,
+    }

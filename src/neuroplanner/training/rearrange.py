@@ -38,7 +38,7 @@ from neuroplanner.data.rearrange import (
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, write_json
 from neuroplanner.networks.flat import FlatConfig, FlatNet
-from neuroplanner.networks.relational import RearrangeNet, RelConfig
+from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
 from neuroplanner.world.rearrange import expert_action, random_task
 
@@ -95,7 +95,7 @@ def decide(net: Net, specs: Sequence[Spec], states: Sequence[State]) -> list[Act
         n = max(s.n_cubes for s in specs)
         x = {k: torch.from_numpy(v) for k, v in pack(specs, states, n).items()}
         logits, _ = net(x)
-        best = logits.argmax(-1).tolist()
+        best = first_best(logits.numpy()).tolist()
     return [
         action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(specs, best, strict=True)
     ]

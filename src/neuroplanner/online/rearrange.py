@@ -1,0 +1,157 @@
+"""The online rearrangement planner: ``reset(task)`` once, then ``act(observation)`` per step.
+
+The task spec (every cube's goal and the buffer) is handed over at reset only and kept here;
+an observation is the current state alone: each cube's cell or *held*. The network has no
+recurrent state — it decides from (spec, state) — so ``act_batch`` can decide for any rows of
+any episodes in any order, which is what a batched evaluation harness needs::
+
+    planner = load_rearrange_planner("models/rearrange", grid=16)
+    planner.reset(task)
+    action = planner.act(state)            # a State, or a dict (see to_state)
+    actions = planner.act_batch(tasks, states)   # stateless, rows of any N
+
+Batch-1 decisions of the relational design run on a numpy path (``NumpyRelational``, held equal
+to the torch network by a test); ``act_batch`` runs the torch network in chunks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from neuroplanner.data.rearrange import Spec, action_of, positions_of, spec_of
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.networks.relational import NumpyRelational, RearrangeNet, first_best
+from neuroplanner.training.rearrange import Net, decide, load
+from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, State, Task
+from neuroplanner.world.rearrange import check_task
+
+Observation = State | Mapping[str, Any]
+CHUNK = 2_000_000  # rows x N x N per torch call: bounds the memory of a batched decision
+
+
+class RearrangePlanner:
+    """A trained rearrangement network as an online planner for one domain (grid or continuous)."""
+
+    def __init__(self, net: Net, meta: dict, domain: Domain | None = None) -> None:
+        self.net = net
+        self.meta = meta
+        self.domain = domain if domain is not None else Domain(int(meta["train"]["grid"]))
+        self.design = str(meta["model"]["design"])
+        self.fast = (
+            NumpyRelational(net)
+            if isinstance(net, RearrangeNet) and net.cfg.design == "relational"
+            else None
+        )
+        self.task: Task | None = None
+        self.spec: Spec | None = None
+
+    def reset(self, task: Task, domain: Domain | None = None) -> None:
+        """Start an episode of ``task`` (optionally on another ``domain``): the spec is kept."""
+        if domain is not None:
+            self.domain = domain
+        check_task(self.domain, task)
+        self._check_size(task.n_cubes)
+        self.task, self.spec = task, spec_of(self.domain, task)
+
+    def act(self, observation: Observation) -> Action:
+        """The next action for the current state of the episode begun by :meth:`reset`."""
+        if self.spec is None or self.task is None:
+            raise NeuroplannerError("call reset(task) before act(observation)")
+        state = self.to_state(observation)
+        if self.fast is None:
+            return decide(self.net, [self.spec], [state])[0]
+        return action_of(self.spec, int(first_best(self.logits(state))))
+
+    def logits(self, state: State) -> np.ndarray:
+        """The relational network's outputs ``[Pick 0..N-1, Done, Place candidate 0..M-1]``."""
+        assert self.spec is not None and self.fast is not None
+        s = self.spec
+        pos, held = positions_of(state)
+        return self.fast.logits(pos, held, s.goal, s.buffer, s.cand, s.cand_valid, s.tol)
+
+    def act_batch(self, tasks: Sequence[Task], states: Sequence[State]) -> list[Action]:
+        """One action per row ``(tasks[i], states[i])``; stateless (``reset`` is not needed),
+        rows may mix cube counts. Rows are grouped by N and decided in bounded chunks."""
+        if len(tasks) != len(states):
+            raise NeuroplannerError(f"{len(tasks)} tasks but {len(states)} states")
+        out: list[Action | None] = [None] * len(tasks)
+        by_n: dict[int, list[int]] = {}
+        for i, t in enumerate(tasks):
+            by_n.setdefault(t.n_cubes, []).append(i)
+        for n, rows in by_n.items():
+            self._check_size(n)
+            step = max(1, CHUNK // max(1, n * (n + 26)))
+            for k in range(0, len(rows), step):
+                part = rows[k : k + step]
+                specs = [spec_of(self.domain, tasks[i]) for i in part]
+                for i, a in zip(part, decide(self.net, specs, [states[i] for i in part]), strict=True):
+                    out[i] = a
+        return [a for a in out if a is not None]
+
+    # --- observation formats -------------------------------------------------------------------
+    def to_state(self, observation: Observation) -> State:
+        """A :class:`State`, or a dict: ``{"positions": [(x, y) or None, ...], "held": i}`` or,
+        for up to 26 cubes, ``{"A": (3, 4), "B": None, "held": "B"}``."""
+        assert self.task is not None
+        n = self.task.n_cubes
+        if isinstance(observation, State):
+            state = observation
+        elif isinstance(observation, Mapping):
+            state = _dict_state(observation, n)
+        else:
+            raise NeuroplannerError(
+                f"an observation is a State or a dict, got {type(observation).__name__}"
+            )
+        if len(state.positions) != n:
+            raise NeuroplannerError(f"observation has {len(state.positions)} cubes, task {n}")
+        for i, p in enumerate(state.positions):
+            if (p is None) != (state.held == i):
+                raise NeuroplannerError(f"cube {i} must have no position exactly when held")
+        return state
+
+    def _check_size(self, n: int) -> None:
+        if self.design == "flat" and n != self.meta["model"]["n_cubes"]:
+            raise NeuroplannerError(
+                f"the flat baseline takes exactly {self.meta['model']['n_cubes']} cubes, got {n}"
+            )
+
+
+def _dict_state(d: Mapping[str, Any], n: int) -> State:
+    if "positions" in d:
+        unknown = set(d) - {"positions", "held"}
+        if unknown:
+            raise NeuroplannerError(f"unknown observation keys {sorted(unknown)}")
+        held = d.get("held")
+        positions = tuple(_pos(p) for p in d["positions"])
+        return State(positions, None if held is None else int(held))
+    if n > len(CUBE_NAMES):
+        raise NeuroplannerError(f"name {n} cubes by index: {{'positions': [...], 'held': i}}")
+    names = CUBE_NAMES[:n]
+    unknown = set(d) - set(names) - {"held"}
+    if unknown:
+        raise NeuroplannerError(f"unknown observation keys {sorted(unknown)}: use {list(names)}")
+    missing = [c for c in names if c not in d]
+    if missing:
+        raise NeuroplannerError(f"observation lacks cube {missing[0]}")
+    held = d.get("held")
+    if held is not None and held not in names:
+        raise NeuroplannerError(f"held must be one of {list(names)} or None, got {held!r}")
+    return State(tuple(_pos(d[c]) for c in names), None if held is None else names.index(held))
+
+
+def _pos(p: Any) -> Pos | None:
+    return None if p is None else (float(p[0]), float(p[1]))
+
+
+def load_rearrange_planner(
+    path: Path | str, grid: int | None = None, continuous: bool = False
+) -> RearrangePlanner:
+    """A planner from a model directory (``weights.safetensors`` + ``config.json``), for a
+    ``grid`` x ``grid`` table (default: the training grid) or the continuous domain."""
+    net, meta = load(path)
+    g = grid if grid is not None else int(meta["train"]["grid"])
+    return RearrangePlanner(net, meta, Domain(g, continuous))
