@@ -1,4 +1,4 @@
-"""The object-centric rearrangement planner: labels, network paths, determinism, the shipped model."""
+"""The object-centric rearrangement planner: labels, numpy paths, determinism, shipped model."""
 
 from __future__ import annotations
 
@@ -34,12 +34,13 @@ from neuroplanner.training.rearrange import (
     save,
     train,
 )
-from neuroplanner.world.domain import DONE, Primitive, State
-from neuroplanner.world.domain import Domain
+from neuroplanner.world.domain import DONE, Domain, Primitive, State
 from neuroplanner.world.rearrange import is_optimal, optimal_actions, optimal_cost, random_task
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "rearrange"
-TINY = TrainConfig(random_states=300, expert_episodes=20, dagger_rounds=1, dagger_episodes=10, steps=20)
+TINY = TrainConfig(
+    random_states=300, expert_episodes=20, dagger_rounds=1, dagger_episodes=10, steps=20
+)
 
 
 def _net(design: str = "relational", seed: int = 0) -> RearrangeNet:
@@ -163,8 +164,13 @@ def test_flat_baseline_takes_only_its_cube_count():
 
 
 def _tiny_fields() -> dict:
-    return {"random_states": 300, "expert_episodes": 20, "dagger_rounds": 1, "dagger_episodes": 10,
-            "steps": 20}
+    return {
+        "random_states": 300,
+        "expert_episodes": 20,
+        "dagger_rounds": 1,
+        "dagger_episodes": 10,
+        "steps": 20,
+    }
 
 
 # --- the shipped model -------------------------------------------------------------------------
@@ -198,7 +204,9 @@ def test_shipped_model_recovers_like_the_expert(n, g, p, q):
     rng = np.random.default_rng(7)
     tasks = [random_task(d, n, rng) for _ in range(20)]
     ours = rollout(d, policy_of(net), tasks, p, [np.random.default_rng(i) for i in range(20)], q=q)
-    best = rollout(d, expert_policy(d), tasks, p, [np.random.default_rng(i) for i in range(20)], q=q)
+    best = rollout(
+        d, expert_policy(d), tasks, p, [np.random.default_rng(i) for i in range(20)], q=q
+    )
     assert all(e.success for e in ours)
     assert sum(e.steps for e in ours) == sum(e.steps for e in best)
 
@@ -218,3 +226,29 @@ def test_shipped_model_never_says_done_on_an_unsolved_table():
 
 def test_decide_handles_an_empty_batch():
     assert decide(_net(), [], []) == []
+
+
+@pytest.mark.parametrize("n", [1, 2, 9, 60])
+def test_grid_lookup_path_equals_pairwise_path(n):
+    from neuroplanner.data.rearrange import positions_of
+
+    fast = NumpyRelational(_net(seed=n))
+    rng = np.random.default_rng(10 + n)
+    d = Domain(9)
+    tasks = [random_task(d, n, rng) for _ in range(6)]
+    states = [random_state(d, t, rng) for t in tasks]
+    cells = lambda ps: [-1 if p is None else int(p[0]) * 9 + int(p[1]) for p in ps]  # noqa: E731
+    pos = np.array([cells(s.positions) for s in states])
+    held = np.array([-1 if s.held is None else s.held for s in states])
+    goal = np.array([cells(t.goal) for t in tasks])
+    buf = np.array([cells([t.temp])[0] for t in tasks])
+    got, cand = fast.grid_logits(pos, held, goal, buf, 9)
+    for e, (t, s) in enumerate(zip(tasks, states, strict=True)):
+        sp = spec_of(d, t)
+        p_, h_ = positions_of(s)
+        want = fast.dense(p_, h_, sp.goal, sp.buffer, sp.cand, sp.cand_valid, 0.5)
+        np.testing.assert_allclose(got[e], want, atol=1e-9)
+        assert cand[e].tolist() == [
+            int(x) * 9 + int(y) if ok else -1
+            for (x, y), ok in zip(sp.cand, sp.cand_valid, strict=True)
+        ]

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from neuroplanner.data.rearrange import OFFSETS
 from neuroplanner.errors import NeuroplannerError
 
 DESIGNS = ("relational", "deepset")
@@ -97,9 +98,7 @@ class RearrangeNet(nn.Module):
             self.cell = _mlp(6 + h, h, 1)
         self.done = nn.Linear(1, 1)  # Done's score: a function of the hand bit only
 
-    def forward(
-        self, batch: dict[str, torch.Tensor]
-    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor | None]:
         if self.cfg.design == "relational":
             pick, cell = self._relational(batch)
         else:
@@ -249,7 +248,21 @@ class NumpyRelational:
         cand_valid: np.ndarray,
         tol: float,
     ) -> np.ndarray:
-        """One episode's logits ``[Pick 0..N-1, Done, Place cand 0..M-1]`` (N, M from input)."""
+        """One episode's logits ``[Pick 0..N-1, Done, Place cand 0..M-1]`` (N, M from input),
+        positions as coordinates (any domain; the grid has the faster :meth:`grid_logits`)."""
+        return self.dense(pos, held, goal, buffer, cand, cand_valid, tol)
+
+    def dense(
+        self,
+        pos: np.ndarray,
+        held: np.ndarray,
+        goal: np.ndarray,
+        buffer: np.ndarray,
+        cand: np.ndarray,
+        cand_valid: np.ndarray,
+        tol: float,
+    ) -> np.ndarray:
+        """:meth:`logits` by comparing every pair: O(N^2), any domain."""
         n = len(pos)
         with np.errstate(invalid="ignore"):
             d = np.abs(goal[:, None, :] - pos[None, :, :]) < tol  # (N, N, 2)
@@ -275,6 +288,57 @@ class NumpyRelational:
         cell = np.where(cand_valid, cell, NEG)
         return np.concatenate([pick, [self.done_w * empty + self.done_b], cell])
 
+    def grid_logits(
+        self, pos: np.ndarray, held: np.ndarray, goal: np.ndarray, buffer: np.ndarray, grid: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Logits for ``E`` grid episodes of ``N`` cubes at once, from integer cells
+        ``x * grid + y``: ``pos`` (E, N) with -1 while held, ``held`` (E,) with -1 for an empty
+        hand, ``goal`` (E, N), ``buffer`` (E,). Returns the logits (E, N + 1 + M) and the
+        candidate cells (E, M), -1 where off the table.
+
+        Each relation holds for at most one cube ``j`` (a cell holds one cube, goals are
+        distinct), so per token only three ``j`` can have a nonzero code — the cube on its
+        goal, the cube whose goal it stands on, the held cube — and they are found by one
+        sorted lookup of (episode, cell) ids: O(E N log(E N)), where :meth:`dense` is O(N^2).
+        """
+        e, n = pos.shape
+        cand = _candidates(goal, buffer, grid)  # (E, M)
+        rows = np.arange(e)[:, None] * grid * grid
+        pid = np.where(pos >= 0, pos + rows, -1)
+        gid = goal + rows
+        cid = np.where(cand >= 0, cand + rows, -1)
+        bid = buffer[:, None] + rows
+        occ_goal = _lookup(pid, gid)  # flat index (episode * N + j) of the cube on i's goal
+        occ_goal = np.where(occ_goal >= 0, occ_goal % n, -1)
+        owner_pos = _lookup(gid, pid)
+        owner_pos = np.where(owner_pos >= 0, owner_pos % n, -1)
+        hs = np.broadcast_to(held[:, None], (e, n))
+        idx = np.broadcast_to(np.arange(n)[None], (e, n))
+        m_cube = _sparse_pool((occ_goal, owner_pos, hs), occ_goal, owner_pos, hs, idx, self.t_cube)
+        empty = (held < 0).astype(np.float64)
+        own = np.stack(
+            [
+                idx == held[:, None],
+                pos == goal,
+                pos == buffer[:, None],
+                np.repeat(empty[:, None], n, 1),
+            ],
+            -1,
+        )
+        pick = self.cube(np.concatenate([own, m_cube], -1))[..., 0]  # (E, N)
+        occ_c = _lookup(pid, cid)
+        occ_c = np.where(occ_c >= 0, occ_c % n, -1)
+        owner_c = _lookup(gid, cid)
+        owner_c = np.where(owner_c >= 0, owner_c % n, -1)
+        m = cand.shape[1]
+        hc = np.broadcast_to(held[:, None], (e, m))
+        m_cell = _sparse_pool((occ_c, owner_c, hc), occ_c, owner_c, hc, None, self.t_cand)
+        own_c = np.stack([cid == bid, np.repeat(empty[:, None], m, 1)], -1)
+        cell = self.cell(np.concatenate([own_c, m_cell], -1))[..., 0]  # (E, M)
+        cell = np.where(cand >= 0, cell, NEG)
+        done = (self.done_w * empty + self.done_b)[:, None]
+        return np.concatenate([pick, done, cell], -1), cand
+
     def token_logit(self, own: tuple[float, ...], codes: frozenset[int]) -> float:
         """A cube token's Pick logit from its own bits and the relation codes present."""
         m = np.zeros(self.t_cube.shape[1])
@@ -288,6 +352,47 @@ class NumpyRelational:
         for c in codes:
             m = np.maximum(m, self.t_cand[c])
         return float(self.cell(np.concatenate([own, m])[None])[0, 0])
+
+
+def _candidates(goal: np.ndarray, buffer: np.ndarray, grid: int) -> np.ndarray:
+    """(E, N + N_EXTRA) candidate cells as in ``data.rearrange.spec_of``: goals, the buffer,
+    its neighbours (offsets OFFSETS); -1 where a neighbour is off the table."""
+    off = np.asarray(OFFSETS, dtype=np.int64)
+    bx, by = buffer // grid, buffer % grid
+    nx, ny = bx[:, None] + off[None, :, 0], by[:, None] + off[None, :, 1]
+    ok = (nx >= 0) & (nx < grid) & (ny >= 0) & (ny < grid)
+    near_ = np.where(ok, nx * grid + ny, -1)
+    return np.concatenate([goal, buffer[:, None], near_], 1)
+
+
+def _lookup(keys: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """For each query id the flat index of the (unique) equal key, else -1 (-1 never matches)."""
+    keys, shape = keys.ravel(), query.shape
+    query = query.ravel()
+    order = np.argsort(keys, kind="stable")
+    sk = keys[order]
+    at = np.minimum(np.searchsorted(sk, query), len(sk) - 1)
+    hit = (sk[at] == query) & (query >= 0)
+    return np.where(hit, order[at], -1).reshape(shape)
+
+
+def _sparse_pool(
+    js: tuple[np.ndarray, ...],
+    bit0: np.ndarray,
+    bit1: np.ndarray,
+    bit2: np.ndarray,
+    self_idx: np.ndarray | None,
+    table: np.ndarray,
+) -> np.ndarray:
+    """Max of ``table[code(j)]`` over the few ``j`` that can relate to each row."""
+    out = np.zeros((*bit0.shape, table.shape[1]))
+    for j in js:
+        ok = j >= 0
+        if self_idx is not None:
+            ok &= j != self_idx
+        code = (j == bit0) * 1 + (j == bit1) * 2 + (j == bit2) * 4
+        np.maximum(out, np.where(ok[..., None], table[np.where(ok, code, 0)], 0.0), out=out)
+    return out
 
 
 def _np_pool(code: np.ndarray, table: np.ndarray) -> np.ndarray:
@@ -316,7 +421,8 @@ def _np_mlp(seq: nn.Sequential) -> Callable[[np.ndarray], np.ndarray]:
 # --- the certificate: every local situation, at any N ----------------------------------------
 def _subsets(codes: tuple[int, ...]) -> list[frozenset[int]]:
     return [
-        frozenset(c for k, c in enumerate(codes) if mask >> k & 1) for mask in range(2**len(codes))
+        frozenset(c for k, c in enumerate(codes) if mask >> k & 1)
+        for mask in range(2 ** len(codes))
     ]
 
 
@@ -330,7 +436,10 @@ def cube_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
     Codes (bit 0 j on my goal, bit 1 I am on j's goal, bit 2 j held): 1, 2, 3, 4, 6; each
     relation holds for at most one j, because a cell holds one cube and goals are distinct."""
     out: dict[str, list[tuple[tuple[float, ...], frozenset[int]]]] = {
-        "head": [], "blocked": [], "on_goal": [], "holding": []
+        "head": [],
+        "blocked": [],
+        "on_goal": [],
+        "holding": [],
     }
     for s in _subsets((1, 2, 3, 4, 6)):
         if not (_at_most_one(s, {1, 3}) and _at_most_one(s, {2, 3, 6})):
@@ -363,7 +472,11 @@ def cell_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
     Own bits: is the buffer, hand empty. Codes (bit 0 j stands on c, bit 1 c is j's goal,
     bit 2 j held): 1, 2, 3, 4, 6. Also the cells while the hand is empty ("idle")."""
     out: dict[str, list[tuple[tuple[float, ...], frozenset[int]]]] = {
-        "held_goal_free": [], "free_non_goal": [], "free_goal": [], "taken": [], "idle": []
+        "held_goal_free": [],
+        "free_non_goal": [],
+        "free_goal": [],
+        "taken": [],
+        "idle": [],
     }
     for s in _subsets((1, 2, 3, 4, 6)):
         if not (_at_most_one(s, {1, 3}) and _at_most_one(s, {2, 3, 6})):
@@ -377,9 +490,12 @@ def cell_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
                 out["idle"].append(((buf, 1.0), s))
                 continue
             key = (
-                "taken" if s & {1, 3}
-                else "held_goal_free" if 6 in s
-                else "free_goal" if 2 in s
+                "taken"
+                if s & {1, 3}
+                else "held_goal_free"
+                if 6 in s
+                else "free_goal"
+                if 2 in s
                 else "free_non_goal"
             )
             out[key].append(((buf, 0.0), s))

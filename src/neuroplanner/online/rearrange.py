@@ -10,8 +10,10 @@ any episodes in any order, which is what a batched evaluation harness needs::
     action = planner.act(state)            # a State, or a dict (see to_state)
     actions = planner.act_batch(tasks, states)   # stateless, rows of any N
 
-Batch-1 decisions of the relational design run on a numpy path (``NumpyRelational``, held equal
-to the torch network by a test); ``act_batch`` runs the torch network in chunks.
+The relational design decides on a numpy path (``NumpyRelational.grid_logits``, held equal to
+the torch network by a test), batch-1 and batched; :meth:`RearrangePlanner.decide_cells` is the
+array API for an evaluation harness (cells as integers, thousands of episodes per call). Other
+designs run the torch network in chunks.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from neuroplanner.data.rearrange import Spec, action_of, positions_of, spec_of
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.relational import NumpyRelational, RearrangeNet, first_best
 from neuroplanner.training.rearrange import Net, decide, load
-from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, State, Task
+from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, Primitive, State, Task
 from neuroplanner.world.rearrange import check_task
 
 Observation = State | Mapping[str, Any]
@@ -56,6 +58,38 @@ class RearrangePlanner:
         check_task(self.domain, task)
         self._check_size(task.n_cubes)
         self.task, self.spec = task, spec_of(self.domain, task)
+        if not self.domain.continuous:
+            g = self.domain.grid
+            self._goal = np.array([[_cell(p, g) for p in task.goal]], dtype=np.int64)
+            self._buffer = np.array([_cell(task.temp, g)], dtype=np.int64)
+
+    def decide_cells(
+        self, goal: np.ndarray, buffer: np.ndarray, pos: np.ndarray, held: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The array API for batched evaluation on the grid, stateless, all cells as
+        ``x * grid + y``: ``goal`` (E, N) and ``buffer`` (E,) are the task specs, ``pos``
+        (E, N) the cube cells with -1 while held, ``held`` (E,) the held cube or -1. Returns
+        ``kind`` (E,) (Primitive values: Pick 0, Place 1, Done 2), ``cube`` (E,) for Pick
+        (else -1) and ``cell`` (E,) for Place (else -1). Rows are decided in chunks."""
+        if self.fast is None or self.domain.continuous:
+            raise NeuroplannerError("decide_cells needs the relational design on a grid")
+        g = self.domain.grid
+        e, n = pos.shape
+        kind = np.empty(e, np.int64)
+        cube = np.full(e, -1, np.int64)
+        cell = np.full(e, -1, np.int64)
+        step = max(1, CHUNK // (64 * max(1, n)))
+        for a in range(0, e, step):
+            sl = slice(a, a + step)
+            logits, cand = self.fast.grid_logits(pos[sl], held[sl], goal[sl], buffer[sl], g)
+            best = first_best(logits)
+            k = np.where(best < n, int(Primitive.PICK), int(Primitive.PLACE))
+            k[best == n] = int(Primitive.DONE)
+            kind[sl] = k
+            cube[sl] = np.where(best < n, best, -1)
+            c = np.take_along_axis(cand, np.clip(best - n - 1, 0, None)[:, None], 1)[:, 0]
+            cell[sl] = np.where(best > n, c, -1)
+        return kind, cube, cell
 
     def act(self, observation: Observation) -> Action:
         """The next action for the current state of the episode begun by :meth:`reset`."""
@@ -64,7 +98,12 @@ class RearrangePlanner:
         state = self.to_state(observation)
         if self.fast is None:
             return decide(self.net, [self.spec], [state])[0]
-        return action_of(self.spec, int(first_best(self.logits(state))))
+        if self.domain.continuous:
+            return action_of(self.spec, int(first_best(self.logits(state))))
+        g = self.domain.grid
+        pos, held = _cells(state, g)
+        kind, cube, cell = self.decide_cells(self._goal, self._buffer, pos[None], held[None])
+        return _action(int(kind[0]), int(cube[0]), int(cell[0]), g)
 
     def logits(self, state: State) -> np.ndarray:
         """The relational network's outputs ``[Pick 0..N-1, Done, Place candidate 0..M-1]``."""
@@ -84,11 +123,23 @@ class RearrangePlanner:
             by_n.setdefault(t.n_cubes, []).append(i)
         for n, rows in by_n.items():
             self._check_size(n)
+            if self.fast is not None and not self.domain.continuous:
+                g = self.domain.grid
+                goal = np.array([[_cell(p, g) for p in tasks[i].goal] for i in rows], np.int64)
+                buf = np.array([_cell(tasks[i].temp, g) for i in rows], np.int64)
+                cells = [_cells(states[i], g) for i in rows]
+                pos = np.stack([c[0] for c in cells])
+                held = np.array([c[1] for c in cells], np.int64)
+                for i, k, c, t in zip(rows, *self.decide_cells(goal, buf, pos, held), strict=True):
+                    out[i] = _action(int(k), int(c), int(t), g)
+                continue
             step = max(1, CHUNK // max(1, n * (n + 26)))
             for k in range(0, len(rows), step):
                 part = rows[k : k + step]
                 specs = [spec_of(self.domain, tasks[i]) for i in part]
-                for i, a in zip(part, decide(self.net, specs, [states[i] for i in part]), strict=True):
+                for i, a in zip(
+                    part, decide(self.net, specs, [states[i] for i in part]), strict=True
+                ):
                     out[i] = a
         return [a for a in out if a is not None]
 
@@ -118,6 +169,23 @@ class RearrangePlanner:
             raise NeuroplannerError(
                 f"the flat baseline takes exactly {self.meta['model']['n_cubes']} cubes, got {n}"
             )
+
+
+def _cell(p: Pos, grid: int) -> int:
+    return int(p[0]) * grid + int(p[1])
+
+
+def _cells(state: State, grid: int) -> tuple[np.ndarray, np.ndarray]:
+    pos = np.array([-1 if p is None else _cell(p, grid) for p in state.positions], np.int64)
+    return pos, np.int64(-1 if state.held is None else state.held)
+
+
+def _action(kind: int, cube: int, cell: int, grid: int) -> Action:
+    if kind == Primitive.PICK:
+        return Action(Primitive.PICK, cube=cube)
+    if kind == Primitive.PLACE:
+        return Action(Primitive.PLACE, target=(float(cell // grid), float(cell % grid)))
+    return Action(Primitive.DONE)
 
 
 def _dict_state(d: Mapping[str, Any], n: int) -> State:

@@ -96,9 +96,7 @@ def decide(net: Net, specs: Sequence[Spec], states: Sequence[State]) -> list[Act
         x = {k: torch.from_numpy(v) for k, v in pack(specs, states, n).items()}
         logits, _ = net(x)
         best = first_best(logits.numpy()).tolist()
-    return [
-        action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(specs, best, strict=True)
-    ]
+    return [action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(specs, best, strict=True)]
 
 
 def _decide_flat(net: FlatNet, specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
@@ -106,7 +104,10 @@ def _decide_flat(net: FlatNet, specs: Sequence[Spec], states: Sequence[State]) -
     x = torch.from_numpy(flat_rows(specs, states, cfg.n_cubes, cfg.grid))
     (cls, ax, ay), _ = net({"flat": x})
     out: list[Action] = []
-    for c, gx, gy in zip(cls.argmax(-1).tolist(), ax.argmax(-1).tolist(), ay.argmax(-1).tolist()):
+    picks = zip(
+        cls.argmax(-1).tolist(), ax.argmax(-1).tolist(), ay.argmax(-1).tolist(), strict=True
+    )
+    for c, gx, gy in picks:
         if c < cfg.n_cubes:
             out.append(Action(Primitive.PICK, cube=c))
         elif c == cfg.n_cubes:
@@ -166,9 +167,7 @@ def rollout(
     ps = [float(p)] * len(tasks) if isinstance(p, float | int) else [float(v) for v in p]
     live = list(range(len(tasks)))
     while live:
-        acts = policy(
-            [tasks[i] for i in live], [specs[i] for i in live], [states[i] for i in live]
-        )
+        acts = policy([tasks[i] for i in live], [specs[i] for i in live], [states[i] for i in live])
         still: list[int] = []
         for i, a in zip(live, acts, strict=True):
             ep = eps[i]
@@ -240,7 +239,12 @@ def tensors_of(cfg: TrainConfig, domain: Domain, data: Sequence[Example]) -> dic
 
 # --- training ----------------------------------------------------------------------------------
 def fit(
-    net: Net, data: dict, cfg: TrainConfig, steps: int, gen: torch.Generator, opt: torch.optim.Optimizer
+    net: Net,
+    data: dict,
+    cfg: TrainConfig,
+    steps: int,
+    gen: torch.Generator,
+    opt: torch.optim.Optimizer,
 ) -> float:
     """``steps`` Adam steps on random minibatches of ``data``; the last loss."""
     size = len(next(iter(data.values())))
@@ -266,7 +270,7 @@ def train(cfg: TrainConfig, log: Callable[[str], None] = print) -> tuple[Net, di
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     domain = Domain(cfg.grid)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     net = make_net(cfg)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     examples = initial_data(cfg, domain, rng)
@@ -280,9 +284,15 @@ def train(cfg: TrainConfig, log: Callable[[str], None] = print) -> tuple[Net, di
         new = _visited(cfg, domain, policy_of(net), tasks, rng)
         examples += new
         loss = fit(net, tensors_of(cfg, domain, examples), cfg, cfg.steps, gen, opt)
-        record["phases"].append({"dagger_states": len(new), "decisions": len(examples), "loss": loss})
-        log(f"dagger {r + 1}: +{len(new)} states, loss {loss:.4f} ({time.perf_counter() - t0:.1f} s)")
+        record["phases"].append(
+            {"dagger_states": len(new), "decisions": len(examples), "loss": loss}
+        )
+        log(
+            f"dagger {r + 1}: +{len(new)} states, loss {loss:.4f} "
+            f"({time.perf_counter() - t0:.1f} s)"
+        )
     record["train_seconds"] = round(time.perf_counter() - t0, 1)
+    record["cpu_seconds"] = round(time.process_time() - c0, 1)  # wall time varies with load
     return net, record
 
 
@@ -336,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     net, record = train(cfg)
     save(args.out, net, cfg, record)
-    print(f"saved {args.out} ({record['train_seconds']} s)")
+    print(f"saved {args.out} ({record['train_seconds']} s wall, {record['cpu_seconds']} s CPU)")
 
 
 if __name__ == "__main__":
