@@ -55,9 +55,11 @@ def _meta(net: RearrangeNet) -> dict:
 def test_labels_are_exactly_the_optimal_actions():
     rng = np.random.default_rng(0)
     d = Domain(5)
-    for _ in range(150):
-        task = random_task(d, int(rng.integers(1, 6)), rng)
-        state = random_state(d, task, rng)
+    from neuroplanner.data.rearrange import cyclic_task, structured_state
+
+    for k in range(200):
+        task = (random_task, cyclic_task)[k % 2](d, int(rng.integers(1, 6)), rng)
+        state = (random_state, structured_state)[k // 2 % 2](d, task, rng)
         spec = spec_of(d, task)
         mask = label_mask(d, task, state, spec)
         opt = optimal_actions(d, task, state)
@@ -83,6 +85,24 @@ def test_random_states_are_legal_and_cover_holding_and_buffer():
         held += s.held is not None
         on_buffer += task.temp in cells
     assert 100 < held < 300 and on_buffer > 50
+
+
+def test_structured_states_and_cyclic_tasks_are_legal_and_make_cycles():
+    from neuroplanner.data.rearrange import cyclic_task, structured_state
+    from neuroplanner.world.rearrange import check_task, structure
+
+    rng = np.random.default_rng(5)
+    d = Domain(6)
+    long_cycles = 0
+    for _ in range(300):
+        task = cyclic_task(d, int(rng.integers(1, 6)), rng)
+        check_task(d, task)
+        s = structured_state(d, task, rng)
+        cells = [p for p in s.positions if p is not None]
+        assert len(set(cells)) == len(cells) and all(d.in_bounds(c) for c in cells)
+        st = structure(d, task, s)
+        long_cycles += s.held is None and not st.heads and any(len(c) > 2 for c in st.cycles)
+    assert long_cycles > 10
 
 
 @pytest.mark.parametrize("n", [1, 3, 17])

@@ -64,10 +64,8 @@ def spec_of(domain: Domain, task: Task) -> Spec:
     step = domain.cell_width if domain.continuous else 1.0
     near = buffer[None, :] + step * np.asarray(OFFSETS, dtype=np.float64)
     cand = np.concatenate([goal, buffer[None, :], near], 0)
-    if domain.continuous:
-        valid = (cand >= 0.0).all(-1) & (cand <= 1.0).all(-1)
-    else:
-        valid = (cand >= 0).all(-1) & (cand < domain.grid).all(-1)
+    hi = 1.0 if domain.continuous else domain.grid - 1.0
+    valid = np.asarray((cand >= 0.0).all(-1) & (cand <= hi).all(-1), dtype=bool)
     return Spec(goal, buffer, cand, valid, tolerance(domain))
 
 
@@ -157,6 +155,60 @@ def random_state(domain: Domain, task: Task, rng: np.random.Generator) -> State:
         taken.add(cells[i])
     positions = tuple(None if i == held else cells[i] for i in range(n))
     return State(positions, held)
+
+
+def structured_state(domain: Domain, task: Task, rng: np.random.Generator) -> State:
+    """A legal state built from chains and cycles: cubes grouped at random, each cycle group
+    standing on each other's goals in a ring, each chain group in a line whose head's goal is
+    free, the rest on their goals or on random cells; then perhaps one cube in the hand.
+
+    Random placements alone rarely make cycles of three or more with no chain head anywhere
+    (the state where every misplaced cube must be parked), so this draws them on purpose.
+    """
+    n = task.n_cubes
+    order = [int(i) for i in rng.permutation(n)]
+    cells: dict[int, Pos] = {}
+    k = 0
+    while k < n:
+        size = int(rng.integers(1, n - k + 1))
+        group, k = order[k : k + size], k + size
+        if size == 1:
+            continue  # placed below
+        for a, b in zip(group[:-1], group[1:], strict=True):
+            cells[a] = task.goal[b]  # a stands on b's goal: b is blocked by a
+        if rng.random() < 0.5:
+            cells[group[-1]] = task.goal[group[0]]  # close the ring
+    taken = set(cells.values())
+    for i in order:
+        if i in cells:
+            continue
+        g = task.goal[i]
+        cells[i] = g if g not in taken and rng.random() < 0.5 else _free_cell(domain, rng, taken)
+        taken.add(cells[i])
+    held = int(rng.integers(n)) if rng.random() < 0.5 else None
+    return State(tuple(None if i == held else cells[i] for i in range(n)), held)
+
+
+def cyclic_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
+    """A random task whose goals are partly other cubes' start cells (a random permutation of a
+    random subset), so that chains and cycles of every length occur from the start."""
+    from neuroplanner.world.rearrange import random_task
+
+    base = random_task(domain, n_cubes, rng)
+    k = int(rng.integers(0, n_cubes + 1))
+    movers = [int(i) for i in rng.permutation(n_cubes)[:k]]
+    goal = list(base.goal)
+    for i, j in zip(movers, np.roll(movers, 1), strict=True):
+        goal[i] = base.start[int(j)]
+    used = set(goal)
+    for i in range(n_cubes):  # a kept goal may now clash with a moved one: draw it again
+        if goal.count(goal[i]) > 1 and i not in movers:
+            used.discard(goal[i])
+            goal[i] = _free_cell(domain, rng, used | set(base.start))
+            used.add(goal[i])
+    avoid = set(base.start) | set(goal)
+    buffer = base.temp if base.temp not in avoid else _free_cell(domain, rng, avoid)
+    return Task(base.start, tuple(goal), buffer)
 
 
 def _free_cell(domain: Domain, rng: np.random.Generator, taken: set[Pos]) -> Pos:

@@ -460,7 +460,9 @@ def cube_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
                 out["holding"].append((own, s))
             elif on_goal:
                 out["on_goal"].append((own, s))
-            elif s & {1, 3}:
+            elif 3 in s:
+                out["cycle2"].append((own, s))
+            elif 1 in s:
                 out["blocked"].append((own, s))
             else:
                 out["head"].append((own, s))
@@ -507,9 +509,10 @@ def certify(fast: NumpyRelational) -> dict[str, float]:
     state of *any* size (each must exceed :data:`TIE`); the free-cell margin assumes one of
     the candidate cells is free and nobody's goal (the buffer, or a cell next to it).
 
-    - hand empty: every chain head above every blocked misplaced cube (if no head exists, all
-      misplaced cubes are in cycles and any is optimal), both above Done, Done above every cube
-      on its goal and every Place;
+    - hand empty: every chain head and every member of a two-cycle (both always optimal) above
+      every other misplaced cube (its goal taken: a chain member or in a longer cycle; if no
+      head exists, all misplaced cubes are in cycles and any is optimal), all of them above
+      Done, Done above every cube on its goal and every Place;
     - holding: the held cube's free goal above every other cell, a free non-goal cell above a
       free goal (perhaps the own chain head's), a taken cell, every Pick and Done.
     """
@@ -519,6 +522,7 @@ def certify(fast: NumpyRelational) -> dict[str, float]:
     worst_hold = max([*cubes["holding"], d_held])
     return {
         "head > blocked": min(cubes["head"]) - max(cubes["blocked"]),
+        "cycle2 > blocked": min(cubes["cycle2"]) - max(cubes["blocked"]),
         "blocked > done": min(cubes["blocked"]) - d_empty,
         "done > on_goal": d_empty - max(cubes["on_goal"]),
         "done > idle place": d_empty - max(cells["idle"]),

@@ -102,7 +102,7 @@ class RearrangePlanner:
             return action_of(self.spec, int(first_best(self.logits(state))))
         g = self.domain.grid
         pos, held = _cells(state, g)
-        kind, cube, cell = self.decide_cells(self._goal, self._buffer, pos[None], held[None])
+        kind, cube, cell = self.decide_cells(self._goal, self._buffer, pos[None], np.array([held]))
         return _action(int(kind[0]), int(cube[0]), int(cell[0]), g)
 
     def logits(self, state: State) -> np.ndarray:
@@ -175,9 +175,9 @@ def _cell(p: Pos, grid: int) -> int:
     return int(p[0]) * grid + int(p[1])
 
 
-def _cells(state: State, grid: int) -> tuple[np.ndarray, np.ndarray]:
+def _cells(state: State, grid: int) -> tuple[np.ndarray, int]:
     pos = np.array([-1 if p is None else _cell(p, grid) for p in state.positions], np.int64)
-    return pos, np.int64(-1 if state.held is None else state.held)
+    return pos, -1 if state.held is None else state.held
 
 
 def _action(kind: int, cube: int, cell: int, grid: int) -> Action:

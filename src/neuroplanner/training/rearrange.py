@@ -28,12 +28,14 @@ from neuroplanner.data.rearrange import (
     action_of,
     advance,
     collate,
+    cyclic_task,
     example,
     flat_rows,
     output_index,
     pack,
     random_state,
     spec_of,
+    structured_state,
 )
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, write_json
@@ -189,15 +191,18 @@ def rollout(
 
 # --- data --------------------------------------------------------------------------------------
 def _tasks(cfg: TrainConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
-    return [random_task(domain, int(rng.choice(cfg.cubes)), rng) for _ in range(k)]
+    """Half uniform random tasks, half with goals on other cubes' starts (cycles from the start)."""
+    make = (random_task, cyclic_task)
+    return [make[i % 2](domain, int(rng.choice(cfg.cubes)), rng) for i in range(k)]
 
 
 def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> list[Example]:
-    """Random legal states plus every state of expert episodes with failures p <= p_max."""
+    """Random legal states (half uniform, half built from chains and cycles) plus every state
+    of expert episodes with failures p <= p_max."""
     data = []
-    for _ in range(cfg.random_states):
-        task = random_task(domain, int(rng.choice(cfg.cubes)), rng)
-        data.append(example(domain, task, random_state(domain, task, rng)))
+    draw = (random_state, structured_state)
+    for k, task in enumerate(_tasks(cfg, domain, rng, cfg.random_states)):
+        data.append(example(domain, task, draw[k % 2](domain, task, rng)))
     tasks = _tasks(cfg, domain, rng, cfg.expert_episodes)
     data += _visited(cfg, domain, expert_policy(domain), tasks, rng)
     return data
