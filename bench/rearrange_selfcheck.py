@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from neuroplanner.data.rearrange import random_state
-from neuroplanner.online.rearrange import load_rearrange_planner
-from neuroplanner.training.rearrange import expert_policy, load, policy_of, rollout
-from neuroplanner.world.domain import DONE, Domain
+from neuroplanner.online.rearrange import RearrangePlanner, load_rearrange_planner
+from neuroplanner.training.rearrange import Net, expert_policy, load, rollout
+from neuroplanner.world.domain import DONE, Domain, random_swap_task
 from neuroplanner.world.rearrange import random_task
 
 CELLS = [(2, 10), (4, 10), (8, 10), (16, 10), (32, 16), (64, 16), (64, 32), (128, 32)]
@@ -37,13 +37,32 @@ def wilson_low(k: int, n: int, z: float = 1.96) -> float:
     return (f + z * z / (2 * n) - z * math.sqrt(f * (1 - f) / n + z * z / (4 * n * n))) / den
 
 
-def cell(net, n: int, g: int, p: float, q: float, episodes: int, seed: int, expert: bool) -> dict:
+def _rngs(seeds: list[list[int]]) -> list[np.random.Generator]:
+    return [np.random.default_rng(s) for s in seeds]
+
+
+def cell(
+    net: Net,
+    meta: dict,
+    n: int,
+    g: int,
+    p: float,
+    q: float,
+    episodes: int,
+    seed: int,
+    expert: bool,
+    swap: bool = False,
+) -> dict:
     d = Domain(g)
     rng = np.random.default_rng([seed, n, g])
-    tasks = [random_task(d, n, rng) for _ in range(episodes)]
+    if swap:  # the thesis's task: two cubes swap cells through the temp cell
+        tasks = [random_swap_task(d, rng) for _ in range(episodes)]
+    else:
+        tasks = [random_task(d, n, rng) for _ in range(episodes)]
     seeds = [[seed, n, g, int(p * 100), int(q * 100), i] for i in range(episodes)]
     t0 = time.perf_counter()
-    ours = rollout(d, policy_of(net), tasks, p, [np.random.default_rng(s) for s in seeds], q=q)
+    pl = RearrangePlanner(net, meta, d)
+    ours = rollout(d, lambda ts, _, ss: pl.act_batch(ts, ss), tasks, p, _rngs(seeds), q=q)
     row = {"n": n, "grid": g, "p": p, "q": q, "episodes": episodes}
     k = sum(e.success for e in ours)
     row |= {"success": k / episodes, "ci_low": round(wilson_low(k, episodes), 4)}
@@ -82,22 +101,25 @@ def main() -> None:
     ap.add_argument("--swap-episodes", type=int, default=2000)
     ap.add_argument("--scan", type=int, default=20_000, help="random states per Done scan")
     ap.add_argument("--expert-max", type=int, default=32, help="run the expert up to this N")
-    ap.add_argument("--max-n", type=int, default=128)
+    ap.add_argument("--cells", default=",".join(f"{n}x{g}" for n, g in CELLS), help="NxG,...")
+    ap.add_argument("--no-swap", action="store_true", help="skip the swap and the Done scans")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     net, meta = load(args.model)
     rows = []
-    for n, g in CELLS:
-        if n > args.max_n:
-            continue
+    cells = [tuple(int(v) for v in c.split("x")) for c in args.cells.split(",")]
+    for n, g in cells:
         for p, q in CONDITIONS:
-            r = cell(net, n, g, p, q, args.episodes, args.seed, n <= args.expert_max)
+            r = cell(net, meta, n, g, p, q, args.episodes, args.seed, n <= args.expert_max)
             rows.append(r)
             print(json.dumps(r), flush=True)
-    swap = cell(net, 2, 10, 0.6, 0.0, args.swap_episodes, args.seed, True)
-    print(json.dumps({"swap_p0.6": swap}), flush=True)
-    scans = [done_scan(args.model, n, 16, args.scan, args.seed) for n in (2, 8, 32)]
+    swap: dict = {}
+    scans: list[dict] = []
+    if not args.no_swap:
+        swap = cell(net, meta, 2, 10, 0.6, 0.0, args.swap_episodes, args.seed, True, swap=True)
+        print(json.dumps({"swap_p0.6": swap}), flush=True)
+        scans = [done_scan(args.model, n, 16, args.scan, args.seed) for n in (2, 8, 32)]
     for s in scans:
         print(json.dumps({"done_scan": s}), flush=True)
     if args.json:

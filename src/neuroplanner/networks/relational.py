@@ -434,10 +434,18 @@ def cube_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
     """Every (own bits, relation codes present) a cube token can show in a legal grid state,
     by what the expert makes of it. Own bits: held, on its goal, on the buffer, hand empty.
     Codes (bit 0 j on my goal, bit 1 I am on j's goal, bit 2 j held): 1, 2, 3, 4, 6; each
-    relation holds for at most one j, because a cell holds one cube and goals are distinct."""
+    relation holds for at most one j, because a cell holds one cube and goals are distinct.
+
+    With the hand empty a misplaced cube is one of: a *lone head* (goal free, on no goal), a
+    *head* of a longer chain (goal free, on the goal of the cube it blocks: codes {2}), in a
+    *two-cycle* ({3}), a *middle* ({1, 2}: in a chain, or in a cycle of three or more) or a
+    *tail* ({1}: someone on its goal, itself on no goal — never in a cycle)."""
     out: dict[str, list[tuple[tuple[float, ...], frozenset[int]]]] = {
+        "lone_head": [],
         "head": [],
-        "blocked": [],
+        "cycle2": [],
+        "middle": [],
+        "tail": [],
         "on_goal": [],
         "holding": [],
     }
@@ -456,16 +464,22 @@ def cube_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
                 continue  # the buffer is nobody's goal
             empty = 0 if (held_i or held_other) else 1
             own = (float(held_i), float(on_goal), float(on_buf), float(empty))
-            if not empty:
-                out["holding"].append((own, s))
-            elif on_goal:
-                out["on_goal"].append((own, s))
-            elif 3 in s:
-                out["cycle2"].append((own, s))
-            elif 1 in s:
-                out["blocked"].append((own, s))
-            else:
-                out["head"].append((own, s))
+            key = (
+                "holding"
+                if not empty
+                else "on_goal"
+                if on_goal
+                else "cycle2"
+                if 3 in s
+                else "middle"
+                if s == {1, 2}
+                else "tail"
+                if 1 in s
+                else "head"
+                if 2 in s
+                else "lone_head"
+            )
+            out[key].append((own, s))
     return out
 
 
@@ -505,31 +519,34 @@ def cell_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
 
 
 def certify(fast: NumpyRelational) -> dict[str, float]:
-    """Margins of the orderings that make the argmax the expert's rule in *every* legal grid
-    state of *any* size (each must exceed :data:`TIE`); the free-cell margin assumes one of
+    """Margins of the orderings that make the argmax an optimal action in *every* legal grid
+    state of *any* size (each must exceed :data:`TIE`); the free-cell margins assume one of
     the candidate cells is free and nobody's goal (the buffer, or a cell next to it).
 
-    - hand empty: every chain head and every member of a two-cycle (both always optimal) above
-      every other misplaced cube (its goal taken: a chain member or in a longer cycle; if no
-      head exists, all misplaced cubes are in cycles and any is optimal), all of them above
-      Done, Done above every cube on its goal and every Place;
-    - holding: the held cube's free goal above every other cell, a free non-goal cell above a
-      free goal (perhaps the own chain head's), a taken cell, every Pick and Done.
+    Hand empty (see :func:`cube_signatures` for the kinds): a tail or a middle of a chain
+    implies that its chain's head (codes {2}) is on the table, so heads must beat tails and
+    middles; every kind that can be optimal when it is the best on the table (lone heads,
+    heads, two-cycles, middles: then all in cycles) must beat Done; Done beats every cube on
+    its goal and every Place. Holding: the held cube's free goal beats every other cell, a
+    free non-goal cell beats a free goal (perhaps the own chain head's), a taken cell, every
+    Pick and Done. The last margin, a free goal above a taken cell, is the fallback when no
+    free non-goal cell is among the candidates (never the case at the densities evaluated).
     """
     cubes = {k: [fast.token_logit(o, s) for o, s in v] for k, v in cube_signatures().items()}
     cells = {k: [fast.cell_logit(o, s) for o, s in v] for k, v in cell_signatures().items()}
     d_empty, d_held = fast.done_w + fast.done_b, fast.done_b
     worst_hold = max([*cubes["holding"], d_held])
+    can_win = cubes["lone_head"] + cubes["head"] + cubes["cycle2"] + cubes["middle"]
     return {
-        "head > blocked": min(cubes["head"]) - max(cubes["blocked"]),
-        "cycle2 > blocked": min(cubes["cycle2"]) - max(cubes["blocked"]),
-        "blocked > done": min(cubes["blocked"]) - d_empty,
-        "done > on_goal": d_empty - max(cubes["on_goal"]),
-        "done > idle place": d_empty - max(cells["idle"]),
+        "head > tail, middle": min(cubes["head"]) - max(cubes["tail"] + cubes["middle"]),
+        "misplaced > done": min(can_win) - d_empty,
+        "done > on goal": d_empty - max(cubes["on_goal"]),
+        "done > place (empty hand)": d_empty - max(cells["idle"]),
         "goal > other cells": min(cells["held_goal_free"])
         - max(cells["free_non_goal"] + cells["free_goal"] + cells["taken"]),
         "goal > pick, done": min(cells["held_goal_free"]) - worst_hold,
         "free > free goal, taken": min(cells["free_non_goal"])
         - max(cells["free_goal"] + cells["taken"]),
         "free > pick, done": min(cells["free_non_goal"]) - worst_hold,
+        "free goal > taken": min(cells["free_goal"]) - max(cells["taken"]),
     }

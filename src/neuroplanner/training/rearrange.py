@@ -82,7 +82,7 @@ class TrainConfig:
 
 def make_net(cfg: TrainConfig) -> Net:
     if cfg.design == "flat":
-        return FlatNet(FlatConfig(n_cubes=cfg.cubes[0], grid=cfg.grid, units=max(cfg.hidden, 64)))
+        return FlatNet(FlatConfig(n_cubes=cfg.cubes[0], grid=cfg.grid, units=cfg.hidden))
     return RearrangeNet(RelConfig(design=cfg.design, hidden=cfg.hidden))
 
 
@@ -345,9 +345,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--design", default="relational", help="relational | deepset | flat")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
+    ap.add_argument("--hidden", type=int, default=32, help="width (flat: units per layer)")
     args = ap.parse_args(argv)
     cfg = TrainConfig(
-        design=args.design, seed=args.seed, cubes=tuple(int(c) for c in args.cubes.split(","))
+        design=args.design,
+        seed=args.seed,
+        cubes=tuple(int(c) for c in args.cubes.split(",")),
+        hidden=args.hidden,
     )
     net, record = train(cfg)
     save(args.out, net, cfg, record)
