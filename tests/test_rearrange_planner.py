@@ -27,7 +27,6 @@ from neuroplanner.online.rearrange import RearrangePlanner, load_rearrange_plann
 from neuroplanner.training.rearrange import (
     TrainConfig,
     decide,
-    expert_policy,
     load,
     policy_of,
     rollout,
@@ -220,17 +219,24 @@ def test_shipped_model_is_optimal_without_failures(n, g):
 
 @shipped
 @pytest.mark.parametrize(("n", "g", "p", "q"), [(2, 10, 0.6, 0.0), (16, 10, 0.45, 0.05)])
-def test_shipped_model_recovers_like_the_expert(n, g, p, q):
-    net, _ = load(MODEL)
-    d = Domain(g)
+def test_shipped_model_recovers_optimally_from_failures_and_disturbances(n, g, p, q):
+    pl = load_rearrange_planner(MODEL, grid=g)
+    d = pl.domain
     rng = np.random.default_rng(7)
-    tasks = [random_task(d, n, rng) for _ in range(20)]
-    ours = rollout(d, policy_of(net), tasks, p, [np.random.default_rng(i) for i in range(20)], q=q)
-    best = rollout(
-        d, expert_policy(d), tasks, p, [np.random.default_rng(i) for i in range(20)], q=q
+    tasks = [random_task(d, n, rng) for _ in range(15)]
+    eps = rollout(
+        d,
+        lambda ts, _, ss: pl.act_batch(ts, ss),
+        tasks,
+        p,
+        [np.random.default_rng(i) for i in range(15)],
+        q=q,
+        keep_states=True,
     )
-    assert all(e.success for e in ours)
-    assert sum(e.steps for e in ours) == sum(e.steps for e in best)
+    assert all(e.success for e in eps)
+    for ep in eps:  # every decision along the way is one of the optimal actions
+        acts = pl.act_batch([ep.task] * len(ep.states), ep.states)
+        assert all(is_optimal(d, ep.task, s, a) for s, a in zip(ep.states, acts, strict=True))
 
 
 @shipped
@@ -244,6 +250,21 @@ def test_shipped_model_never_says_done_on_an_unsolved_table():
             s = random_state(pl.domain, task, rng)
             if not task.solved(s, pl.domain):
                 assert pl.act(s) != DONE
+
+
+@pytest.mark.parametrize("design", ["relational", "deepset"])
+def test_every_design_decides_legal_kinds_at_any_size(design):
+    net = _net(design)
+    rng = np.random.default_rng(9)
+    d = Domain(16)
+    tasks = [random_task(d, n, rng) for n in (1, 4, 30)]
+    states = [random_state(d, t, rng) for t in tasks]
+    x = {
+        k: torch.from_numpy(v) for k, v in pack([spec_of(d, t) for t in tasks], states, 30).items()
+    }
+    logits, _ = net(x)
+    assert logits.shape == (3, 30 + 1 + 30 + 25)
+    assert len(decide(net, [spec_of(d, t) for t in tasks], states)) == 3
 
 
 def test_decide_handles_an_empty_batch():

@@ -159,10 +159,10 @@ class RearrangeNet(nn.Module):
     # --- deep set ------------------------------------------------------------------------------
     def _deepset(self, x: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         pos, goal, held, cand, buf = x["pos"], x["goal"], x["held"], x["cand"], x["buffer"]
-        tol = x["tol"][:, None]
+        tol = x["tol"][:, None, None]  # (B, 1, 1) against (B, N, 2)
         valid = x["cube_valid"]
         n = pos.shape[1]
-        unit = 2 * tol[..., None]  # one cell: 1 on the grid, the cell width when continuous
+        unit = 2 * tol  # one cell: 1 on the grid, the cell width when continuous
         empty = 1.0 - held.max(-1, keepdim=True).values
         to_goal = torch.nan_to_num((goal - pos) / unit).clamp(-4, 4)
         to_buf = torch.nan_to_num((buf[:, None] - pos) / unit).clamp(-4, 4)
