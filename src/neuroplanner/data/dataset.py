@@ -11,9 +11,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
-import tempfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -21,16 +21,40 @@ from tqdm import tqdm
 
 from neuroplanner.data.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import _umask
+from neuroplanner.io import (
+    TMP_TAG,
+    fsync_dir,
+    fsync_file,
+    output_lock,
+    tmp_name,
+)
 from neuroplanner.world.domain import Domain, FailureModel, random_swap_task, swap_task
 from neuroplanner.world.expert import Episode, run_expert
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: meta.json carries a checksum of itself ("meta_sha256")
 SWAP_ARRAYS = ("obs", "action", "args", "mask", "failed", "move", "length")
 ECHO_TASKS = ("echo", "echo-single", "echo-discrete", "echo-variable")
 TASKS = ("swap", *ECHO_TASKS)
 OVERLONG = ("resample", "truncate")
 PLAN_STEPS = 7  # six primitives and Done
+MAX_BYTES = 4 << 30  # refuse a dataset whose arrays would need more memory than this
+RESAMPLE_DRAWS = 20  # resample gives up after this many draws per wanted episode (+ 10,000)
+ECHO_ARRAYS = ("inputs", "target", "mask")
+META_KEYS = frozenset(
+    {
+        "format_version",
+        "task",
+        "config",
+        "seed",
+        "vocabulary",
+        "episodes",
+        "arrays",
+        "splits",
+        "counts",
+        "sha256",
+        "meta_sha256",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -83,11 +107,42 @@ class GenConfig:
             raise NeuroplannerError("limit cases name plan primitives 0..5")
         if self.overlong not in OVERLONG:
             raise NeuroplannerError(f"overlong must be one of {list(OVERLONG)}")
+        if not 0 <= self.seed < 2**63:
+            raise NeuroplannerError(f"seed must be an integer in 0..2**63-1, got {self.seed}")
+        need = self.episodes * (1 + self.augment) * self.maxlen * self._bytes_per_step
+        if need > MAX_BYTES:
+            raise NeuroplannerError(
+                f"{self.episodes} episodes of maxlen {self.maxlen} need about "
+                f"{need / 2**30:.1f} GiB of arrays (at most {MAX_BYTES >> 30} GiB): "
+                "ask for fewer episodes or a shorter maxlen"
+            )
+
+    @property
+    def _bytes_per_step(self) -> int:
+        if self.task == "swap":
+            return 4 * 7 + 4 * 2 + 4  # obs, args, action/mask/failed/move
+        if self.task in ("echo-discrete", "echo-variable"):
+            return 4 * (self.grid + 1) + 8 + 1
+        return 4 + 8 + 1
 
     @classmethod
     def from_dict(cls, d: dict) -> GenConfig:
-        """Inverse of ``asdict`` (JSON turns tuples into lists)."""
-        return cls(**{**d, "split": tuple(d["split"]), "limit_cases": tuple(d["limit_cases"])})
+        """Inverse of ``asdict`` (JSON turns tuples into lists); other keys are refused."""
+        if not isinstance(d, dict):
+            raise NeuroplannerError(f"a dataset config must be a JSON object, got {d!r}")
+        names = {f.name for f in fields(cls)}
+        if set(d) != names:
+            missing, extra = sorted(names - set(d)), sorted(set(d) - names)
+            raise NeuroplannerError(
+                f"dataset config keys do not match this neuroplanner: missing {missing}, "
+                f"unknown {extra}"
+            )
+        try:
+            return cls(
+                **{**d, "split": tuple(d["split"]), "limit_cases": tuple(d["limit_cases"])}
+            )
+        except TypeError as e:
+            raise NeuroplannerError(f"dataset config is malformed: {e}") from None
 
     @property
     def domain(self) -> Domain:
@@ -246,11 +301,17 @@ def limit_case_episodes(cfg: GenConfig, count: int, rng: np.random.Generator) ->
 
 def _generate_swap(cfg: GenConfig, rng: np.random.Generator, progress: bool) -> tuple[dict, dict]:
     chunks: list[dict] = []
-    have = dropped = 0
+    have = dropped = drawn = 0
+    limit = RESAMPLE_DRAWS * cfg.episodes + 10_000
     bar = tqdm(total=cfg.episodes, desc="episodes", disable=not progress, unit="ep")
     while have < cfg.episodes:
+        if drawn >= limit:
+            bar.close()
+            raise NeuroplannerError(_overlong_message(cfg, have, drawn))
         need = cfg.episodes - have
-        sim = simulate_swap(cfg.domain, max(64, int(need * 1.15) + 16), cfg.p, cfg.maxlen, rng)
+        n_draw = min(max(64, int(need * 1.15) + 16), limit - drawn + 64)
+        sim = simulate_swap(cfg.domain, n_draw, cfg.p, cfg.maxlen, rng)
+        drawn += n_draw
         keep = sim.pop("finished")
         if cfg.overlong == "truncate":
             keep[:] = True
@@ -273,6 +334,21 @@ def _generate_swap(cfg: GenConfig, rng: np.random.Generator, progress: bool) -> 
         n_train += n_aug
     stats = {"dropped_overlong": dropped, "limit_cases": n_aug}
     return arrays, {"splits": _bounds(n_train, n_val, len(arrays["mask"])), "counts": stats}
+
+
+def expected_length(p: float) -> float:
+    """Mean expert episode length at failure probability ``p``: six primitives, each tried
+    until it succeeds (1 / (1 - p) tries on average), then Done."""
+    return (PLAN_STEPS - 1) / (1.0 - p) + 1
+
+
+def _overlong_message(cfg: GenConfig, have: int, drawn: int) -> str:
+    return (
+        f"gave up resampling: only {have} of {drawn} episodes drawn at p {cfg.p} ended within "
+        f"maxlen {cfg.maxlen} (the expected episode length is "
+        f"{expected_length(cfg.p):.1f} steps): raise --maxlen, lower --p, "
+        "or keep cut episodes with --overlong truncate"
+    )
 
 
 def _split_counts(n: int, split: tuple[float, float, float]) -> tuple[int, int, int]:
@@ -344,55 +420,185 @@ def generate(cfg: GenConfig, progress: bool = False) -> Dataset:
         **info,
     }
     meta["sha256"] = {k: hashlib.sha256(v.tobytes()).hexdigest() for k, v in arrays.items()}
+    meta = json.loads(json.dumps(meta))  # exactly what meta.json will hold (tuples -> lists)
+    meta["meta_sha256"] = meta_checksum(meta)
     return Dataset(arrays, meta)
 
 
+def meta_checksum(meta: dict) -> str:
+    """SHA-256 of the metadata itself (all but this checksum), so an edit of meta.json (the
+    config, the splits, the array checksums) is caught on load, not trained on."""
+    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
 # --- storage ------------------------------------------------------------------------------------
+_ARRAY_NAME = re.compile(r"^[a-z_]{1,32}$")
+
+
 def is_dataset(path: Path) -> bool:
     return (Path(path) / "meta.json").exists()
 
 
-def save(ds: Dataset, out: Path, overwrite: bool = False) -> None:
-    """Write atomically: a temp directory beside ``out``, renamed into place when complete."""
-    out = Path(out)
-    if out.exists() and not overwrite and (is_dataset(out) or any(out.iterdir())):
-        raise NeuroplannerError(f"{out} already holds files: pass --overwrite to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
+def format_version(path: Path) -> int | None:
+    """The format version of the dataset at ``path``, or None if it is not one."""
     try:
-        for name, arr in ds.arrays.items():
-            np.save(tmp / f"{name}.npy", arr, allow_pickle=False)
-        (tmp / "meta.json").write_text(json.dumps(ds.meta, indent=2))
-        if out.exists():
-            old = out.with_name(f".{out.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        meta = json.loads((Path(path) / "meta.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return meta.get("format_version") if isinstance(meta, dict) else None
+
+
+def _dataset_files(path: Path) -> set[str] | None:
+    """The file names a dataset of this program holds, read off its meta.json; None when
+    ``path`` holds no meta.json this program could have written."""
+    try:
+        meta = json.loads((path / "meta.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not (
+        isinstance(meta, dict)
+        and isinstance(meta.get("format_version"), int)
+        and isinstance(meta.get("arrays"), dict)
+        and isinstance(meta.get("sha256"), dict)
+        and all(isinstance(k, str) and _ARRAY_NAME.match(k) for k in meta["arrays"])
+    ):
+        return None
+    return {"meta.json", *(f"{k}.npy" for k in meta["arrays"])}
+
+
+def _only_dataset_parts(path: Path) -> bool:
+    """A directory holding nothing but plain ``*.npy`` files and ``meta.json`` (a dataset, or a
+    dataset this program was writing or removing when it was killed)."""
+    return all(
+        (e.name == "meta.json" or (e.name.endswith(".npy") and _ARRAY_NAME.match(e.name[:-4])))
+        and e.is_file()
+        and not e.is_symlink()
+        for e in path.iterdir()
+    )
+
+
+def check_replaceable(out: Path, overwrite: bool) -> None:
+    """Refuse to write ``out`` unless it is new, empty, or (with ``overwrite``) a dataset of
+    this program holding nothing else: a user's own files are never replaced."""
+    out = Path(out)
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise NeuroplannerError(f"{out} is a file, not a dataset directory: choose another --out")
+    entries = sorted(os.listdir(out))
+    if not entries:
+        return
+    ours = _dataset_files(out)
+    if ours is None:
+        raise NeuroplannerError(
+            f"{out} holds files that are not a neuroplanner dataset (e.g. {entries[0]}): "
+            "choose another --out (--overwrite replaces only a dataset)"
+        )
+    foreign = [e for e in entries if e not in ours]
+    if foreign:
+        raise NeuroplannerError(
+            f"{out} is a dataset but also holds other files ({', '.join(foreign[:3])}): "
+            "move them out or choose another --out; they are never removed"
+        )
+    if not overwrite:
+        raise NeuroplannerError(f"{out} already holds a dataset: pass --overwrite to replace it")
+
+
+def recover(out: Path) -> list[str]:
+    """Finish or undo a save into ``out`` that was killed (call it under ``out``'s lock).
+
+    A kill between the two renames leaves ``.NAME.old`` and no ``NAME``: the old dataset is put
+    back. A ``.NAME.old`` beside a complete ``NAME`` and this program's temp directories
+    (``.NAME.np-tmp-*`` holding only dataset parts) are removed. Anything else is left alone.
+    Returns what it did, one line each.
+    """
+    out = Path(out)
+    parent, done = out.parent, []
+    if not parent.is_dir():
+        return done
+    old = parent / f".{out.name}.old"
+    if old.is_dir() and not old.is_symlink() and _only_dataset_parts(old):
+        if not out.exists():
+            os.replace(old, out)
+            done.append(f"restored {out} from {old.name} (a save was killed)")
+        elif out.is_dir() and _dataset_files(out) is not None:
+            _discard(old, out.name)
+            done.append(f"removed {old.name} (left by a killed save)")
+        fsync_dir(parent)
+    for entry in sorted(os.listdir(parent)):
+        p = parent / entry
+        if (
+            entry.startswith(f".{out.name}{TMP_TAG}")
+            and p.is_dir()
+            and not p.is_symlink()
+            and _only_dataset_parts(p)
+        ):
+            shutil.rmtree(p)
+            done.append(f"removed {entry} (left by a killed save)")
+    return done
+
+
+def _discard(path: Path, name: str) -> None:
+    """Remove a directory of dataset parts: renamed to a temp name of output ``name`` first, so
+    a kill halfway leaves a directory that :func:`recover` recognises as temporary."""
+    trash = path.with_name(tmp_name(name))
+    os.replace(path, trash)
+    shutil.rmtree(trash)
+
+
+def save(ds: Dataset, out: Path, overwrite: bool = False) -> None:
+    """Write atomically: a temp directory beside ``out``, fsynced, renamed into place.
+
+    Holds ``out``'s lock, recovers from a killed earlier save, and replaces only a dataset.
+    """
+    out = Path(out)
+    with output_lock(out, "--out"):
+        recover(out)
+        check_replaceable(out, overwrite)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(tmp_name(out.name))
+        tmp.mkdir()
+        try:
+            for name, arr in ds.arrays.items():
+                np.save(tmp / f"{name}.npy", arr, allow_pickle=False)
+                fsync_file(tmp / f"{name}.npy")
+            (tmp / "meta.json").write_text(json.dumps(ds.meta, indent=2))
+            fsync_file(tmp / "meta.json")
+            fsync_dir(tmp)
+            if out.exists():
+                old = out.with_name(f".{out.name}.old")
+                os.replace(out, old)
+                fsync_dir(out.parent)
+                os.replace(tmp, out)
+                fsync_dir(out.parent)
+                _discard(old, out.name)
+            else:
+                os.replace(tmp, out)
+            fsync_dir(out.parent)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp)
 
 
 def load(path: Path, verify: bool = True) -> Dataset:
-    """Read a dataset, refusing another format version, a wrong shape or a corrupt array."""
+    """Read a dataset, refusing another format, malformed or edited metadata, a wrong shape or
+    a corrupt array."""
     path = Path(path)
     meta_file = path / "meta.json"
     if not meta_file.exists():
+        if (path.parent / f".{path.name}.old").is_dir():
+            raise NeuroplannerError(
+                f"a save into {path} was killed: run the same `generate` again to restore it"
+            )
         raise NeuroplannerError(f"{path} is not a dataset (no meta.json): run `generate` first")
     try:
         meta = json.loads(meta_file.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except (ValueError, OSError) as e:
         raise NeuroplannerError(f"{meta_file} is corrupt: {e}") from None
-    if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
-        got = meta.get("format_version") if isinstance(meta, dict) else None
-        raise NeuroplannerError(
-            f"{path}: dataset format version {got}, this neuroplanner reads {FORMAT_VERSION}"
-        )
+    _check_meta(path, meta)
     arrays = {}
-    for name, spec in meta.get("arrays", {}).items():
+    for name, spec in meta["arrays"].items():
         try:
             arr = np.load(path / f"{name}.npy", mmap_mode="r", allow_pickle=False)
         except (OSError, ValueError) as e:
@@ -406,6 +612,58 @@ def load(path: Path, verify: bool = True) -> Dataset:
             raise NeuroplannerError(f"{path}/{name}.npy does not match its checksum: corrupt")
         arrays[name] = arr
     return Dataset(arrays, meta)
+
+
+def _check_meta(path: Path, meta: object) -> None:
+    """Every key present and known, the checksum over the metadata right, the config valid,
+    and the arrays described as this config makes them."""
+    if not isinstance(meta, dict):
+        raise NeuroplannerError(f"{path}/meta.json is not a JSON object: corrupt")
+    got = meta.get("format_version")
+    if got != FORMAT_VERSION:
+        hint = (
+            ": regenerate it with the same `generate` command and --overwrite"
+            if got == 1
+            else ""
+        )
+        raise NeuroplannerError(
+            f"{path}: dataset format version {got}, this neuroplanner reads {FORMAT_VERSION}{hint}"
+        )
+    if set(meta) != META_KEYS:
+        missing, extra = sorted(META_KEYS - set(meta)), sorted(set(meta) - META_KEYS)
+        raise NeuroplannerError(
+            f"{path}/meta.json has missing keys {missing} and unknown keys {extra}: "
+            "it was not written by this neuroplanner"
+        )
+    if meta["meta_sha256"] != meta_checksum(meta):
+        raise NeuroplannerError(
+            f"{path}/meta.json does not match its checksum: it was edited or is corrupt "
+            "(regenerate the dataset instead of editing it)"
+        )
+    cfg = GenConfig.from_dict(meta["config"])
+    cfg.validate()
+    want = SWAP_ARRAYS if cfg.task == "swap" else ECHO_ARRAYS
+    if meta["task"] != cfg.task or sorted(meta["arrays"]) != sorted(want):
+        raise NeuroplannerError(f"{path}/meta.json describes arrays that {cfg.task} does not make")
+    if sorted(meta["sha256"]) != sorted(want):
+        raise NeuroplannerError(f"{path}/meta.json lacks a checksum per array")
+    n = meta["episodes"]
+    for name, spec in meta["arrays"].items():
+        if not (isinstance(spec, dict) and set(spec) == {"dtype", "shape"}) or (
+            not spec["shape"] or spec["shape"][0] != n
+        ):
+            raise NeuroplannerError(f"{path}/meta.json: array {name} is described wrongly")
+    bounds = meta["splits"]
+    if not (
+        isinstance(bounds, dict)
+        and set(bounds) == {"train", "val", "test"}
+        and bounds["train"][0] == 0
+        and bounds["train"][1] == bounds["val"][0]
+        and bounds["val"][1] == bounds["test"][0]
+        and bounds["test"][1] == n
+        and all(lo <= hi for lo, hi in bounds.values())
+    ):
+        raise NeuroplannerError(f"{path}/meta.json: the splits do not cover the episodes")
 
 
 def swap_episode(ds: Dataset, i: int) -> dict:

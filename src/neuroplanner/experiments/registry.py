@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from neuroplanner.data.dataset import GenConfig, generate, is_dataset, load, save
+from neuroplanner.data.dataset import FORMAT_VERSION, GenConfig, format_version, generate, load, save
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json, write_text
 
@@ -283,7 +283,7 @@ def _data_dir(out: Path, gen: GenConfig) -> Path:
 
 def _ensure_data(out: Path, gen: GenConfig) -> Path:
     path = _data_dir(out, gen)
-    if not is_dataset(path):
+    if format_version(path) != FORMAT_VERSION:  # absent, or an older format: same bytes again
         save(generate(gen), path, overwrite=True)
     return path
 
