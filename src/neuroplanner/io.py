@@ -5,8 +5,10 @@ beside the target (named ``.NAME.np-tmp-XXXXXXXX``), fsynced, renamed over the t
 directory is fsynced, so a kill or a power cut leaves either the old file or the new one.
 Every output directory a command writes is held under :func:`output_lock` (an OS ``flock`` on
 ``.NAME.lock`` beside it, removed when done), so two commands never write one output at once:
-the second one stops with a :class:`NeuroplannerError`. Temp files left by a killed run are recognised by
-their names and removed by :func:`clean_temps` under that lock; nothing else is ever removed.
+the second one stops with a :class:`NeuroplannerError`. Temp files left by a killed run are
+recognised by their names and removed by :func:`clean_temps` under that lock; nothing else is
+ever removed (temp names of older versions, ``.NAME.XXXXXXXX``, are left alone: a user's file
+could look the same).
 """
 
 from __future__ import annotations
@@ -15,10 +17,9 @@ import errno
 import fcntl
 import json
 import os
-import re
 import secrets
 from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from neuroplanner.errors import NeuroplannerError
@@ -122,10 +123,8 @@ def output_lock(out: Path | str, what: str = "output") -> Iterator[None]:
         yield
     finally:
         del _HELD[key]
-        try:
+        with suppress(OSError):
             os.unlink(path)
-        except OSError:
-            pass
         os.close(fd)  # closing releases the flock
 
 
@@ -155,19 +154,10 @@ def _acquire(path: Path, out: Path | str, what: str) -> int:
         os.close(fd)  # the holder before us removed it: lock the new file
 
 
-# --- temp files left by a kill ---------------------------------------------------------------------
-_LEGACY = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}$")  # tempfile.mkstemp's names (old code)
-
-
+# --- temp files left by a kill -------------------------------------------------------------------
 def is_temp_of(entry: str, names: Iterable[str]) -> bool:
     """Whether ``entry`` is a temp name this program makes for one of ``names``."""
-    for n in names:
-        if entry.startswith(f".{n}{TMP_TAG}"):
-            return True
-        m = _LEGACY.match(entry)
-        if m and m.group("name") == n:
-            return True
-    return False
+    return any(entry.startswith(f".{n}{TMP_TAG}") for n in names)
 
 
 def clean_temps(directory: Path, names: Iterable[str]) -> list[str]:

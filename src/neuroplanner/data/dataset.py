@@ -138,9 +138,7 @@ class GenConfig:
                 f"unknown {extra}"
             )
         try:
-            return cls(
-                **{**d, "split": tuple(d["split"]), "limit_cases": tuple(d["limit_cases"])}
-            )
+            return cls(**{**d, "split": tuple(d["split"]), "limit_cases": tuple(d["limit_cases"])})
         except TypeError as e:
             raise NeuroplannerError(f"dataset config is malformed: {e}") from None
 
@@ -622,9 +620,7 @@ def _check_meta(path: Path, meta: object) -> None:
     got = meta.get("format_version")
     if got != FORMAT_VERSION:
         hint = (
-            ": regenerate it with the same `generate` command and --overwrite"
-            if got == 1
-            else ""
+            ": regenerate it with the same `generate` command and --overwrite" if got == 1 else ""
         )
         raise NeuroplannerError(
             f"{path}: dataset format version {got}, this neuroplanner reads {FORMAT_VERSION}{hint}"

@@ -16,7 +16,14 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from neuroplanner.data.dataset import FORMAT_VERSION, GenConfig, format_version, generate, load, save
+from neuroplanner.data.dataset import (
+    FORMAT_VERSION,
+    GenConfig,
+    format_version,
+    generate,
+    load,
+    save,
+)
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json, write_text
 
