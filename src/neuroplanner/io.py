@@ -155,12 +155,15 @@ def _acquire(path: Path, out: Path | str, what: str) -> int:
 
 
 # --- temp files left by a kill -------------------------------------------------------------------
-def is_temp_of(entry: str, names: Iterable[str]) -> bool:
-    """Whether ``entry`` is a temp name this program makes for one of ``names``."""
+def is_temp_of(entry: str, names: Iterable[str] | None = None) -> bool:
+    """Whether ``entry`` is a temp name this program makes for one of ``names`` (any name when
+    ``names`` is None)."""
+    if names is None:
+        return entry.startswith(".") and TMP_TAG in entry
     return any(entry.startswith(f".{n}{TMP_TAG}") for n in names)
 
 
-def clean_temps(directory: Path, names: Iterable[str]) -> list[str]:
+def clean_temps(directory: Path, names: Iterable[str] | None = None) -> list[str]:
     """Remove the temp *files* of ``names`` in ``directory`` (call it under the output's lock).
 
     Only plain files with this program's temp names for the given names go; returns them.
@@ -168,7 +171,7 @@ def clean_temps(directory: Path, names: Iterable[str]) -> list[str]:
     directory = Path(directory)
     if not directory.is_dir():
         return []
-    names = list(names)
+    names = None if names is None else list(names)
     removed = []
     for entry in sorted(os.listdir(directory)):
         p = directory / entry

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -60,8 +61,9 @@ def export_onnx(run: Path, path: Path) -> dict:
             opset_version=17,
         )
         diff = parity(stepper, ort.InferenceSession(str(tmp)), inputs)
-        if diff > 1e-5:
-            raise NeuroplannerError(f"ONNX output differs from torch by {diff:.2e} (> 1e-5)")
+        if not diff <= 1e-5:
+            what = "is NaN or inf" if math.isinf(diff) else f"differs from torch by {diff:.2e}"
+            raise NeuroplannerError(f"the ONNX output {what} (must be within 1e-5): not written")
     return {"inputs": inputs, "outputs": outputs, "max_abs_diff": diff}
 
 
@@ -87,4 +89,8 @@ def parity(stepper: Stepper, sess, inputs: list[str], steps: int = 20, seed: int
 
 
 def _rel_err(ref: np.ndarray, got: np.ndarray) -> float:
+    """Relative error; infinite when either side holds NaN or inf, so that a NaN output never
+    passes (``max`` over NaN comparisons would silently drop it)."""
+    if not (np.isfinite(ref).all() and np.isfinite(got).all()):
+        return math.inf
     return float((np.abs(ref - got) / np.maximum(1.0, np.abs(ref))).max())

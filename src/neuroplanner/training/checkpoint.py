@@ -2,11 +2,16 @@
 
 Never a pickle. The header carries the model config, the encoding (what a planner needs to turn
 observations into inputs), the dataset fingerprint, the training config, the epoch and metrics.
+Loading is strict: the header must have exactly the known keys, its sizes must be sane, its
+encoding must be the one its model was built for, and its tensors must have the shapes the
+model config gives (checked on the header alone, before any weight is allocated) and hold only
+finite values. Saving refuses non-finite weights, so a diverged run never leaves a checkpoint.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 from pathlib import Path
 
 import torch
@@ -19,9 +24,16 @@ from neuroplanner.networks.model import ModelConfig, PlannerNet
 
 FORMAT = "neuroplanner-checkpoint-1"
 BEST = "best.safetensors"
+HEADER_KEYS = frozenset({"format", "model", "encoding", "train", "data", "n_params", "epoch"})
+OPTIONAL_KEYS = frozenset({"metrics", "optimizer_groups", "loop", "history"})
+LIMITS = {"n_input": 1 << 20, "layers": 64, "units": 1 << 14, "head": 1 << 16}
 
 
 def save_checkpoint(path: Path, tensors: dict[str, torch.Tensor], meta: dict) -> None:
+    """Write atomically; refuses NaN or infinite values (they would load as a dead planner)."""
+    bad = non_finite(tensors)
+    if bad:
+        raise NeuroplannerError(f"refusing to save {path}: tensor {bad} holds NaN or inf values")
     meta = {"format": FORMAT, **meta}
     with atomic_path(path) as tmp:
         save_file(
@@ -29,6 +41,14 @@ def save_checkpoint(path: Path, tensors: dict[str, torch.Tensor], meta: dict) ->
             str(tmp),
             metadata={"neuroplanner": json.dumps(meta)},
         )
+
+
+def non_finite(tensors: dict[str, torch.Tensor]) -> str | None:
+    """The name of the first floating-point tensor holding NaN or inf, else None."""
+    for k, v in tensors.items():
+        if v.is_floating_point() and not bool(torch.isfinite(v).all()):
+            return k
+    return None
 
 
 def resolve(path: Path) -> Path:
@@ -42,6 +62,7 @@ def resolve(path: Path) -> Path:
 
 
 def read_meta(path: Path) -> dict:
+    """The header, checked: exactly the known keys, a model config that can be built."""
     path = resolve(path)
     try:
         with safe_open(str(path), framework="pt") as f:
@@ -50,23 +71,121 @@ def read_meta(path: Path) -> dict:
         raise NeuroplannerError(f"{path} is not a readable safetensors file: {e}") from None
     if raw is None:
         raise NeuroplannerError(f"{path} is not a neuroplanner checkpoint (no metadata)")
-    meta = json.loads(raw)
-    if meta.get("format") != FORMAT:
-        raise NeuroplannerError(f"{path}: checkpoint format {meta.get('format')!r}, want {FORMAT}")
+    try:
+        meta = json.loads(raw)
+    except ValueError as e:
+        raise NeuroplannerError(f"{path}: the checkpoint header is not JSON: {e}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        got = meta.get("format") if isinstance(meta, dict) else None
+        raise NeuroplannerError(f"{path}: checkpoint format {got!r}, want {FORMAT}")
+    missing = sorted(HEADER_KEYS - set(meta))
+    extra = sorted(set(meta) - HEADER_KEYS - OPTIONAL_KEYS)
+    if missing or extra:
+        raise NeuroplannerError(
+            f"{path}: the checkpoint header has missing keys {missing} and unknown keys "
+            f"{extra}: it was not written by this neuroplanner"
+        )
+    model_config(path, meta)
     return meta
 
 
-def load_tensors(path: Path) -> dict[str, torch.Tensor]:
+def model_config(path: Path, meta: dict) -> ModelConfig:
+    """The header's model config, with its keys, types and sizes checked."""
+    d = meta["model"]
+    names = {f.name for f in fields(ModelConfig)}
+    if not isinstance(d, dict) or not {"n_input", "heads"} <= set(d) <= names:
+        got = sorted(d) if isinstance(d, dict) else d
+        raise NeuroplannerError(
+            f"{path}: the model config {got} must have n_input, heads and only {sorted(names)}"
+        )
     try:
-        return load_file(str(resolve(path)))
+        cfg = ModelConfig.from_dict(d)
+    except (TypeError, ValueError, KeyError) as e:
+        raise NeuroplannerError(f"{path}: the model config is malformed: {e}") from None
+    sizes = {"n_input": cfg.n_input, "layers": cfg.layers, "units": cfg.units}
+    sizes |= {f"head {h.name}": h.size for h in cfg.heads}
+    for name, v in sizes.items():
+        limit = LIMITS.get(name, LIMITS["head"])
+        if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= limit:
+            raise NeuroplannerError(f"{path}: model {name} is {v!r}, must be an integer 1..{limit}")
+    width = cfg.n_input * (2 if cfg.memory else 1)
+    if any(not (0 <= x < width and 0 <= y < width) for x, y in cfg.pointer):
+        raise NeuroplannerError(f"{path}: a pointer cell lies outside the {width}-wide input")
+    return cfg
+
+
+def check_encoding(path: Path, meta: dict, cfg: ModelConfig) -> None:
+    """The encoding in the header must be the one the model's input and heads were built for."""
+    from neuroplanner.training.tensors import task_spec
+
+    enc = meta["encoding"]
+    if not isinstance(enc, dict) or "kind" not in enc:
+        raise NeuroplannerError(f"{path}: the encoding {enc!r} has no kind")
+    view = enc.get("view", "flat")
+    fake = {"task": enc["kind"], "config": {k: enc.get(k) for k in ("grid", "continuous")}}
+    try:
+        spec = task_spec(fake, view)
+    except (TypeError, KeyError, ValueError) as e:
+        raise NeuroplannerError(f"{path}: the encoding {enc} is malformed ({e})") from None
+    if spec["encoding"] != enc:
+        raise NeuroplannerError(f"{path}: the encoding {enc} is not one this neuroplanner makes")
+    if cfg.n_input != spec["n_input"] or tuple(cfg.heads) != tuple(spec["heads"]):
+        raise NeuroplannerError(
+            f"{path}: the encoding {enc} does not fit the model (input {cfg.n_input}, heads "
+            f"{[f'{h.name}:{h.size}' for h in cfg.heads]}; the encoding needs input "
+            f"{spec['n_input']}, heads {[f'{h.name}:{h.size}' for h in spec['heads']]})"
+        )
+
+
+def check_shapes(path: Path, cfg: ModelConfig, prefix: str = "model.") -> None:
+    """The file's ``prefix`` tensors against the model config, from the header alone: the model
+    is built on the meta device, so nothing is allocated before the sizes agree."""
+    path = resolve(path)
+    with torch.device("meta"):
+        want = {prefix + k: tuple(v.shape) for k, v in PlannerNet(cfg).state_dict().items()}
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            have = {
+                k: tuple(f.get_slice(k).get_shape()) for k in f.keys() if k.startswith(prefix)
+            }
     except (SafetensorError, OSError, ValueError) as e:
         raise NeuroplannerError(f"{path} is corrupt: {e}") from None
+    missing, extra = sorted(set(want) - set(have)), sorted(set(have) - set(want))
+    if missing or extra:
+        raise NeuroplannerError(
+            f"{path} does not fit its model config: missing tensors {missing[:3]}, "
+            f"unexpected {extra[:3]}"
+        )
+    for k, shape in want.items():
+        if have[k] != shape:
+            raise NeuroplannerError(
+                f"{path} does not fit its model config: {k} is {list(have[k])}, "
+                f"the config gives {list(shape)}"
+            )
+
+
+def load_tensors(path: Path) -> dict[str, torch.Tensor]:
+    """All tensors, refused if any holds NaN or inf."""
+    try:
+        tensors = load_file(str(resolve(path)))
+    except (SafetensorError, OSError, ValueError) as e:
+        raise NeuroplannerError(f"{path} is corrupt: {e}") from None
+    bad = non_finite(tensors)
+    if bad:
+        raise NeuroplannerError(
+            f"{resolve(path)}: tensor {bad} holds NaN or inf values: the run diverged "
+            "or the file was damaged; retrain it"
+        )
+    return tensors
 
 
 def load_model(path: Path) -> tuple[PlannerNet, dict]:
     """The network and its metadata; a checkpoint of another shape fails with a clear message."""
     meta = read_meta(path)
-    model = PlannerNet(ModelConfig.from_dict(meta["model"]))
+    cfg = model_config(resolve(path), meta)
+    check_encoding(resolve(path), meta, cfg)
+    check_shapes(path, cfg)
+    model = PlannerNet(cfg)
     tensors = {
         k[len("model.") :]: v for k, v in load_tensors(path).items() if k.startswith("model.")
     }

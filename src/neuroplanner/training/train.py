@@ -3,13 +3,17 @@
 Reads top to bottom: build the model, then for each epoch shuffle (seeded by run seed and
 epoch, so a resumed run sees the same batches), step through the batches, measure validation,
 keep the best checkpoint and write the epoch's metrics. ``last.safetensors`` holds weights and
-optimizer state after every epoch, so ``--resume`` after a kill ends with the same weights.
+optimizer state after every epoch, so ``--resume`` after a kill ends with the same weights. The epoch history travels inside
+``last.safetensors`` too, so checkpoint and history are one atomic unit: ``metrics.json`` and
+``metrics.csv`` are views of it, rewritten on resume. The run directory is locked while training,
+and training refuses a directory that holds anything but a run of this program.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -20,12 +24,20 @@ from tqdm import tqdm
 
 from neuroplanner.data.dataset import Dataset
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import write_json, write_text
+from neuroplanner.io import check_out_dir, clean_temps, output_lock, write_json, write_text
 from neuroplanner.networks.model import ModelConfig, PlannerNet, n_params
-from neuroplanner.training.checkpoint import BEST, load_tensors, read_meta, save_checkpoint
+from neuroplanner.training.checkpoint import (
+    BEST,
+    check_shapes,
+    load_tensors,
+    non_finite,
+    read_meta,
+    save_checkpoint,
+)
 from neuroplanner.training.tensors import Batch, head_metrics, primary_metric, task_spec, to_batch
 
 LAST = "last.safetensors"
+RUN_FORMAT = "neuroplanner-run-1"  # config.json's "format": how a run directory is recognised
 
 
 @dataclass(frozen=True)
@@ -57,8 +69,17 @@ class TrainConfig:
             raise NeuroplannerError(f"batch size must be at least 1, got {self.batch_size}")
         if self.epochs < 1:
             raise NeuroplannerError(f"epochs must be at least 1, got {self.epochs}")
-        if not self.lr > 0:
-            raise NeuroplannerError(f"learning rate must be positive, got {self.lr}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise NeuroplannerError(f"learning rate must be positive and finite, got {self.lr}")
+        if self.threads < 1:
+            raise NeuroplannerError(f"threads must be at least 1, got {self.threads}")
+        if not 0 <= self.seed < 2**63:
+            raise NeuroplannerError(f"seed must be an integer in 0..2**63-1, got {self.seed}")
+        for name, w in self.weights:
+            if not (math.isfinite(w) and w >= 0):
+                raise NeuroplannerError(
+                    f"loss weight {name}={w} must be a finite number >= 0, e.g. {name}=0.5"
+                )
         if self.schedule not in ("constant", "cosine"):
             raise NeuroplannerError(f"schedule must be constant or cosine, got {self.schedule!r}")
         if self.monitor not in ("action", "all"):
@@ -105,12 +126,37 @@ def train(
     ``stop_after`` ends the run after that many epochs as if it had been killed (for tests).
     """
     cfg.validate()
-    out = Path(out)
+    out = check_out_dir(out)
     spec = task_spec(ds.meta, view)
     model_cfg = model_cfg or ModelConfig(spec["n_input"], spec["heads"])
     model_cfg = replace(model_cfg, n_input=spec["n_input"], heads=spec["heads"])
-    if (out / BEST).exists() and not resume:
-        raise NeuroplannerError(f"{out} already holds a run: pass --resume or choose another --out")
+    unknown = sorted(set(dict(cfg.weights)) - {h.name for h in model_cfg.heads})
+    if unknown:
+        raise NeuroplannerError(
+            f"loss weight for unknown head {unknown[0]!r}: "
+            f"the heads are {[h.name for h in model_cfg.heads]}"
+        )
+    with output_lock(out, "--out"):
+        check_run_dir(out)
+        if (out / BEST).exists() and not resume:
+            raise NeuroplannerError(
+                f"{out} already holds a run: pass --resume or choose another --out"
+            )
+        clean_temps(out)  # temp files of a killed run: ours by name, under our lock
+        return _train(ds, out, model_cfg, cfg, resume, progress, stop_after, view, spec)
+
+
+def _train(
+    ds: Dataset,
+    out: Path,
+    model_cfg: ModelConfig,
+    cfg: TrainConfig,
+    resume: bool,
+    progress: bool,
+    stop_after: int | None,
+    view: str,
+    spec: dict,
+) -> dict:
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     model = PlannerNet(model_cfg)
@@ -134,7 +180,7 @@ def train(
         "n_params": n_params(model),
     }
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "config.json", base_meta)
+    write_json(out / "config.json", {"format": RUN_FORMAT, **base_meta})
     weights = dict(cfg.weights)
     board = _tensorboard(out)
     bar = tqdm(total=cfg.epochs, initial=state["epoch"], desc="epochs", disable=not progress)
@@ -142,6 +188,12 @@ def train(
     while state["epoch"] < cfg.epochs and state["stale"] < cfg.patience:
         t0 = time.perf_counter()
         train_loss = _epoch(model, opt, train_b, cfg, state["epoch"], weights)
+        bad = non_finite(dict(model.state_dict()))
+        if bad:
+            raise NeuroplannerError(
+                f"training diverged in epoch {state['epoch'] + 1}: weight {bad} became NaN or "
+                f"inf: lower --lr; {out} keeps the checkpoints of epoch {state['epoch']}"
+            )
         model.eval()
         tr = head_metrics(model, train_b)
         va = head_metrics(model, val_b)
@@ -167,7 +219,12 @@ def train(
         save_checkpoint(
             out / LAST,
             {**_model_tensors(model), **opt_t},
-            {**meta, "optimizer_groups": groups, "loop": _loop_state(state)},
+            {
+                **meta,
+                "optimizer_groups": groups,
+                "loop": _loop_state(state),
+                "history": state["history"],
+            },
         )
         _write_history(out, state["history"])
         if board is not None:
@@ -225,12 +282,50 @@ def _resume(
         raise NeuroplannerError(f"{out} was started with another model or training config")
     if meta["data"]["fingerprint"] != ds.fingerprint:
         raise NeuroplannerError(f"{out} was trained on another dataset")
+    check_shapes(out / LAST, model_cfg)
     tensors = load_tensors(out / LAST)
     model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
     _load_opt(opt, tensors, meta["optimizer_groups"])
-    history = json.loads((out / "metrics.json").read_text())
     loop = meta["loop"]
+    history = meta.get("history")
+    if history is None:  # a checkpoint from before the history moved into it
+        try:
+            history = json.loads((out / "metrics.json").read_text())
+        except (OSError, ValueError):
+            history = []
+    if len(history) < loop["epoch"]:
+        raise NeuroplannerError(
+            f"{out}/{LAST} is from epoch {loop['epoch']} but only {len(history)} epochs of "
+            "history survive: start again with another --out"
+        )
     return {**loop, "history": history[: loop["epoch"]]}
+
+
+def check_run_dir(out: Path) -> None:
+    """Refuse ``out`` unless it is new, empty, or a run directory of this program (its
+    config.json says so): training must never overwrite a user's config.json or metrics.csv."""
+    if not out.exists():
+        return
+    entries = sorted(os.listdir(out))
+    if not entries or is_run_dir(out):
+        return
+    raise NeuroplannerError(
+        f"{out} holds files that are not a neuroplanner run (e.g. {entries[0]}): "
+        "choose another --out"
+    )
+
+
+def is_run_dir(out: Path) -> bool:
+    """A run directory of this program: config.json with the run format (or, from before the
+    format field, the keys every run's config.json has)."""
+    try:
+        cfg = json.loads((out / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    if not isinstance(cfg, dict):
+        return False
+    legacy = {"model", "encoding", "train", "data", "n_params"}
+    return cfg.get("format") == RUN_FORMAT or ("format" not in cfg and legacy <= set(cfg))
 
 
 def _epoch(
@@ -249,10 +344,17 @@ def _epoch(
     for lo in range(0, len(order), cfg.batch_size):
         b = data.select(order[lo : lo + cfg.batch_size])
         _, loss = model(b.x, b.targets, b.masks, weights)
+        value = float(loss.detach())
+        if not math.isfinite(value):
+            raise NeuroplannerError(
+                f"training diverged in epoch {epoch + 1}: the loss is {value} at batch "
+                f"{lo // cfg.batch_size + 1}: lower --lr or the --weights; the run directory "
+                f"keeps the checkpoints of epoch {epoch}"
+            )
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        total += float(loss.detach()) * len(b)
+        total += value * len(b)
     return total / len(order)
 
 
