@@ -146,7 +146,9 @@ def check_shapes(path: Path, cfg: ModelConfig, prefix: str = "model.") -> None:
     try:
         with safe_open(str(path), framework="pt") as f:
             have = {
-                k: tuple(f.get_slice(k).get_shape()) for k in f.keys() if k.startswith(prefix)
+                k: tuple(f.get_slice(k).get_shape())
+                for k in f.keys()  # noqa: SIM118 - safe_open
+                if k.startswith(prefix)
             }
     except (SafetensorError, OSError, ValueError) as e:
         raise NeuroplannerError(f"{path} is corrupt: {e}") from None

@@ -3,10 +3,10 @@
 Reads top to bottom: build the model, then for each epoch shuffle (seeded by run seed and
 epoch, so a resumed run sees the same batches), step through the batches, measure validation,
 keep the best checkpoint and write the epoch's metrics. ``last.safetensors`` holds weights and
-optimizer state after every epoch, so ``--resume`` after a kill ends with the same weights. The epoch history travels inside
-``last.safetensors`` too, so checkpoint and history are one atomic unit: ``metrics.json`` and
-``metrics.csv`` are views of it, rewritten on resume. The run directory is locked while training,
-and training refuses a directory that holds anything but a run of this program.
+optimizer state after every epoch, so ``--resume`` after a kill ends with the same weights.
+The epoch history travels inside ``last.safetensors`` too, so checkpoint and history are one
+atomic unit: ``metrics.json`` and ``metrics.csv`` are views of it, rewritten on resume. The run
+directory is locked while training, and a directory holding anything but a run is refused.
 """
 
 from __future__ import annotations
