@@ -8,10 +8,8 @@ network's choice is inapplicable, takes the most probable applicable one (logit 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -19,11 +17,11 @@ from neuroplanner.data.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import NumpyStepper, PlannerNet
 from neuroplanner.networks.npi import NPIExecutor
+from neuroplanner.online import observation as ob
+from neuroplanner.online.observation import Observation
 from neuroplanner.online.shield import place_cells
 from neuroplanner.training.checkpoint import load_model
-from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, State
-
-Observation = np.ndarray | Mapping[str, Any]
+from neuroplanner.world.domain import Action, Domain
 
 
 @dataclass
@@ -64,19 +62,26 @@ class Planner:
         if self.npi is not None:
             self.npi.reset()
         self.interventions = 0
+        self._t = np.zeros(self.batch, dtype=np.int64)  # steps since reset, per row
 
     def act(self, observation: Observation) -> Action:
-        """The next action for one observation (a CubeSwap vector or a dict, see ``to_row``)."""
+        """The next action for one observation (a CubeSwap vector or a dict, see ``to_row``).
+
+        An observation that shows the temp cell after the first step starts a new episode: the
+        planner resets itself. A first observation without it is refused (see ``act_batch``).
+        """
         row = self.to_row(observation)
+        if self._t[0] > 0 and ob.shows_temp(self.encoding, row):
+            self.reset()
         if self.batch != 1 or self.npi is not None or self.domain.continuous:
             return self.act_batch(row[None])[0].action
+        self._advance(row[None], None)
         return self._act_one(row)
 
     def _act_one(self, row: np.ndarray) -> Action:
         """``act_batch`` for one discrete row, without the batch bookkeeping (same decisions,
         a test holds them equal): a robot loop pays for every microsecond here."""
         enc = self.encoding
-        self._check_range(row[None])
         out, self.state = self.net.step(enc.encode_row(row), self.state)
         logits = out["action"][0]
         raw = cls = int(logits.argmax())
@@ -103,13 +108,22 @@ class Planner:
 
     # --- batched API ---------------------------------------------------------------------------
     def act_batch(self, obs: np.ndarray, rows: np.ndarray | None = None) -> list[Decision]:
-        """Decide for ``obs`` (N, n_obs), the observations of state rows ``rows`` (default all)."""
-        obs = np.asarray(obs, dtype=np.float32)
+        """Decide for ``obs`` (N, n_obs), the observations of state rows ``rows`` (default all).
+
+        Every row must be an observation some world state produces (see
+        :mod:`neuroplanner.online.observation`); a row's first observation after ``reset()``
+        must show the temp cell and later ones must not (call ``reset()`` between episodes).
+        """
+        try:
+            obs = np.asarray(obs, dtype=np.float32)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise NeuroplannerError(f"an observation batch is an (N, n_obs) array: {e}") from None
         if obs.ndim != 2 or obs.shape[1] != self.encoding.n_obs:
             raise NeuroplannerError(
                 f"observation batch of shape {obs.shape}, expected (N, {self.encoding.n_obs})"
             )
-        self._check_range(obs)
+        ob.check_rows(self.encoding, obs)
+        self._advance(obs, rows)
         if self.npi is not None:
             return self._act_npi(obs, rows)
         x = self.encoding.encode_obs(obs)
@@ -168,50 +182,26 @@ class Planner:
     # --- observation formats --------------------------------------------------------------------
     def to_row(self, observation: Observation) -> np.ndarray:
         """A CubeSwap observation vector, or a dict such as
-        ``{"A": (3, 4), "B": None, "held": "B", "temp": (0, 9)}`` (``temp`` at reset only)."""
-        if isinstance(observation, Mapping):
-            return self._dict_row(observation)
-        row = np.asarray(observation, dtype=np.float32)
-        if row.shape != (self.encoding.n_obs,):
-            raise NeuroplannerError(
-                f"observation of shape {row.shape}, expected ({self.encoding.n_obs},)"
-            )
-        return row
+        ``{"A": (3, 4), "B": None, "held": "B", "temp": (0, 9)}`` (``temp`` at reset only),
+        as a checked compact row (see :mod:`neuroplanner.online.observation`)."""
+        return ob.to_row(self.encoding, observation)
 
-    def _dict_row(self, d: Mapping[str, Any]) -> np.ndarray:
-        n = self.encoding.n_cubes
-        names = CUBE_NAMES[:n]
-        unknown = set(d) - set(names) - {"held", "temp"}
-        if unknown:
+    def _advance(self, obs: np.ndarray, rows: np.ndarray | None) -> None:
+        """The episode boundary: the temp cell is shown exactly at each row's first step."""
+        idx = np.arange(len(obs)) if rows is None else np.asarray(rows)
+        t = self._t[idx]
+        shown = (obs[:, -2] != ob.NULL) | (obs[:, -1] != ob.NULL)
+        if ((t == 0) & ~shown).any():
             raise NeuroplannerError(
-                f"unknown observation keys {sorted(unknown)}: use {list(names)}, held, temp"
+                "the first observation of an episode must show the temp cell (pass what "
+                "env.reset() returned): without it the task cannot be planned"
             )
-        held = d.get("held")
-        if held is not None and held not in names:
-            raise NeuroplannerError(f"held must be one of {list(names)} or None, got {held!r}")
-        positions: list[Pos | None] = []
-        for c in names:
-            if c not in d:
-                raise NeuroplannerError(f"observation lacks cube {c}")
-            p = d[c]
-            positions.append(None if p is None else (float(p[0]), float(p[1])))
-            if (p is None) != (held == c):
-                raise NeuroplannerError(f"cube {c} must have no position exactly when it is held")
-        temp = d.get("temp")
-        temp = None if temp is None else (float(temp[0]), float(temp[1]))
-        held_i = None if held is None else names.index(held)
-        return self.encoding.compact_obs(State(tuple(positions), held_i), temp)
-
-    def _check_range(self, obs: np.ndarray) -> None:
-        """Coordinates on the table (discrete cells are checked by the encoding), gripper 0/1."""
-        enc = self.encoding
-        if self.domain.continuous:
-            coords = obs[:, self._coord_cols]
-            if coords.min() < -1 or coords.max() > 1.0:
-                raise NeuroplannerError("observation holds a coordinate outside the table [0,1]")
-        grip = obs[:, 2 * enc.n_cubes]
-        if not ((grip == 0.0) | (grip == 1.0)).all():
-            raise NeuroplannerError("the gripper bit must be 0 or 1")
+        if ((t > 0) & shown).any():
+            raise NeuroplannerError(
+                "an observation shows the temp cell after the first step: that is a new "
+                "episode: call reset() first"
+            )
+        self._t[idx] = t + 1
 
 
 def load_planner(path: Path | str, shield: bool = True, batch: int = 1) -> Planner:
