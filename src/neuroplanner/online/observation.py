@@ -115,7 +115,7 @@ def shows_temp(enc: Encoding, row: np.ndarray) -> bool:
     return bool(row[-2] != NULL or row[-1] != NULL)
 
 
-# --- the rules, one row ----------------------------------------------------------------------------
+# --- the rules, one row ---------------------------------------------------------------------------
 def check_row(enc: Encoding, row: np.ndarray) -> None:
     """Raise :class:`NeuroplannerError` unless some world state produces ``row``."""
     problem = row_problem(enc, row.tolist())
@@ -174,7 +174,7 @@ def row_problem(enc: Encoding, v: list[float]) -> str | None:
     return None
 
 
-# --- the rules, a batch ----------------------------------------------------------------------------
+# --- the rules, a batch ---------------------------------------------------------------------------
 def check_rows(enc: Encoding, obs: np.ndarray) -> None:
     """:func:`check_row` for every row of ``obs`` (N, n_obs): the first bad row is named."""
     bad = bad_rows(enc, obs)
