@@ -335,9 +335,11 @@ def _generate_swap(cfg: GenConfig, rng: np.random.Generator, progress: bool) -> 
 
 
 def expected_length(p: float) -> float:
-    """Mean expert episode length at failure probability ``p``: six primitives, each tried
-    until it succeeds (1 / (1 - p) tries on average), then Done."""
-    return (PLAN_STEPS - 1) / (1.0 - p) + 1
+    """Mean expert episode length at failure probability ``p``: three moves, then Done. A move
+    is rounds of picks until one succeeds (1 / (1 - p) tries) and one place; a failed place
+    drops the cube, so a move takes 1 / (1 - p) rounds (9.44 steps at p 0.2, 27.25 at 0.6)."""
+    tries = 1.0 / (1.0 - p)
+    return 3 * tries * (tries + 1) + 1
 
 
 def _overlong_message(cfg: GenConfig, have: int, drawn: int) -> str:

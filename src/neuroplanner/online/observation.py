@@ -87,15 +87,15 @@ def dict_row(enc: Encoding, d: Mapping[str, Any]) -> np.ndarray:
         p = d[c]
         if (p is None) != (held == c):
             raise NeuroplannerError(f"cube {c} must have no position exactly when it is held")
-        positions.append(None if p is None else _cell(p, f"cube {c}"))
+        positions.append(None if p is None else _cell(enc, p, f"cube {c}"))
     temp = d.get("temp")
-    temp = None if temp is None else _cell(temp, "temp")
+    temp = None if temp is None else _cell(enc, temp, "temp")
     held_i = None if held is None else names.index(held)
     return enc.compact_obs(State(tuple(positions), held_i), temp)
 
 
-def _cell(p: object, what: str) -> Pos:
-    """Two finite real numbers (not bools, not strings)."""
+def _cell(enc: Encoding, p: object, what: str) -> Pos:
+    """Two finite real numbers (not bools, not strings) naming a place on the table."""
     ok = (
         isinstance(p, Sequence | np.ndarray)
         and not isinstance(p, str | bytes)
@@ -107,6 +107,10 @@ def _cell(p: object, what: str) -> Pos:
     x, y = float(p[0]), float(p[1])  # type: ignore[index]
     if not (math.isfinite(x) and math.isfinite(y)):
         raise NeuroplannerError(f"{what} must be finite, got {p!r}")
+    if not enc.domain.in_bounds((x, y)):
+        g = enc.domain.grid
+        table = "the table [0, 1]" if enc.domain.continuous else f"the {g}x{g} grid"
+        raise NeuroplannerError(f"{what} at {p!r} is not on {table} (a held cube is None)")
     return (x, y)
 
 

@@ -27,6 +27,37 @@ from neuroplanner.world.domain import (
 from neuroplanner.world.render import board, frame
 
 
+class ActionSpace(spaces.Dict):
+    """The action space's dict (``primitive`` class, ``target`` cell) that also contains the
+    :class:`Action` objects :meth:`CubeSwap.step` accepts (what ``Planner.act`` returns), so
+    that ``env.action_space.contains(planner.act(obs))`` holds for a valid action."""
+
+    def __init__(self, encoding: Encoding, target: spaces.Space) -> None:
+        super().__init__({"primitive": spaces.Discrete(encoding.n_actions), "target": target})
+        self.encoding = encoding
+
+    def contains(self, x: Any) -> bool:
+        if isinstance(x, Action):
+            return self.as_dict(x) is not None and super().contains(self.as_dict(x))
+        return super().contains(x)
+
+    def as_dict(self, action: Action) -> dict[str, Any] | None:
+        """The space's dict form of ``action`` (None when a cube index is out of range)."""
+        enc = self.encoding
+        if action.kind is Primitive.PICK and not 0 <= int(action.cube or 0) < enc.n_cubes:
+            return None
+        target = action.target if action.kind is Primitive.PLACE else (0.0, 0.0)
+        tspace = self.spaces["target"]
+        if isinstance(tspace, spaces.MultiDiscrete):
+            x, y = target  # type: ignore[misc]
+            if not (float(x).is_integer() and float(y).is_integer()):
+                return None
+            t = np.array([int(x), int(y)], dtype=tspace.dtype)
+        else:
+            t = np.asarray(target, dtype=np.float32)
+        return {"primitive": np.int64(enc.action_class(action)), "target": t}
+
+
 class CubeSwap(gym.Env):
     """Swap two cubes with Pick/Place under failures; ``Done`` ends the episode.
 
@@ -60,9 +91,7 @@ class CubeSwap(gym.Env):
             if continuous
             else spaces.MultiDiscrete([grid, grid])
         )
-        self.action_space = spaces.Dict(
-            {"primitive": spaces.Discrete(self.encoding.n_actions), "target": target}
-        )
+        self.action_space = ActionSpace(self.encoding, target)
         self.task: Task | None = None
 
     # --- gymnasium API -------------------------------------------------------------------------
