@@ -77,7 +77,7 @@ def test_train_never_overwrites_a_users_config_or_metrics(
     assert (out / name).read_text() == "my own file"
 
 
-# --- 2. one writer per output ----------------------------------------------------------------------
+# --- 2. one writer per output ---------------------------------------------------------------------
 def _hold_lock(out: Path) -> subprocess.Popen:
     code = textwrap.dedent(
         f"""
@@ -119,8 +119,7 @@ def test_two_generate_processes_into_one_out_never_both_succeed(tmp_path: Path) 
     for trial in range(3):
         out = tmp_path / f"d{trial}"
         cmds = [
-            [*CLI, "generate", "--out", str(out)]
-            + ["--episodes", "3000", "--seed", str(s)]
+            [*CLI, "generate", "--out", str(out)] + ["--episodes", "3000", "--seed", str(s)]
             for s in (1, 2)
         ]
         procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
@@ -133,7 +132,7 @@ def test_two_generate_processes_into_one_out_never_both_succeed(tmp_path: Path) 
         assert load(out).meta["seed"] == winner_seed  # the winner's dataset, whole
 
 
-# --- 3. no hang --------------------------------------------------------------------------------------
+# --- 3. no hang -----------------------------------------------------------------------------------
 def test_resampling_gives_up_with_the_expected_length_instead_of_hanging() -> None:
     with pytest.raises(NeuroplannerError, match=r"expected episode length is 3434\.3 steps"):
         generate(GenConfig(episodes=3000, p=0.97))
@@ -141,8 +140,10 @@ def test_resampling_gives_up_with_the_expected_length_instead_of_hanging() -> No
     assert ds.meta["episodes"] == 50
 
 
-# --- 4. resume and leftovers -------------------------------------------------------------------------
-def test_resume_after_a_kill_between_checkpoint_and_history(tiny_data: Path, tmp_path: Path) -> None:
+# --- 4. resume and leftovers ----------------------------------------------------------------------
+def test_resume_after_a_kill_between_checkpoint_and_history(
+    tiny_data: Path, tmp_path: Path
+) -> None:
     ds = load(tiny_data)
     mc, tc = _cfgs(ds, epochs=3)
     train(ds, tmp_path / "full", mc, tc)
@@ -185,7 +186,7 @@ def test_atomic_write_leaves_the_old_file_when_the_writer_fails(tmp_path: Path) 
     assert target.read_text() == "old" and os.listdir(tmp_path) == ["f.json"]
 
 
-# --- 5. non-finite values ----------------------------------------------------------------------------
+# --- 5. non-finite values -------------------------------------------------------------------------
 def _nan_checkpoint(run: Path, dest: Path) -> Path:
     from safetensors.torch import save_file
 
@@ -242,7 +243,7 @@ def test_nan_loss_weight_is_refused_and_a_diverging_run_stops_naming_the_epoch(
     assert not (tmp_path / "c" / "best.safetensors").exists()
 
 
-# --- 6. impossible observations ----------------------------------------------------------------------
+# --- 6. impossible observations -------------------------------------------------------------------
 IMPOSSIBLE = [
     ([3, 4, 5, 6, 1, -1, -1], "every cube is on the table"),  # gripper 1, both cubes down
     ([-1, -1, 5, 6, 0, -1, -1], "a cube is missing"),  # gripper 0, a cube missing
@@ -324,7 +325,7 @@ def test_every_generated_observation_is_accepted() -> None:
         assert not bad_rows(enc, obs).any()
 
 
-# --- 7. bad values and headers (library level) -------------------------------------------------------
+# --- 7. bad values and headers (library level) ----------------------------------------------------
 def test_negative_seed_and_zero_threads_are_user_errors(tiny_data: Path, tmp_path: Path) -> None:
     with pytest.raises(NeuroplannerError, match="seed"):
         generate(GenConfig(seed=-1))
@@ -411,7 +412,7 @@ def test_an_edit_that_also_fixes_the_checksum_still_meets_the_config_checks(
         load(d)
 
 
-# --- 9. conventions ----------------------------------------------------------------------------------
+# --- 9. conventions -------------------------------------------------------------------------------
 def test_planner_actions_are_in_the_env_action_space() -> None:
     planner = load_planner(MODEL)
     env = CubeSwap(p=0.4)
