@@ -116,24 +116,23 @@ def model_config(path: Path, meta: dict) -> ModelConfig:
 
 def check_encoding(path: Path, meta: dict, cfg: ModelConfig) -> None:
     """The encoding in the header must be the one the model's input and heads were built for."""
-    from neuroplanner.training.tensors import task_spec
+    from neuroplanner.data.spec import TaskSpec
 
     enc = meta["encoding"]
-    if not isinstance(enc, dict) or "kind" not in enc:
-        raise NeuroplannerError(f"{path}: the encoding {enc!r} has no kind")
-    view = enc.get("view", "flat")
-    fake = {"task": enc["kind"], "config": {k: enc.get(k) for k in ("grid", "continuous")}}
+    if not isinstance(enc, dict) or "kind" not in enc or "grid" not in enc:
+        raise NeuroplannerError(f"{path}: the encoding {enc!r} lacks its kind or grid")
     try:
-        spec = task_spec(fake, view)
+        spec = TaskSpec.of_checkpoint(meta)
+        if spec.describe() != enc:
+            raise ValueError("it has keys or values this neuroplanner does not make")
+        n_input, heads = spec.n_input, spec.heads
     except (TypeError, KeyError, ValueError) as e:
         raise NeuroplannerError(f"{path}: the encoding {enc} is malformed ({e})") from None
-    if spec["encoding"] != enc:
-        raise NeuroplannerError(f"{path}: the encoding {enc} is not one this neuroplanner makes")
-    if cfg.n_input != spec["n_input"] or tuple(cfg.heads) != tuple(spec["heads"]):
+    if cfg.n_input != n_input or tuple(cfg.heads) != tuple(heads):
         raise NeuroplannerError(
             f"{path}: the encoding {enc} does not fit the model (input {cfg.n_input}, heads "
             f"{[f'{h.name}:{h.size}' for h in cfg.heads]}; the encoding needs input "
-            f"{spec['n_input']}, heads {[f'{h.name}:{h.size}' for h in spec['heads']]})"
+            f"{n_input}, heads {[f'{h.name}:{h.size}' for h in heads]})"
         )
 
 

@@ -15,7 +15,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +23,11 @@ import torch
 from tqdm import tqdm
 
 from neuroplanner.data.dataset import Dataset
+from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import check_out_dir, clean_temps, output_lock, write_json, write_text
-from neuroplanner.networks.model import ModelConfig, PlannerNet, n_params
+from neuroplanner.networks.config import Architecture, ModelConfig
+from neuroplanner.networks.model import PlannerNet, n_params
 from neuroplanner.training.checkpoint import (
     BEST,
     check_shapes,
@@ -34,58 +36,11 @@ from neuroplanner.training.checkpoint import (
     read_meta,
     save_checkpoint,
 )
-from neuroplanner.training.tensors import Batch, head_metrics, primary_metric, task_spec, to_batch
+from neuroplanner.training.config import TrainConfig
+from neuroplanner.training.tensors import Batch, head_metrics, primary_metric, to_batch
 
 LAST = "last.safetensors"
 RUN_FORMAT = "neuroplanner-run-1"  # config.json's "format": how a run directory is recognised
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """How to train; saved in every checkpoint."""
-
-    batch_size: int = 4
-    """examples per step (thesis: 4)"""
-    epochs: int = 100
-    """maximum epochs (thesis: 100, early-stopped around 25)"""
-    lr: float = 1e-3
-    """Adam learning rate (Keras default 0.001)"""
-    patience: int = 10
-    """epochs without a better validation score before stopping"""
-    seed: int = 0
-    """seed of the initial weights and of the batch order"""
-    weights: tuple[tuple[str, float], ...] = ()
-    """loss weight per head, e.g. (("action", 1.0), ("arg_x", 0.5))"""
-    threads: int = 1
-    """torch CPU threads; tiny batches run fastest on one"""
-    schedule: str = "constant"
-    """learning-rate schedule over the epochs: constant (thesis) or cosine (decays to 0)"""
-    monitor: str = "action"
-    """what early stopping watches on validation: action (the action accuracy, thesis) or all
-    (the mean accuracy of every class head, for tasks whose action head saturates at once)"""
-
-    def validate(self) -> None:
-        if self.batch_size < 1:
-            raise NeuroplannerError(f"batch size must be at least 1, got {self.batch_size}")
-        if self.epochs < 1:
-            raise NeuroplannerError(f"epochs must be at least 1, got {self.epochs}")
-        if not (self.lr > 0 and math.isfinite(self.lr)):
-            raise NeuroplannerError(f"learning rate must be positive and finite, got {self.lr}")
-        if self.threads < 1:
-            raise NeuroplannerError(f"threads must be at least 1, got {self.threads}")
-        if not 0 <= self.seed < 2**63:
-            raise NeuroplannerError(f"seed must be an integer in 0..2**63-1, got {self.seed}")
-        for name, w in self.weights:
-            if not (math.isfinite(w) and w >= 0):
-                raise NeuroplannerError(
-                    f"loss weight {name}={w} must be a finite number >= 0, e.g. {name}=0.5"
-                )
-        if self.schedule not in ("constant", "cosine"):
-            raise NeuroplannerError(f"schedule must be constant or cosine, got {self.schedule!r}")
-        if self.monitor not in ("action", "all"):
-            raise NeuroplannerError(f"monitor must be action or all, got {self.monitor!r}")
-        if self.patience < 1:
-            raise NeuroplannerError(f"patience must be at least 1, got {self.patience}")
 
 
 def _opt_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], list]:
@@ -115,7 +70,7 @@ def train(
     ds: Dataset,
     out: Path,
     model_cfg: ModelConfig | None = None,
-    cfg: TrainConfig = TrainConfig(),
+    cfg: TrainConfig | None = None,
     resume: bool = False,
     progress: bool = False,
     stop_after: int | None = None,
@@ -125,11 +80,12 @@ def train(
 
     ``stop_after`` ends the run after that many epochs as if it had been killed (for tests).
     """
+    cfg = cfg or TrainConfig()
     cfg.validate()
     out = check_out_dir(out)
-    spec = task_spec(ds.meta, view)
-    model_cfg = model_cfg or ModelConfig(spec["n_input"], spec["heads"])
-    model_cfg = replace(model_cfg, n_input=spec["n_input"], heads=spec["heads"])
+    spec = TaskSpec.of_dataset(ds.meta, view)
+    model_cfg = model_cfg or ModelConfig.build(spec, Architecture())
+    model_cfg = replace(model_cfg, n_input=spec.n_input, heads=spec.heads)
     unknown = sorted(set(dict(cfg.weights)) - {h.name for h in model_cfg.heads})
     if unknown:
         raise NeuroplannerError(
@@ -155,7 +111,7 @@ def _train(
     progress: bool,
     stop_after: int | None,
     view: str,
-    spec: dict,
+    spec: TaskSpec,
 ) -> dict:
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -170,7 +126,7 @@ def _train(
         raise NeuroplannerError("the dataset needs at least one train and one validation episode")
     base_meta = {
         "model": model_cfg.to_dict(),
-        "encoding": spec["encoding"],
+        "encoding": spec.describe(),
         "train": asdict(cfg),
         "data": {
             "fingerprint": ds.fingerprint,
@@ -242,6 +198,33 @@ def _train(
     best = state["history"][state["best_epoch"] - 1] if state["history"] else {}
     summary = {"best_epoch": state["best_epoch"], "epochs": state["epoch"], "best": best}
     write_json(out / "summary.json", summary)
+    return summary
+
+
+def train_run(
+    data: Path,
+    out: Path,
+    arch: Architecture,
+    cfg: TrainConfig,
+    *,
+    view: str = "flat",
+    resume: bool = False,
+    progress: bool = False,
+) -> dict:
+    """``neuroplanner train``: load the dataset at ``data``, resolve ``arch`` against it, train
+    into ``out`` and draw the training curves; returns :func:`train`'s summary."""
+    from neuroplanner.data.dataset import load
+    from neuroplanner.plots import training_curves
+
+    if not Path(data).exists():
+        raise NeuroplannerError(f"no dataset at {data}: run `neuroplanner generate` first")
+    arch.validate()
+    cfg.validate()
+    ds = load(data)
+    model_cfg = ModelConfig.build(TaskSpec.of_dataset(ds.meta, view), arch)
+    summary = train(ds, out, model_cfg, cfg, resume=resume, progress=progress, view=view)
+    history = json.loads((Path(out) / "metrics.json").read_text())
+    training_curves(history, Path(out), title=str(out))
     return summary
 
 
