@@ -9,6 +9,7 @@ nothing registers itself on import.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -57,6 +58,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"neuroplanner {args.verb}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `neuroplanner show ... | head`: the reader left; no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except OSError as e:  # the disk filled, a path vanished, a permission changed mid-run
+        where = f" ({e.filename})" if e.filename else ""
+        print(f"neuroplanner {args.verb}: error: {e.strerror or e}{where}", file=sys.stderr)
+        return 2
 
 
 __all__ = ["VERBS", "build_parser", "main"]

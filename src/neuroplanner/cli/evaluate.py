@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 HELP = "per-step accuracy on the test split and the long set"
@@ -25,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(a: argparse.Namespace) -> int:
     from neuroplanner.evaluation.metrics import evaluate_run
 
-    res = evaluate_run(a.run, data=a.data, long_set=not a.no_long)
+    res = evaluate_run(a.run, data=a.data, long_set=not a.no_long, progress=sys.stderr.isatty())
     if a.json:
         print(json.dumps(res, indent=2))
         return 0

@@ -99,6 +99,10 @@ def show(
 ) -> tuple[str, list[Path]]:
     """What ``neuroplanner show`` prints (the summary, as text or JSON, and an episode) and the
     files it wrote (the length histogram)."""
+    from neuroplanner.io import check_out_file
+
+    if plot is not None:
+        check_out_file(plot, "--plot")
     ds = load(data)
     s = summarize_dataset(ds)
     if episode is not None and not 0 <= episode < ds.meta["episodes"]:

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.io import check_out_file
 from neuroplanner.world.domain import FailureModel, parse_script
 
 if TYPE_CHECKING:
@@ -57,6 +58,11 @@ class RolloutConfig:
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
             raise NeuroplannerError("episodes and budget must be at least 1")
+        if not 0 <= self.seed <= 2**32 - 1 - self.episodes:
+            raise NeuroplannerError(
+                f"seed must be in 0..{2**32 - 1 - self.episodes} (episode i is seeded seed + i), "
+                f"got {self.seed}"
+            )
         unknown = set(self.baseline) - set(BASELINES)
         if unknown:
             raise NeuroplannerError(
@@ -171,6 +177,9 @@ def closed_loop(
     from neuroplanner.evaluation.rollout import run_episodes, stress_suite, summarize_rollouts
 
     cfg.validate()
+    for path, flag in ((gif, "--gif"), (plot, "--plot")):
+        if path is not None:  # before the work, not after it
+            check_out_file(path, flag)
     if cfg.stress == "suite":
         if run == "expert":
             raise NeuroplannerError("--stress suite scores a trained planner, not the expert")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from neuroplanner.data.dataset import Dataset, GenConfig, generate
 from neuroplanner.data.spec import TaskSpec
@@ -24,11 +25,18 @@ LONG_SEED = 4_270_000  # the fixed seed of the §4.2.7 generalization set, disjo
 
 
 @torch.no_grad()
-def predictions(model: PlannerNet, batch: Batch, chunk: int = 1024) -> dict[str, np.ndarray]:
-    """Per-head decisions over the whole batch, padded to its full length."""
+def predictions(
+    model: PlannerNet, batch: Batch, chunk: int = 1024, progress: str | None = None
+) -> dict[str, np.ndarray]:
+    """Per-head decisions over the whole batch, padded to its full length; ``progress`` names a
+    progress bar over the episodes (in chunks of 100 then; a test holds the chunking neutral)."""
     t_full = batch.x.shape[1]
     outs: dict[str, list[np.ndarray]] = {h.name: [] for h in model.cfg.heads}
-    for lo in range(0, len(batch), chunk):
+    chunk = 100 if progress else chunk
+    starts = range(0, len(batch), chunk)
+    if progress:
+        starts = tqdm(starts, desc=progress, unit_scale=chunk, unit="ep")
+    for lo in starts:
         x = batch.x[lo : lo + chunk]
         out, _ = model(x)
         for h in model.cfg.heads:
@@ -46,9 +54,11 @@ def _pct(ok: np.ndarray, m: np.ndarray) -> float:
     return round(100.0 * float((ok & m).sum()) / n, 3) if n else float("nan")
 
 
-def evaluate_batch(model: PlannerNet, meta: dict, batch: Batch) -> dict:
+def evaluate_batch(
+    model: PlannerNet, meta: dict, batch: Batch, progress: str | None = None
+) -> dict:
     """Metrics for one batch of episodes (see module docstring for what each counts)."""
-    pred = predictions(model, batch)
+    pred = predictions(model, batch, progress=progress)
     mask = batch.step_mask.numpy()
     tg = {k: v.numpy() for k, v in batch.targets.items()}
     n_ep = int(len(batch))
@@ -111,19 +121,29 @@ def long_set_config(meta: dict, episodes: int = 1000) -> GenConfig:
     )
 
 
-def evaluate(model: PlannerNet, meta: dict, ds: Dataset | None, long_set: bool = True) -> dict:
-    """Test-split metrics, plus the long generalization set for swap models."""
+def evaluate(
+    model: PlannerNet,
+    meta: dict,
+    ds: Dataset | None,
+    long_set: bool = True,
+    progress: bool = False,
+) -> dict:
+    """Test-split metrics, plus the long generalization set for swap models (with ``progress``,
+    bars on stderr for generating and scoring the long set)."""
     out: dict = {}
     if ds is not None:
         check_compatible(model.cfg, TaskSpec.of_dataset(ds.meta))
         out["test"] = evaluate_batch(model, meta, to_batch(ds, "test"))
     if long_set and meta["encoding"]["kind"] == "swap":
-        long_ds = generate(long_set_config(meta))
-        out["long"] = evaluate_batch(model, meta, to_batch(long_ds, "test"))
+        long_ds = generate(long_set_config(meta), progress=progress)
+        bar = "long set" if progress else None
+        out["long"] = evaluate_batch(model, meta, to_batch(long_ds, "test"), progress=bar)
     return out
 
 
-def evaluate_run(run: Path, data: Path | None = None, long_set: bool = True) -> dict:
+def evaluate_run(
+    run: Path, data: Path | None = None, long_set: bool = True, progress: bool = False
+) -> dict:
     """``neuroplanner evaluate``: the checkpoint at ``run`` on ``data``'s test split and on the
     long set."""
     from neuroplanner.data.dataset import load
@@ -133,4 +153,4 @@ def evaluate_run(run: Path, data: Path | None = None, long_set: bool = True) -> 
         raise NeuroplannerError(f"no run at {run}")
     model, meta = load_model(run)
     ds = load(data) if data is not None else None
-    return evaluate(model, meta, ds, long_set=long_set)
+    return evaluate(model, meta, ds, long_set=long_set, progress=progress)

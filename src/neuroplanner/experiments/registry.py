@@ -25,7 +25,7 @@ from neuroplanner.data.dataset import (
     save,
 )
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import write_json, write_text
+from neuroplanner.io import check_out_dir, write_json, write_text
 
 
 @dataclass(frozen=True)
@@ -384,7 +384,7 @@ def reproduce(
     if unknown:
         raise NeuroplannerError(f"unknown experiment {unknown[0]!r}: use {list(EXPERIMENTS)}")
     chosen = [EXPERIMENTS[n] for n in (names or GROUPS[group or "thesis"])]
-    out = Path(out)
+    out = check_out_dir(out)
     t0 = time.perf_counter()
     for gen in {json.dumps(asdict(e.gen), sort_keys=True): e.gen for e in chosen}.values():
         _ensure_data(out, gen)  # serially: runs that share a dataset must not race to write it

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path
+from neuroplanner.io import atomic_path, check_out_file
 from neuroplanner.networks.model import PlannerNet
 from neuroplanner.training.checkpoint import load_model
 
@@ -40,6 +40,7 @@ def export_onnx(run: Path, path: Path, *, overwrite: bool = False) -> dict:
 
     if Path(path).exists() and not overwrite:
         raise NeuroplannerError(f"{path} exists: remove it or choose another path")
+    check_out_file(path, "--onnx")
     try:
         import onnxruntime as ort
     except ImportError:

@@ -216,15 +216,17 @@ def train_run(
     from neuroplanner.data.dataset import load
     from neuroplanner.plots import training_curves
 
+    out = check_out_dir(out)
     if not Path(data).exists():
         raise NeuroplannerError(f"no dataset at {data}: run `neuroplanner generate` first")
     arch.validate()
     cfg.validate()
     ds = load(data)
     model_cfg = ModelConfig.build(TaskSpec.of_dataset(ds.meta, view), arch)
-    summary = train(ds, out, model_cfg, cfg, resume=resume, progress=progress, view=view)
-    history = json.loads((Path(out) / "metrics.json").read_text())
-    training_curves(history, Path(out), title=str(out))
+    with output_lock(out, "--out"):  # the curves too: nobody else writes the run meanwhile
+        summary = train(ds, out, model_cfg, cfg, resume=resume, progress=progress, view=view)
+        history = json.loads((out / "metrics.json").read_text())
+        training_curves(history, out, title=str(out))
     return summary
 
 
