@@ -437,3 +437,23 @@ def test_output_lock_is_reentrant_within_one_command(tmp_path: Path) -> None:
     with output_lock(tmp_path / "x"), output_lock(tmp_path / "x"):
         assert (tmp_path / ".x.lock").exists()
     assert not (tmp_path / ".x.lock").exists()
+
+
+def test_the_shipped_model_loads_by_name_from_anywhere(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    monkeypatch.chdir(tmp_path)  # not the repository root: the name resolves inside the package
+    planner = load_planner("swap-memory")
+    assert str(planner.act({"A": (3, 4), "B": (7, 1), "held": None, "temp": (0, 9)})) == "PickA()"
+    with pytest.raises(NeuroplannerError, match="no checkpoint"):
+        load_planner("no-such-model")
+
+
+def test_evaluate_progress_chunks_give_the_same_predictions(
+    tiny_run: Path, tiny_data: Path
+) -> None:
+    from neuroplanner.evaluation.metrics import predictions
+    from neuroplanner.training.tensors import to_batch
+
+    model, _ = load_model(tiny_run)
+    batch = to_batch(load(tiny_data), "test")
+    a, b = predictions(model, batch), predictions(model, batch, progress="test")
+    assert a.keys() == b.keys() and all((a[k] == b[k]).all() for k in a)

@@ -51,9 +51,19 @@ def non_finite(tensors: dict[str, torch.Tensor]) -> str | None:
     return None
 
 
-def resolve(path: Path) -> Path:
-    """A run directory means its best checkpoint."""
+def shipped(name: str) -> Path:
+    """Where the package keeps its shipped model ``name`` (``neuroplanner/models/NAME``)."""
+    from importlib.resources import files
+
+    return Path(str(files("neuroplanner") / "models" / name))
+
+
+def resolve(path: Path | str) -> Path:
+    """A run directory means its best checkpoint; a bare name that is no path here (such as
+    ``swap-memory``) means the model shipped inside the package, so it loads from a wheel."""
     path = Path(path)
+    if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
+        path = shipped(path.name)
     if path.is_dir():
         path = path / BEST
     if not path.exists():
