@@ -454,6 +454,7 @@ def test_evaluate_progress_chunks_give_the_same_predictions(
     from neuroplanner.training.tensors import to_batch
 
     model, _ = load_model(tiny_run)
-    batch = to_batch(load(tiny_data), "test")
+    ds = generate(GenConfig(episodes=250, seed=4, split=(0.0, 0.0, 1.0)))
+    batch = to_batch(ds, "test")  # 250 episodes: three chunks of 100 against one of 1024
     a, b = predictions(model, batch), predictions(model, batch, progress="test")
     assert a.keys() == b.keys() and all((a[k] == b[k]).all() for k in a)
