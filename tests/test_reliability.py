@@ -72,9 +72,12 @@ def test_train_never_overwrites_a_users_config_or_metrics(
     out.mkdir()
     (out / name).write_text("my own file")
     ds = load(tiny_data)
-    with pytest.raises(NeuroplannerError, match="not a neuroplanner run"):
+    with pytest.raises(NeuroplannerError, match=f"holds {name}, which is not from a neuroplanner"):
         train(ds, out, *_cfgs(ds, epochs=1))
     assert (out / name).read_text() == "my own file"
+    (out / name).rename(out / "mine.txt")  # a file by another name is left alone, beside the run
+    train(ds, out, *_cfgs(ds, epochs=1))
+    assert (out / "mine.txt").read_text() == "my own file" and (out / "best.safetensors").exists()
 
 
 # --- 2. one writer per output ---------------------------------------------------------------------

@@ -286,18 +286,25 @@ def _resume(
     return {**loop, "history": history[: loop["epoch"]]}
 
 
+RUN_FILES = ("config.json", "metrics.json", "metrics.csv", "summary.json", BEST, LAST, "tb")
+
+
 def check_run_dir(out: Path) -> None:
-    """Refuse ``out`` unless it is new, empty, or a run directory of this program (its
-    config.json says so): training must never overwrite a user's config.json or metrics.csv."""
-    if not out.exists():
+    """Refuse ``out`` when it holds a file by a name training writes (config.json, metrics.csv,
+    a checkpoint, a curve) that is not from a run of this program: training writes file by
+    file, so a user's other files beside the run are safe, but one of these would be replaced."""
+    if not out.exists() or is_run_dir(out):
         return
-    entries = sorted(os.listdir(out))
-    if not entries or is_run_dir(out):
-        return
-    raise NeuroplannerError(
-        f"{out} holds files that are not a neuroplanner run (e.g. {entries[0]}): "
-        "choose another --out"
-    )
+    clash = [
+        e
+        for e in sorted(os.listdir(out))
+        if e in RUN_FILES or (e.startswith("curves_") and e.endswith(".png"))
+    ]
+    if clash:
+        raise NeuroplannerError(
+            f"{out} holds {clash[0]}, which is not from a neuroplanner run and training would "
+            "replace it: choose another --out"
+        )
 
 
 def is_run_dir(out: Path) -> bool:
