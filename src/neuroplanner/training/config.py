@@ -3,6 +3,7 @@ so the CLI builds its flags without importing it)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from neuroplanner.errors import NeuroplannerError
@@ -46,8 +47,17 @@ class TrainConfig:
             raise NeuroplannerError(f"batch size must be at least 1, got {self.batch_size}")
         if self.epochs < 1:
             raise NeuroplannerError(f"epochs must be at least 1, got {self.epochs}")
-        if not self.lr > 0:
-            raise NeuroplannerError(f"learning rate must be positive, got {self.lr}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise NeuroplannerError(f"learning rate must be positive and finite, got {self.lr}")
+        if self.threads < 1:
+            raise NeuroplannerError(f"threads must be at least 1, got {self.threads}")
+        if not 0 <= self.seed < 2**63:
+            raise NeuroplannerError(f"seed must be an integer in 0..2**63-1, got {self.seed}")
+        for name, w in self.weights:
+            if not (math.isfinite(w) and w >= 0):
+                raise NeuroplannerError(
+                    f"loss weight {name}={w} must be a finite number >= 0, e.g. {name}=0.5"
+                )
         if self.schedule not in SCHEDULES:
             raise NeuroplannerError(f"schedule must be constant or cosine, got {self.schedule!r}")
         if self.monitor not in MONITORS:
