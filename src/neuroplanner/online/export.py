@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import torch
 from torch import nn
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path
+from neuroplanner.io import atomic_path, check_out_file
 from neuroplanner.networks.model import PlannerNet
 from neuroplanner.training.checkpoint import load_model
 
@@ -33,10 +34,13 @@ def state_names(model: PlannerNet) -> list[str]:
     return [*rec, "first_obs", "seen"]
 
 
-def export_onnx(run: Path, path: Path) -> dict:
+def export_onnx(run: Path, path: Path, *, overwrite: bool = False) -> dict:
     """Write the ONNX file and check it against torch on random inputs (tolerance 1e-5)."""
     import warnings
 
+    if Path(path).exists() and not overwrite:
+        raise NeuroplannerError(f"{path} exists: remove it or choose another path")
+    check_out_file(path, "--onnx")
     try:
         import onnxruntime as ort
     except ImportError:
@@ -60,8 +64,9 @@ def export_onnx(run: Path, path: Path) -> dict:
             opset_version=17,
         )
         diff = parity(stepper, ort.InferenceSession(str(tmp)), inputs)
-        if diff > 1e-5:
-            raise NeuroplannerError(f"ONNX output differs from torch by {diff:.2e} (> 1e-5)")
+        if not diff <= 1e-5:
+            what = "is NaN or inf" if math.isinf(diff) else f"differs from torch by {diff:.2e}"
+            raise NeuroplannerError(f"the ONNX output {what} (must be within 1e-5): not written")
     return {"inputs": inputs, "outputs": outputs, "max_abs_diff": diff}
 
 
@@ -87,4 +92,8 @@ def parity(stepper: Stepper, sess, inputs: list[str], steps: int = 20, seed: int
 
 
 def _rel_err(ref: np.ndarray, got: np.ndarray) -> float:
+    """Relative error; infinite when either side holds NaN or inf, so that a NaN output never
+    passes (``max`` over NaN comparisons would silently drop it)."""
+    if not (np.isfinite(ref).all() and np.isfinite(got).all()):
+        return math.inf
     return float((np.abs(ref - got) / np.maximum(1.0, np.abs(ref))).max())
