@@ -165,9 +165,16 @@ class RearrangePlanner:
         return state
 
     def _check_size(self, n: int) -> None:
-        if self.design == "flat" and n != self.meta["model"]["n_cubes"]:
+        if self.design != "flat":
+            return
+        m = self.meta["model"]
+        if n != m["n_cubes"]:
             raise NeuroplannerError(
-                f"the flat baseline takes exactly {self.meta['model']['n_cubes']} cubes, got {n}"
+                f"the flat baseline takes exactly {m['n_cubes']} cubes, got {n}"
+            )
+        if self.domain.continuous or self.domain.grid != m["grid"]:
+            raise NeuroplannerError(
+                f"the flat baseline takes only the {m['grid']}x{m['grid']} grid"
             )
 
 

@@ -42,7 +42,7 @@ from neuroplanner.io import atomic_path, write_json
 from neuroplanner.networks.flat import FlatConfig, FlatNet
 from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
-from neuroplanner.world.rearrange import expert_action, random_task
+from neuroplanner.world.rearrange import Disturbance, expert_action, random_task, solved
 
 WEIGHTS, CONFIG = "weights.safetensors", "config.json"
 Net = RearrangeNet | FlatNet
@@ -159,8 +159,6 @@ def rollout(
     (default ``20 N + 100``). Episode ``i`` draws its failures and disturbances from
     ``rngs[i]`` only, so two policies that act alike see the same draws; ``p`` is one failure
     probability or one per task."""
-    from neuroplanner.world.rearrange import Disturbance
-
     disturb = Disturbance(q)
     eps = [Episode(t) for t in tasks]
     specs = [spec_of(domain, t) for t in tasks]
@@ -176,7 +174,7 @@ def rollout(
             if keep_states:
                 ep.states.append(states[i])
             if a.kind is Primitive.DONE:
-                ep.success, ep.ended = tasks[i].solved(states[i], domain), True
+                ep.success, ep.ended = solved(domain, tasks[i], states[i]), True
                 continue
             nxt = advance(domain, states[i], a, ps[i], rngs[i])
             ep.steps += 1
