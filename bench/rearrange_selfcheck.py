@@ -98,6 +98,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("model", type=Path)
     ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--big-episodes", type=int, default=None, help="episodes for N >= 64")
     ap.add_argument("--swap-episodes", type=int, default=2000)
     ap.add_argument("--scan", type=int, default=20_000, help="random states per Done scan")
     ap.add_argument("--expert-max", type=int, default=32, help="run the expert up to this N")
@@ -111,7 +112,8 @@ def main() -> None:
     cells = [tuple(int(v) for v in c.split("x")) for c in args.cells.split(",")]
     for n, g in cells:
         for p, q in CONDITIONS:
-            r = cell(net, meta, n, g, p, q, args.episodes, args.seed, n <= args.expert_max)
+            k = args.big_episodes if n >= 64 and args.big_episodes else args.episodes
+            r = cell(net, meta, n, g, p, q, k, args.seed, n <= args.expert_max)
             rows.append(r)
             print(json.dumps(r), flush=True)
     swap: dict = {}
