@@ -197,6 +197,11 @@ shipped = pytest.mark.skipif(not (MODEL / "weights.safetensors").exists(), reaso
 
 
 @shipped
+def test_shipped_model_loads_by_bare_name():
+    assert load_rearrange_planner("rearrange", grid=12).domain.grid == 12
+
+
+@shipped
 def test_shipped_model_is_certified_for_every_size():
     net, _ = load(MODEL)
     margins = certify(NumpyRelational(net))

@@ -41,6 +41,7 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, write_json
 from neuroplanner.networks.flat import FlatConfig, FlatNet
 from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
+from neuroplanner.training.checkpoint import shipped
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
 from neuroplanner.world.rearrange import Disturbance, expert_action, random_task, solved
 
@@ -317,8 +318,11 @@ def save(out: Path, net: Net, cfg: TrainConfig, record: dict) -> None:
 
 
 def load(path: Path | str) -> tuple[Net, dict]:
-    """A saved planner network and its config; a clear error for anything else."""
+    """A saved planner network and its config; a clear error for anything else. A bare name
+    that is no path here (``rearrange``) means the model shipped inside the package."""
     path = Path(path)
+    if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
+        path = shipped(path.name)
     if not (path / WEIGHTS).exists() or not (path / CONFIG).exists():
         raise NeuroplannerError(
             f"{path} holds no rearrangement model ({WEIGHTS} + {CONFIG}): train one with "
