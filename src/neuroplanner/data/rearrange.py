@@ -102,7 +102,7 @@ def label_mask(domain: Domain, task: Task, state: State, spec: Spec) -> np.ndarr
     out = np.zeros(n + 1 + m, dtype=bool)
     if state.held is None:
         for a in optimal_actions(domain, task, state):
-            out[n if a.kind is Primitive.DONE else a.cube] = True  # type: ignore[index]
+            out[n if a.cube is None else a.cube] = True  # Done, or Pick(cube)
         return out
     pos, _ = positions_of(state)
     tol = spec.tol
