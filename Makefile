@@ -6,19 +6,23 @@ NP    := $(VENV)/bin/neuroplanner
 STAMP := $(VENV)/.installed-stamp
 OUT   ?= out
 
-.PHONY: install test lint demo bench reproduce model clean
+.PHONY: install test typecheck lint demo bench reproduce model clean
 
 $(STAMP): pyproject.toml .ci/constraints.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c .ci/constraints.txt torch==2.13.0
-	$(PY) -m pip install -q -c .ci/constraints.txt -e ".[dev,baselines,onnx]"
+	$(PY) -m pip install -q -c .ci/constraints.txt -e ".[dev,baselines,onnx,sim,planning,ray]"
 	touch $(STAMP)
 
 install: $(STAMP)
 
-test: install
+# The type check is part of the tests: the package ships py.typed, so its hints must hold.
+test: install typecheck
 	$(PY) -m pytest
+
+typecheck: install
+	$(PY) -m mypy
 
 lint: install
 	$(VENV)/bin/ruff check src tests bench examples
@@ -54,4 +58,4 @@ model: install
 		$(OUT)/swap-memory/metrics.csv $(OUT)/swap-memory/curves_*.png models/swap-memory/
 
 clean:
-	rm -rf $(OUT) .pytest_cache .ruff_cache
+	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache

@@ -11,7 +11,9 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -38,7 +40,7 @@ def _observations(n: int, seed: int = 0) -> list[tuple[np.ndarray, object, objec
     return out
 
 
-def _time(fn, items, repeat: int = 1) -> np.ndarray:  # noqa: ANN001
+def _time(fn: Callable[[Any], object], items: Sequence[Any], repeat: int = 1) -> np.ndarray:
     ts = []
     for _ in range(repeat):
         for it in items:

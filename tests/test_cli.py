@@ -13,7 +13,9 @@ def run(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
     return rc, out.out, out.err
 
 
-def test_generate_show_train_evaluate_rollout(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_generate_show_train_evaluate_rollout(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     d, r = tmp_path / "d", tmp_path / "r"
     rc, out, _ = run(capsys, "generate", "--out", d, "--episodes", "40", "--seed", "1")
     assert rc == 0 and "episodes 40" in out
@@ -74,13 +76,17 @@ def test_generate_show_train_evaluate_rollout(tmp_path: Path, capsys) -> None:  
         (["rollout", "expert", "--stress", "nope"], "unknown stress"),
     ],
 )
-def test_bad_input_one_line_exit_2(tmp_path: Path, capsys, argv: list[str], match: str) -> None:  # noqa: ANN001
+def test_bad_input_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture, argv: list[str], match: str
+) -> None:
     rc, _, err = run(capsys, *[a.format(t=tmp_path) for a in argv])
     assert rc == 2
     assert len(err.strip().splitlines()) == 1 and match in err
 
 
-def test_existing_dataset_is_not_touched_without_overwrite(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_existing_dataset_is_not_touched_without_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     d = tmp_path / "d"
     run(capsys, "generate", "--out", d, "--episodes", "20")
     before = (d / "obs.npy").read_bytes()
@@ -90,23 +96,25 @@ def test_existing_dataset_is_not_touched_without_overwrite(tmp_path: Path, capsy
 
 def test_zero_batch_size_is_refused_before_anything_is_written(
     tmp_path: Path,
-    capsys,  # noqa: ANN001
-    tiny_data,
-) -> None:  # noqa: ANN001
+    capsys: pytest.CaptureFixture,
+    tiny_data: Path,
+) -> None:
     rc, _, err = run(
         capsys, "train", "--data", tiny_data, "--out", tmp_path / "r", "--batch-size", "0"
     )
     assert rc == 2 and "batch size" in err and not (tmp_path / "r").exists()
 
 
-def test_train_refuses_data_of_another_grid_for_evaluate(tmp_path: Path, capsys, tiny_run) -> None:  # noqa: ANN001
+def test_train_refuses_data_of_another_grid_for_evaluate(
+    tmp_path: Path, capsys: pytest.CaptureFixture, tiny_run: Path
+) -> None:
     d = tmp_path / "g5"
     run(capsys, "generate", "--out", d, "--episodes", "20", "--grid", "5")
     rc, _, err = run(capsys, "evaluate", tiny_run, "--data", d)
     assert rc == 2 and "does not match the model" in err
 
 
-def test_every_verb_has_help(capsys) -> None:  # noqa: ANN001
+def test_every_verb_has_help(capsys: pytest.CaptureFixture) -> None:
     from neuroplanner.cli import VERBS
 
     for verb in VERBS:
@@ -116,7 +124,9 @@ def test_every_verb_has_help(capsys) -> None:  # noqa: ANN001
         assert "usage" in capsys.readouterr().out
 
 
-def test_reproduce_tabulates_a_tiny_experiment(tmp_path: Path, monkeypatch, capsys) -> None:  # noqa: ANN001
+def test_reproduce_tabulates_a_tiny_experiment(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
     from neuroplanner.data.dataset import GenConfig
     from neuroplanner.experiments import registry as ex
 

@@ -41,7 +41,9 @@ class CountingNet:
     def initial_state(self, batch: int) -> tuple[np.ndarray, ...]:
         return (np.zeros((1, batch, 1), np.float32),)
 
-    def step(self, x: np.ndarray, state: tuple[np.ndarray, ...]):  # noqa: ANN201
+    def step(
+        self, x: np.ndarray, state: tuple[np.ndarray, ...]
+    ) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
         self.seen_states.append(float(state[0][0, 0, 0]))
         call, cube, gx, gy = self.script.pop(0)
         out = {

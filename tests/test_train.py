@@ -4,7 +4,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from neuroplanner.data.dataset import GenConfig, generate, load
+from neuroplanner.data.dataset import Dataset, GenConfig, generate, load
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import ModelConfig
 from neuroplanner.training.checkpoint import load_model, load_tensors, read_meta
@@ -12,7 +12,7 @@ from neuroplanner.training.tensors import task_spec
 from neuroplanner.training.train import TrainConfig, train
 
 
-def _cfgs(ds):  # noqa: ANN001, ANN202
+def _cfgs(ds: Dataset) -> tuple[ModelConfig, TrainConfig]:
     spec = task_spec(ds.meta)
     return ModelConfig(spec["n_input"], spec["heads"], layers=1, units=16), TrainConfig(
         batch_size=8, epochs=4, patience=10, seed=1

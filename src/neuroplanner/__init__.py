@@ -1,9 +1,17 @@
 """neuroplanner: learned online task planning of robot manipulation primitives."""
 
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 from gymnasium.envs.registration import register, registry
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import Action, Domain, FailureModel, State, Task, swap_task
+
+if TYPE_CHECKING:
+    from neuroplanner.online.planner import Planner
 
 __version__ = "0.1.0"
 ENV_ID = "neuroplanner/CubeSwap-v0"
@@ -12,11 +20,12 @@ if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="neuroplanner.world.env:CubeSwap")
 
 
-def load_planner(path, **kwargs):  # noqa: ANN001, ANN201 - thin re-export, typed in planner.py
-    """Load a trained planner from a run directory or checkpoint (see ``planner.py``)."""
+def load_planner(path: str | Path, shield: bool = True, batch: int = 1) -> Planner:
+    """Load a trained planner from a run directory or checkpoint (see ``online/planner.py``;
+    imported on first use, so ``import neuroplanner`` does not load torch)."""
     from neuroplanner.online.planner import load_planner as _load
 
-    return _load(path, **kwargs)
+    return _load(path, shield=shield, batch=batch)
 
 
 __all__ = [

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from neuroplanner.io import atomic_path
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-def _plt():  # noqa: ANN202 - matplotlib.pyplot, headless
+
+def _plt() -> Any:  # matplotlib.pyplot, headless
     import matplotlib
 
     matplotlib.use("Agg")
@@ -16,7 +20,7 @@ def _plt():  # noqa: ANN202 - matplotlib.pyplot, headless
     return plt
 
 
-def _save(fig, path: Path) -> None:  # noqa: ANN001
+def _save(fig: Figure, path: Path) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     _plt().close(fig)

@@ -9,13 +9,14 @@ from __future__ import annotations
 import logging
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from neuroplanner.baselines.pddl import DOMAIN_PDDL, problem_pddl
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import CUBE_NAMES, DONE, Action, Domain, Pos, State, pick, place
 
 
-def _pyperplan():  # noqa: ANN202 - the pyperplan modules we use
+def _pyperplan() -> tuple[Any, Any, Any, Any]:  # the pyperplan modules we use
     try:
         from pyperplan import grounding
         from pyperplan.heuristics.relaxation import hFFHeuristic

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -153,7 +154,10 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
             ok_s[r, t] = d.action == want
     mask = np.arange(obs.shape[1])[None] < lengths[:, None]
     place = mask & (act == enc.place_class)
-    pct = lambda ok, m: round(100.0 * float((ok & m).sum()) / max(1, int(m.sum())), 3)  # noqa: E731
+
+    def pct(ok: np.ndarray, m: np.ndarray) -> float:
+        return round(100.0 * float((ok & m).sum()) / max(1, int(m.sum())), 3)
+
     return {
         "action_acc": pct(ok_a, mask),
         "place_step_acc": pct(ok_s, place),
@@ -163,7 +167,7 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
     }
 
 
-def stress_suite(run, episodes: int = 100, seed: int = 50_000) -> dict:  # noqa: ANN001
+def stress_suite(run: Path | str, episodes: int = 100, seed: int = 50_000) -> dict:
     """Every named stress pattern, plus the first pick failing k times for every k in 1..200;
     shield off. Returns the overall success and each condition's."""
     from neuroplanner.online.planner import load_planner
@@ -181,7 +185,7 @@ def stress_suite(run, episodes: int = 100, seed: int = 50_000) -> dict:  # noqa:
         k = sum(r.success for r in recs)
         per[name] = round(100 * k / n, 3)
         ok, total = ok + k, total + n
-    worst = min(per, key=per.get)  # type: ignore[arg-type]
+    worst = min(per, key=lambda k: per[k])
     return {
         "success": round(100 * ok / total, 3),
         "episodes": total,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -68,7 +69,7 @@ def export_onnx(run: Path, path: Path, *, overwrite: bool = False) -> dict:
 
 
 @torch.no_grad()
-def parity(stepper: Stepper, sess, inputs: list[str], steps: int = 20, seed: int = 0) -> float:  # noqa: ANN001
+def parity(stepper: Stepper, sess: Any, inputs: list[str], steps: int = 20, seed: int = 0) -> float:
     """Max |onnx - torch| / max(1, |torch|) over ``steps`` random observations, state carried.
 
     Relative above 1 because logits reach ~30, where float32 itself resolves only ~4e-6.

@@ -195,7 +195,7 @@ def _score(val: dict[str, float], key: str) -> list[float]:
     return [round(val[key], 9) if key.endswith("_acc") else -val[key], -loss]
 
 
-def _tensorboard(out: Path):  # noqa: ANN202 - a SummaryWriter, or None
+def _tensorboard(out: Path) -> Any:  # a SummaryWriter, or None
     """TensorBoard event files in ``out/tb`` when the tensorboard package is installed."""
     try:
         from torch.utils.tensorboard import SummaryWriter
