@@ -19,17 +19,16 @@ def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory, tiny_data: Path) -> Path:
     from neuroplanner.data.dataset import load
-    from neuroplanner.networks.model import ModelConfig
-    from neuroplanner.training.tensors import task_spec
-    from neuroplanner.training.train import TrainConfig, train
+    from neuroplanner.networks.config import Architecture, ModelConfig
+    from neuroplanner.training.config import TrainConfig
+    from neuroplanner.training.train import train
 
     ds = load(tiny_data)
-    spec = task_spec(ds.meta)
     run = tmp_path_factory.mktemp("runs") / "tiny"
     train(
         ds,
         run,
-        ModelConfig(spec["n_input"], spec["heads"], layers=1, units=16),
+        ModelConfig.build(ds.spec, Architecture(layers=1, units=16)),
         TrainConfig(batch_size=8, epochs=2, seed=0),
     )
     return run

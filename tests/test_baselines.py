@@ -1,10 +1,7 @@
-import numpy as np
 import pytest
 
 from neuroplanner.baselines.pddl import DOMAIN_PDDL, problem_pddl
 from neuroplanner.world.domain import Domain, State
-
-pytest.importorskip("pyperplan")
 
 
 def test_problem_export_names_every_fact() -> None:
@@ -16,6 +13,7 @@ def test_problem_export_names_every_fact() -> None:
 
 
 def test_pyperplan_replanner_solves_a_swap_with_failures() -> None:
+    pytest.importorskip("pyperplan")  # the PDDL export above does not need it
     from neuroplanner.baselines.replan import ReplanPolicy
     from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.rollout import BatchPolicy, run_episodes
@@ -26,4 +24,5 @@ def test_pyperplan_replanner_solves_a_swap_with_failures() -> None:
     pol = BatchPolicy(rp.name, rp.decide, rp.reset, Encoding(dom))
     recs = run_episodes(pol, 2, FailureModel(0.3), budget=40, seed=1, grid=4)
     assert all(r.success for r in recs)
-    assert np.sum([r.failures for r in recs]) >= 0
+    assert sum(r.failures for r in recs) > 0  # it did recover from failures
+    assert [r.steps for r in recs] == [r.expert_steps for r in recs]  # as fast as the expert

@@ -67,5 +67,5 @@ def test_budget_truncates() -> None:
     env = CubeSwap(max_steps=3)
     env.reset(seed=0)
     for _ in range(2):
-        assert not env.step(neuroplanner.world.domain.pick(0))[3] or False
+        assert not env.step(neuroplanner.world.domain.pick(0))[3]
     assert env.step(neuroplanner.world.domain.pick(0))[3]

@@ -12,7 +12,9 @@ HEADS = (Head("action", "class", 4), Head("arg_x", "class", 11), Head("args", "r
 )
 def test_stepping_equals_whole_sequence(core: str, memory: bool) -> None:
     torch.manual_seed(0)
-    net = PlannerNet(ModelConfig(9, HEADS, core=core, layers=2, units=12, memory=memory)).eval()
+    net = PlannerNet(
+        ModelConfig(n_input=9, heads=HEADS, core=core, layers=2, units=12, memory=memory)
+    ).eval()
     x = torch.rand(3, 7, 9)
     with torch.no_grad():
         full, _ = net(x)
@@ -25,7 +27,7 @@ def test_stepping_equals_whole_sequence(core: str, memory: bool) -> None:
 
 def test_padded_steps_do_not_change_the_loss() -> None:
     torch.manual_seed(0)
-    net = PlannerNet(ModelConfig(5, HEADS[:1], layers=1, units=8))
+    net = PlannerNet(ModelConfig(n_input=5, heads=HEADS[:1], layers=1, units=8))
     x = torch.rand(2, 6, 5)
     tgt = {"action": torch.randint(0, 4, (2, 6))}
     mask = {"action": torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 0, 0]], dtype=torch.bool)}
@@ -43,7 +45,9 @@ def test_numpy_stepper_equals_the_torch_step(core: str, memory: bool) -> None:
     from neuroplanner.networks.model import NumpyStepper
 
     torch.manual_seed(1)
-    net = PlannerNet(ModelConfig(9, HEADS, core=core, layers=2, units=12, memory=memory)).eval()
+    net = PlannerNet(
+        ModelConfig(n_input=9, heads=HEADS, core=core, layers=2, units=12, memory=memory)
+    ).eval()
     fast = NumpyStepper(net)
     x = torch.rand(4, 6, 9)
     ts, ns = net.initial_state(4), fast.initial_state(4)
@@ -65,7 +69,13 @@ def test_pointer_heads_copy_a_seen_cell_and_match_numpy() -> None:
     assert len(slots) == 6 and slots[3] == (61, 71)
     torch.manual_seed(0)
     cfg = ModelConfig(
-        enc.n_input, enc.heads, core="mlp", layers=2, units=16, memory=True, pointer=slots
+        n_input=enc.n_input,
+        heads=enc.heads,
+        core="mlp",
+        layers=2,
+        units=16,
+        memory=True,
+        pointer=slots,
     )
     net = PlannerNet(cfg).eval()
     row = enc.compact_obs(State(((3.0, 7.0), (5.0, 1.0))), (0.0, 9.0))
@@ -88,8 +98,8 @@ def test_compare_features_flag_equal_cells_and_match_numpy() -> None:
 
     enc = Encoding(Domain(10))
     cfg = ModelConfig(
-        enc.n_input,
-        enc.heads,
+        n_input=enc.n_input,
+        heads=enc.heads,
         core="mlp",
         layers=1,
         units=8,

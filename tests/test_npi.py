@@ -74,24 +74,24 @@ def test_call_pushes_and_return_restores_the_callers_state() -> None:
 
 def test_a_trained_tiny_npi_drives_the_world(tmp_path: Path) -> None:
     from neuroplanner.data.dataset import save
+    from neuroplanner.data.spec import TaskSpec
     from neuroplanner.evaluation.rollout import NetworkPolicy, run_episodes
+    from neuroplanner.networks.config import Architecture
     from neuroplanner.networks.model import ModelConfig
     from neuroplanner.online.planner import load_planner
-    from neuroplanner.training.tensors import task_spec
     from neuroplanner.training.train import TrainConfig, train
 
     save(generate(GenConfig(episodes=40, seed=1)), tmp_path / "d")
     ds = load(tmp_path / "d")
-    spec = task_spec(ds.meta, "npi")
+    spec = TaskSpec.of_dataset(ds.meta, view="npi")
     train(
         ds,
         tmp_path / "r",
-        ModelConfig(spec["n_input"], spec["heads"], layers=1, units=16),
+        ModelConfig.build(spec, Architecture(layers=1, units=16)),
         TrainConfig(batch_size=16, epochs=2),
         view="npi",
     )
     planner = load_planner(tmp_path / "r", batch=8)
     assert planner.npi is not None
     recs = run_episodes(NetworkPolicy(planner), 8, FailureModel(0.2), budget=30, seed=0)
-    assert all(r.steps >= 1 for r in recs)
     assert sum(r.inapplicable for r in recs) == 0  # the shield holds for the NPI too

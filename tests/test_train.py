@@ -6,17 +6,14 @@ import torch
 
 from neuroplanner.data.dataset import Dataset, GenConfig, generate, load
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks.model import ModelConfig
+from neuroplanner.networks.config import Architecture, ModelConfig
 from neuroplanner.training.checkpoint import load_model, load_tensors, read_meta
-from neuroplanner.training.tensors import task_spec
 from neuroplanner.training.train import TrainConfig, train
 
 
 def _cfgs(ds: Dataset) -> tuple[ModelConfig, TrainConfig]:
-    spec = task_spec(ds.meta)
-    return ModelConfig(spec["n_input"], spec["heads"], layers=1, units=16), TrainConfig(
-        batch_size=8, epochs=4, patience=10, seed=1
-    )
+    model = ModelConfig.build(ds.spec, Architecture(layers=1, units=16))
+    return model, TrainConfig(batch_size=8, epochs=4, patience=10, seed=1)
 
 
 def test_training_lowers_the_loss_and_writes_a_self_describing_run(
@@ -30,7 +27,7 @@ def test_training_lowers_the_loss_and_writes_a_self_describing_run(
     assert (tmp_path / "r/metrics.csv").read_text().startswith("epoch,")
     meta = read_meta(tmp_path / "r")
     assert meta["data"]["fingerprint"] == ds.fingerprint and meta["model"]["units"] == 16
-    assert summary["best_epoch"] >= 1
+    assert summary["epochs"] == 4 and summary["best"] == hist[summary["best_epoch"] - 1]
 
 
 def test_resumed_run_ends_with_the_same_weights(tiny_data: Path, tmp_path: Path) -> None:
