@@ -141,3 +141,25 @@ def test_episode_gif_has_a_frame_per_state(tmp_path) -> None:  # noqa: ANN001
     path = episode_gif(tmp_path / "ep.gif", env.domain, ep.task, ep.states, ep.actions, ep.failed)
     with Image.open(path) as im:
         assert im.n_frames == ep.steps + 1
+
+
+def test_continuous_observations_carry_the_state_exactly() -> None:
+    env = RearrangeEnv(cubes=6, grid=10, p=0.45, q=0.2, continuous=True)
+    obs, _ = env.reset(seed=4)
+    assert env.task is not None
+    for _ in range(40):
+        a = R.expert_action(env.domain, env.task, env.state)
+        if a == DONE:
+            break
+        obs, *_ = env.step(place(0.123456789, 0.5) if a.target is not None else a)
+        obs, *_ = env.step(a) if env.state.held is not None else (obs,)
+        assert state_of(obs) == env.state  # float32 positions round-trip without loss
+
+
+def test_illegal_start_state_is_a_user_error() -> None:
+    d = Domain(4)
+    task = R.random_task(d, 2, np.random.default_rng(0))
+    env = RearrangeEnv(cubes=2, grid=4)
+    for bad in (State((None, None), None), State(((0.0, 0.0), (0.0, 0.0)))):
+        with pytest.raises(NeuroplannerError):
+            env.reset(options={"task": task, "state": bad})

@@ -115,6 +115,25 @@ def check_task(domain: Domain, task: Task) -> None:
         )
 
 
+def check_state(domain: Domain, task: Task, state: State) -> None:
+    """Raise :class:`NeuroplannerError` unless ``state`` is a legal state of ``task``: one
+    position per cube, on the table and mutually clear, ``None`` exactly for the held cube."""
+    n = task.n_cubes
+    if len(state.positions) != n:
+        raise NeuroplannerError(f"the state has {len(state.positions)} cubes, the task {n}")
+    if state.held is not None and not 0 <= state.held < n:
+        raise NeuroplannerError(f"held cube {state.held} does not exist: use 0..{n - 1} or None")
+    for i, p in enumerate(state.positions):
+        if (p is None) != (i == state.held):
+            raise NeuroplannerError(f"cube {i} must have a position unless it is the held cube")
+        if p is None:
+            continue
+        if not domain.in_bounds(p):
+            raise NeuroplannerError(f"cube {i} at {p} is off the table")
+        if any(q is not None and domain.collide(p, q) for q in state.positions[:i]):
+            raise NeuroplannerError(f"cube {i} at {p} collides with another cube")
+
+
 def at_goal(domain: Domain, task: Task, state: State, cube: int) -> bool:
     """Whether ``cube`` is on the table on its goal (within :data:`TOLERANCE` if continuous)."""
     p = state.positions[cube]
@@ -281,9 +300,10 @@ def _points(domain: Domain) -> Iterator[Pos]:
     g = domain.grid
     if domain.continuous:  # a lattice at half a cell width stands in for "any free point"
         k = 2 * g
-        for x in range(k):
-            for y in range(k):
-                yield ((x + 0.5) / k, (y + 0.5) / k)
+        axis = [float(v) for v in np.float32((np.arange(k) + 0.5) / k)]  # float32, as observed
+        for x in axis:
+            for y in axis:
+                yield (x, y)
         return
     for x in range(g):
         for y in range(g):

@@ -37,6 +37,7 @@ from neuroplanner.world.domain import (
 )
 from neuroplanner.world.rearrange import (
     Disturbance,
+    check_state,
     check_task,
     expert_action,
     optimal_cost,
@@ -135,6 +136,7 @@ class RearrangeEnv(gym.Env):
         seeds = self.np_random.integers(0, 2**63, size=3)
         self.fail_rng, self.drop_rng, self.disturb_rng = (np.random.default_rng(s) for s in seeds)
         self.state = options.get("state") or task.initial_state
+        check_state(self.domain, task, self.state)
         self.tracker = AttemptTracker()
         self.t = 0
         return self._obs(first=True), {"solved": solved(self.domain, task, self.state)}
@@ -142,6 +144,8 @@ class RearrangeEnv(gym.Env):
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict]:
         assert self.task is not None, "call reset() first"
         act = self.to_action(action)
+        if self.domain.continuous and act.target is not None:  # keep every position a float32,
+            act = place(*(float(v) for v in np.float32(act.target)))  # as observations carry it
         info: dict[str, Any] = {
             "action": act,
             "failed": False,
