@@ -300,7 +300,7 @@ def _points(domain: Domain) -> Iterator[Pos]:
     g = domain.grid
     if domain.continuous:  # a lattice at half a cell width stands in for "any free point"
         k = 2 * g
-        axis = [float(v) for v in np.float32((np.arange(k) + 0.5) / k)]  # float32, as observed
+        axis = [float(v) for v in ((np.arange(k) + 0.5) / k).astype(np.float32)]  # as observed
         for x in axis:
             for y in axis:
                 yield (x, y)

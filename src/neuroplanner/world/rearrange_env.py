@@ -145,7 +145,7 @@ class RearrangeEnv(gym.Env):
         assert self.task is not None, "call reset() first"
         act = self.to_action(action)
         if self.domain.continuous and act.target is not None:  # keep every position a float32,
-            act = place(*(float(v) for v in np.float32(act.target)))  # as observations carry it
+            act = place(*(float(v) for v in np.asarray(act.target, np.float32)))  # as observed
         info: dict[str, Any] = {
             "action": act,
             "failed": False,
