@@ -15,10 +15,18 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
-from neuroplanner.data.dataset import GenConfig, generate, is_dataset, load, save
+from neuroplanner.data.dataset import (
+    FORMAT_VERSION,
+    GenConfig,
+    format_version,
+    generate,
+    load,
+    save,
+)
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import write_json, write_text
+from neuroplanner.io import check_out_dir, write_json, write_text
 
 
 @dataclass(frozen=True)
@@ -84,7 +92,7 @@ ACT = "action acc. (test, %)"
 ARGS = "args acc. all steps (test, %)"
 CELL = "args within one cell (test, %)"
 CLOSED = "closed-loop success p 0.2 (%)"
-ECHO_GEN = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
+ECHO_GEN: dict[str, Any] = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
 ECHO_TRAIN = {"epochs": 20, "batch_size": 16}
 
 
@@ -283,7 +291,7 @@ def _data_dir(out: Path, gen: GenConfig) -> Path:
 
 def _ensure_data(out: Path, gen: GenConfig) -> Path:
     path = _data_dir(out, gen)
-    if not is_dataset(path):
+    if format_version(path) != FORMAT_VERSION:  # absent, or an older format: same bytes again
         save(generate(gen), path, overwrite=True)
     return path
 
@@ -377,7 +385,7 @@ def reproduce(
     if unknown:
         raise NeuroplannerError(f"unknown experiment {unknown[0]!r}: use {list(EXPERIMENTS)}")
     chosen = [EXPERIMENTS[n] for n in (names or GROUPS[group or "thesis"])]
-    out = Path(out)
+    out = check_out_dir(out)
     t0 = time.perf_counter()
     for gen in {json.dumps(asdict(e.gen), sort_keys=True): e.gen for e in chosen}.values():
         _ensure_data(out, gen)  # serially: runs that share a dataset must not race to write it
