@@ -203,13 +203,16 @@ def test_done_only_when_solved() -> None:
     assert R.expert_action(d, task, State(task.goal)) == DONE
 
 
-@pytest.mark.parametrize("continuous", [False, True])
-@pytest.mark.parametrize(("n", "grid"), [(1, 3), (4, 3), (8, 4), (8, 10), (16, 10), (40, 8)])
+SIZES = [(1, 3), (4, 3), (8, 4), (8, 10), (16, 10), (40, 8)]
+
+
+@pytest.mark.parametrize(
+    ("n", "grid", "continuous"),
+    [(n, g, False) for n, g in SIZES] + [(n, g, True) for n, g in SIZES if 4 * n <= g * g],
+)  # the continuous table is kept far from jammed: random placements need room
 def test_expert_reaches_the_goal_under_failures_and_disturbances(
     n: int, grid: int, continuous: bool
 ) -> None:
-    if continuous and n * 4 > grid * grid:  # keep the continuous table far from jammed
-        pytest.skip("too dense for random continuous placements")
     env = RearrangeEnv(n, grid, p=0.45, q=0.05, continuous=continuous, max_steps=60 * n + 200)
     pol = ExpertPolicy(env.domain)
     for seed in range(12):
