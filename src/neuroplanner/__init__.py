@@ -18,6 +18,10 @@ ENV_ID = "neuroplanner/CubeSwap-v0"
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="neuroplanner.world.env:CubeSwap")
+if "neuroplanner/Rearrange-v0" not in registry:
+    register(
+        id="neuroplanner/Rearrange-v0", entry_point="neuroplanner.world.rearrange_env:RearrangeEnv"
+    )
 
 
 def load_planner(path: str | Path, shield: bool = True, batch: int = 1) -> Planner:
