@@ -48,7 +48,7 @@ def _child(planner: str, grid: int, task: Task, state: State, optimal: bool, q: 
     pol.reset(task)
     try:
         pol.act(state)
-    except Exception as e:  # noqa: BLE001 - reported to the parent, which raises it
+    except Exception as e:
         q.put(f"{type(e).__name__}: {e}")
         return
     q.put(pol.last_seconds)

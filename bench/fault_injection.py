@@ -130,9 +130,9 @@ def timed(setup: str, work: str) -> float:
     """Seconds ``work`` takes, run here (the victims' work time; no process start to pay)."""
     scope: dict = {}
     with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
-        exec(f"from neuroplanner.cli import main\n{setup}", scope)  # noqa: S102 - our own code
+        exec(f"from neuroplanner.cli import main\n{setup}", scope)
         t0 = time.perf_counter()
-        exec(work, scope)  # noqa: S102
+        exec(work, scope)
     return time.perf_counter() - t0
 
 

@@ -131,7 +131,7 @@ def test_rgb_render_is_an_image() -> None:
     assert isinstance(img, np.ndarray) and img.ndim == 3 and img.shape[2] == 3
 
 
-def test_episode_gif_has_a_frame_per_state(tmp_path) -> None:  # noqa: ANN001
+def test_episode_gif_has_a_frame_per_state(tmp_path) -> None:
     from PIL import Image
 
     from neuroplanner.world.render import episode_gif

@@ -37,7 +37,7 @@ MODEL = ROOT / "models" / "swap-memory"
 CLI = [sys.executable, "-c", "import sys; from neuroplanner.cli import main; sys.exit(main())"]
 
 
-def _cfgs(ds, epochs: int = 3, **train_kw):  # noqa: ANN001, ANN202
+def _cfgs(ds, epochs: int = 3, **train_kw):
     spec = task_spec(ds.meta)
     return ModelConfig(spec["n_input"], spec["heads"], layers=1, units=8), TrainConfig(
         batch_size=8, epochs=epochs, seed=1, **train_kw
@@ -223,7 +223,7 @@ def test_onnx_parity_fails_on_nan_outputs(tiny_run: Path) -> None:
         next(model.parameters()).fill_(math.nan)
 
     class Same:  # an "onnx session" that returns exactly torch's (NaN) outputs
-        def run(self, _names, feed):  # noqa: ANN001, ANN202
+        def run(self, _names, feed):
             st = Stepper(model)
             ins = [torch.from_numpy(v) for v in feed.values()]
             return [t.numpy() for t in st(*ins)]
@@ -340,7 +340,7 @@ def test_negative_seed_and_zero_threads_are_user_errors(tiny_data: Path, tmp_pat
         train(ds, tmp_path / "r", mc, TrainConfig(seed=-1))
 
 
-def _rewrite_header(run: Path, dest: Path, edit) -> Path:  # noqa: ANN001
+def _rewrite_header(run: Path, dest: Path, edit) -> Path:
     meta = read_meta(run)
     edit(meta)
     from safetensors.torch import save_file
@@ -442,7 +442,7 @@ def test_output_lock_is_reentrant_within_one_command(tmp_path: Path) -> None:
     assert not (tmp_path / ".x.lock").exists()
 
 
-def test_the_shipped_model_loads_by_name_from_anywhere(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+def test_the_shipped_model_loads_by_name_from_anywhere(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)  # not the repository root: the name resolves inside the package
     planner = load_planner("swap-memory")
     assert str(planner.act({"A": (3, 4), "B": (7, 1), "held": None, "temp": (0, 9)})) == "PickA()"

@@ -8,10 +8,11 @@ import pytest
 from neuroplanner.evaluation.policies import NetworkPolicy
 from neuroplanner.evaluation.rollout import run_episodes
 from neuroplanner.online.planner import load_planner
+from neuroplanner.training.checkpoint import shipped
 from neuroplanner.world.domain import FailureModel
 from neuroplanner.world.env import CubeSwap
 
-SHIPPED = Path(__file__).resolve().parents[1] / "models" / "swap-memory"
+SHIPPED = shipped("swap-memory")  # inside the package, as a wheel installs it
 
 
 def test_its_fast_path_decides_as_its_batch_path() -> None:

@@ -230,7 +230,7 @@ def bad_rows(enc: Encoding, obs: np.ndarray) -> np.ndarray:
     return bad
 
 
-def _collide(dom, a: np.ndarray, b: np.ndarray) -> np.ndarray:  # noqa: ANN001 - a Domain
+def _collide(dom, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if dom.continuous:
         return (np.abs(a - b) < dom.cell_width).all(-1)
     return (a == b).all(-1)
