@@ -18,7 +18,7 @@ import torch
 from neuroplanner.data.dataset import GenConfig, generate, load, save
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path
-from neuroplanner.networks.model import ModelConfig
+from neuroplanner.networks.config import Architecture, ModelConfig
 from neuroplanner.online.planner import load_planner
 from neuroplanner.training.checkpoint import (
     FORMAT,
@@ -27,7 +27,6 @@ from neuroplanner.training.checkpoint import (
     read_meta,
     save_checkpoint,
 )
-from neuroplanner.training.tensors import task_spec
 from neuroplanner.training.train import LAST, TrainConfig, train
 from neuroplanner.world.env import CubeSwap
 
@@ -38,10 +37,8 @@ CLI = [sys.executable, "-c", "import sys; from neuroplanner.cli import main; sys
 
 
 def _cfgs(ds, epochs: int = 3, **train_kw):
-    spec = task_spec(ds.meta)
-    return ModelConfig(spec["n_input"], spec["heads"], layers=1, units=8), TrainConfig(
-        batch_size=8, epochs=epochs, seed=1, **train_kw
-    )
+    model = ModelConfig.build(ds.spec, Architecture(layers=1, units=8))
+    return model, TrainConfig(batch_size=8, epochs=epochs, seed=1, **train_kw)
 
 
 # --- 1. overwrite replaces only what this program wrote -------------------------------------------
