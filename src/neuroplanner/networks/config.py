@@ -17,6 +17,10 @@ if TYPE_CHECKING:
     from neuroplanner.data.spec import TaskSpec
 
 
+MAX_LAYERS = 64
+MAX_UNITS = 1 << 14  # sizes past these cannot be trained here; refused before allocation
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     """The architecture; saved with every checkpoint so that it describes itself."""
@@ -100,6 +104,11 @@ class Architecture:
             raise NeuroplannerError(f"unknown core {self.core!r}: use one of {list(CORES)}")
         if self.layers < 1 or self.units < 1:
             raise NeuroplannerError("layers and units must be at least 1")
+        if self.layers > MAX_LAYERS or self.units > MAX_UNITS:
+            raise NeuroplannerError(
+                f"at most {MAX_LAYERS} layers of {MAX_UNITS} units, got {self.layers} x "
+                f"{self.units}"
+            )
         if self.core == "mlp" and not self.memory:
             raise NeuroplannerError("--core mlp has no memory of the task: add --memory")
         if self.compare and not self.pointer:

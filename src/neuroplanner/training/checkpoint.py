@@ -20,13 +20,14 @@ from safetensors.torch import load_file, safe_open, save_file
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path
+from neuroplanner.networks.config import MAX_LAYERS, MAX_UNITS
 from neuroplanner.networks.model import ModelConfig, PlannerNet
 
 FORMAT = "neuroplanner-checkpoint-1"
 BEST = "best.safetensors"
 HEADER_KEYS = frozenset({"format", "model", "encoding", "train", "data", "n_params", "epoch"})
 OPTIONAL_KEYS = frozenset({"metrics", "optimizer_groups", "loop", "history"})
-LIMITS = {"n_input": 1 << 20, "layers": 64, "units": 1 << 14, "head": 1 << 16}
+LIMITS = {"n_input": 1 << 20, "layers": MAX_LAYERS, "units": MAX_UNITS, "head": 1 << 16}
 
 
 def save_checkpoint(path: Path, tensors: dict[str, torch.Tensor], meta: dict) -> None:

@@ -99,6 +99,7 @@ def train(
                 f"{out} already holds a run: pass --resume or choose another --out"
             )
         clean_temps(out)  # temp files of a killed run: ours by name, under our lock
+        _check_size(model_cfg)
         return _train(ds, out, model_cfg, cfg, resume, progress, stop_after, view, spec)
 
 
@@ -287,6 +288,20 @@ def _resume(
 
 
 RUN_FILES = ("config.json", "metrics.json", "metrics.csv", "summary.json", BEST, LAST, "tb")
+
+
+MAX_PARAMS = 100_000_000  # ~1.2 GB with Adam's two moments: far past what this task needs
+
+
+def _check_size(model_cfg: ModelConfig) -> None:
+    """Count the parameters on the meta device (nothing allocated) before building the model."""
+    with torch.device("meta"):
+        n = n_params(PlannerNet(model_cfg))
+    if n > MAX_PARAMS:
+        raise NeuroplannerError(
+            f"the network would have {n:,} parameters (at most {MAX_PARAMS:,}): "
+            "use fewer --units or --layers"
+        )
 
 
 def check_run_dir(out: Path) -> None:
