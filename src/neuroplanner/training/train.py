@@ -122,6 +122,8 @@ def _train(
     state = {"epoch": 0, "best": [-math.inf, -math.inf], "best_epoch": 0, "stale": 0, "history": []}
     if resume and (out / LAST).exists():
         state = _resume(out, model, opt, model_cfg, cfg, ds)
+        if state["history"]:  # the views of the checkpoint's history, whatever a kill left
+            _write_history(out, state["history"])
     train_b, val_b = to_batch(ds, "train", view), to_batch(ds, "val", view)
     if len(train_b) == 0 or len(val_b) == 0:
         raise NeuroplannerError("the dataset needs at least one train and one validation episode")

@@ -1,0 +1,670 @@
+"""Every bad input of issue 9 (and more), as data: what is run, the exit code and message it
+must get, and what must stay on disk. ``tests/test_errors.py`` runs each row;
+``python tests/error_cases.py`` prints the table of ``docs/errors.md`` from real runs.
+
+A row is a CLI command (run in-process, in a scratch directory holding the fixtures below) or a
+call of the Python API (``planner.act``); its exit code is then "raises". Unless a row says
+otherwise, nothing on disk may change: every file's bytes are compared before and after.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = str(ROOT / "src")
+if SRC not in sys.path:
+    sys.path.insert(0, SRC)
+
+RO = "/sys/np" if os.geteuid() == 0 else "ro/np"  # root writes anywhere but a read-only mount
+OBS = [3, 4, 5, 6, 0, 1, 1]  # a first observation: A (3,4), B (5,6), hand empty, temp (1,1)
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    item: str
+    """the issue's item it comes from (1..9), or "+" for one of our own"""
+    what: str
+    argv: tuple[object, ...] = ()
+    """a CLI command; empty for an API row"""
+    api: Callable[[Path], object] | None = None
+    rc: int | str = 2
+    match: str = ""
+    """a part of the message that must appear"""
+    disk: str = "unchanged"
+    """what stays on disk, in words"""
+    check: Callable[[Path], bool] | None = None
+    """for rows that change the disk on purpose: what must hold afterwards"""
+    needs: tuple[str, ...] = field(default=())
+    """fixtures beyond the standard ones, made just before the row runs"""
+    touches: tuple[str, ...] = field(default=())
+    """for rows with a ``check``: the top-level names it may change (all else must not)"""
+
+
+# --- fixtures ---------------------------------------------------------------------------------
+def build_fixtures(t: Path) -> None:
+    """The scratch directory every row runs in (about 5 s: a dataset and a 1-epoch run)."""
+    from neuroplanner.cli import main
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["generate", "--out", str(t / "d"), "--episodes", "40", "--seed", "1"]) == 0
+        argv = ["train", "--data", str(t / "d"), "--out", str(t / "r"), "--layers", "1"]
+        assert main([*argv, "--units", "8", "--epochs", "1", "--batch-size", "8"]) == 0
+    (t / "afile").write_text("a file, not a directory\n")
+    (t / "notes").mkdir()
+    (t / "notes" / "thesis.tex").write_text("\\documentclass{article} years of work\n")
+    if os.geteuid() != 0:
+        (t / "ro").mkdir(mode=0o555)
+    _copy(t / "d", t / "dmixed")
+    (t / "dmixed" / "README.txt").write_text("my notes on this dataset\n")
+    for name, f in (("mine", "config.json"), ("mine2", "metrics.csv")):
+        (t / name).mkdir()
+        (t / name / f).write_text("my own file\n")
+    _edit_meta(t, "d_grid20", lambda m: m["config"].update(grid=20))
+    _edit_meta(t, "d_nokey", lambda m: m.pop("splits"))
+    _edit_meta(t, "d_extra", lambda m: m.update(comment="mine"))
+    _edit_meta(t, "d_v1", lambda m: m.update(format_version=1))
+    _edit_header(t, "hdr_missing", lambda m: m.pop("encoding"))
+    _edit_header(t, "hdr_extra", lambda m: m.update(surprise=1))
+    _edit_header(t, "enc_misfit", lambda m: m["encoding"].update(grid=20))
+    _edit_header(t, "units_1e6", lambda m: m["model"].update(units=10**6))
+    _edit_header(t, "units_32", lambda m: m["model"].update(units=32))
+    _edit_header(t, "nan", lambda m: None, nan=True)
+    (t / "exists.onnx").write_text("an older export\n")
+
+
+def _copy(src: Path, dst: Path) -> None:
+    import shutil
+
+    shutil.copytree(src, dst)
+
+
+def _edit_meta(t: Path, name: str, edit: Callable[[dict], object]) -> None:
+    _copy(t / "d", t / name)
+    meta = json.loads((t / name / "meta.json").read_text())
+    edit(meta)
+    (t / name / "meta.json").write_text(json.dumps(meta, indent=2))
+
+
+def _edit_header(t: Path, name: str, edit: Callable[[dict], object], nan: bool = False) -> None:
+    import torch
+    from safetensors.torch import save_file
+
+    from neuroplanner.training.checkpoint import load_tensors, read_meta
+
+    meta, tensors = read_meta(t / "r"), load_tensors(t / "r")
+    edit(meta)
+    if nan:
+        k = next(iter(tensors))
+        tensors[k] = torch.full_like(tensors[k], math.nan)
+    save_file(tensors, str(t / f"{name}.safetensors"), metadata={"neuroplanner": json.dumps(meta)})
+
+
+def _killed_save(t: Path, name: str, with_temp: bool) -> None:
+    """What a kill between a save's two renames leaves: ``.NAME.old`` and no ``NAME``."""
+    _copy(t / "d", t / f".{name}.old")
+    if with_temp:
+        tmp = t / f".{name}.np-tmp-0badf00d"
+        tmp.mkdir()
+        (tmp / "obs.npy").write_bytes(b"half an array")
+
+
+def hold_lock(out: Path) -> subprocess.Popen:
+    """Another process that holds ``out``'s lock (as a running ``generate`` would)."""
+    code = textwrap.dedent(
+        f"""
+        import sys, time
+        sys.path.insert(0, {SRC!r})
+        from neuroplanner.io import output_lock
+        with output_lock({str(out)!r}):
+            print("locked", flush=True)
+            time.sleep(60)
+        """
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout is not None and p.stdout.readline().strip() == "locked"
+    return p
+
+
+# --- API rows -----------------------------------------------------------------------------------
+def _act(obs: object, first: bool = False) -> Callable[[Path], object]:
+    def call(t: Path) -> object:
+        from neuroplanner.online.planner import load_planner
+
+        planner = load_planner("swap-memory")
+        if first:
+            planner.act(OBS)
+        return planner.act(obs)
+
+    return call
+
+
+def _act_batch_twice(t: Path) -> object:
+    import numpy as np
+
+    from neuroplanner.online.planner import load_planner
+
+    planner = load_planner("swap-memory", batch=2)
+    planner.act_batch(np.array([OBS, OBS], dtype=np.float32))
+    return planner.act_batch(np.array([OBS, OBS], dtype=np.float32))
+
+
+# --- the rows -------------------------------------------------------------------------------------
+def _restored(t: Path) -> bool:
+    from neuroplanner.data.dataset import load
+
+    left = sorted(n for n in os.listdir(t) if n.startswith(".k"))
+    return load(t / "k").meta["seed"] == 1 and left == []
+
+
+def _no_checkpoint(name: str) -> Callable[[Path], bool]:
+    return lambda t: not (t / name / "best.safetensors").exists()
+
+
+def _resumed(t: Path) -> bool:
+    return len(json.loads((t / "cut" / "metrics.json").read_text())) == 2
+
+
+GEN = ("generate", "--out")
+TRAIN = ("train", "--data", "d", "--out")
+TINY = ("--layers", "1", "--units", "8", "--batch-size", "8")
+
+CASES: list[Case] = [
+    # 1. overwrite replaces only what this program wrote
+    Case(
+        "E01",
+        "1",
+        "`--overwrite` on a directory of the user's own files",
+        (*GEN, "notes", "--overwrite"),
+        match="holds files that are not a neuroplanner dataset",
+    ),
+    Case(
+        "E02",
+        "1",
+        "`--overwrite` on a dataset that also holds a user's file",
+        (*GEN, "dmixed", "--overwrite"),
+        match="also holds other files (README.txt)",
+    ),
+    Case(
+        "E03",
+        "1",
+        "`train --out` a directory holding the user's own config.json",
+        (*TRAIN, "mine", *TINY),
+        match="holds config.json, which is not from a neuroplanner run",
+    ),
+    Case(
+        "E04",
+        "1",
+        "`train --out` a directory holding the user's own metrics.csv",
+        (*TRAIN, "mine2", *TINY),
+        match="holds metrics.csv, which is not from a neuroplanner",
+    ),
+    Case(
+        "E05",
+        "1",
+        "`generate` over an existing dataset, no `--overwrite`",
+        (*GEN, "d"),
+        match="already holds a dataset: pass --overwrite",
+    ),
+    Case(
+        "E06",
+        "1",
+        "`train` into an existing run, no `--resume`",
+        (*TRAIN, "r", *TINY),
+        match="already holds a run: pass --resume",
+    ),
+    # 2. one writer per output
+    Case(
+        "E07",
+        "2",
+        "`generate` into an output another command is writing",
+        (*GEN, "locked"),
+        match="another neuroplanner command is writing locked",
+        needs=("lock:locked",),
+    ),
+    Case(
+        "E08",
+        "2",
+        "`train` into a run another command is writing",
+        (*TRAIN, "locked", *TINY),
+        match="another neuroplanner command is writing locked",
+        needs=("lock:locked",),
+    ),
+    # 3. no hang
+    Case(
+        "E09",
+        "3",
+        "`generate --p 0.97` (episodes far longer than `--maxlen`)",
+        (*GEN, "x", "--p", "0.97"),
+        match="expected episode length is 3434.3 steps",
+    ),
+    Case(
+        "E10",
+        "+",
+        "`generate --episodes 100000000` (more memory than the machine has)",
+        (*GEN, "x", "--episodes", "100000000"),
+        match="GiB of arrays (at most 4 GiB)",
+    ),
+    Case(
+        "E11",
+        "+",
+        "`generate --maxlen 1000000000`",
+        (*GEN, "x", "--maxlen", "1000000000"),
+        match="GiB of arrays",
+    ),
+    # 4. kills, resume, leftovers
+    Case(
+        "E12",
+        "4",
+        "`generate` after a kill between a save's renames (`.k.old`, a temp dir)",
+        (*GEN, "k", "--seed", "1", "--episodes", "40"),
+        match="already holds a dataset",
+        disk="the old dataset is put back as `k`; `.k.old` and `.k.np-tmp-*` are gone",
+        check=_restored,
+        needs=("killed:k",),
+        touches=("k", ".k.old", ".k.np-tmp-0badf00d"),
+    ),
+    Case(
+        "E13",
+        "4",
+        "`show` on such a directory (before any `generate` recovered it)",
+        ("show", "k2"),
+        match="a save into k2 was killed: run the same `generate` again",
+        needs=("killed-only:k2",),
+    ),
+    Case(
+        "E14",
+        "4",
+        "`train --resume` after a kill between `last.safetensors` and `metrics.json`",
+        (*TRAIN, "cut", *TINY, "--epochs", "2", "--resume"),
+        rc=0,
+        match="",
+        disk="the run finishes; the history is rebuilt from the checkpoint",
+        check=_resumed,
+        needs=("cut",),
+        touches=("cut",),
+    ),
+    # 5. non-finite values
+    Case(
+        "E15",
+        "5",
+        "a checkpoint with NaN weights (`evaluate`, `rollout`, `export`)",
+        ("evaluate", "nan.safetensors", "--no-long"),
+        match="holds NaN or inf values",
+    ),
+    Case(
+        "E16",
+        "5",
+        "`export` of a NaN checkpoint",
+        ("export", "nan.safetensors", "--onnx", "m.onnx"),
+        match="holds NaN or inf values",
+        disk="unchanged: no m.onnx",
+    ),
+    Case(
+        "E17",
+        "5",
+        "`train --weights action=nan`",
+        (*TRAIN, "rw", *TINY, "--weights", "action=nan"),
+        match="must be a finite number",
+    ),
+    Case(
+        "E18",
+        "5",
+        "a loss that overflows (`--weights action=1e38,arg_x=1e38`)",
+        (*TRAIN, "rdiv", *TINY, "--weights", "action=1e38,arg_x=1e38"),
+        match="training diverged in epoch 1",
+        disk="rdiv/config.json only: no checkpoint",
+        check=_no_checkpoint("rdiv"),
+        touches=("rdiv",),
+    ),
+    # 6. impossible observations (Python API: planner.act)
+    Case(
+        "E19",
+        "6",
+        "gripper bit 1 with both cubes on the table",
+        api=_act([3, 4, 5, 6, 1, 1, 1]),
+        rc="raises",
+        match="every cube is on the table",
+    ),
+    Case(
+        "E20",
+        "6",
+        "gripper bit 0 with a cube missing",
+        api=_act([-1, -1, 5, 6, 0, 1, 1]),
+        rc="raises",
+        match="a cube is missing",
+    ),
+    Case(
+        "E21",
+        "6",
+        "both cubes on one cell",
+        api=_act([3, 4, 3, 4, 0, 1, 1]),
+        rc="raises",
+        match="two cubes stand on one cell",
+    ),
+    Case(
+        "E22",
+        "6",
+        "a dict with a `(-1, -1)` cell",
+        api=_act({"A": (3, 4), "B": (-1, -1), "temp": (1, 1)}),
+        rc="raises",
+        match="is not on the 10x10 grid",
+    ),
+    Case(
+        "E23",
+        "6",
+        "NaN or inf in an observation",
+        api=_act([math.nan, 4, 5, 6, 0, 1, 1]),
+        rc="raises",
+        match="must be finite",
+    ),
+    Case(
+        "E24",
+        "6",
+        "a string instead of a vector",
+        api=_act("3456011"),
+        rc="raises",
+        match="vector of 7 numbers",
+    ),
+    Case(
+        "E25", "6", "a short tuple", api=_act((3, 4, 5, 6, 0, 1)), rc="raises", match="shape (6,)"
+    ),
+    Case(
+        "E26",
+        "6",
+        "a dict cell that is not a pair of numbers",
+        api=_act({"A": (3,), "B": (5, 6), "temp": (1, 1)}),
+        rc="raises",
+        match="must be a pair of numbers",
+    ),
+    Case(
+        "E27",
+        "6",
+        "a first observation without the temp cell",
+        api=_act([3, 4, 5, 6, 0, -1, -1]),
+        rc="raises",
+        match="must show the temp cell",
+    ),
+    Case(
+        "E28",
+        "6",
+        "`act` shown the temp cell again after t = 0 (a new episode)",
+        api=_act(OBS, first=True),
+        rc="returns",
+        match="",
+        disk="the planner resets itself and plans the new episode",
+    ),
+    Case(
+        "E29",
+        "6",
+        "`act_batch` shown the temp cell again after t = 0",
+        api=_act_batch_twice,
+        rc="raises",
+        match="call reset() first",
+    ),
+    # 7. user errors that were tracebacks
+    Case("E30", "7", "`generate --seed -1`", (*GEN, "x", "--seed", "-1"), match="seed must be"),
+    Case("E31", "7", "`rollout --seed -1`", ("rollout", "r", "--seed", "-1"), match="seed must"),
+    Case(
+        "E32",
+        "7",
+        "`train --threads 0`",
+        (*TRAIN, "rt", *TINY, "--threads", "0"),
+        match="threads must be at least 1",
+    ),
+    Case("E33", "7", "`--out` that is a file (generate)", (*GEN, "afile"), match="is a file"),
+    Case("E34", "7", "`--out` that is a file (train)", (*TRAIN, "afile", *TINY), match="a file"),
+    Case("E35", "7", "`--out` in a read-only place", (*GEN, RO), match="is not writable"),
+    Case("E36", "7", "`--out` with a name too long", (*GEN, "a" * 300), match="is too long"),
+    Case("E37", "7", "`--out .`", (*GEN, "."), match="names no new directory"),
+    Case("E38", "7", "`--out ..`", (*TRAIN, "..", *TINY), match="names no new directory"),
+    Case(
+        "E39",
+        "7",
+        "unwritable `--gif` (checked before the rollouts)",
+        ("rollout", "r", "--episodes", "2", "--gif", f"{RO}.gif"),
+        match="is not writable",
+    ),
+    Case(
+        "E40",
+        "7",
+        "unwritable `--plot` of a sweep",
+        ("rollout", "r", "--episodes", "2", "--sweep", "--plot", f"{RO}.png"),
+        match="is not writable",
+    ),
+    Case(
+        "E41",
+        "7",
+        "unwritable `show --plot`",
+        ("show", "d", "--plot", f"{RO}.png"),
+        match="is not writable",
+    ),
+    Case(
+        "E42",
+        "7",
+        "unwritable `--onnx`",
+        ("export", "r", "--onnx", f"{RO}.onnx"),
+        match="is not writable",
+    ),
+    Case(
+        "E43",
+        "7",
+        "`--gif` that is a directory",
+        ("rollout", "r", "--episodes", "2", "--gif", "notes"),
+        match="is a directory",
+    ),
+    Case(
+        "E44",
+        "7",
+        "a checkpoint header missing a key",
+        ("evaluate", "hdr_missing.safetensors"),
+        match="missing keys ['encoding']",
+    ),
+    Case(
+        "E45",
+        "7",
+        "a checkpoint header with an extra key",
+        ("evaluate", "hdr_extra.safetensors"),
+        match="unknown keys ['surprise']",
+    ),
+    Case(
+        "E46",
+        "7",
+        "a checkpoint whose encoding does not fit its model",
+        ("evaluate", "enc_misfit.safetensors"),
+        match="does not fit the model",
+    ),
+    Case(
+        "E47",
+        "7",
+        "a header saying `units` 1e6 (would allocate terabytes)",
+        ("evaluate", "units_1e6.safetensors"),
+        match="units is 1000000",
+    ),
+    Case(
+        "E48",
+        "7",
+        "`train --units 1000000`",
+        (*TRAIN, "ru", "--units", "1000000"),
+        match="at most 64 layers of 16384 units",
+    ),
+    Case("E49", "7", "`meta.json` missing a key", ("show", "d_nokey"), match="missing keys"),
+    Case("E50", "7", "`meta.json` with an extra key", ("show", "d_extra"), match="unknown keys"),
+    # 8. metadata integrity
+    Case(
+        "E51",
+        "8",
+        "`meta.json` edited (`config.grid` 10 -> 20)",
+        ("train", "--data", "d_grid20", "--out", "r20", *TINY),
+        match="meta.json does not match its checksum",
+    ),
+    Case(
+        "E52",
+        "8",
+        "a header edited so its tensors no longer fit (`units` 8 -> 32)",
+        ("rollout", "units_32.safetensors"),
+        match="does not fit its model config",
+    ),
+    # more of our own
+    Case(
+        "E53",
+        "+",
+        "`train --weights actoin=1` (a head that does not exist)",
+        (*TRAIN, "rh", *TINY, "--weights", "actoin=1"),
+        match="unknown head 'actoin'",
+    ),
+    Case(
+        "E54",
+        "+",
+        "`train --lr inf`",
+        (*TRAIN, "rl", *TINY, "--lr", "inf"),
+        match="positive and finite",
+    ),
+    Case(
+        "E55",
+        "+",
+        "`train --units 8000 --layers 3` (1.3 billion parameters)",
+        (*TRAIN, "rp", "--units", "8000"),
+        match="parameters (at most 100,000,000)",
+    ),
+    Case(
+        "E56",
+        "+",
+        "a dataset of the older format 1",
+        ("show", "d_v1"),
+        match="format version 1, this neuroplanner reads 2",
+    ),
+    Case(
+        "E57",
+        "+",
+        "a file that is not a checkpoint",
+        ("rollout", "afile"),
+        match="not a readable safetensors file",
+    ),
+    Case(
+        "E58",
+        "+",
+        "`export` over an existing file",
+        ("export", "r", "--onnx", "exists.onnx"),
+        match="exists: remove it or choose another path",
+    ),
+    Case("E59", "+", "`generate --p nan`", (*GEN, "x", "--p", "nan"), match="out of range"),
+]
+
+
+# --- running a row ---------------------------------------------------------------------------
+def snapshot(t: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(t)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(t.rglob("*"))
+        if p.is_file() and not p.is_symlink()
+    }
+
+
+def prepare(t: Path, case: Case) -> list[subprocess.Popen]:
+    """Make the row's extra fixtures; returns processes to stop afterwards."""
+    procs = []
+    for need in case.needs:
+        kind, _, name = need.partition(":")
+        if kind == "lock":
+            procs.append(hold_lock(t / name))
+        elif kind == "killed":
+            _killed_save(t, name, with_temp=True)
+        elif kind == "killed-only":
+            _killed_save(t, name, with_temp=False)
+        elif kind == "cut":
+            _cut_run(t)
+    return procs
+
+
+def _cut_run(t: Path) -> None:
+    """A 2-epoch run killed after epoch 2's checkpoint, before its history was written."""
+    from neuroplanner.data.dataset import load
+    from neuroplanner.networks.config import ModelConfig
+    from neuroplanner.training.config import TrainConfig
+    from neuroplanner.training.tensors import task_spec
+    from neuroplanner.training.train import train
+
+    ds = load(t / "d")
+    spec = task_spec(ds.meta)
+    mc = ModelConfig(spec["n_input"], spec["heads"], layers=1, units=8)
+    train(ds, t / "cut", mc, TrainConfig(batch_size=8, epochs=2), stop_after=2)
+    hist = json.loads((t / "cut" / "metrics.json").read_text())
+    (t / "cut" / "metrics.json").write_text(json.dumps(hist[:1]))
+
+
+def run_case(t: Path, case: Case) -> tuple[object, str]:
+    """(exit code or "raises"/"returns", the message), run with ``t`` as the working directory."""
+    from neuroplanner.cli import main
+    from neuroplanner.errors import NeuroplannerError
+
+    cwd = os.getcwd()
+    os.chdir(t)
+    try:
+        if case.api is not None:
+            try:
+                case.api(t)
+            except NeuroplannerError as e:
+                return "raises", f"NeuroplannerError: {e}"
+            return "returns", ""
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc: object = main([str(a) for a in case.argv])
+            except SystemExit as e:
+                rc = e.code
+        return rc, err.getvalue().strip()
+    finally:
+        os.chdir(cwd)
+
+
+def table(t: Path) -> str:
+    """The markdown table of docs/errors.md, from real runs in ``t``."""
+    rows = [
+        "| row | item | bad input | command | exit | message | on disk afterwards |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for case in CASES:
+        procs = prepare(t, case)
+        try:
+            rc, msg = run_case(t, case)
+        finally:
+            for p in procs:
+                p.kill()
+                p.wait()
+        cmd = (
+            "`neuroplanner " + " ".join(_short(a) for a in case.argv) + "`"
+            if case.argv
+            else "`planner.act(...)`"
+        )
+        msg = msg.splitlines()[-1] if msg else ""
+        msg = msg.replace("|", "\\|").replace("a" * 60, "aaa…")
+        rows.append(
+            f"| {case.id} | {case.item} | {case.what} | {cmd} | {rc} | {msg} | {case.disk} |"
+        )
+    return "\n".join(rows)
+
+
+def _short(a: object) -> str:
+    s = str(a)
+    return s if len(s) < 40 else s[:6] + "…"
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="np-errors-") as tmp:
+        build_fixtures(Path(tmp))
+        print(table(Path(tmp)))
