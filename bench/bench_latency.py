@@ -120,9 +120,11 @@ def main() -> None:
         pass
 
     big = load_planner(args.run, batch=1024)
-    rows = np.stack([o[0] for o in obs[:1024]])
+    env = CubeSwap()
+    rows = np.stack([env.reset(seed=i)[0] for i in range(1024)])  # 1024 episodes' first steps
     t = time.perf_counter()
     for _ in range(20):
+        big.reset()  # a first observation is only valid right after reset()
         big.act_batch(rows)
     res["throughput"] = {
         "batch": 1024,
