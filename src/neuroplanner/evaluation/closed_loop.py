@@ -149,7 +149,7 @@ def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[Policy, int]], En
         planner = load_planner(run, shield=cfg.shield, batch=cfg.episodes)
         enc = planner.encoding
         path = Path(run)
-        name = path.name if path.is_dir() else path.parent.name
+        name = path.name if path.is_dir() or not path.exists() else path.parent.name
         out.append((NetworkPolicy(planner, name + ("+shield" if cfg.shield else "")), cfg.episodes))
     if run == "expert" or "expert" in cfg.baseline:
         out.append((expert_policy(enc), cfg.episodes))
