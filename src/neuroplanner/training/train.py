@@ -100,6 +100,7 @@ def train(
                 f"{out} already holds a run: pass --resume or choose another --out"
             )
         clean_temps(out)  # temp files of a killed run: ours by name, under our lock
+        _check_size(model_cfg)
         return _train(ds, out, model_cfg, cfg, resume, progress, stop_after, view, spec)
 
 
@@ -128,6 +129,8 @@ def _train(
     }
     if resume and (out / LAST).exists():
         state = _resume(out, model, opt, model_cfg, cfg, ds)
+        if state["history"]:  # the views of the checkpoint's history, whatever a kill left
+            _write_history(out, state["history"])
     train_b, val_b = to_batch(ds, "train", view), to_batch(ds, "val", view)
     if len(train_b) == 0 or len(val_b) == 0:
         raise NeuroplannerError("the dataset needs at least one train and one validation episode")
@@ -295,6 +298,20 @@ def _resume(
 
 
 RUN_FILES = ("config.json", "metrics.json", "metrics.csv", "summary.json", BEST, LAST, "tb")
+
+
+MAX_PARAMS = 100_000_000  # ~1.2 GB with Adam's two moments: far past what this task needs
+
+
+def _check_size(model_cfg: ModelConfig) -> None:
+    """Count the parameters on the meta device (nothing allocated) before building the model."""
+    with torch.device("meta"):
+        n = n_params(PlannerNet(model_cfg))
+    if n > MAX_PARAMS:
+        raise NeuroplannerError(
+            f"the network would have {n:,} parameters (at most {MAX_PARAMS:,}): "
+            "use fewer --units or --layers"
+        )
 
 
 def check_run_dir(out: Path) -> None:
