@@ -87,7 +87,11 @@ def test_failed_place_is_uniform_over_free_cells_goals_and_buffer_included() -> 
 @given(seeds, st.integers(3, 6), st.integers(1, 8))
 def test_disturbance_moves_one_table_cube_to_a_free_cell(seed: int, grid: int, n: int) -> None:
     d, _, s, rng = _world(seed, grid, n)
-    out = R.Disturbance(0.999).apply(d, s, rng)
+    out = s
+    for _ in range(20):  # q < 1, so a draw may pass without a move; 20 misses have p ~ 1e-60
+        out = R.Disturbance(0.999).apply(d, s, rng)
+        if out != s:
+            break
     moved = [i for i, (a, b) in enumerate(zip(s.positions, out.positions, strict=True)) if a != b]
     on_table = [p for p in s.positions if p is not None]
     if len(on_table) == 0:
