@@ -239,24 +239,20 @@ def _clip(text: str, n: int = 40) -> str:
 def write_gif(
     rec: EpisodeRecord, seed: int, failures: FailureModel, enc: Encoding, path: Path
 ) -> int:
-    """Replay an episode's actions in a fresh env of the same seed and save the frames as an
-    animated GIF; returns the number of frames."""
-    from PIL import Image
-
-    from neuroplanner.io import atomic_path
+    """Replay an episode's actions in a fresh env of the same seed and save it as an animated
+    GIF: cubes labelled, goals outlined in each cube's colour, the temp cell marked, and a
+    caption with the step, the action and whether it failed. Returns the number of frames."""
+    from neuroplanner.world import render
     from neuroplanner.world.env import CubeSwap
 
-    env = CubeSwap(enc.domain.grid, enc.domain.continuous, render_mode="rgb_array")
+    env = CubeSwap(enc.domain.grid, enc.domain.continuous)
     env.reset(seed=seed, options={"failures": failures})
-    frames = [env.render()]
+    assert env.task is not None
+    states, failed = [env.state], []
     for act in rec.actions:
-        env.step(act)
-        frames.append(env.render())
-    imgs = [
-        Image.fromarray(f).resize((f.shape[1] * 2, f.shape[0] * 2), Image.Resampling.NEAREST)
-        for f in frames
-        if not isinstance(f, str | None)
-    ]
-    with atomic_path(path) as tmp:
-        imgs[0].save(tmp, format="GIF", save_all=True, append_images=imgs[1:], duration=500, loop=0)
+        _, _, _, _, info = env.step(act)
+        states.append(env.state)
+        failed.append(bool(info.get("failed", False)))
+    frames = render.episode_frames(env.domain, env.task, states, rec.actions, failed)
+    render.write_gif(frames, path)
     return len(frames)
