@@ -11,7 +11,9 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -38,7 +40,7 @@ def _observations(n: int, seed: int = 0) -> list[tuple[np.ndarray, object, objec
     return out
 
 
-def _time(fn, items, repeat: int = 1) -> np.ndarray:  # noqa: ANN001
+def _time(fn: Callable[[Any], object], items: Sequence[Any], repeat: int = 1) -> np.ndarray:
     ts = []
     for _ in range(repeat):
         for it in items:
@@ -120,9 +122,11 @@ def main() -> None:
         pass
 
     big = load_planner(args.run, batch=1024)
-    rows = np.stack([o[0] for o in obs[:1024]])
+    env = CubeSwap()
+    rows = np.stack([env.reset(seed=i)[0] for i in range(1024)])  # 1024 episodes' first steps
     t = time.perf_counter()
     for _ in range(20):
+        big.reset()  # a first observation is only valid right after reset()
         big.act_batch(rows)
     res["throughput"] = {
         "batch": 1024,

@@ -87,7 +87,11 @@ def test_failed_place_is_uniform_over_free_cells_goals_and_buffer_included() -> 
 @given(seeds, st.integers(3, 6), st.integers(1, 8))
 def test_disturbance_moves_one_table_cube_to_a_free_cell(seed: int, grid: int, n: int) -> None:
     d, _, s, rng = _world(seed, grid, n)
-    out = R.Disturbance(0.999).apply(d, s, rng)
+    out = s
+    for _ in range(20):  # q < 1, so a draw may pass without a move; 20 misses have p ~ 1e-60
+        out = R.Disturbance(0.999).apply(d, s, rng)
+        if out != s:
+            break
     moved = [i for i, (a, b) in enumerate(zip(s.positions, out.positions, strict=True)) if a != b]
     on_table = [p for p in s.positions if p is not None]
     if len(on_table) == 0:
@@ -203,13 +207,16 @@ def test_done_only_when_solved() -> None:
     assert R.expert_action(d, task, State(task.goal)) == DONE
 
 
-@pytest.mark.parametrize("continuous", [False, True])
-@pytest.mark.parametrize(("n", "grid"), [(1, 3), (4, 3), (8, 4), (8, 10), (16, 10), (40, 8)])
+SIZES = [(1, 3), (4, 3), (8, 4), (8, 10), (16, 10), (40, 8)]
+
+
+@pytest.mark.parametrize(
+    ("n", "grid", "continuous"),
+    [(n, g, False) for n, g in SIZES] + [(n, g, True) for n, g in SIZES if 4 * n <= g * g],
+)  # the continuous table is kept far from jammed: random placements need room
 def test_expert_reaches_the_goal_under_failures_and_disturbances(
     n: int, grid: int, continuous: bool
 ) -> None:
-    if continuous and n * 4 > grid * grid:  # keep the continuous table far from jammed
-        pytest.skip("too dense for random continuous placements")
     env = RearrangeEnv(n, grid, p=0.45, q=0.05, continuous=continuous, max_steps=60 * n + 200)
     pol = ExpertPolicy(env.domain)
     for seed in range(12):
