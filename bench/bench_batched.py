@@ -1,0 +1,112 @@
+"""K seeds of the §4.2.5 setup trained as one batched model against K runs one after another.
+
+The setup of ``discrete-p0.2-3x50`` (3000 episodes, p 0.2, 3x50 LSTM, batch 4), a fixed number
+of epochs each, one torch thread for both. Each run trains the K members batched, then the same
+K members alone with ``train()``, and checks that they agree; the throughput ratio is the
+sequential time over the batched time of that run. Wall time and this process's CPU time are
+both reported: CPU time is what other jobs on a shared machine disturb least.
+
+Run: python bench/bench_batched.py [--seeds 5] [--epochs 1] [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from neuroplanner.data.dataset import GenConfig, generate
+from neuroplanner.networks.model import ModelConfig
+from neuroplanner.timing import Timing, claim, describe, machine
+from neuroplanner.training.batched import train_batched
+from neuroplanner.training.checkpoint import load_tensors
+from neuroplanner.training.tensors import task_spec
+from neuroplanner.training.train import TrainConfig, train
+
+TARGET = 3.0
+
+
+def _clocks() -> tuple[float, float]:
+    return time.perf_counter(), time.process_time()
+
+
+def _one_run(ds, mc: ModelConfig, cfgs: list[TrainConfig], work: Path) -> dict:  # noqa: ANN001
+    w0, c0 = _clocks()
+    train_batched(ds, [work / f"batched-{c.seed}" for c in cfgs], mc, cfgs)
+    w1, c1 = _clocks()
+    for c in cfgs:
+        train(ds, work / f"alone-{c.seed}", mc, c)
+    w2, c2 = _clocks()
+    diff = max(
+        float((a[k] - b[k]).abs().max())
+        for c in cfgs
+        for a, b in [
+            (
+                load_tensors(work / f"batched-{c.seed}" / "last.safetensors"),
+                load_tensors(work / f"alone-{c.seed}" / "last.safetensors"),
+            )
+        ]
+        for k in a
+        if k.startswith("model.")
+    )
+    return {
+        "batched_s": w1 - w0,
+        "sequential_s": w2 - w1,
+        "batched_cpu_s": c1 - c0,
+        "sequential_cpu_s": c2 - c1,
+        "max_weight_diff": diff,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5, help="members K (seeds 1..K)")
+    ap.add_argument("--epochs", type=int, default=1, help="epochs per member and run")
+    ap.add_argument("--runs", type=int, default=5, help="repetitions (at least 5 for a claim)")
+    ap.add_argument("--episodes", type=int, default=3000, help="dataset size (§4.2.5: 3000)")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    before = machine()
+    ds = generate(GenConfig(p=0.2, seed=1, episodes=args.episodes))
+    spec = task_spec(ds.meta)
+    mc = ModelConfig(spec["n_input"], spec["heads"], core="lstm", layers=3, units=50)
+    cfgs = [
+        TrainConfig(batch_size=4, epochs=args.epochs, patience=25, seed=s)
+        for s in range(1, args.seeds + 1)
+    ]
+    runs = []
+    for r in range(args.runs):
+        with tempfile.TemporaryDirectory() as d:
+            runs.append(_one_run(ds, mc, cfgs, Path(d)))
+        print(f"run {r + 1}: " + ", ".join(f"{k} {v:.4g}" for k, v in runs[-1].items()), flush=True)
+    after = machine()
+    wall = Timing(tuple(x["sequential_s"] / x["batched_s"] for x in runs), "x", True)
+    cpu = Timing(tuple(x["sequential_cpu_s"] / x["batched_cpu_s"] for x in runs), "x", True)
+    per_epoch = Timing(tuple(x["batched_s"] / args.epochs for x in runs), "s")
+    res = {
+        "setup": f"K={args.seeds} seeds, {args.episodes} episodes, 3x50 LSTM, batch 4, "
+        f"{args.epochs} epoch(s) per run, 1 torch thread",
+        "machine_before": before,
+        "machine_after": after,
+        "throughput_ratio_wall": wall.to_dict(),
+        "throughput_ratio_cpu": cpu.to_dict(),
+        "batched_epoch_s": per_epoch.to_dict(),
+        "sequential_epoch_s": Timing(
+            tuple(x["sequential_s"] / args.epochs for x in runs), "s"
+        ).to_dict(),
+        "max_weight_diff": max(x["max_weight_diff"] for x in runs),
+    }
+    print(json.dumps(res, indent=2))
+    print(f"machine: {describe(before)} before, load {' '.join(map(str, after['load']))} after")
+    print(f"batched epoch (all {args.seeds} members): {per_epoch}")
+    print(claim(f"batched throughput (wall) over {args.seeds} sequential runs", wall, TARGET))
+    print(claim(f"batched throughput (CPU time) over {args.seeds} sequential runs", cpu, TARGET))
+    print(f"largest weight difference batched vs alone: {res['max_weight_diff']:.3g}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Batched training: every member is the run it would be alone, to float tolerance."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import torch
+
+from neuroplanner.data.dataset import load
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.networks.model import ModelConfig
+from neuroplanner.training.batched import _StackedLSTMLayer, train_batched
+from neuroplanner.training.checkpoint import load_tensors
+from neuroplanner.training.tensors import task_spec
+from neuroplanner.training.train import TrainConfig, train
+
+TOL = {"rtol": 1e-4, "atol": 1e-5}
+
+
+def _model(ds, **kw) -> ModelConfig:  # noqa: ANN001
+    spec = task_spec(ds.meta)
+    return ModelConfig(spec["n_input"], spec["heads"], **{"layers": 2, "units": 16, **kw})
+
+
+def _same_run(a: Path, b: Path) -> None:
+    """Weights, Adam moments, history and best epoch of two run directories agree."""
+    ta, tb = load_tensors(a / "last.safetensors"), load_tensors(b / "last.safetensors")
+    assert ta.keys() == tb.keys()
+    for k in ta:
+        torch.testing.assert_close(ta[k], tb[k], **TOL, msg=k)
+    ha = json.loads((a / "metrics.json").read_text())
+    hb = json.loads((b / "metrics.json").read_text())
+    assert len(ha) == len(hb)
+    for ra, rb in zip(ha, hb, strict=True):
+        for k in ra:
+            if k != "seconds":
+                assert ra[k] == pytest.approx(rb[k], rel=1e-4, abs=1e-5), k
+    sa = json.loads((a / "summary.json").read_text())
+    sb = json.loads((b / "summary.json").read_text())
+    assert sa["best_epoch"] == sb["best_epoch"] and sa["epochs"] == sb["epochs"]
+
+
+@pytest.mark.parametrize(
+    "model", [{"core": "lstm"}, {"core": "mlp", "memory": True, "units": 32}], ids=["lstm", "mlp"]
+)
+def test_each_member_equals_its_run_alone(tiny_data: Path, tmp_path: Path, model: dict) -> None:
+    ds = load(tiny_data)
+    mc = _model(ds, **model)
+    cfgs = [
+        TrainConfig(batch_size=4, epochs=3, seed=1),
+        TrainConfig(batch_size=4, epochs=3, seed=2, weights=(("arg_x", 0.5),)),
+        TrainConfig(batch_size=4, epochs=3, seed=7, monitor="all"),
+    ]
+    for k, c in enumerate(cfgs):
+        train(ds, tmp_path / f"alone{k}", mc, c)
+    train_batched(ds, [tmp_path / f"stack{k}" for k in range(3)], mc, cfgs)
+    for k in range(3):
+        _same_run(tmp_path / f"alone{k}", tmp_path / f"stack{k}")
+
+
+def test_a_member_that_stops_leaves_the_others_unchanged(tiny_data: Path, tmp_path: Path) -> None:
+    ds = load(tiny_data)
+    mc = _model(ds)
+    cfgs = [TrainConfig(batch_size=8, epochs=e, seed=s) for s, e in ((3, 1), (4, 4), (5, 2))]
+    for k, c in enumerate(cfgs):
+        train(ds, tmp_path / f"alone{k}", mc, c)
+    summaries = train_batched(ds, [tmp_path / f"stack{k}" for k in range(3)], mc, cfgs)
+    assert [s["epochs"] for s in summaries] == [1, 4, 2]
+    for k in range(3):
+        _same_run(tmp_path / f"alone{k}", tmp_path / f"stack{k}")
+
+
+def test_batched_resume_goes_on_from_runs_cut_at_different_epochs(
+    tiny_data: Path, tmp_path: Path
+) -> None:
+    ds = load(tiny_data)
+    mc = _model(ds)
+    cfgs = [TrainConfig(batch_size=8, epochs=4, seed=s) for s in (1, 2, 3)]
+    for k, c in enumerate(cfgs):
+        train(ds, tmp_path / f"alone{k}", mc, c)
+    cut = [tmp_path / f"cut{k}" for k in range(3)]
+    train(ds, cut[0], mc, cfgs[0], stop_after=1)  # "killed" after one epoch
+    train(ds, cut[1], mc, cfgs[1], stop_after=2)
+    train(ds, cut[2], mc, cfgs[2])  # finished
+    train_batched(ds, cut, mc, cfgs, resume=True)
+    for k in range(3):
+        _same_run(tmp_path / f"alone{k}", cut[k])
+
+
+def test_stacked_lstm_gradients_equal_nn_lstm() -> None:
+    torch.manual_seed(0)
+    nets = [torch.nn.LSTM(5, 8, 1, batch_first=True) for _ in range(3)]
+    x = torch.randn(3, 2, 6, 5)  # (K, B, T, F)
+    stacked = [
+        torch.stack([getattr(n, f"{w}_l0") for n in nets]).detach()
+        for w in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
+    ]
+    stacked = [w.requires_grad_() for w in stacked]
+    out = _StackedLSTMLayer.apply(x.transpose(1, 2).transpose(0, 1), *stacked)  # (T, K, B, U)
+    probe = torch.randn_like(out)
+    (out * probe).sum().backward()
+    for k, n in enumerate(nets):
+        y, _ = n(x[k])
+        torch.testing.assert_close(y.transpose(0, 1), out[:, k], **TOL)
+        (y.transpose(0, 1) * probe[:, k]).sum().backward()
+        for w, s in zip(("weight_ih", "weight_hh", "bias_ih", "bias_hh"), stacked, strict=True):
+            torch.testing.assert_close(getattr(n, f"{w}_l0").grad, s.grad[k], **TOL)
+
+
+def test_members_that_cannot_share_a_stack_are_refused(tiny_data: Path, tmp_path: Path) -> None:
+    ds = load(tiny_data)
+    mc = _model(ds)
+    outs = [tmp_path / "a", tmp_path / "b"]
+    with pytest.raises(NeuroplannerError, match="differ only in"):
+        train_batched(ds, outs, mc, [TrainConfig(lr=1e-3), TrainConfig(lr=1e-2)])
+    with pytest.raises(NeuroplannerError, match="lstm and mlp"):
+        train_batched(ds, outs, replace(mc, core="gru"), [TrainConfig(), TrainConfig(seed=1)])
+    with pytest.raises(NeuroplannerError, match="distinct run directory"):
+        train_batched(ds, [outs[0], outs[0]], mc, [TrainConfig(), TrainConfig(seed=1)])
