@@ -70,6 +70,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=3000, help="dataset size (§4.2.5: 3000)")
     args = ap.parse_args()
     torch.set_num_threads(1)
+    torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))])  # the first optimizer imports for ~3 s
     before = machine()
     ds = generate(GenConfig(p=0.2, seed=1, episodes=args.episodes))
     spec = task_spec(ds.meta)
