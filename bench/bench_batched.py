@@ -20,12 +20,13 @@ from pathlib import Path
 import torch
 
 from neuroplanner.data.dataset import GenConfig, generate
-from neuroplanner.networks.model import ModelConfig
+from neuroplanner.data.spec import TaskSpec
+from neuroplanner.networks.config import Architecture, ModelConfig
 from neuroplanner.timing import Timing, claim, describe, machine
 from neuroplanner.training.batched import train_batched
 from neuroplanner.training.checkpoint import load_tensors
-from neuroplanner.training.tensors import task_spec
-from neuroplanner.training.train import TrainConfig, train
+from neuroplanner.training.config import TrainConfig
+from neuroplanner.training.train import train
 
 TARGET = 3.0
 
@@ -73,8 +74,8 @@ def main() -> None:
     torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))])  # the first optimizer imports for ~3 s
     before = machine()
     ds = generate(GenConfig(p=0.2, seed=1, episodes=args.episodes))
-    spec = task_spec(ds.meta)
-    mc = ModelConfig(spec["n_input"], spec["heads"], core="lstm", layers=3, units=50)
+    arch = Architecture(core="lstm", layers=3, units=50)
+    mc = ModelConfig.build(TaskSpec.of_dataset(ds.meta), arch)
     cfgs = [
         TrainConfig(batch_size=4, epochs=args.epochs, patience=25, seed=s)
         for s in range(1, args.seeds + 1)

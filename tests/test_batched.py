@@ -10,19 +10,20 @@ import pytest
 import torch
 
 from neuroplanner.data.dataset import load
+from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks.model import ModelConfig
+from neuroplanner.networks.config import Architecture, ModelConfig
 from neuroplanner.training.batched import _StackedLSTMLayer, train_batched
 from neuroplanner.training.checkpoint import load_tensors
-from neuroplanner.training.tensors import task_spec
-from neuroplanner.training.train import TrainConfig, train
+from neuroplanner.training.config import TrainConfig
+from neuroplanner.training.train import train
 
 TOL = {"rtol": 1e-4, "atol": 1e-5}
 
 
 def _model(ds, **kw) -> ModelConfig:  # noqa: ANN001
-    spec = task_spec(ds.meta)
-    return ModelConfig(spec["n_input"], spec["heads"], **{"layers": 2, "units": 16, **kw})
+    arch = Architecture(**{"layers": 2, "units": 16, **kw})
+    return ModelConfig.build(TaskSpec.of_dataset(ds.meta), arch)
 
 
 def _same_run(a: Path, b: Path) -> None:

@@ -29,14 +29,16 @@ import numpy as np
 import torch
 
 from neuroplanner.data.dataset import Dataset
+from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json
-from neuroplanner.networks.model import ModelConfig, PlannerNet, n_params
+from neuroplanner.networks.config import Architecture, ModelConfig
+from neuroplanner.networks.model import PlannerNet, n_params
 from neuroplanner.training.checkpoint import BEST, save_checkpoint
-from neuroplanner.training.tensors import Batch, primary_metric, task_spec, to_batch
+from neuroplanner.training.config import TrainConfig
+from neuroplanner.training.tensors import Batch, primary_metric, to_batch
 from neuroplanner.training.train import (
     LAST,
-    TrainConfig,
     _loop_state,
     _lr,
     _model_tensors,
@@ -88,9 +90,9 @@ def train_batched(
     """
     if len(outs) != len(cfgs) or len({str(Path(o)) for o in outs}) != len(outs):
         raise NeuroplannerError("batched training needs one distinct run directory per member")
-    spec = task_spec(ds.meta, view)
-    model_cfg = model_cfg or ModelConfig(spec["n_input"], spec["heads"])
-    model_cfg = replace(model_cfg, n_input=spec["n_input"], heads=spec["heads"])
+    spec = TaskSpec.of_dataset(ds.meta, view)
+    model_cfg = model_cfg or ModelConfig.build(spec, Architecture())
+    model_cfg = replace(model_cfg, n_input=spec.n_input, heads=spec.heads)
     check_batchable(model_cfg, cfgs)
     outs = [Path(o) for o in outs]
     for o in outs:
@@ -132,13 +134,13 @@ class _Member:
 
     @classmethod
     def start(
-        cls, ds: Dataset, out: Path, mc: ModelConfig, cfg: TrainConfig, resume: bool, spec: dict
+        cls, ds: Dataset, out: Path, mc: ModelConfig, cfg: TrainConfig, resume: bool, spec: TaskSpec
     ) -> _Member:
         torch.manual_seed(cfg.seed)  # the same initial weights as a run alone
         net = PlannerNet(mc)
         base_meta = {
             "model": mc.to_dict(),
-            "encoding": spec["encoding"],
+            "encoding": spec.describe(),
             "train": asdict(cfg),
             "data": {
                 "fingerprint": ds.fingerprint,
