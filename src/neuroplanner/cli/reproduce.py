@@ -25,18 +25,47 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", type=Path, required=True, help="directory for data, runs, tables")
     p.add_argument("--jobs", type=int, default=2, help="runs in parallel (default 2)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="train every experiment with K seeds (its own seed s, s+1, ..., batched where the "
+        "network allows) and report mean ± sd, min-max, closed loop pooled over seeds "
+        "(default 1: one run, the table as before)",
+    )
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=["local", "ray"],
+        help="where runs go: local (default: --jobs processes here) or ray (Ray tasks on the "
+        "cluster at --address, or a local Ray instance of --jobs CPUs)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to join, e.g. auto or ray://head:10001 (with --backend ray); --out "
+        "must be on a filesystem every node sees",
+    )
 
 
 def run(a: argparse.Namespace) -> int:
     from neuroplanner.errors import NeuroplannerError
+    from neuroplanner.experiments.backends import Backend
     from neuroplanner.experiments.registry import reproduce
 
     if a.jobs < 1:
         raise NeuroplannerError("--jobs must be at least 1")
     table = reproduce(
-        a.names, a.out, jobs=a.jobs, group=a.group, log=lambda m: print(m, file=sys.stderr)
+        a.names,
+        a.out,
+        jobs=a.jobs,
+        group=a.group,
+        log=lambda m: print(m, file=sys.stderr),
+        seeds=a.seeds,
+        backend=Backend(a.backend, workers=a.jobs, address=a.address),
     )
     print(table)
     tag = a.group or ("custom" if a.names else "thesis")
+    tag += f"-seeds{a.seeds}" if a.seeds > 1 else ""
     print(f"wrote {a.out}/results-{tag}.md and results-{tag}.json")
     return 0

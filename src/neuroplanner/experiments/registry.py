@@ -12,12 +12,12 @@ import hashlib
 import json
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from neuroplanner.data.dataset import GenConfig, generate, is_dataset, load, save
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.experiments.backends import Backend
 from neuroplanner.io import write_json, write_text
 
 
@@ -50,6 +50,22 @@ class Experiment:
         parts = [asdict(self.gen), self.model, self.train]
         blob = json.dumps(parts + ([self.view] if self.view != "flat" else []), sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
+
+    def with_seed(self, seed: int) -> Experiment:
+        """The same experiment trained with another seed (its data unchanged); its own seed
+        gives the experiment itself, so seed ``gen.seed`` reuses the single-seed run."""
+        return self if seed == self.gen.seed else replace(self, train={**self.train, "seed": seed})
+
+    @property
+    def batchable(self) -> bool:
+        """Whether its seeds can train as one batched model (training/batched.py)."""
+        m = self.model
+        return (
+            self.view == "flat"
+            and m.get("core", "lstm") in ("lstm", "mlp")
+            and not m.get("pointer")
+            and not m.get("compare")
+        )
 
     @property
     def eval_key(self) -> str:
@@ -300,7 +316,7 @@ def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
     t0 = time.perf_counter()
     if not (run / "summary.json").exists():
         mc = ModelConfig.build(TaskSpec.of_dataset(ds.meta, e.view), Architecture(**e.model))
-        tc = TrainConfig(**{**DEFAULT_TRAIN, **e.train, "seed": e.gen.seed})
+        tc = TrainConfig(**{**DEFAULT_TRAIN, "seed": e.gen.seed, **e.train})
         train(ds, run, mc, tc, resume=True, view=e.view)
         write_json(run / "train_seconds.json", {"seconds": round(time.perf_counter() - t0, 1)})
     timing = run / "train_seconds.json"
@@ -311,25 +327,59 @@ def _train_run(out: Path, e: Experiment) -> tuple[Path, float]:
     return run, round(sum(r["seconds"] for r in history), 1)
 
 
-def _train_one(job: tuple[str, str]) -> str:
-    out_s, name = job
-    return str(_train_run(Path(out_s), EXPERIMENTS[name])[0])
+def _train_one(job: tuple[str, Experiment, tuple[int, ...]]) -> str:
+    """Train experiment ``e`` with each of ``seeds``: one batched model where it can be.
+
+    Jobs carry the experiment itself, not its name, so a worker that does not share this
+    process's registry (a Ray worker on another node) runs exactly what was asked."""
+    out_s, e, seeds = job
+    out = Path(out_s)
+    variants = [e.with_seed(s) for s in seeds]
+    todo = [v for v in variants if not (out / "runs" / v.run_key / "summary.json").exists()]
+    if len(todo) > 1 and e.batchable:
+        _train_batched(out, todo)
+    return ",".join(str(_train_run(out, v)[0]) for v in variants)
 
 
-def _run_one(job: tuple[str, str]) -> dict:
-    """Evaluate one (already trained) experiment in its own process."""
-    from neuroplanner.evaluation.metrics import evaluate
+def _train_batched(out: Path, variants: list[Experiment]) -> None:
+    """Seeds of one experiment as one batched model; each run's time is its share."""
+    from neuroplanner.data.spec import TaskSpec
+    from neuroplanner.networks.config import Architecture, ModelConfig
+    from neuroplanner.training.batched import train_batched
+    from neuroplanner.training.config import TrainConfig
+
+    e = variants[0]
+    ds = load(_data_dir(out, e.gen))
+    mc = ModelConfig.build(TaskSpec.of_dataset(ds.meta, e.view), Architecture(**e.model))
+    cfgs = [TrainConfig(**{**DEFAULT_TRAIN, "seed": v.gen.seed, **v.train}) for v in variants]
+    runs = [out / "runs" / v.run_key for v in variants]
+    t0 = time.perf_counter()
+    train_batched(ds, runs, mc, cfgs, resume=True, view=e.view)
+    share = round((time.perf_counter() - t0) / len(runs), 1)
+    for run in runs:
+        write_json(run / "train_seconds.json", {"seconds": share, "batched_with": len(runs)})
+
+
+def _run_one(job: tuple[str, Experiment, int]) -> dict:
+    """Evaluate one (already trained) experiment and seed in its own process."""
+    from neuroplanner.evaluation.metrics import evaluate, evaluate_batch
     from neuroplanner.training.checkpoint import load_model
+    from neuroplanner.training.tensors import to_batch
 
-    out_s, name = job
-    out, e = Path(out_s), EXPERIMENTS[name]
+    out_s, base, seed = job
+    out, e = Path(out_s), base.with_seed(seed)
+    name = e.name
     run, seconds = _train_run(out, e)
     cached = run / f"eval-{e.eval_key}.json"
     if cached.exists() and cached.stat().st_mtime > (run / "best.safetensors").stat().st_mtime:
-        return json.loads(cached.read_text())
+        res = json.loads(cached.read_text())
+        if "val" in res or e.view != "flat":
+            return res
     model, meta = load_model(run)
     ds = load(_data_dir(out, e.gen))
     res = evaluate(model, meta, ds if e.view == "flat" else None, long_set=e.view == "flat")
+    if e.view == "flat":  # the split the thesis reports its figures on
+        res["val"] = evaluate_batch(model, meta, to_batch(ds, "val"))
     if e.closed_loop or e.group == "beyond":
         res.update(_online(run, out, e))
     res.update(train_seconds=seconds, run=str(run), best_epoch=meta["epoch"])
@@ -369,38 +419,82 @@ def reproduce(
     jobs: int = 2,
     group: str | None = None,
     log: Callable[[str], None] = print,
+    seeds: int = 1,
+    backend: Backend | None = None,
 ) -> str:
-    """Run the named experiments (default: the ``thesis`` group); write ``results-*.md``."""
+    """Run the named experiments (default: the ``thesis`` group); write ``results-*.md``.
+
+    With ``seeds`` K > 1 every experiment is trained with K seeds (batched where it can be) and
+    tabulated as mean ± sd over them (:mod:`neuroplanner.experiments.stats`). ``backend`` says
+    where the jobs run (default: ``jobs`` local processes).
+    """
     if group is not None and group not in GROUPS:
         raise NeuroplannerError(f"unknown group {group!r}: use one of {list(GROUPS)}")
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise NeuroplannerError(f"unknown experiment {unknown[0]!r}: use {list(EXPERIMENTS)}")
+    if seeds < 1:
+        raise NeuroplannerError(f"--seeds must be at least 1, got {seeds}")
+    backend = backend or Backend("local", workers=jobs)
     chosen = [EXPERIMENTS[n] for n in (names or GROUPS[group or "thesis"])]
+    seed_lists = {e.name: tuple(range(e.gen.seed, e.gen.seed + seeds)) for e in chosen}
     out = Path(out)
     t0 = time.perf_counter()
     for gen in {json.dumps(asdict(e.gen), sort_keys=True): e.gen for e in chosen}.values():
         _ensure_data(out, gen)  # serially: runs that share a dataset must not race to write it
     if any(e.group == "beyond" for e in chosen):
         _ensure_data(out, SECTION_425)
-    # First every distinct run is trained once, then every distinct evaluation is made.
-    runs = {e.run_key: e.name for e in chosen}
-    evals = {e.eval_key: e.name for e in chosen}
+    # First every distinct run is trained once (an experiment's seeds batched together in one
+    # job where they can be, else one job per seed), then every distinct evaluation is made.
+    train_jobs: dict[tuple, tuple[str, Experiment, tuple[int, ...]]] = {}
+    for e in chosen:
+        parts = [seed_lists[e.name]] if e.batchable else [(s,) for s in seed_lists[e.name]]
+        for part in parts:
+            key = tuple(e.with_seed(s).run_key for s in part)
+            train_jobs.setdefault(key, (str(out), e, part))
+    evals: dict[str, tuple[str, Experiment, int]] = {}
+    for e in chosen:
+        for s in seed_lists[e.name]:
+            evals.setdefault(e.with_seed(s).eval_key, (str(out), e, s))
+    for job, runs in zip(
+        train_jobs.values(), backend.map(_train_one, list(train_jobs.values())), strict=True
+    ):
+        log(f"trained {job[1].name} seeds {','.join(map(str, job[2]))} -> {runs}")
     results: dict[str, dict] = {}
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        for name, run in zip(
-            runs.values(), pool.map(_train_one, [(str(out), n) for n in runs.values()]), strict=True
-        ):
-            log(f"trained {name} -> {run}")
-        for name, res in zip(
-            evals.values(), pool.map(_run_one, [(str(out), n) for n in evals.values()]), strict=True
-        ):
-            results[EXPERIMENTS[name].eval_key] = res
-            log(
-                f"evaluated {name} ({EXPERIMENTS[name].run_key}), trained in "
-                f"{res['train_seconds']} s"
-            )
+    for job, res in zip(evals.values(), backend.map(_run_one, list(evals.values())), strict=True):
+        results[job[1].with_seed(job[2]).eval_key] = res
+        log(f"evaluated {job[1].name} seed {job[2]}, trained in {res['train_seconds']} s")
     total = time.perf_counter() - t0
+    tag = group or ("custom" if names else "thesis")
+    wide = any(e.group == "beyond" for e in chosen)
+    by_seed = {
+        (e.name, s): results[e.with_seed(s).eval_key] for e in chosen for s in seed_lists[e.name]
+    }
+    if seeds > 1:
+        from neuroplanner.experiments import stats
+
+        rows = stats.aggregate(chosen, by_seed, seed_lists)
+        table = stats.markdown(rows, total, wide)
+        tag = f"{tag}-seeds{seeds}"
+    else:
+        rows = _rows(chosen, results)
+        table = _markdown(rows, total, wide)
+    _plot_closed_loop(chosen, results, out / f"success-{tag}.png")
+    write_text(out / f"results-{tag}.md", table)
+    write_json(
+        out / f"results-{tag}.json",
+        {
+            "rows": rows,
+            "seeds": seed_lists,
+            "total_seconds": round(total, 1),
+            "runs": {f"{n}/seed{s}": r for (n, s), r in by_seed.items()},
+        },
+    )
+    return table
+
+
+def _rows(chosen: list[Experiment], results: dict[str, dict]) -> list[dict]:
+    """One row per (experiment, metric) of a single-seed reproduction."""
     rows = []
     for e in chosen:
         res = results[e.eval_key]
@@ -418,15 +512,7 @@ def reproduce(
                     "epoch": res["best_epoch"],
                 }
             )
-    tag = group or ("custom" if names else "thesis")
-    _plot_closed_loop(chosen, results, out / f"success-{tag}.png")
-    table = _markdown(rows, total, wide=any(e.group == "beyond" for e in chosen))
-    write_text(out / f"results-{tag}.md", table)
-    write_json(
-        out / f"results-{tag}.json",
-        {"rows": rows, "total_seconds": round(total, 1), "runs": results},
-    )
-    return table
+    return rows
 
 
 def _plot_closed_loop(chosen: list[Experiment], results: dict[str, dict], path: Path) -> None:
