@@ -60,7 +60,7 @@ class Timing:
     def __str__(self) -> str:
         u = self.unit
         return (
-            f"median {_round(self.median)} {u} (min {_round(self.low)}, max {_round(self.high)}, "
+            f"median {self.median:.4g} {u} (min {self.low:.4g}, max {self.high:.4g}, "
             f"{len(self.samples)} runs)"
         )
 
@@ -71,7 +71,7 @@ def claim(what: str, t: Timing, target: float) -> str:
     if len(t.samples) < MIN_RUNS:
         return f"{what} {sign} {target} {t.unit}: not claimed ({len(t.samples)} runs < {MIN_RUNS})"
     verdict = "met" if t.meets(target) else "NOT met"
-    return f"{what} {sign} {target} {t.unit}: {verdict} (worst run {_round(t.worst)}, {t})"
+    return f"{what} {sign} {target} {t.unit}: {verdict} (worst run {t.worst:.4g}; {t})"
 
 
 def repeat(
