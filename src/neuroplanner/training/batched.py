@@ -236,7 +236,7 @@ class _Stack:
 
     # --- forward ------------------------------------------------------------------------------
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Inputs (T, K, B, F) -> per head (T, K, B, size)."""
+        """Inputs (T, K, B, F) -> per head (K, T, B, size), member-major for the losses."""
         p, mc = self.params, self.mc
         if mc.memory:
             x = torch.cat([x, x[:1].expand_as(x)], -1)
@@ -254,9 +254,14 @@ class _Stack:
             for i in range(mc.layers):
                 w, b = p[f"core.{2 * i}.weight"], p[f"core.{2 * i}.bias"]
                 h = torch.relu(kmm(h, w) + b[None, :, None])
+        n_t, k, b, u = h.shape
+        flat = h.transpose(0, 1).reshape(k, n_t * b, u)  # (K, T*B, U)
         return {
-            hd.name: kmm(h, p[f"heads.{hd.name}.weight"])
-            + p[f"heads.{hd.name}.bias"][None, :, None]
+            hd.name: torch.baddbmm(
+                p[f"heads.{hd.name}.bias"][:, None],
+                flat,
+                p[f"heads.{hd.name}.weight"].transpose(1, 2),
+            ).view(k, n_t, b, -1)
             for hd in mc.heads
         }
 
@@ -266,13 +271,13 @@ class _Stack:
         """Each member's weighted loss (K,), as ``PlannerNet.loss`` computes it alone."""
         per_head = []
         for hd in self.mc.heads:
-            m = mk[hd.name].to(out[hd.name].dtype)  # (T, K, B)
+            m = mk[hd.name].to(out[hd.name].dtype)  # (K, T, B)
             if hd.kind == "class":
                 logp = torch.log_softmax(out[hd.name], -1)
                 err = -logp.gather(-1, tg[hd.name][..., None]).squeeze(-1)
             else:
                 err = ((out[hd.name] - tg[hd.name].reshape(out[hd.name].shape)) ** 2).mean(-1)
-            per_head.append((err * m).sum((0, 2)) / m.sum((0, 2)).clamp(min=1))
+            per_head.append((err * m).sum((1, 2)) / m.sum((1, 2)).clamp(min=1))
         return (torch.stack(per_head, -1) * self.weights).sum(-1)
 
     @torch.no_grad()
@@ -295,23 +300,20 @@ class _Stack:
             x = data.x[idx, :t].transpose(0, 1)[:, None].expand(-1, k, -1, -1)  # (T, K, B, F)
             out = self.forward(x)
             for hd in heads:
-                m = data.masks[hd.name][idx, :t].transpose(0, 1)[:, None]  # (T, 1, B)
+                m = data.masks[hd.name][idx, :t].transpose(0, 1)[None]  # (1, T, B)
                 n = float(m.sum())
                 if n == 0:
                     continue
-                tg = (
-                    data.targets[hd.name][idx, :t]
-                    .transpose(0, 1)[:, None]
-                    .expand(-1, k, -1, *data.targets[hd.name].shape[2:])
-                )
+                one = data.targets[hd.name][idx, :t].transpose(0, 1)[None]  # (1, T, B, ...)
+                tg = one.expand(k, *one.shape[1:])
                 o = out[hd.name]
                 if hd.kind == "class":
                     err = -torch.log_softmax(o, -1).gather(-1, tg[..., None]).squeeze(-1)
                     ok = (o.argmax(-1) == tg) & m
-                    sums[f"{hd.name}_acc"] = sums.get(f"{hd.name}_acc", 0) + ok.sum((0, 2))
+                    sums[f"{hd.name}_acc"] = sums.get(f"{hd.name}_acc", 0) + ok.sum((1, 2))
                 else:
                     err = ((o - tg.reshape(o.shape)) ** 2).mean(-1)
-                sums[f"{hd.name}_loss"] = sums.get(f"{hd.name}_loss", 0) + (err * m).sum((0, 2))
+                sums[f"{hd.name}_loss"] = sums.get(f"{hd.name}_loss", 0) + (err * m).sum((1, 2))
                 counts[hd.name] = counts.get(hd.name, 0.0) + n
         keys = sorted(sums, key=lambda key: _metric_order(heads, key))
         return [
@@ -353,8 +355,8 @@ class _Stack:
             idx = torch.from_numpy(orders[:, lo : lo + cfg.batch_size])  # (K, B)
             t = int(steps[idx].max())  # the longest episode among every member's batch
             x = data.x[idx][:, :, :t].permute(2, 0, 1, 3)  # (T, K, B, F)
-            tg = {k: v[idx][:, :, :t].movedim(2, 0) for k, v in data.targets.items()}
-            mk = {k: v[idx][:, :, :t].movedim(2, 0) for k, v in data.masks.items()}
+            tg = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.targets.items()}  # (K,T,B)
+            mk = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.masks.items()}
             loss = self.losses(self.forward(x.contiguous()), tg, mk)
             self.opt.zero_grad(set_to_none=True)
             loss.sum().backward()  # members share no parameters: each gets its own gradient
@@ -493,11 +495,11 @@ class _StackedLSTMLayer(torch.autograd.Function):
         i, f, g, o = gates.split(u, -1)
         tc = torch.tanh(cells)
         c_prev = torch.cat([cells.new_zeros(1, k, b, u), cells[:-1]])
-        slope = gates * (1 - gates)  # sigmoid' on i, f, o
-        slope[..., 2 * u : 3 * u] = 1 - g * g  # tanh' on g
+        slope = torch.addcmul(gates, gates, gates, value=-1)  # sigmoid' = a - a^2 on i, f, o
+        slope[..., 2 * u : 3 * u].add_(1).sub_(g)  # tanh' = 1 - g^2 on g
         # dz = [dc*g, dc*c_prev, dc*i, dh*tc] * slope: all but dc and dh is known before the loop
         coef = torch.cat([g, c_prev, i, tc], -1) * slope
-        o_dtc = o * (1 - tc * tc)
+        o_dtc = torch.addcmul(o, o * tc, tc, value=-1)  # o * tanh'(c)
         dz = torch.empty_like(gates)
         _backward_steps_c(d_hs.contiguous(), o_dtc, coef, f, w_hh, dz)
         h_prev = torch.cat([hs.new_zeros(1, k, b, u), hs[:-1]])
