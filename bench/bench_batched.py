@@ -35,7 +35,7 @@ def _clocks() -> tuple[float, float]:
     return time.perf_counter(), time.process_time()
 
 
-def _one_run(ds, mc: ModelConfig, cfgs: list[TrainConfig], work: Path) -> dict:  # noqa: ANN001
+def _one_run(ds, mc: ModelConfig, cfgs: list[TrainConfig], work: Path) -> dict:
     w0, c0 = _clocks()
     train_batched(ds, [work / f"batched-{c.seed}" for c in cfgs], mc, cfgs)
     w1, c1 = _clocks()

@@ -14,7 +14,9 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -42,7 +44,7 @@ def _observations(n: int, seed: int = 0) -> list[tuple[np.ndarray, object, objec
     return out
 
 
-def _time(fn, items, repeat: int = 1) -> np.ndarray:  # noqa: ANN001
+def _time(fn: Callable[[Any], object], items: Sequence[Any], repeat: int = 1) -> np.ndarray:
     ts = []
     for _ in range(repeat):
         for it in items:
@@ -52,7 +54,7 @@ def _time(fn, items, repeat: int = 1) -> np.ndarray:  # noqa: ANN001
     return np.asarray(ts) / 1e3  # microseconds
 
 
-def _planners(args: argparse.Namespace, obs: list) -> dict[str, tuple]:  # noqa: ANN001
+def _planners(args: argparse.Namespace, obs: list) -> dict[str, tuple]:
     """Name -> (decision function, the items it is timed on), set up once."""
     out: dict[str, tuple] = {}
     planner = load_planner(args.run)
@@ -121,7 +123,8 @@ def main() -> None:
     obs = _observations(args.decisions)
     planners = _planners(args, obs)
     big = load_planner(args.run, batch=1024)
-    rows = np.stack([o[0] for o in obs[:1024]])
+    env = CubeSwap()
+    rows = np.stack([env.reset(seed=i)[0] for i in range(1024)])  # 1024 episodes' first steps
     medians: dict[str, list[float]] = {k: [] for k in planners}
     p99: dict[str, list[float]] = {k: [] for k in planners}
     speed, speedup = [], []
@@ -132,6 +135,7 @@ def main() -> None:
             p99[name].append(float(np.percentile(us, 99)))
         t = time.perf_counter()
         for _ in range(20):
+            big.reset()  # a first observation is only valid right after reset()
             big.act_batch(rows)
         speed.append(20 * 1024 / (time.perf_counter() - t))
         if PYPERPLAN in medians:

@@ -21,7 +21,7 @@ from neuroplanner.training.train import train
 TOL = {"rtol": 1e-4, "atol": 1e-5}
 
 
-def _model(ds, **kw) -> ModelConfig:  # noqa: ANN001
+def _model(ds, **kw) -> ModelConfig:
     arch = Architecture(**{"layers": 2, "units": 16, **kw})
     return ModelConfig.build(TaskSpec.of_dataset(ds.meta), arch)
 

@@ -203,13 +203,16 @@ def test_done_only_when_solved() -> None:
     assert R.expert_action(d, task, State(task.goal)) == DONE
 
 
-@pytest.mark.parametrize("continuous", [False, True])
-@pytest.mark.parametrize(("n", "grid"), [(1, 3), (4, 3), (8, 4), (8, 10), (16, 10), (40, 8)])
+SIZES = [(1, 3), (4, 3), (8, 4), (8, 10), (16, 10), (40, 8)]
+
+
+@pytest.mark.parametrize(
+    ("n", "grid", "continuous"),
+    [(n, g, False) for n, g in SIZES] + [(n, g, True) for n, g in SIZES if 4 * n <= g * g],
+)  # the continuous table is kept far from jammed: random placements need room
 def test_expert_reaches_the_goal_under_failures_and_disturbances(
     n: int, grid: int, continuous: bool
 ) -> None:
-    if continuous and n * 4 > grid * grid:  # keep the continuous table far from jammed
-        pytest.skip("too dense for random continuous placements")
     env = RearrangeEnv(n, grid, p=0.45, q=0.05, continuous=continuous, max_steps=60 * n + 200)
     pol = ExpertPolicy(env.domain)
     for seed in range(12):
@@ -265,3 +268,21 @@ def test_continuous_parking_points_are_free_and_block_no_goal() -> None:
             assert a.target is not None and d.is_free(s, a.target)
         a = R.expert_action(d, task, s)
         assert d.applicable(s, a)
+
+
+def test_continuous_goal_blocked_by_a_cube_already_on_its_own_goal() -> None:
+    # B sits within tolerance of its goal, yet close enough to A's goal to block it
+    d = Domain(10, continuous=True)
+    task = Task(start=((0.1, 0.1), (0.524, 0.5)), goal=((0.62, 0.5), (0.5, 0.5)), temp=(0.9, 0.9))
+    R.check_task(d, task)
+    s = task.initial_state
+    assert R.at_goal(d, task, s, 1) and R.structure(d, task, s).blockers == {0: (1,)}
+    ep = run_episode(ExpertPolicy(d), RearrangeEnv(2, 10, continuous=True), 0, task=task)
+    assert [str(a) for a in ep.actions] == [
+        "PickB()",
+        "Place(0.500,0.500)",
+        "PickA()",
+        "Place(0.620,0.500)",
+        "Done()",
+    ]
+    assert ep.success and R.optimal_cost(d, task, s) == 4

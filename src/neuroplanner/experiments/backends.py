@@ -84,7 +84,7 @@ def _shm_free() -> int:
         return 0
 
 
-def _import_ray():  # noqa: ANN202 - the ray module
+def _import_ray():
     try:
         import ray
     except ImportError:

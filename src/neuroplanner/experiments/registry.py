@@ -14,11 +14,19 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
-from neuroplanner.data.dataset import GenConfig, generate, is_dataset, load, save
+from neuroplanner.data.dataset import (
+    FORMAT_VERSION,
+    GenConfig,
+    format_version,
+    generate,
+    load,
+    save,
+)
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.experiments.backends import Backend
-from neuroplanner.io import write_json, write_text
+from neuroplanner.io import check_out_dir, write_json, write_text
 
 
 @dataclass(frozen=True)
@@ -100,7 +108,7 @@ ACT = "action acc. (test, %)"
 ARGS = "args acc. all steps (test, %)"
 CELL = "args within one cell (test, %)"
 CLOSED = "closed-loop success p 0.2 (%)"
-ECHO_GEN = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
+ECHO_GEN: dict[str, Any] = {"episodes": 3000, "maxlen": 20, "delay": 3, "seed": 1}
 ECHO_TRAIN = {"epochs": 20, "batch_size": 16}
 
 
@@ -299,7 +307,7 @@ def _data_dir(out: Path, gen: GenConfig) -> Path:
 
 def _ensure_data(out: Path, gen: GenConfig) -> Path:
     path = _data_dir(out, gen)
-    if not is_dataset(path):
+    if format_version(path) != FORMAT_VERSION:  # absent, or an older format: same bytes again
         save(generate(gen), path, overwrite=True)
     return path
 
@@ -438,7 +446,7 @@ def reproduce(
     backend = backend or Backend("local", workers=jobs)
     chosen = [EXPERIMENTS[n] for n in (names or GROUPS[group or "thesis"])]
     seed_lists = {e.name: tuple(range(e.gen.seed, e.gen.seed + seeds)) for e in chosen}
-    out = Path(out)
+    out = check_out_dir(out)
     t0 = time.perf_counter()
     for gen in {json.dumps(asdict(e.gen), sort_keys=True): e.gen for e in chosen}.values():
         _ensure_data(out, gen)  # serially: runs that share a dataset must not race to write it

@@ -451,7 +451,7 @@ def _compiled(fn: Callable) -> Callable:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)  # deprecated, still the fastest
             return torch.jit.script(fn)
-    except Exception:  # noqa: BLE001 - any failure: the Python loop is correct, only slower
+    except Exception:
         return fn
 
 
@@ -470,7 +470,7 @@ class _StackedLSTMLayer(torch.autograd.Function):
 
     @staticmethod
     def forward(  # type: ignore[override]
-        ctx,  # noqa: ANN001
+        ctx,
         x: torch.Tensor,  # (T, K, B, F)
         w_ih: torch.Tensor,  # (K, 4U, F)
         w_hh: torch.Tensor,  # (K, 4U, U)
@@ -488,7 +488,7 @@ class _StackedLSTMLayer(torch.autograd.Function):
         return hs
 
     @staticmethod
-    def backward(ctx, d_hs: torch.Tensor):  # type: ignore[override]  # noqa: ANN001, ANN205
+    def backward(ctx, d_hs: torch.Tensor):  # type: ignore[override]
         x, w_ih, w_hh, gates, cells, hs = ctx.saved_tensors
         n_t, k, b, u4 = gates.shape
         u = u4 // 4
