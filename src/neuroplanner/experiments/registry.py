@@ -464,14 +464,14 @@ def reproduce(
     for e in chosen:
         for s in seed_lists[e.name]:
             evals.setdefault(e.with_seed(s).eval_key, (str(out), e, s))
-    for job, runs in zip(
+    for tjob, runs in zip(
         train_jobs.values(), backend.map(_train_one, list(train_jobs.values())), strict=True
     ):
-        log(f"trained {job[1].name} seeds {','.join(map(str, job[2]))} -> {runs}")
+        log(f"trained {tjob[1].name} seeds {','.join(map(str, tjob[2]))} -> {runs}")
     results: dict[str, dict] = {}
-    for job, res in zip(evals.values(), backend.map(_run_one, list(evals.values())), strict=True):
-        results[job[1].with_seed(job[2]).eval_key] = res
-        log(f"evaluated {job[1].name} seed {job[2]}, trained in {res['train_seconds']} s")
+    for ejob, res in zip(evals.values(), backend.map(_run_one, list(evals.values())), strict=True):
+        results[ejob[1].with_seed(ejob[2]).eval_key] = res
+        log(f"evaluated {ejob[1].name} seed {ejob[2]}, trained in {res['train_seconds']} s")
     total = time.perf_counter() - t0
     tag = group or ("custom" if names else "thesis")
     wide = any(e.group == "beyond" for e in chosen)

@@ -254,14 +254,14 @@ class _Stack:
             for i in range(mc.layers):
                 w, b = p[f"core.{2 * i}.weight"], p[f"core.{2 * i}.bias"]
                 h = torch.relu(kmm(h, w) + b[None, :, None])
-        n_t, k, b, u = h.shape
-        flat = h.transpose(0, 1).reshape(k, n_t * b, u)  # (K, T*B, U)
+        n_t, k, n_b, u = h.shape
+        flat = h.transpose(0, 1).reshape(k, n_t * n_b, u)  # (K, T*B, U)
         return {
             hd.name: torch.baddbmm(
                 p[f"heads.{hd.name}.bias"][:, None],
                 flat,
                 p[f"heads.{hd.name}.weight"].transpose(1, 2),
-            ).view(k, n_t, b, -1)
+            ).view(k, n_t, n_b, -1)
             for hd in mc.heads
         }
 
@@ -469,7 +469,7 @@ class _StackedLSTMLayer(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(  # type: ignore[override]
+    def forward(
         ctx,
         x: torch.Tensor,  # (T, K, B, F)
         w_ih: torch.Tensor,  # (K, 4U, F)
@@ -488,7 +488,7 @@ class _StackedLSTMLayer(torch.autograd.Function):
         return hs
 
     @staticmethod
-    def backward(ctx, d_hs: torch.Tensor):  # type: ignore[override]
+    def backward(ctx, d_hs: torch.Tensor):
         x, w_ih, w_hh, gates, cells, hs = ctx.saved_tensors
         n_t, k, b, u4 = gates.shape
         u = u4 // 4
