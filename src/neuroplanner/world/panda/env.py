@@ -1,0 +1,310 @@
+"""``PandaSwap``: the swap task on a simulated Franka Panda, behind CubeSwap's interface.
+
+Same observation (the compact vector of cube cells, gripper bit, temp cell at reset) and
+action (primitive class plus target cell) as :class:`~neuroplanner.world.env.CubeSwap`, so
+every planner and baseline drives it unchanged; what differs is what happens in between.
+A primitive is executed as arm motions in PyBullet (``primitives.py``), and the next
+observation is what perception reads back (``perception.py``). The failure model decides only
+*whether* a primitive is perturbed (``p``, or any script or stress rule); the physics decides
+the outcome: a pick with a lateral offset may still grasp, slip or miss; a cube dropped in
+transport lands where it lands; a place released too high may bounce off its cell.
+
+Before executing, the motion planner checks the command (``feasibility.py``); an infeasible
+command is not executed and comes back in ``info["infeasible"]``. A cube that falls off the
+table ends the episode (``terminated``, not solved): nothing can pick it up again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import (
+    AttemptTracker,
+    Pos,
+    Primitive,
+    State,
+    Task,
+    random_swap_task,
+)
+from neuroplanner.world.env import CubeSwap
+from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
+from neuroplanner.world.panda.perception import CubeReport, Status, perceive, settled_on, to_state
+from neuroplanner.world.panda.primitives import (
+    Arm,
+    MotionConfig,
+    Perturbation,
+    Plan,
+    execute_pick,
+    execute_place,
+)
+from neuroplanner.world.panda.scene import Scene, SceneConfig, shared_scene
+
+
+@dataclass(frozen=True)
+class PerturbConfig:
+    """What a perturbed primitive does (one kind drawn uniformly per perturbed attempt)."""
+
+    pick_kinds: tuple[str, ...] = ("offset",)
+    place_kinds: tuple[str, ...] = ("drop", "high")
+    offset: tuple[float, float] = (0.01, 0.03)  # m, grasp offset magnitude (random direction)
+    drop_at: tuple[float, float] = (0.15, 0.95)  # fraction of the transport move
+    release_height: tuple[float, float] = (0.04, 0.14)  # m above a normal release
+
+
+class PandaSwap(CubeSwap):
+    """Swap two cubes with a simulated Panda; CubeSwap's spaces, ``Done`` ends the episode.
+
+    ``info`` adds ``outcome`` (what perception saw after the primitive), ``perturbation``
+    (its kind, or ``None``), ``infeasible`` (the motion planner's reason, or ``None``),
+    ``reports`` (per-cube :class:`CubeReport`) and ``lost`` (a cube fell off the table).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        grid: int = 10,
+        continuous: bool = False,
+        p: float = 0.2,
+        max_steps: int = 1000,
+        render_mode: str | None = None,
+        strict: bool = False,
+        obstacles: int = 0,
+        obstacle_on_temp: bool = False,
+        scene: SceneConfig | None = None,
+        motion: MotionConfig = MotionConfig(),
+        perturb: PerturbConfig = PerturbConfig(),
+    ) -> None:
+        if continuous:
+            raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
+        super().__init__(grid, False, p, max_steps, None, strict)
+        self.render_mode = render_mode
+        cfg = scene or SceneConfig(grid=grid)
+        if cfg.grid != grid:
+            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
+        if obstacles + obstacle_on_temp > cfg.max_obstacles:
+            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
+        self.cfg, self.motion, self.perturb = cfg, motion, perturb
+        self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
+        self.scene: Scene = shared_scene(cfg, 2)
+        self.planner = motion_planner(cfg, 2, motion)
+        self._snap: int | None = None
+
+    # --- gymnasium API -------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells)."""
+        super(CubeSwap, self).reset(seed=seed)
+        options = options or {}
+        self.task = options.get("task") or random_swap_task(self.domain, self.np_random)
+        self.failures = options.get("failures") or self.default_failures
+        self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(self.task))
+        self.tracker = AttemptTracker()
+        self.t = 0
+        self.primitive_failures = 0
+        self.infeasible_commands = 0
+        self.lost = False
+        self.grip = self.motion.open_width
+        s = self.scene
+        s.layout(self.task.start, self.obstacles)
+        Arm(s, self.motion).hold()
+        s.step(5)
+        self.reports = perceive(s)
+        self.state = to_state(self.reports)
+        self._save()
+        info = {"solved": False, "failed": False, "obstacles": self.obstacles}
+        return self._obs(first=True), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        act = self.to_action(action)
+        info: dict[str, Any] = {
+            "failed": False, "inapplicable": None, "infeasible": None, "action": act,
+            "perturbation": None, "outcome": None,
+        }
+        terminated = False
+        if act.kind is Primitive.DONE:
+            terminated = True
+        elif not self.domain.applicable(self.state, act):
+            if self.strict:
+                self.domain.check(self.state, act)
+            failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
+            info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+        else:
+            self._execute(act, info)
+            terminated = self.lost
+        self.t += 1
+        solved = self.solved()
+        info["solved"] = solved
+        info["lost"] = self.lost
+        info["reports"] = self.reports
+        truncated = not terminated and self.t >= self.max_steps
+        reward = 1.0 if act.kind is Primitive.DONE and solved else 0.0
+        return self._obs(first=False), reward, terminated, truncated, info
+
+    def solved(self) -> bool:
+        """Every cube rests flat on its goal cell and the hand is empty."""
+        assert self.task is not None
+        return all(
+            settled_on(r, g) for r, g in zip(self.reports, self.task.goal, strict=True)
+        )
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        from neuroplanner.world.panda.camera import snapshot
+
+        self._restore()
+        return snapshot(self.scene)
+
+    def close(self) -> None:
+        if self._snap is not None and self.scene.pb.isConnected(self.scene.cid):
+            self.scene.forget(self._snap)
+        self._snap = None
+
+    # --- execution -------------------------------------------------------------------------------
+    def _execute(self, act: Any, info: dict[str, Any]) -> None:
+        att = self.tracker.next(self.t, act)
+        perturbed = self.failures.fails(att, self.np_random)
+        pert = self._draw(act.kind) if perturbed else None
+        info["perturbation"] = pert.kind if pert else None
+        before = self.state
+        self._restore()
+        arm = Arm(self.scene, self.motion)
+        arm.finger_target = self.grip
+        arm.hold()
+        plan = self._plan(act, arm, pert)
+        if isinstance(plan, Infeasible):
+            info["infeasible"] = str(plan)
+            self.infeasible_commands += 1
+            self.tracker.record(att, True)
+            return
+        if act.kind is Primitive.PICK:
+            execute_pick(arm, plan)
+        else:
+            drop = pert.drop_at if pert is not None and pert.kind == "drop" else None
+            execute_place(arm, plan, drop_at=drop)
+        self.grip = arm.finger_target
+        self.reports = perceive(self.scene)
+        self.state = to_state(self.reports)
+        self._save()
+        fail, outcome = self._judge(act, before)
+        self.tracker.record(att, fail)
+        self.primitive_failures += fail
+        self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
+        info["failed"], info["outcome"] = fail, outcome
+
+    def _plan(self, act: Any, arm: Arm, pert: Perturbation | None) -> Plan | Infeasible:
+        s, mp, q = self.scene, self.planner, self.scene.arm_q()
+        if act.kind is Primitive.PICK:
+            shift = pert.offset if pert is not None and pert.kind == "offset" else (0.0, 0.0)
+            plan = mp.plan_pick(s, act.cube, q)
+            if isinstance(plan, Plan) and shift != (0.0, 0.0):
+                # feasible as commanded; the perturbed motion aims beside the cube
+                off = mp.plan_pick(s, act.cube, q, shift=shift)
+                plan = off if isinstance(off, Plan) else plan
+            return plan
+        held = self.state.held
+        assert held is not None and act.target is not None
+        plan = mp.plan_place(s, held, act.target, arm.ee(), arm.hand_yaw(), q)
+        if isinstance(plan, Plan) and pert is not None and pert.kind == "high":
+            high = mp.plan_place(
+                s, held, act.target, arm.ee(), arm.hand_yaw(), q, height=pert.release_height
+            )
+            plan = high if isinstance(high, Plan) else plan
+        return plan
+
+    def _judge(self, act: Any, before: State) -> tuple[bool, str]:
+        """Did the primitive do what was asked? And what did perception see after it?"""
+        if act.kind is Primitive.PICK:
+            r = self.reports[act.cube]
+            if r.status is Status.HELD:
+                return False, "held"
+            p = before.positions[act.cube]
+            same = p is not None and r.cell == (int(p[0]), int(p[1]))
+            return True, "missed" if same and r.status is Status.ON_CELL else f"moved, {r.status}"
+        assert before.held is not None
+        r = self.reports[before.held]
+        assert act.target is not None
+        if settled_on(r, act.target):
+            return False, "on target" if r.status is Status.ON_CELL else "on target, off-centre"
+        if r.status is Status.HELD:
+            return True, "still held"
+        where = "other cell" if r.status is Status.ON_CELL else str(r.status)
+        return True, f"dropped, {where}"
+
+    def _draw(self, kind: Primitive) -> Perturbation:
+        rng, pc = self.np_random, self.perturb
+        kinds = pc.pick_kinds if kind is Primitive.PICK else pc.place_kinds
+        k = kinds[int(rng.integers(len(kinds)))]
+        if k == "offset":
+            ang = rng.uniform(0, 2 * np.pi)
+            mag = rng.uniform(*pc.offset)
+            return Perturbation("offset", offset=(mag * np.cos(ang), mag * np.sin(ang)))
+        if k == "drop":
+            return Perturbation("drop", drop_at=float(rng.uniform(*pc.drop_at)))
+        return Perturbation("high", release_height=float(rng.uniform(*pc.release_height)))
+
+    def _random_obstacles(self, task: Task) -> list[tuple[int, int]]:
+        cells: list[tuple[int, int]] = []
+        taken = {(int(x), int(y)) for x, y in task.start}
+        if self.obstacle_on_temp:
+            cells.append((int(task.temp[0]), int(task.temp[1])))
+        taken.add((int(task.temp[0]), int(task.temp[1])))
+        g = self.domain.grid
+        while len(cells) < self.n_obstacles + self.obstacle_on_temp:
+            c = (int(self.np_random.integers(g)), int(self.np_random.integers(g)))
+            if c not in taken and c not in cells:
+                cells.append(c)
+        return cells
+
+    # --- saved state -----------------------------------------------------------------------------
+    def _save(self) -> None:
+        old = self._snap
+        self._snap = self.scene.save()
+        if old is not None:
+            self.scene.forget(old)
+
+    def _restore(self) -> None:
+        if self._snap is None:
+            raise NeuroplannerError("PandaSwap: call reset() before step()")
+        self.scene.restore(self._snap)
+
+    # --- feedback --------------------------------------------------------------------------------
+    def place_feasible(self, cell: Pos) -> Infeasible | None:
+        """Whether a cube could be set down on ``cell`` now (the motion planner's check for a
+        cube held as a fresh grasp would hold it): ``None`` if so, else the reason."""
+        self._restore()
+        s, mp = self.scene, self.planner
+        g = self.domain.grid
+        if not (0 <= cell[0] < g and 0 <= cell[1] < g):
+            return Infeasible(f"unreachable: cell {cell} is not on the grid")
+        hits = _cell_hits(self, cell)
+        if hits:
+            return Infeasible(f"collision: the cell is taken by {hits[0]}")
+        x, y = s.cell_xy(cell)
+        plan = mp._plan((x, y), self.cfg.cube / 2 + self.motion.release_gap, [0.0, np.pi / 2],
+                        s.arm_q(), ignore=None)
+        return plan if isinstance(plan, Infeasible) else None
+
+    def infeasible_cells(self) -> np.ndarray:
+        """(G, G) bool: cells where no cube can be placed now (obstacle, cube, unreachable,
+        or the hand would collide). Slow (a plan per cell): for feedback at reset."""
+        g = self.domain.grid
+        return np.array(
+            [[self.place_feasible((float(i), float(j))) is not None for j in range(g)]
+             for i in range(g)]
+        )
+
+
+def _cell_hits(env: PandaSwap, cell: Pos) -> list[str]:
+    env.planner.sync(env.scene)
+    return env.planner.free_cell(env.scene.cell_xy(cell), ignore=None)
+
+
+def reports_summary(reports: list[CubeReport]) -> str:
+    return ", ".join(f"{'AB'[r.cube]} {r.status} {r.cell}" for r in reports)

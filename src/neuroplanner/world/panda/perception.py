@@ -1,0 +1,110 @@
+"""Perception: the cubes' simulated poses read back into cells, and what is wrong with them.
+
+Each cube is reported at its nearest cell (clamped into the grid, since the planners' inputs
+hold cells only) with a status: ``on cell`` (resting flat, centre within ``tol`` of the cell's
+centre), ``between cells`` (flat on the table, farther off-centre), ``tilted``, ``stacked``
+(resting on another cube or an obstacle), ``off grid`` (on the table, outside the cells),
+``off table`` (fallen to the floor: lost), or ``held`` (in the closed hand, lifted).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from neuroplanner.world.domain import Pos, State
+from neuroplanner.world.panda.scene import FINGERS, Scene
+
+
+class Status(enum.StrEnum):
+    ON_CELL = "on cell"
+    BETWEEN = "between cells"
+    TILTED = "tilted"
+    STACKED = "stacked"
+    OFF_GRID = "off grid"
+    OFF_TABLE = "off table"
+    HELD = "held"
+
+
+FLAT = {Status.ON_CELL, Status.BETWEEN}  # resting flat on the table, on a cell's square
+TILT_DEG = 10.0  # a face within this of horizontal counts as flat
+
+
+@dataclass(frozen=True)
+class CubeReport:
+    """What perception says about one cube."""
+
+    cube: int
+    status: Status
+    cell: tuple[int, int]  # nearest cell, clamped into the grid
+    offset: float  # m, centre from the nearest cell's centre (largest axis)
+    tilt: float  # degrees from the nearest flat orientation
+    xyz: tuple[float, float, float]
+
+
+def tilt_deg(orn: np.ndarray, pb) -> float:  # noqa: ANN001 - the pybullet module
+    """Angle (deg) between world up and the cube's most vertical axis."""
+    m = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+    return math.degrees(math.acos(min(1.0, float(np.abs(m[2]).max()))))
+
+
+def held_by_hand(scene: Scene, cube: int) -> bool:
+    """Both fingers touch the cube and it is off the table."""
+    pb, c = scene.pb, scene.cid
+    body = scene.cubes[cube]
+    touching = all(
+        pb.getContactPoints(scene.robot, body, linkIndexA=f, physicsClientId=c) for f in FINGERS
+    )
+    z = scene.cube_pose(cube)[0][2]
+    return touching and z > scene.cfg.cube * 0.5 + 0.01
+
+
+def report(scene: Scene, cube: int, tol: float | None = None) -> CubeReport:
+    """Classify one cube (``tol``: on-cell tolerance, a quarter cell by default)."""
+    cfg = scene.cfg
+    tol = cfg.cell / 4 if tol is None else tol
+    pos, orn = scene.cube_pose(cube)
+    x, y, z = (float(v) for v in pos)
+    i, j = scene.nearest_cell(x, y)
+    g = cfg.grid
+    cell = (min(max(i, 0), g - 1), min(max(j, 0), g - 1))
+    cx, cy = scene.cell_xy((i, j))
+    off = max(abs(x - cx), abs(y - cy))
+    tilt = tilt_deg(orn, scene.pb)
+    half = cfg.cube / 2
+    if held_by_hand(scene, cube):
+        status = Status.HELD
+    elif z < -0.01 or not scene.on_table(x, y):
+        status = Status.OFF_TABLE
+    elif tilt > TILT_DEG:
+        status = Status.TILTED
+    elif z > half + 0.01:
+        status = Status.STACKED
+    elif not (0 <= i < g and 0 <= j < g):
+        status = Status.OFF_GRID
+    elif off > tol:
+        status = Status.BETWEEN
+    else:
+        status = Status.ON_CELL
+    return CubeReport(cube, status, cell, off, tilt, (x, y, z))
+
+
+def perceive(scene: Scene) -> list[CubeReport]:
+    return [report(scene, i) for i in range(scene.n_cubes)]
+
+
+def to_state(reports: list[CubeReport]) -> State:
+    """The abstract state the planners see: held cube ``None``, the others at their cells."""
+    held = next((r.cube for r in reports if r.status is Status.HELD), None)
+    pos: list[Pos | None] = [
+        None if r.status is Status.HELD else (float(r.cell[0]), float(r.cell[1])) for r in reports
+    ]
+    return State(tuple(pos), held)
+
+
+def settled_on(r: CubeReport, cell: tuple[int, int] | tuple[float, float]) -> bool:
+    """The cube rests flat on the table with its centre on ``cell``'s square."""
+    return r.status in FLAT and r.cell == (int(cell[0]), int(cell[1]))

@@ -1,0 +1,153 @@
+"""``Pick(cube)`` and ``Place(x, y)`` executed as motions of the Panda.
+
+A primitive is a few joint-space waypoints found by inverse kinematics (above the cell at the
+transport height, down at the grasp height), and the arm follows the straight joint-space line
+between them under position control, one target per simulator step (a smoothstep profile, so
+it starts and stops at rest). Pick: open, move above, descend, close, lift. Place: move above
+the cell, descend, open, retreat. A :class:`Perturbation` changes one of these motions (a
+lateral grasp offset, the hand opening in transport, a release too high) and the physics
+decides what follows; nothing here says whether the primitive "failed" (perception does).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from neuroplanner.world.panda.scene import ARM, ARM_FORCE, EE_LINK, FINGERS, HOME, Scene
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Durations (s) and heights (m above the table) of the motions; tuned for speed in
+    ``bench/bench_panda.py`` (shorter moves still grasp and place within tolerance)."""
+
+    transport_z: float = 0.10  # grasp-target height while moving between cells
+    grasp_dz: float = 0.0  # grasp target relative to the cube's centre
+    release_gap: float = 0.004  # cube bottom above the table when the hand opens
+    move_s: float = 0.6  # between cells, at the transport height
+    descend_s: float = 0.3
+    grip_s: float = 0.15
+    lift_s: float = 0.3
+    settle_s: float = 0.1  # after a release, for the cube to come to rest
+    open_width: float = 0.022  # each finger, when open (the cube is 0.03 wide)
+    grip_force: float = 40.0  # N per finger
+    control_every: int = 2  # simulator steps per new joint target
+    position_gain: float = 0.3
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """How one primitive is perturbed: ``offset`` (m, grasp lateral offset in the hand frame:
+    along the finger axis and across it), ``drop_at`` (fraction of the transport move at which
+    the hand opens), ``release_height`` (m above the table where the cube is let go)."""
+
+    kind: str  # "offset" | "drop" | "high"
+    offset: tuple[float, float] = (0.0, 0.0)
+    drop_at: float = 0.5
+    release_height: float = 0.08
+
+
+def top_down(pb, yaw: float) -> tuple[float, ...]:  # noqa: ANN001 - the pybullet module
+    """Quaternion of a hand pointing down, fingers closing along world (-sin yaw, cos yaw)."""
+    return tuple(pb.getQuaternionFromEuler((math.pi, 0.0, yaw)))
+
+
+def grid_yaw(orn: np.ndarray, pb) -> float:  # noqa: ANN001
+    """A cube's yaw folded into (-pi/4, pi/4]: a square is the same every quarter turn."""
+    yaw = pb.getEulerFromQuaternion(orn)[2]
+    return (yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
+
+
+class Arm:
+    """Joint position control of the simulated Panda, one target per control period."""
+
+    def __init__(self, scene: Scene, motion: MotionConfig = MotionConfig()) -> None:
+        self.scene, self.motion, self.pb = scene, motion, scene.pb
+        self.finger_target = motion.open_width
+
+    def hold(self) -> None:
+        """Command the arm to stay where it is (motor targets are not part of a saved state)."""
+        self._command(self.scene.arm_q())
+        self._fingers(self.finger_target)
+
+    def _command(self, q: np.ndarray) -> None:
+        pb, s = self.pb, self.scene
+        pb.setJointMotorControlArray(
+            s.robot, ARM, pb.POSITION_CONTROL, targetPositions=list(q),
+            forces=list(ARM_FORCE), positionGains=[self.motion.position_gain] * 7,
+            physicsClientId=s.cid,
+        )
+
+    def _fingers(self, width: float) -> None:
+        pb, s, f = self.pb, self.scene, self.motion.grip_force
+        self.finger_target = width
+        pb.setJointMotorControlArray(
+            s.robot, FINGERS, pb.POSITION_CONTROL, targetPositions=[width, width],
+            forces=[f, f], physicsClientId=s.cid,
+        )
+
+    def move(self, q_goal: np.ndarray, duration: float, open_at: float | None = None) -> None:
+        """Follow the joint-space line to ``q_goal`` in ``duration`` s; with ``open_at`` the
+        hand opens when that fraction of the motion is done (a transport drop)."""
+        m, dt = self.motion, self.scene.cfg.timestep
+        q0 = self.scene.arm_q()
+        n = max(1, round(duration / dt / m.control_every))
+        for k in range(1, n + 1):
+            s = k / n
+            if open_at is not None and s >= open_at:
+                self._fingers(m.open_width)
+                open_at = None
+            self._command(q0 + (q_goal - q0) * (3 * s * s - 2 * s * s * s))
+            self.scene.step(m.control_every)
+
+    def grip(self, width: float, duration: float) -> None:
+        self._fingers(width)
+        n = max(1, round(duration / self.scene.cfg.timestep))
+        self.scene.step(n)
+
+    def ee(self) -> np.ndarray:
+        st = self.pb.getLinkState(self.scene.robot, EE_LINK, physicsClientId=self.scene.cid)
+        return np.asarray(st[4])
+
+    def hand_yaw(self) -> float:
+        st = self.pb.getLinkState(self.scene.robot, EE_LINK, physicsClientId=self.scene.cid)
+        return float(self.pb.getEulerFromQuaternion(st[5])[2])
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Joint waypoints of one primitive: above the cell, and down at it; ``xy`` and ``yaw``
+    of the hand there (for the collision check and the record)."""
+
+    above: np.ndarray
+    down: np.ndarray
+    xy: tuple[float, float]
+    yaw: float
+    down_z: float
+
+
+def execute_pick(arm: Arm, plan: Plan) -> None:
+    """Open, move above, descend, close, lift (a lateral-offset perturbation is a plan made
+    for a shifted grasp point, see ``feasibility.py``)."""
+    m = arm.motion
+    arm.grip(m.open_width, 0.0)
+    arm.move(plan.above, m.move_s)
+    arm.move(plan.down, m.descend_s)
+    arm.grip(0.0, m.grip_s)
+    arm.move(plan.above, m.lift_s)
+
+
+def execute_place(arm: Arm, plan: Plan, drop_at: float | None = None) -> None:
+    """Move above the cell, descend, open, retreat. With ``drop_at`` the hand opens during
+    the transport move, at that fraction of it, and the cube falls where it falls (the
+    descent is then made with an open hand). A release too high is a plan whose ``down``
+    waypoint is high."""
+    m = arm.motion
+    arm.move(plan.above, m.move_s, open_at=drop_at)
+    arm.move(plan.down, m.descend_s)
+    arm.grip(m.open_width, m.grip_s / 2)
+    arm.move(plan.above, m.lift_s)
+    arm.scene.step(max(1, round(m.settle_s / arm.scene.cfg.timestep)))

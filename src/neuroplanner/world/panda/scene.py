@@ -1,0 +1,232 @@
+"""The Panda tabletop in PyBullet: a table, a G x G grid of cells, cubes, fixed obstacles.
+
+The arm's base stands on the table at the origin, looking along +x; the grid is centred in
+front of it where a top-down grasp reaches every cell (the far corner cells are about 0.76 m
+from the base, inside the Panda's 0.855 m reach). Cell ``(i, j)`` lies at world
+``x = cx + (i - (G-1)/2) * cell``, ``y = cy + (j - (G-1)/2) * cell``, so the abstract world's
+coordinates map one-to-one onto cells on the table.
+
+One physics client serves every environment of a process: an environment keeps its world as
+a saved state (``saveState``) and restores it before each primitive, which is exact (positions,
+velocities and the contact cache), so episodes do not depend on each other and hundreds of
+them fit in the memory of one Panda (a client with a Panda costs about 60 MB).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from neuroplanner.world.panda import require_pybullet
+
+PANDA_URDF = "franka_panda/panda.urdf"
+ARM = tuple(range(7))  # the seven revolute joints
+FINGERS = (9, 10)  # prismatic, 0 (closed) .. 0.04 m each
+EE_LINK = 11  # panda_grasptarget: between the finger pads
+HOME = (0.0, -0.25, 0.0, -2.0, 0.0, 1.8, math.pi / 4)
+ARM_FORCE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # the Panda's joint torque limits, N m
+PARK = (5.0, 5.0, -1.0)  # where unused obstacle bodies wait, far below and away
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Geometry and physics of the scene; every length in metres."""
+
+    grid: int = 10  # cells per side, as the abstract world's G
+    cell: float = 0.05  # cell pitch
+    center: tuple[float, float] = (0.5, 0.0)  # where the grid's centre lies on the table
+    cube: float = 0.03  # cube edge
+    cube_mass: float = 0.05
+    obstacle: float = 0.04  # obstacle footprint edge
+    obstacle_height: float = 0.04
+    max_obstacles: int = 6  # obstacle bodies made up front (unused ones are parked)
+    table: tuple[float, float] = (1.1, 1.0)  # table top extent (x, y), its near edge at x -0.2
+    rim: float = 0.03  # height of the tray rim one cell outside the grid (0: no rim)
+    timestep: float = 1.0 / 240.0  # the simulator's rate
+    solver_iterations: int = 20
+    friction: float = 1.0
+
+    @property
+    def table_x(self) -> tuple[float, float]:
+        return (-0.2, -0.2 + self.table[0])
+
+    @property
+    def table_y(self) -> tuple[float, float]:
+        return (-self.table[1] / 2, self.table[1] / 2)
+
+
+class Scene:
+    """The bodies of one physics client, and the cell <-> world geometry."""
+
+    def __init__(self, cfg: SceneConfig = SceneConfig(), n_cubes: int = 2) -> None:
+        require_pybullet()
+        import pybullet as pb
+        import pybullet_data
+
+        self.cfg, self.n_cubes, self.pb = cfg, n_cubes, pb
+        self.cid = pb.connect(pb.DIRECT)
+        c = self.cid
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
+        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setTimeStep(cfg.timestep, physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            numSolverIterations=cfg.solver_iterations, deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        self.table = self._box(
+            (cfg.table[0] / 2, cfg.table[1] / 2, 0.025),
+            (cfg.table_x[0] + cfg.table[0] / 2, 0.0, -0.025),
+            0.0,
+            (0.75, 0.65, 0.5, 1),
+        )
+        self.rims = self._rims()
+        self.robot = pb.loadURDF(
+            PANDA_URDF, (0, 0, 0), useFixedBase=True,
+            flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=c,
+        )
+        for j in (*ARM, *FINGERS):
+            pb.changeDynamics(self.robot, j, linearDamping=0, angularDamping=0, physicsClientId=c)
+        for j in FINGERS:
+            pb.changeDynamics(self.robot, j, lateralFriction=cfg.friction, physicsClientId=c)
+        # the two fingers move as one (the real hand's mechanism), so a grasp centres the cube
+        gear = pb.createConstraint(
+            self.robot, FINGERS[0], self.robot, FINGERS[1], pb.JOINT_GEAR, (1, 0, 0),
+            (0, 0, 0), (0, 0, 0), physicsClientId=c,
+        )
+        pb.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=c)
+        colours = [(0.86, 0.24, 0.2, 1), (0.2, 0.43, 0.86, 1), (0.16, 0.67, 0.31, 1)]
+        h = cfg.cube / 2
+        self.cubes = [
+            self._box((h, h, h), PARK, cfg.cube_mass, colours[i % 3]) for i in range(n_cubes)
+        ]
+        ho = cfg.obstacle / 2
+        self.obstacles = [
+            self._box((ho, ho, cfg.obstacle_height / 2), PARK, 0.0, (0.35, 0.35, 0.35, 1))
+            for _ in range(cfg.max_obstacles)
+        ]
+        self.obstacle_cells: tuple[tuple[int, int], ...] = ()
+        self.steps = 0  # simulator steps taken, for the speed benchmark
+
+    def _rims(self) -> list[int]:
+        grey = (0.55, 0.45, 0.35, 1)
+        return [self._box(half, pos, 0.0, grey) for half, pos in rim_boxes(self.cfg)]
+
+    def _box(
+        self, half: Sequence[float], pos: Sequence[float], mass: float, rgba: Sequence[float]
+    ) -> int:
+        pb, c = self.pb, self.cid
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=c)
+        body = pb.createMultiBody(mass, col, vis, pos, physicsClientId=c)
+        pb.changeDynamics(body, -1, lateralFriction=self.cfg.friction, physicsClientId=c)
+        return body
+
+    # --- geometry --------------------------------------------------------------------------------
+    def cell_xy(self, cell: Sequence[float]) -> tuple[float, float]:
+        """World (x, y) of a cell's centre."""
+        g, w = self.cfg.grid, self.cfg.cell
+        cx, cy = self.cfg.center
+        return (cx + (cell[0] - (g - 1) / 2) * w, cy + (cell[1] - (g - 1) / 2) * w)
+
+    def nearest_cell(self, x: float, y: float) -> tuple[int, int]:
+        """The cell whose centre is nearest (may lie outside the grid)."""
+        g, w = self.cfg.grid, self.cfg.cell
+        cx, cy = self.cfg.center
+        return (round((x - cx) / w + (g - 1) / 2), round((y - cy) / w + (g - 1) / 2))
+
+    def on_table(self, x: float, y: float) -> bool:
+        (x0, x1), (y0, y1) = self.cfg.table_x, self.cfg.table_y
+        return x0 <= x <= x1 and y0 <= y <= y1
+
+    # --- state -------------------------------------------------------------------------------------
+    def layout(
+        self,
+        cubes: Sequence[tuple[float, float]],
+        obstacles: Sequence[tuple[int, int]] = (),
+        yaws: Sequence[float] | None = None,
+    ) -> None:
+        """Cubes at rest on cells (or points), obstacles on cells, the arm at home, hand open."""
+        pb, c, cfg = self.pb, self.cid, self.cfg
+        if len(obstacles) > cfg.max_obstacles:
+            from neuroplanner.errors import NeuroplannerError
+
+            raise NeuroplannerError(
+                f"{len(obstacles)} obstacles, the scene holds at most {cfg.max_obstacles}"
+            )
+        for i, body in enumerate(self.cubes):
+            x, y = self.cell_xy(cubes[i])
+            yaw = 0.0 if yaws is None else yaws[i]
+            orn = pb.getQuaternionFromEuler((0, 0, yaw))
+            pb.resetBasePositionAndOrientation(body, (x, y, cfg.cube / 2), orn, physicsClientId=c)
+            pb.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+        for k, body in enumerate(self.obstacles):
+            if k < len(obstacles):
+                x, y = self.cell_xy(obstacles[k])
+                pos: Sequence[float] = (x, y, cfg.obstacle_height / 2)
+            else:
+                pos = PARK
+            pb.resetBasePositionAndOrientation(body, pos, (0, 0, 0, 1), physicsClientId=c)
+        self.obstacle_cells = tuple((int(a), int(b)) for a, b in obstacles)
+        for j, q in zip(ARM, HOME, strict=True):
+            pb.resetJointState(self.robot, j, q, 0.0, physicsClientId=c)
+        for j in FINGERS:
+            pb.resetJointState(self.robot, j, 0.04, 0.0, physicsClientId=c)
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.pb.stepSimulation(physicsClientId=self.cid)
+        self.steps += n
+
+    def save(self) -> int:
+        return int(self.pb.saveState(physicsClientId=self.cid))
+
+    def restore(self, state: int) -> None:
+        self.pb.restoreState(stateId=state, physicsClientId=self.cid)
+
+    def forget(self, state: int) -> None:
+        self.pb.removeState(state, physicsClientId=self.cid)
+
+    def cube_pose(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and quaternion (4,) of cube ``i``."""
+        pos, orn = self.pb.getBasePositionAndOrientation(self.cubes[i], physicsClientId=self.cid)
+        return np.asarray(pos), np.asarray(orn)
+
+    def arm_q(self) -> np.ndarray:
+        states = self.pb.getJointStates(self.robot, ARM, physicsClientId=self.cid)
+        return np.array([s[0] for s in states])
+
+    def finger_q(self) -> float:
+        return float(self.pb.getJointState(self.robot, FINGERS[0], physicsClientId=self.cid)[0])
+
+    def close(self) -> None:
+        if self.pb.isConnected(self.cid):
+            self.pb.disconnect(self.cid)
+
+
+def rim_boxes(cfg: SceneConfig) -> list[tuple[tuple[float, float, float], tuple[float, ...]]]:
+    """(half extents, centre) of the four walls of a low tray rim whose inner faces lie one
+    cell outside the grid. A cube dropped in transport flies on with the hand's speed; the rim
+    keeps it where the arm can mostly still reach it (the ring of cells inside the rim is off
+    the grid, and perception says so)."""
+    if cfg.rim <= 0:
+        return []
+    half = (cfg.grid / 2 + 1) * cfg.cell  # grid centre to the rim's inner face
+    t, h = 0.005, cfg.rim / 2  # half thickness, half height
+    cx, cy = cfg.center
+    return [((t, half + 2 * t, h), (cx + sx * (half + t), cy, h)) for sx in (-1, 1)] + [
+        ((half + 2 * t, t, h), (cx, cy + sy * (half + t), h)) for sy in (-1, 1)
+    ]
+
+
+_SHARED: dict[tuple[SceneConfig, int], Scene] = {}
+
+
+def shared_scene(cfg: SceneConfig = SceneConfig(), n_cubes: int = 2) -> Scene:
+    """The process's one scene per configuration (environments share it via saved states)."""
+    key = (cfg, n_cubes)
+    if key not in _SHARED or not _SHARED[key].pb.isConnected(_SHARED[key].cid):
+        _SHARED[key] = Scene(cfg, n_cubes)
+    return _SHARED[key]
