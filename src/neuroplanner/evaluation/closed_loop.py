@@ -53,6 +53,9 @@ class RolloutConfig:
     """episodes for the slow pyperplan baseline"""
     traces: int = 2
     """print this many failing traces"""
+    world: str = "grid"
+    """grid (the abstract table) or panda, panda-obstacles, ... (a simulated Franka Panda;
+    needs pybullet: pip install 'neuroplanner[sim]'), see evaluation/panda.py"""
 
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
@@ -175,6 +178,9 @@ def closed_loop(
         if run == "expert":
             raise NeuroplannerError("--stress suite scores a trained planner, not the expert")
         return ClosedLoopReport(suite=stress_suite(run, episodes=cfg.episodes))
+    from neuroplanner.evaluation.panda import world_factory
+
+    make_env = world_factory(cfg.world)
     conds = conditions(cfg)
     pols, enc = policies(run, cfg)
     report = ClosedLoopReport(budgets=cfg.budgets)
@@ -189,10 +195,18 @@ def closed_loop(
                 enc.domain.grid,
                 enc.domain.continuous,
                 progress=progress,
+                make_env=make_env,
             )
             s = summarize_rollouts(recs, pol.interventions, report.budgets, cfg.traces)
             report.rows.append({"planner": pol.name, "condition": cond.name, "p": cond.p, **s})
-            if gif is not None and ci == 0 and pi == 0:
+            if gif is not None and ci == 0 and pi == 0 and make_env is not None:
+                from neuroplanner.world.panda.movie import write_panda_gif
+
+                frames = write_panda_gif(
+                    recs[0].actions, cfg.seed, cond.failures, gif, make_env(cfg.budget)
+                )
+                report.written.append(f"wrote {gif} ({frames} frames)")
+            elif gif is not None and ci == 0 and pi == 0:
                 frames = write_gif(recs[0], cfg.seed, cond.failures, enc, gif)
                 report.written.append(f"wrote {gif} ({frames} frames)")
     if plot is not None and cfg.sweep:

@@ -8,8 +8,10 @@ as long as two planners take the same actions. Network decisions are batched acr
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
@@ -65,9 +67,14 @@ def run_episodes(
     grid: int = 10,
     continuous: bool = False,
     progress: bool = False,
+    make_env: Callable[[int], gym.Env] | None = None,
 ) -> list[EpisodeRecord]:
-    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each."""
-    envs = [CubeSwap(grid, continuous, max_steps=budget) for _ in range(n)]
+    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each;
+    ``make_env(budget)`` builds another world with CubeSwap's interface (the Panda's)."""
+    if make_env is None:
+        envs: list[gym.Env] = [CubeSwap(grid, continuous, max_steps=budget) for _ in range(n)]
+    else:
+        envs = [make_env(budget) for _ in range(n)]
     obs = np.stack(
         [e.reset(seed=seed + i, options={"failures": failures})[0] for i, e in enumerate(envs)]
     )

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
@@ -55,12 +56,17 @@ class PerturbConfig:
     release_height: tuple[float, float] = (0.04, 0.14)  # m above a normal release
 
 
+TIDY = {Status.TILTED, Status.STACKED, Status.BETWEEN, Status.OFF_GRID}
+
+
 class PandaSwap(CubeSwap):
     """Swap two cubes with a simulated Panda; CubeSwap's spaces, ``Done`` ends the episode.
 
     ``info`` adds ``outcome`` (what perception saw after the primitive), ``perturbation``
     (its kind, or ``None``), ``infeasible`` (the motion planner's reason, or ``None``),
-    ``reports`` (per-cube :class:`CubeReport`) and ``lost`` (a cube fell off the table).
+    ``reports`` (per-cube :class:`CubeReport`), ``tidied`` (what the executive's reflex
+    did, see :meth:`_tidy`; ``tidy=False`` turns it off) and ``lost`` (a cube fell off the
+    table).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
@@ -78,6 +84,8 @@ class PandaSwap(CubeSwap):
         scene: SceneConfig | None = None,
         motion: MotionConfig = MotionConfig(),
         perturb: PerturbConfig = PerturbConfig(),
+        tidy: bool = True,
+        tidy_rounds: int = 3,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -90,6 +98,7 @@ class PandaSwap(CubeSwap):
             raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
         self.cfg, self.motion, self.perturb = cfg, motion, perturb
         self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
+        self.tidy, self.tidy_rounds = tidy, tidy_rounds
         self.scene: Scene = shared_scene(cfg, 2)
         self.planner = motion_planner(cfg, 2, motion)
         self._snap: int | None = None
@@ -109,6 +118,7 @@ class PandaSwap(CubeSwap):
         self.primitive_failures = 0
         self.infeasible_commands = 0
         self.lost = False
+        self.log: list[dict[str, Any]] = []  # per executed or refused primitive, for statistics
         self.grip = self.motion.open_width
         s = self.scene
         s.layout(self.task.start, self.obstacles)
@@ -137,6 +147,7 @@ class PandaSwap(CubeSwap):
         else:
             self._execute(act, info)
             terminated = self.lost
+            self.log.append(self._log_entry(act, info))
         self.t += 1
         solved = self.solved()
         info["solved"] = solved
@@ -145,6 +156,19 @@ class PandaSwap(CubeSwap):
         truncated = not terminated and self.t >= self.max_steps
         reward = 1.0 if act.kind is Primitive.DONE and solved else 0.0
         return self._obs(first=False), reward, terminated, truncated, info
+
+    def _log_entry(self, act: Any, info: dict[str, Any]) -> dict[str, Any]:
+        """One primitive for the statistics: its perturbation, outcome, refusal, and for a
+        place where the cube came to rest (in cells) and how far from the target."""
+        e = {k: info.get(k) for k in ("perturbation", "outcome", "infeasible", "failed", "tidied")}
+        e["primitive"] = act.kind.name
+        e["landing"], e["landing_dist"], e["landing_off_grid"] = None, None, None
+        if act.kind is Primitive.PLACE and self._placed is not None:
+            (x, y), (tx, ty), g = self._placed, act.target, self.domain.grid
+            e["landing"] = (round(x, 3), round(y, 3))
+            e["landing_dist"] = float(np.hypot(x - tx, y - ty))
+            e["landing_off_grid"] = not (-0.5 <= x < g - 0.5 and -0.5 <= y < g - 0.5)
+        return e
 
     def solved(self) -> bool:
         """Every cube rests flat on its goal cell and the hand is empty."""
@@ -168,6 +192,7 @@ class PandaSwap(CubeSwap):
 
     # --- execution -------------------------------------------------------------------------------
     def _execute(self, act: Any, info: dict[str, Any]) -> None:
+        self._placed = None
         att = self.tracker.next(self.t, act)
         perturbed = self.failures.fails(att, self.np_random)
         pert = self._draw(act.kind) if perturbed else None
@@ -189,14 +214,66 @@ class PandaSwap(CubeSwap):
             drop = pert.drop_at if pert is not None and pert.kind == "drop" else None
             execute_place(arm, plan, drop_at=drop)
         self.grip = arm.finger_target
-        self.reports = perceive(self.scene)
-        self.state = to_state(self.reports)
-        self._save()
+        self._perceive()
+        self._placed = None
+        if act.kind is Primitive.PLACE and before.held is not None:
+            x, y, _ = self.reports[before.held].xyz
+            self._placed = self.scene.cell_coords(x, y)
         fail, outcome = self._judge(act, before)
         self.tracker.record(att, fail)
         self.primitive_failures += fail
-        self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
         info["failed"], info["outcome"] = fail, outcome
+        info["tidied"] = self._tidy(arm) if self.tidy else []
+        self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
+
+    def _tidy(self, arm: Arm) -> list[tuple[int, str, str]]:
+        """The executive's reflex below the task planner: a cube that perception finds not
+        flat on one cell (tilted, stacked, between cells, off the grid) is picked up and set
+        on the nearest free cell by the same motions, unperturbed, at most ``tidy_rounds``
+        times, so the planner's observation (cells only) stays true. Returns what it did:
+        (cube, status before, status after)."""
+        done: list[tuple[int, str, str]] = []
+        for _ in range(self.tidy_rounds):
+            messy = [r for r in self.reports if r.status in TIDY]
+            if not messy or self.state.held is not None:
+                break
+            r = messy[0]
+            plan = self.planner.plan_pick(self.scene, r.cube, self.scene.arm_q())
+            if isinstance(plan, Infeasible):
+                done.append((r.cube, str(r.status), f"not tidied: {plan}"))
+                break
+            execute_pick(arm, plan)
+            self._perceive()
+            if self.state.held == r.cube:
+                self._tidy_place(arm, r)
+            self.grip = arm.finger_target
+            done.append((r.cube, str(r.status), str(self.reports[r.cube].status)))
+        return done
+
+    def _tidy_place(self, arm: Arm, r: CubeReport) -> None:
+        """Set the held cube on the free, feasible cell nearest to where it lay."""
+        g = self.domain.grid
+        x, y = r.xyz[0], r.xyz[1]
+        cells = sorted(
+            ((i, j) for i in range(g) for j in range(g)),
+            key=lambda c: (np.hypot(*np.subtract(self.scene.cell_xy(c), (x, y))), c),
+        )
+        for c in cells[:12]:
+            cell = (float(c[0]), float(c[1]))
+            if not self.domain.is_free(self.state, cell) or c in self.obstacles:
+                continue
+            plan = self.planner.plan_place(
+                self.scene, r.cube, cell, arm.ee(), arm.hand_yaw(), self.scene.arm_q()
+            )
+            if isinstance(plan, Plan):
+                execute_place(arm, plan)
+                break
+        self._perceive()
+
+    def _perceive(self) -> None:
+        self.reports = perceive(self.scene)
+        self.state = to_state(self.reports)
+        self._save()
 
     def _plan(self, act: Any, arm: Arm, pert: Perturbation | None) -> Plan | Infeasible:
         s, mp, q = self.scene, self.planner, self.scene.arm_q()
@@ -308,3 +385,39 @@ def _cell_hits(env: PandaSwap, cell: Pos) -> list[str]:
 
 def reports_summary(reports: list[CubeReport]) -> str:
     return ", ".join(f"{'AB'[r.cube]} {r.status} {r.cell}" for r in reports)
+
+
+class FeedbackTemp(gym.Wrapper):
+    """Motion-planner feedback for planners without an input for it (the shipped swap model).
+
+    The swap model's only free argument is the temporary cell, read off the first
+    observation (every other place target is a cell a cube started on, which is feasible by
+    construction). At reset this wrapper asks the motion planner whether a cube can be set on
+    the temp cell; if not (an obstacle on it, out of reach, the hand would collide), it
+    rewrites the temp cell in the first observation to the nearest feasible free cell, so the
+    planner chooses another buffer. ``info["temp_moved"]`` says from where to where.
+    """
+
+    def __init__(self, env: PandaSwap) -> None:
+        super().__init__(env)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:  # type: ignore[override]
+        obs, info = self.env.reset(**kwargs)
+        env: PandaSwap = self.env  # type: ignore[assignment]
+        assert env.task is not None
+        temp = env.task.temp
+        info["temp_moved"] = None
+        if env.place_feasible(temp) is None:
+            return obs, info
+        g = env.domain.grid
+        cells = sorted(
+            ((float(i), float(j)) for i in range(g) for j in range(g)),
+            key=lambda c: ((c[0] - temp[0]) ** 2 + (c[1] - temp[1]) ** 2, c),
+        )
+        for c in cells:
+            if env.domain.is_free(env.state, c) and env.place_feasible(c) is None:
+                obs = obs.copy()
+                obs[-2:] = c
+                info["temp_moved"] = (temp, c)
+                break
+        return obs, info

@@ -15,7 +15,7 @@ them fit in the memory of one Panda (a client with a Panda costs about 60 MB).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,6 +109,8 @@ class Scene:
         ]
         self.obstacle_cells: tuple[tuple[int, int], ...] = ()
         self.steps = 0  # simulator steps taken, for the speed benchmark
+        self.recorder: Callable[[Scene], None] | None = None  # e.g. a GIF's frame grabber
+        self.record_every = 24
 
     def _rims(self) -> list[int]:
         grey = (0.55, 0.45, 0.35, 1)
@@ -136,6 +138,12 @@ class Scene:
         g, w = self.cfg.grid, self.cfg.cell
         cx, cy = self.cfg.center
         return (round((x - cx) / w + (g - 1) / 2), round((y - cy) / w + (g - 1) / 2))
+
+    def cell_coords(self, x: float, y: float) -> tuple[float, float]:
+        """World (x, y) in fractional cell coordinates."""
+        g, w = self.cfg.grid, self.cfg.cell
+        cx, cy = self.cfg.center
+        return ((x - cx) / w + (g - 1) / 2, (y - cy) / w + (g - 1) / 2)
 
     def on_table(self, x: float, y: float) -> bool:
         (x0, x1), (y0, y1) = self.cfg.table_x, self.cfg.table_y
@@ -178,7 +186,9 @@ class Scene:
     def step(self, n: int = 1) -> None:
         for _ in range(n):
             self.pb.stepSimulation(physicsClientId=self.cid)
-        self.steps += n
+            self.steps += 1
+            if self.recorder is not None and self.steps % self.record_every == 0:
+                self.recorder(self)
 
     def save(self) -> int:
         return int(self.pb.saveState(physicsClientId=self.cid))

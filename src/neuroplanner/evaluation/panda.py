@@ -1,0 +1,195 @@
+"""Planners on the simulated Panda: the world registry for the rollout harness, the success
+table (network, expert, replanner on the same seeds), and the physics failure statistics.
+
+The Panda world lives in ``world/panda`` (no torch); this module runs planners in it, so it
+sits in ``evaluation`` beside the harness it feeds (``rollout.run_episodes`` with
+``make_env``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import Domain, FailureModel, State
+
+WORLDS: dict[str, dict[str, Any]] = {
+    "grid": {},  # the abstract world (CubeSwap)
+    "panda": {"panda": {}},
+    "panda-notidy": {"panda": {"tidy": False}},
+    "panda-obstacles": {"panda": {"obstacles": 2, "obstacle_on_temp": True}, "feedback": True},
+    "panda-obstacles-nofeedback": {"panda": {"obstacles": 2, "obstacle_on_temp": True}},
+}
+"""World name -> how to build it: ``panda`` holds :class:`PandaSwap` keyword arguments,
+``feedback`` wraps it in :class:`FeedbackTemp` (the motion planner re-chooses the buffer)."""
+
+
+def world_factory(
+    name: str, made: list[gym.Env] | None = None
+) -> Callable[[int], gym.Env] | None:
+    """``make_env(budget)`` for :func:`~neuroplanner.evaluation.rollout.run_episodes`, or
+    ``None`` for the abstract grid; every env it builds is appended to ``made``."""
+    if name not in WORLDS:
+        raise NeuroplannerError(f"unknown world {name!r}: use one of {', '.join(WORLDS)}")
+    spec = WORLDS[name]
+    if "panda" not in spec:
+        return None
+    from neuroplanner.world.panda import require_pybullet
+
+    require_pybullet()
+    from neuroplanner.world.panda.env import FeedbackTemp, PandaSwap
+
+    def make(budget: int) -> gym.Env:
+        env: gym.Env = PandaSwap(max_steps=budget, **spec["panda"])
+        if spec.get("feedback"):
+            env = FeedbackTemp(env)  # type: ignore[arg-type]
+        if made is not None:
+            made.append(env)
+        return env
+
+    return make
+
+
+@dataclass(frozen=True)
+class PandaTableConfig:
+    """The Panda success table: which planners, worlds, failure probabilities, episodes."""
+
+    run: str = "models/swap-memory"
+    ps: tuple[float, ...] = (0.2, 0.45)
+    episodes: int = 200
+    worlds: tuple[str, ...] = ("panda",)
+    baselines: tuple[str, ...] = ("expert", "pyperplan")
+    baseline_episodes: int = 200  # for pyperplan (the expert always runs ``episodes``)
+    budget: int = 1000
+    seed: int = 10_000
+    shield: bool = False
+
+
+def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = False) -> dict:
+    """Every planner x world x p on the same seeds; returns ``rows`` and ``markdown``."""
+    from neuroplanner.evaluation.closed_loop import RolloutConfig, policies
+    from neuroplanner.evaluation.rollout import run_episodes, summarize_rollouts
+
+    rc = RolloutConfig(
+        episodes=cfg.episodes, shield=cfg.shield, baseline=cfg.baselines,
+        baseline_episodes=cfg.baseline_episodes, budget=cfg.budget, seed=cfg.seed,
+    )
+    rows = []
+    for world in cfg.worlds:
+        for p in cfg.ps:
+            pols, enc = policies(cfg.run, rc)
+            for pol, n in pols:
+                made: list[gym.Env] = []
+                t0 = time.perf_counter()
+                recs = run_episodes(
+                    pol, n, FailureModel(p), cfg.budget, cfg.seed, enc.domain.grid,
+                    progress=progress, make_env=world_factory(world, made),
+                )
+                wall = time.perf_counter() - t0
+                s = summarize_rollouts(recs, pol.interventions, (), 1)
+                envs = [e.unwrapped for e in made]
+                rows.append({
+                    "planner": pol.name, "world": world, "p": p, **s,
+                    "infeasible_commands": int(sum(getattr(e, "infeasible_commands", 0)
+                                                   for e in envs)),
+                    "lost": int(sum(getattr(e, "lost", False) for e in envs)),
+                    "wall_s_per_episode": round(wall / n, 3),
+                })
+                for e in made:
+                    e.close()
+    return {"rows": rows, "markdown": table_markdown(rows)}
+
+
+def table_markdown(rows: Sequence[dict]) -> str:
+    head = (
+        "| planner | world | p | episodes | success % | 95% CI | mean steps | infeasible "
+        "commands | cube lost | inapplicable | wall s / episode |\n" + "|---" * 11 + "|\n"
+    )
+    return head + "".join(
+        f"| {r['planner']} | {r['world']} | {r['p']} | {r['episodes']} | {r['success']} | "
+        f"{r['ci_low']:.2f}-{r['ci_high']:.2f} | {r['mean_steps']} | "
+        f"{r['infeasible_commands']} | {r['lost']} | {r['inapplicable']} | "
+        f"{r['wall_s_per_episode']} |\n"
+        for r in rows
+    )
+
+
+# --- failures from physics -------------------------------------------------------------------
+def outcome_stats(
+    p: float = 0.45, episodes: int = 200, seed: int = 20_000, world: str = "panda"
+) -> dict:
+    """The expert drives ``episodes`` Panda episodes at ``p``; per primitive and perturbation
+    kind, the rate of each outcome perception saw; and where dropped cubes landed, against
+    the abstract failure model's uniformly random free cell."""
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.evaluation.policies import expert_policy
+    from neuroplanner.evaluation.rollout import run_episodes
+
+    made: list[gym.Env] = []
+    enc = Encoding(Domain())
+    run_episodes(
+        expert_policy(enc), episodes, FailureModel(p), 1000, seed, make_env=world_factory(world, made)
+    )
+    counts: Counter[tuple[str, str, str]] = Counter()
+    dist: list[float] = []
+    off_grid = 0
+    for e in made:
+        for step in e.unwrapped.log:  # type: ignore[attr-defined]
+            pert = step["perturbation"] or "none"
+            out = step["outcome"] or f"infeasible: {step['infeasible']}"
+            counts[(step["primitive"], pert, out)] += 1
+            if step["primitive"] == "PLACE" and step["failed"] and step["landing"] is not None:
+                dist.append(step["landing_dist"])
+                off_grid += step["landing_off_grid"]
+        e.close()
+    per: dict[str, dict[str, Any]] = {}
+    for (prim, pert, out), k in sorted(counts.items()):
+        key = f"{prim} / {pert}"
+        per.setdefault(key, {"n": 0, "outcomes": {}})
+        per[key]["n"] += k
+        per[key]["outcomes"][out] = k
+    for v in per.values():
+        v["outcomes"] = {o: round(100 * k / v["n"], 2) for o, k in v["outcomes"].items()}
+    return {
+        "p": p, "episodes": episodes, "per_primitive": per,
+        "failed_place_landing": _landing_summary(dist, off_grid),
+        "abstract_failed_place_landing": abstract_landing(),
+    }
+
+
+def _landing_summary(dist: list[float], off_grid: int) -> dict:
+    if not dist:
+        return {"n": 0}
+    d = np.asarray(dist)
+    return {
+        "n": len(d),
+        "mean_cells_from_target": round(float(d.mean()), 2),
+        "median_cells_from_target": round(float(np.median(d)), 2),
+        "within_1.5_cells_pct": round(100 * float((d <= 1.5).mean()), 1),
+        "off_grid_pct": round(100 * off_grid / len(d), 1),
+    }
+
+
+def abstract_landing(n: int = 20_000, seed: int = 0) -> dict:
+    """The abstract world's failed place: a uniformly random free cell other than the target
+    (``Domain.apply_failed``), distance from the target, from random two-cube states."""
+    rng = np.random.default_rng(seed)
+    dom = Domain()
+    d = []
+    for _ in range(n):
+        other = dom.random_pos(rng)
+        target = dom.random_free(rng, State((other,)), avoid=[])
+        st = State((None, other), held=0)
+        from neuroplanner.world.domain import place
+
+        got = dom.apply_failed(st, place(*target), rng).positions[0]
+        assert got is not None
+        d.append(float(np.hypot(got[0] - target[0], got[1] - target[1])))
+    return _landing_summary(d, 0)
