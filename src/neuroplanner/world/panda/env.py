@@ -42,7 +42,7 @@ from neuroplanner.world.panda.primitives import (
     execute_pick,
     execute_place,
 )
-from neuroplanner.world.panda.scene import Scene, SceneConfig, shared_scene
+from neuroplanner.world.panda.scene import Scene, SceneConfig, Snapshot, shared_scene
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ class PandaSwap(CubeSwap):
         self.tidy, self.tidy_rounds = tidy, tidy_rounds
         self.scene: Scene = shared_scene(cfg, 2)
         self.planner = motion_planner(cfg, 2, motion)
-        self._snap: int | None = None
+        self._snap: Snapshot | None = None
 
     # --- gymnasium API -------------------------------------------------------------------------
     def reset(
@@ -186,8 +186,6 @@ class PandaSwap(CubeSwap):
         return snapshot(self.scene)
 
     def close(self) -> None:
-        if self._snap is not None and self.scene.pb.isConnected(self.scene.cid):
-            self.scene.forget(self._snap)
         self._snap = None
 
     # --- execution -------------------------------------------------------------------------------
@@ -341,10 +339,7 @@ class PandaSwap(CubeSwap):
 
     # --- saved state -----------------------------------------------------------------------------
     def _save(self) -> None:
-        old = self._snap
         self._snap = self.scene.save()
-        if old is not None:
-            self.scene.forget(old)
 
     def _restore(self) -> None:
         if self._snap is None:

@@ -94,12 +94,15 @@ class MotionPlanner:
             pb.resetBasePositionAndOrientation(dst, pos, orn, physicsClientId=self.cid)
 
     def _set(self, q: np.ndarray, fingers: float | None = None) -> None:
+        """Pose the mirror arm. The fingers are always set too: pybullet's IK iterates over
+        every movable joint, so a finger left where the last check put it would make IK,
+        and with it the episode, depend on history."""
         pb, c = self.pb, self.cid
         for j, v in zip(ARM, q, strict=True):
             pb.resetJointState(self.robot, j, float(v), physicsClientId=c)
-        if fingers is not None:
-            for j in FINGERS:
-                pb.resetJointState(self.robot, j, fingers, physicsClientId=c)
+        w = self.motion.open_width if fingers is None else fingers
+        for j in FINGERS:
+            pb.resetJointState(self.robot, j, w, physicsClientId=c)
 
     # --- kinematics ------------------------------------------------------------------------------
     def ik(self, pos: tuple[float, float, float], yaw: float, seed: np.ndarray) -> np.ndarray | None:

@@ -7,9 +7,9 @@ from the base, inside the Panda's 0.855 m reach). Cell ``(i, j)`` lies at world
 coordinates map one-to-one onto cells on the table.
 
 One physics client serves every environment of a process: an environment keeps its world as
-a saved state (``saveState``) and restores it before each primitive, which is exact (positions,
-velocities and the contact cache), so episodes do not depend on each other and hundreds of
-them fit in the memory of one Panda (a client with a Panda costs about 60 MB).
+a :class:`Snapshot` (poses, velocities, joint states) and restores it before each primitive
+from a contact-free blank state, so episodes do not depend on each other or on their order,
+and hundreds of them fit in the memory of one Panda (a client with a Panda costs ~60 MB).
 """
 
 from __future__ import annotations
@@ -28,7 +28,20 @@ FINGERS = (9, 10)  # prismatic, 0 (closed) .. 0.04 m each
 EE_LINK = 11  # panda_grasptarget: between the finger pads
 HOME = (0.0, -0.25, 0.0, -2.0, 0.0, 1.8, math.pi / 4)
 ARM_FORCE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # the Panda's joint torque limits, N m
-PARK = (5.0, 5.0, -1.0)  # where unused obstacle bodies wait, far below and away
+PARK = (5.0, 5.0, -1.0)  # where unused bodies wait, far below and away (0.5 m apart)
+
+
+def park(k: int) -> tuple[float, float, float]:
+    return (PARK[0] + 0.5 * k, PARK[1], PARK[2])
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A scene's dynamic state between primitives (see :meth:`Scene.save`)."""
+
+    joints: tuple[tuple[float, float], ...]
+    bodies: tuple[tuple[tuple[float, ...], ...], ...]
+    obstacle_cells: tuple[tuple[int, int], ...]
 
 
 @dataclass(frozen=True)
@@ -73,7 +86,7 @@ class Scene:
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setTimeStep(cfg.timestep, physicsClientId=c)
         pb.setPhysicsEngineParameter(
-            numSolverIterations=cfg.solver_iterations, deterministicOverlappingPairs=1,
+            numSolverIterations=cfg.solver_iterations, deterministicOverlappingPairs=1, warmStartingFactor=0.0,
             physicsClientId=c,
         )
         self.table = self._box(
@@ -91,26 +104,39 @@ class Scene:
             pb.changeDynamics(self.robot, j, linearDamping=0, angularDamping=0, physicsClientId=c)
         for j in FINGERS:
             pb.changeDynamics(self.robot, j, lateralFriction=cfg.friction, physicsClientId=c)
-        # the two fingers move as one (the real hand's mechanism), so a grasp centres the cube
-        gear = pb.createConstraint(
-            self.robot, FINGERS[0], self.robot, FINGERS[1], pb.JOINT_GEAR, (1, 0, 0),
-            (0, 0, 0), (0, 0, 0), physicsClientId=c,
-        )
-        pb.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=c)
+        self.gear: int | None = None
+        self._gear()
         colours = [(0.86, 0.24, 0.2, 1), (0.2, 0.43, 0.86, 1), (0.16, 0.67, 0.31, 1)]
         h = cfg.cube / 2
         self.cubes = [
-            self._box((h, h, h), PARK, cfg.cube_mass, colours[i % 3]) for i in range(n_cubes)
+            self._box((h, h, h), park(i), cfg.cube_mass, colours[i % 3]) for i in range(n_cubes)
         ]
         ho = cfg.obstacle / 2
         self.obstacles = [
-            self._box((ho, ho, cfg.obstacle_height / 2), PARK, 0.0, (0.35, 0.35, 0.35, 1))
-            for _ in range(cfg.max_obstacles)
+            self._box((ho, ho, cfg.obstacle_height / 2), park(n_cubes + k), 0.0,
+                      (0.35, 0.35, 0.35, 1))
+            for k in range(cfg.max_obstacles)
         ]
         self.obstacle_cells: tuple[tuple[int, int], ...] = ()
         self.steps = 0  # simulator steps taken, for the speed benchmark
         self.recorder: Callable[[Scene], None] | None = None  # e.g. a GIF's frame grabber
         self.record_every = 24
+        # a state with no contacts and no solver history: every layout starts from it, so an
+        # episode does not inherit warm-start data from whichever episode used the client last
+        self.blank = int(pb.saveState(physicsClientId=c))
+
+    def _gear(self) -> None:
+        """The two fingers move as one (the real hand's mechanism), so a grasp centres the
+        cube. Made afresh on every restore: a constraint's solver state is not part of a
+        saved state, and would carry one episode's history into the next."""
+        pb, c = self.pb, self.cid
+        if self.gear is not None:
+            pb.removeConstraint(self.gear, physicsClientId=c)
+        self.gear = pb.createConstraint(
+            self.robot, FINGERS[0], self.robot, FINGERS[1], pb.JOINT_GEAR, (1, 0, 0),
+            (0, 0, 0), (0, 0, 0), physicsClientId=c,
+        )
+        pb.changeConstraint(self.gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=c)
 
     def _rims(self) -> list[int]:
         grey = (0.55, 0.45, 0.35, 1)
@@ -158,6 +184,7 @@ class Scene:
     ) -> None:
         """Cubes at rest on cells (or points), obstacles on cells, the arm at home, hand open."""
         pb, c, cfg = self.pb, self.cid, self.cfg
+        self._clean()
         if len(obstacles) > cfg.max_obstacles:
             from neuroplanner.errors import NeuroplannerError
 
@@ -175,7 +202,7 @@ class Scene:
                 x, y = self.cell_xy(obstacles[k])
                 pos: Sequence[float] = (x, y, cfg.obstacle_height / 2)
             else:
-                pos = PARK
+                pos = park(self.n_cubes + k)
             pb.resetBasePositionAndOrientation(body, pos, (0, 0, 0, 1), physicsClientId=c)
         self.obstacle_cells = tuple((int(a), int(b)) for a, b in obstacles)
         for j, q in zip(ARM, HOME, strict=True):
@@ -190,14 +217,45 @@ class Scene:
             if self.recorder is not None and self.steps % self.record_every == 0:
                 self.recorder(self)
 
-    def save(self) -> int:
-        return int(self.pb.saveState(physicsClientId=self.cid))
+    def save(self) -> Snapshot:
+        """The bodies' poses and velocities and the arm's joint states, as plain data.
 
-    def restore(self, state: int) -> None:
-        self.pb.restoreState(stateId=state, physicsClientId=self.cid)
+        Not ``saveState``: in pybullet 3.2.7 a state id handed out after a ``removeState``
+        restores another state, and keeping every state costs 0.26 MB each.
+        """
+        pb, c = self.pb, self.cid
+        joints = tuple(
+            tuple(pb.getJointState(self.robot, j, physicsClientId=c)[:2]) for j in (*ARM, *FINGERS)
+        )
+        bodies = tuple(
+            (*pb.getBasePositionAndOrientation(b, physicsClientId=c),
+             *pb.getBaseVelocity(b, physicsClientId=c))
+            for b in (*self.cubes, *self.obstacles)
+        )
+        return Snapshot(joints, bodies, self.obstacle_cells)
 
-    def forget(self, state: int) -> None:
-        self.pb.removeState(state, physicsClientId=self.cid)
+    def _clean(self) -> None:
+        """Back to the blank state with no contact history: one step with every body parked
+        apart drops the broadphase pairs, and with them the contact manifolds whose cached
+        impulses (``restoreState`` keeps them) would warm-start the next episode's contacts."""
+        pb, c = self.pb, self.cid
+        pb.restoreState(stateId=self.blank, physicsClientId=c)
+        pb.stepSimulation(physicsClientId=c)
+        pb.restoreState(stateId=self.blank, physicsClientId=c)
+        self._gear()
+
+    def restore(self, snap: Snapshot) -> None:
+        """Back to ``snap``, from the contact-free blank state, so that nothing (contact
+        caches, solver warm starts) carries over from whatever ran in this client before:
+        an episode's physics depends only on its own history."""
+        pb, c = self.pb, self.cid
+        self._clean()
+        for j, (q, v) in zip((*ARM, *FINGERS), snap.joints, strict=True):
+            pb.resetJointState(self.robot, j, q, v, physicsClientId=c)
+        for b, (pos, orn, lin, ang) in zip((*self.cubes, *self.obstacles), snap.bodies, strict=True):
+            pb.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=c)
+            pb.resetBaseVelocity(b, lin, ang, physicsClientId=c)
+        self.obstacle_cells = snap.obstacle_cells
 
     def cube_pose(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) and quaternion (4,) of cube ``i``."""
