@@ -185,8 +185,12 @@ class MotionPlanner:
         m = self.motion
         why = "unreachable: inverse kinematics does not converge"
         for yaw in yaws:
-            above = self.ik((xy[0], xy[1], m.transport_z), yaw, seed)
-            down = None if above is None else self.ik((xy[0], xy[1], down_z), yaw, above)
+            down = None
+            for z in (m.transport_z, *m.low_approach):  # lower near the base, where needed
+                above = self.ik((xy[0], xy[1], z), yaw, seed)
+                down = None if above is None else self.ik((xy[0], xy[1], down_z), yaw, above)
+                if down is not None:
+                    break
             if above is None or down is None:
                 continue
             hits = self.collisions(down, m.open_width, ignore)

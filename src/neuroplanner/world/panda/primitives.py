@@ -25,7 +25,8 @@ class MotionConfig:
     ``bench/bench_panda.py`` (shorter moves still grasp and place within tolerance)."""
 
     transport_z: float = 0.10  # grasp-target height while moving between cells
-    grasp_dz: float = 0.0  # grasp target relative to the cube's centre
+    low_approach: tuple[float, ...] = (0.075, 0.06)  # tried where transport_z is out of reach
+    grasp_dz: float = 0.006  # grasp target above the cube centre: fingertips clear the rim
     release_gap: float = 0.004  # cube bottom above the table when the hand opens
     move_s: float = 0.6  # between cells, at the transport height
     descend_s: float = 0.3

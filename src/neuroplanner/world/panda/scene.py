@@ -50,14 +50,15 @@ class SceneConfig:
 
     grid: int = 10  # cells per side, as the abstract world's G
     cell: float = 0.05  # cell pitch
-    center: tuple[float, float] = (0.5, 0.0)  # where the grid's centre lies on the table
+    center: tuple[float, float] = (0.52, 0.0)  # where the grid's centre lies on the table
     cube: float = 0.03  # cube edge
     cube_mass: float = 0.05
     obstacle: float = 0.04  # obstacle footprint edge
     obstacle_height: float = 0.04
     max_obstacles: int = 6  # obstacle bodies made up front (unused ones are parked)
     table: tuple[float, float] = (1.1, 1.0)  # table top extent (x, y), its near edge at x -0.2
-    rim: float = 0.03  # height of the tray rim one cell outside the grid (0: no rim)
+    rim: float = 0.008  # height of the tray rim around the grid (0: no rim)
+    rim_gap: float = 0.5  # cells between the grid's edge and the rim's inner face
     timestep: float = 1.0 / 240.0  # the simulator's rate
     solver_iterations: int = 20
     friction: float = 1.0
@@ -275,13 +276,13 @@ class Scene:
 
 
 def rim_boxes(cfg: SceneConfig) -> list[tuple[tuple[float, float, float], tuple[float, ...]]]:
-    """(half extents, centre) of the four walls of a low tray rim whose inner faces lie one
-    cell outside the grid. A cube dropped in transport flies on with the hand's speed; the rim
-    keeps it where the arm can mostly still reach it (the ring of cells inside the rim is off
+    """(half extents, centre) of the four walls of a low tray rim whose inner faces lie
+    ``rim_gap`` cells outside the grid. A cube dropped in transport flies on with the hand's
+    speed; the rim keeps it where the arm can still reach it (a cube against the rim is off
     the grid, and perception says so)."""
     if cfg.rim <= 0:
         return []
-    half = (cfg.grid / 2 + 1) * cfg.cell  # grid centre to the rim's inner face
+    half = (cfg.grid / 2 + cfg.rim_gap) * cfg.cell  # grid centre to the rim's inner face
     t, h = 0.005, cfg.rim / 2  # half thickness, half height
     cx, cy = cfg.center
     return [((t, half + 2 * t, h), (cx + sx * (half + t), cy, h)) for sx in (-1, 1)] + [
