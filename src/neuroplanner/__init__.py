@@ -10,6 +10,8 @@ ENV_ID = "neuroplanner/CubeSwap-v0"
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="neuroplanner.world.env:CubeSwap")
+if "neuroplanner/PandaSwap-v0" not in registry:  # needs pybullet (neuroplanner[sim])
+    register(id="neuroplanner/PandaSwap-v0", entry_point="neuroplanner.world.panda.env:PandaSwap")
 
 
 def load_planner(path, **kwargs):  # noqa: ANN001, ANN201 - thin re-export, typed in planner.py

@@ -31,9 +31,7 @@ WORLDS: dict[str, dict[str, Any]] = {
 ``feedback`` wraps it in :class:`FeedbackTemp` (the motion planner re-chooses the buffer)."""
 
 
-def world_factory(
-    name: str, made: list[gym.Env] | None = None
-) -> Callable[[int], gym.Env] | None:
+def world_factory(name: str, made: list[gym.Env] | None = None) -> Callable[[int], gym.Env] | None:
     """``make_env(budget)`` for :func:`~neuroplanner.evaluation.rollout.run_episodes`, or
     ``None`` for the abstract grid; every env it builds is appended to ``made``."""
     if name not in WORLDS:
@@ -78,8 +76,12 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
     from neuroplanner.evaluation.rollout import run_episodes, summarize_rollouts
 
     rc = RolloutConfig(
-        episodes=cfg.episodes, shield=cfg.shield, baseline=cfg.baselines,
-        baseline_episodes=cfg.baseline_episodes, budget=cfg.budget, seed=cfg.seed,
+        episodes=cfg.episodes,
+        shield=cfg.shield,
+        baseline=cfg.baselines,
+        baseline_episodes=cfg.baseline_episodes,
+        budget=cfg.budget,
+        seed=cfg.seed,
     )
     rows = []
     for world in cfg.worlds:
@@ -89,19 +91,31 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
                 made: list[gym.Env] = []
                 t0 = time.perf_counter()
                 recs = run_episodes(
-                    pol, n, FailureModel(p), cfg.budget, cfg.seed, enc.domain.grid,
-                    progress=progress, make_env=world_factory(world, made),
+                    pol,
+                    n,
+                    FailureModel(p),
+                    cfg.budget,
+                    cfg.seed,
+                    enc.domain.grid,
+                    progress=progress,
+                    make_env=world_factory(world, made),
                 )
                 wall = time.perf_counter() - t0
                 s = summarize_rollouts(recs, pol.interventions, (), 1)
                 envs = [e.unwrapped for e in made]
-                rows.append({
-                    "planner": pol.name, "world": world, "p": p, **s,
-                    "infeasible_commands": int(sum(getattr(e, "infeasible_commands", 0)
-                                                   for e in envs)),
-                    "lost": int(sum(getattr(e, "lost", False) for e in envs)),
-                    "wall_s_per_episode": round(wall / n, 3),
-                })
+                rows.append(
+                    {
+                        "planner": pol.name,
+                        "world": world,
+                        "p": p,
+                        **s,
+                        "infeasible_commands": int(
+                            sum(getattr(e, "infeasible_commands", 0) for e in envs)
+                        ),
+                        "lost": int(sum(getattr(e, "lost", False) for e in envs)),
+                        "wall_s_per_episode": round(wall / n, 3),
+                    }
+                )
                 for e in made:
                     e.close()
     return {"rows": rows, "markdown": table_markdown(rows)}
@@ -135,7 +149,12 @@ def outcome_stats(
     made: list[gym.Env] = []
     enc = Encoding(Domain())
     run_episodes(
-        expert_policy(enc), episodes, FailureModel(p), 1000, seed, make_env=world_factory(world, made)
+        expert_policy(enc),
+        episodes,
+        FailureModel(p),
+        1000,
+        seed,
+        make_env=world_factory(world, made),
     )
     counts: Counter[tuple[str, str, str]] = Counter()
     dist: list[float] = []
@@ -158,7 +177,9 @@ def outcome_stats(
     for v in per.values():
         v["outcomes"] = {o: round(100 * k / v["n"], 2) for o, k in v["outcomes"].items()}
     return {
-        "p": p, "episodes": episodes, "per_primitive": per,
+        "p": p,
+        "episodes": episodes,
+        "per_primitive": per,
         "failed_place_landing": _landing_summary(dist, off_grid),
         "abstract_failed_place_landing": abstract_landing(),
     }
@@ -193,3 +214,71 @@ def abstract_landing(n: int = 20_000, seed: int = 0) -> dict:
         assert got is not None
         d.append(float(np.hypot(got[0] - target[0], got[1] - target[1])))
     return _landing_summary(d, 0)
+
+
+def panda_demo(
+    run: str, path: str, p: float = 0.2, seed: int = 10_000, world: str = "panda"
+) -> str:
+    """One episode of ``run`` (a model, or ``expert``) on the Panda, written as a captioned
+    GIF from the simulator's camera; for ``make demo``. Returns a one-line summary."""
+    from neuroplanner.evaluation.closed_loop import RolloutConfig, policies
+    from neuroplanner.evaluation.rollout import run_episodes
+    from neuroplanner.world.panda.movie import write_panda_gif
+
+    pol, enc = policies(run, RolloutConfig(episodes=1, shield=False))
+    make = world_factory(world)
+    assert make is not None
+    rec = run_episodes(pol[0][0], 1, FailureModel(p), 200, seed, enc.domain.grid, make_env=make)[0]
+    frames = write_panda_gif(rec.actions, seed, FailureModel(p), path, make(200))
+    return (
+        f"wrote {path} ({frames} frames): {pol[0][0].name} on the Panda, {rec.steps} steps, "
+        f"{rec.failures} failed primitives, {'solved' if rec.success else 'NOT solved'}"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m neuroplanner.evaluation.panda table|outcomes|demo ...`` (see --help)."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(
+        prog="python -m neuroplanner.evaluation.panda", description=__doc__.splitlines()[0]
+    )
+    sub = ap.add_subparsers(dest="verb", required=True)
+    t = sub.add_parser("table", help="success of the model, expert, replanner on the Panda")
+    t.add_argument("--run", default="models/swap-memory")
+    t.add_argument("--ps", default="0.2,0.45", help="comma list of failure probabilities")
+    t.add_argument("--episodes", type=int, default=200)
+    t.add_argument("--worlds", default="panda", help=f"comma list of: {', '.join(WORLDS)}")
+    t.add_argument("--baselines", default="expert,pyperplan")
+    t.add_argument("--baseline-episodes", type=int, default=200, help="pyperplan's episodes")
+    t.add_argument("--json", action="store_true")
+    o = sub.add_parser("outcomes", help="outcome rates per primitive; where dropped cubes land")
+    o.add_argument("--p", type=float, default=0.45)
+    o.add_argument("--episodes", type=int, default=200)
+    d = sub.add_parser("demo", help="one captioned GIF from the simulator's camera")
+    d.add_argument("--run", default="models/swap-memory")
+    d.add_argument("--out", default="panda.gif")
+    d.add_argument("--p", type=float, default=0.2)
+    d.add_argument("--seed", type=int, default=10_000)
+    a = ap.parse_args(argv)
+    if a.verb == "table":
+        cfg = PandaTableConfig(
+            run=a.run,
+            ps=tuple(float(x) for x in a.ps.split(",")),
+            episodes=a.episodes,
+            worlds=tuple(a.worlds.split(",")),
+            baselines=tuple(b for b in a.baselines.split(",") if b),
+            baseline_episodes=a.baseline_episodes,
+        )
+        res = panda_table(cfg)
+        print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
+    elif a.verb == "outcomes":
+        print(json.dumps(outcome_stats(a.p, a.episodes), indent=2))
+    else:
+        print(panda_demo(a.run, a.out, a.p, a.seed))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

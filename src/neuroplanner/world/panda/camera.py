@@ -14,12 +14,18 @@ def snapshot(scene: Scene, size: tuple[int, int] = (320, 240)) -> np.ndarray:
     pb, c = scene.pb, scene.cid
     cx, cy = scene.cfg.center
     view = pb.computeViewMatrixFromYawPitchRoll(
-        cameraTargetPosition=(cx - 0.05, cy, 0.05), distance=1.05, yaw=60, pitch=-42, roll=0,
-        upAxisIndex=2, physicsClientId=c,
+        cameraTargetPosition=(cx - 0.05, cy, 0.05),
+        distance=1.05,
+        yaw=60,
+        pitch=-42,
+        roll=0,
+        upAxisIndex=2,
+        physicsClientId=c,
     )
     w, h = size
-    proj = pb.computeProjectionMatrixFOV(fov=50, aspect=w / h, nearVal=0.05, farVal=4.0,
-                                         physicsClientId=c)
+    proj = pb.computeProjectionMatrixFOV(
+        fov=50, aspect=w / h, nearVal=0.05, farVal=4.0, physicsClientId=c
+    )
     _, _, rgba, _, _ = pb.getCameraImage(
         w, h, view, proj, renderer=pb.ER_TINY_RENDERER, shadow=0, physicsClientId=c
     )

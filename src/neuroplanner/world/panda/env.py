@@ -82,8 +82,8 @@ class PandaSwap(CubeSwap):
         obstacles: int = 0,
         obstacle_on_temp: bool = False,
         scene: SceneConfig | None = None,
-        motion: MotionConfig = MotionConfig(),
-        perturb: PerturbConfig = PerturbConfig(),
+        motion: MotionConfig | None = None,
+        perturb: PerturbConfig | None = None,
         tidy: bool = True,
         tidy_rounds: int = 3,
     ) -> None:
@@ -96,11 +96,12 @@ class PandaSwap(CubeSwap):
             raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
         if obstacles + obstacle_on_temp > cfg.max_obstacles:
             raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
-        self.cfg, self.motion, self.perturb = cfg, motion, perturb
+        self.cfg, self.motion = cfg, motion or MotionConfig()
+        self.perturb = perturb or PerturbConfig()
         self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
         self.tidy, self.tidy_rounds = tidy, tidy_rounds
         self.scene: Scene = shared_scene(cfg, 2)
-        self.planner = motion_planner(cfg, 2, motion)
+        self.planner = motion_planner(cfg, 2, self.motion)
         self._snap: Snapshot | None = None
 
     # --- gymnasium API -------------------------------------------------------------------------
@@ -133,8 +134,12 @@ class PandaSwap(CubeSwap):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         act = self.to_action(action)
         info: dict[str, Any] = {
-            "failed": False, "inapplicable": None, "infeasible": None, "action": act,
-            "perturbation": None, "outcome": None,
+            "failed": False,
+            "inapplicable": None,
+            "infeasible": None,
+            "action": act,
+            "perturbation": None,
+            "outcome": None,
         }
         terminated = False
         if act.kind is Primitive.DONE:
@@ -173,9 +178,7 @@ class PandaSwap(CubeSwap):
     def solved(self) -> bool:
         """Every cube rests flat on its goal cell and the hand is empty."""
         assert self.task is not None
-        return all(
-            settled_on(r, g) for r, g in zip(self.reports, self.task.goal, strict=True)
-        )
+        return all(settled_on(r, g) for r, g in zip(self.reports, self.task.goal, strict=True))
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         if self.render_mode != "rgb_array":
@@ -359,8 +362,13 @@ class PandaSwap(CubeSwap):
         if hits:
             return Infeasible(f"collision: the cell is taken by {hits[0]}")
         x, y = s.cell_xy(cell)
-        plan = mp._plan((x, y), self.cfg.cube / 2 + self.motion.release_gap, [0.0, np.pi / 2],
-                        s.arm_q(), ignore=None)
+        plan = mp._plan(
+            (x, y),
+            self.cfg.cube / 2 + self.motion.release_gap,
+            [0.0, np.pi / 2],
+            s.arm_q(),
+            ignore=None,
+        )
         return plan if isinstance(plan, Infeasible) else None
 
     def infeasible_cells(self) -> np.ndarray:
@@ -368,8 +376,10 @@ class PandaSwap(CubeSwap):
         or the hand would collide). Slow (a plan per cell): for feedback at reset."""
         g = self.domain.grid
         return np.array(
-            [[self.place_feasible((float(i), float(j))) is not None for j in range(g)]
-             for i in range(g)]
+            [
+                [self.place_feasible((float(i), float(j))) is not None for j in range(g)]
+                for i in range(g)
+            ]
         )
 
 

@@ -53,13 +53,14 @@ class MotionPlanner:
         self,
         cfg: SceneConfig,
         n_cubes: int,
-        motion: MotionConfig = MotionConfig(),
-        check: CheckConfig = CheckConfig(),
+        motion: MotionConfig | None = None,
+        check: CheckConfig | None = None,
     ) -> None:
-        import pybullet as pb
-        import pybullet_data
+        import pybullet as pb  # type: ignore[import-not-found]
+        import pybullet_data  # type: ignore[import-untyped]
 
-        self.pb, self.cfg, self.motion, self.check = pb, cfg, motion, check
+        self.pb, self.cfg = pb, cfg
+        self.motion, self.check = motion or MotionConfig(), check or CheckConfig()
         self.cid = c = pb.connect(pb.DIRECT)
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
         self.robot = pb.loadURDF(PANDA_URDF, useFixedBase=True, physicsClientId=c)
@@ -105,7 +106,9 @@ class MotionPlanner:
             pb.resetJointState(self.robot, j, w, physicsClientId=c)
 
     # --- kinematics ------------------------------------------------------------------------------
-    def ik(self, pos: tuple[float, float, float], yaw: float, seed: np.ndarray) -> np.ndarray | None:
+    def ik(
+        self, pos: tuple[float, float, float], yaw: float, seed: np.ndarray
+    ) -> np.ndarray | None:
         """Arm angles with the grasp target at ``pos``, hand down at ``yaw``; ``None`` when IK
         does not converge within ``ik_tol`` or leaves the joint limits (tried from ``seed``,
         then from the home pose, since IK near a joint limit may stall)."""
@@ -124,8 +127,16 @@ class MotionPlanner:
         q = seed
         for _ in range(self.check.ik_iterations):
             sol = pb.calculateInverseKinematics(
-                self.robot, EE_LINK, pos, orn, list(self.lower), list(self.upper),
-                self.ranges, list(HOME), maxNumIterations=100, residualThreshold=1e-5,
+                self.robot,
+                EE_LINK,
+                pos,
+                orn,
+                list(self.lower),
+                list(self.upper),
+                self.ranges,
+                list(HOME),
+                maxNumIterations=100,
+                residualThreshold=1e-5,
                 physicsClientId=c,
             )
             q = np.asarray(sol[:7])
@@ -170,8 +181,12 @@ class MotionPlanner:
         hits = []
         for n, b in named:
             pts = pb.getClosestPoints(
-                bodyA=-1, bodyB=b, distance=self.check.margin, collisionShapeA=shape,
-                collisionShapePositionA=(xy[0], xy[1], h + 0.001), physicsClientId=c,
+                bodyA=-1,
+                bodyB=b,
+                distance=self.check.margin,
+                collisionShapeA=shape,
+                collisionShapePositionA=(xy[0], xy[1], h + 0.001),
+                physicsClientId=c,
             )
             if pts:
                 hits.append(n)
@@ -179,7 +194,11 @@ class MotionPlanner:
 
     # --- primitive plans -------------------------------------------------------------------------
     def _plan(
-        self, xy: tuple[float, float], down_z: float, yaws: list[float], seed: np.ndarray,
+        self,
+        xy: tuple[float, float],
+        down_z: float,
+        yaws: list[float],
+        seed: np.ndarray,
         ignore: int | None,
     ) -> Plan | Infeasible:
         m = self.motion
@@ -224,8 +243,14 @@ class MotionPlanner:
         return self._plan(xy, float(pos[2]) + self.motion.grasp_dz, yaws, seed, ignore=cube)
 
     def plan_place(
-        self, scene: Scene, cube: int, cell: tuple[float, float], hand_xyz: np.ndarray,
-        hand_yaw: float, seed: np.ndarray, height: float = 0.0,
+        self,
+        scene: Scene,
+        cube: int,
+        cell: tuple[float, float],
+        hand_xyz: np.ndarray,
+        hand_yaw: float,
+        seed: np.ndarray,
+        height: float = 0.0,
     ) -> Plan | Infeasible:
         """Set the held ``cube`` down on ``cell``, square to the grid: the hand turns so the
         cube's faces align with the cells, and aims so the cube's centre (not the hand's)

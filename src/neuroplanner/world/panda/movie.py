@@ -64,14 +64,21 @@ def write_gif(frames: Sequence[np.ndarray], path: Path | str, fps: float = 5.0) 
     imgs = [Image.fromarray(f) for f in frames]
     with atomic_path(Path(path)) as tmp:
         imgs[0].save(
-            tmp, format="GIF", save_all=True, append_images=imgs[1:],
-            duration=round(1000 / fps), loop=0,
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=imgs[1:],
+            duration=round(1000 / fps),
+            loop=0,
         )
     return len(imgs)
 
 
 def write_panda_gif(
-    actions: Sequence[Action], seed: int, failures: FailureModel, path: Path | str,
+    actions: Sequence[Action],
+    seed: int,
+    failures: FailureModel,
+    path: Path | str,
     env: gym.Env,
 ) -> int:
     """:func:`episode_frames` then :func:`write_gif`."""

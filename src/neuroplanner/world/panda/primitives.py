@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplanner.world.panda.scene import ARM, ARM_FORCE, EE_LINK, FINGERS, HOME, Scene
+from neuroplanner.world.panda.scene import ARM, ARM_FORCE, EE_LINK, FINGERS, Scene
 
 
 @dataclass(frozen=True)
@@ -77,8 +77,12 @@ class Arm:
     def _command(self, q: np.ndarray) -> None:
         pb, s = self.pb, self.scene
         pb.setJointMotorControlArray(
-            s.robot, ARM, pb.POSITION_CONTROL, targetPositions=list(q),
-            forces=list(ARM_FORCE), positionGains=[self.motion.position_gain] * 7,
+            s.robot,
+            ARM,
+            pb.POSITION_CONTROL,
+            targetPositions=list(q),
+            forces=list(ARM_FORCE),
+            positionGains=[self.motion.position_gain] * 7,
             physicsClientId=s.cid,
         )
 
@@ -86,8 +90,12 @@ class Arm:
         pb, s, f = self.pb, self.scene, self.motion.grip_force
         self.finger_target = width
         pb.setJointMotorControlArray(
-            s.robot, FINGERS, pb.POSITION_CONTROL, targetPositions=[width, width],
-            forces=[f, f], physicsClientId=s.cid,
+            s.robot,
+            FINGERS,
+            pb.POSITION_CONTROL,
+            targetPositions=[width, width],
+            forces=[f, f],
+            physicsClientId=s.cid,
         )
 
     def move(self, q_goal: np.ndarray, duration: float, open_at: float | None = None) -> None:

@@ -60,6 +60,7 @@ class SceneConfig:
     rim: float = 0.008  # height of the tray rim around the grid (0: no rim)
     rim_gap: float = 0.5  # cells between the grid's edge and the rim's inner face
     timestep: float = 1.0 / 240.0  # the simulator's rate
+    arm_collisions: bool = False  # the arm's links (not hand, fingers) in collision detection
     solver_iterations: int = 20
     friction: float = 1.0
 
@@ -77,8 +78,8 @@ class Scene:
 
     def __init__(self, cfg: SceneConfig = SceneConfig(), n_cubes: int = 2) -> None:
         require_pybullet()
-        import pybullet as pb
-        import pybullet_data
+        import pybullet as pb  # type: ignore[import-not-found]
+        import pybullet_data  # type: ignore[import-untyped]
 
         self.cfg, self.n_cubes, self.pb = cfg, n_cubes, pb
         self.cid = pb.connect(pb.DIRECT)
@@ -87,7 +88,9 @@ class Scene:
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setTimeStep(cfg.timestep, physicsClientId=c)
         pb.setPhysicsEngineParameter(
-            numSolverIterations=cfg.solver_iterations, deterministicOverlappingPairs=1, warmStartingFactor=0.0,
+            numSolverIterations=cfg.solver_iterations,
+            deterministicOverlappingPairs=1,
+            warmStartingFactor=0.0,
             physicsClientId=c,
         )
         self.table = self._box(
@@ -98,13 +101,22 @@ class Scene:
         )
         self.rims = self._rims()
         self.robot = pb.loadURDF(
-            PANDA_URDF, (0, 0, 0), useFixedBase=True,
-            flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=c,
+            PANDA_URDF,
+            (0, 0, 0),
+            useFixedBase=True,
+            flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
+            physicsClientId=c,
         )
         for j in (*ARM, *FINGERS):
             pb.changeDynamics(self.robot, j, linearDamping=0, angularDamping=0, physicsClientId=c)
         for j in FINGERS:
             pb.changeDynamics(self.robot, j, lateralFriction=cfg.friction, physicsClientId=c)
+        if not cfg.arm_collisions:
+            # the base and the seven arm links stay high above the cubes and obstacles (the
+            # motion planner checks the whole arm on its mirror); leaving them out of contact
+            # detection makes a simulator step about twice as fast
+            for link in range(-1, 8):
+                pb.setCollisionFilterGroupMask(self.robot, link, 0, 0, physicsClientId=c)
         self.gear: int | None = None
         self._gear()
         colours = [(0.86, 0.24, 0.2, 1), (0.2, 0.43, 0.86, 1), (0.16, 0.67, 0.31, 1)]
@@ -114,8 +126,9 @@ class Scene:
         ]
         ho = cfg.obstacle / 2
         self.obstacles = [
-            self._box((ho, ho, cfg.obstacle_height / 2), park(n_cubes + k), 0.0,
-                      (0.35, 0.35, 0.35, 1))
+            self._box(
+                (ho, ho, cfg.obstacle_height / 2), park(n_cubes + k), 0.0, (0.35, 0.35, 0.35, 1)
+            )
             for k in range(cfg.max_obstacles)
         ]
         self.obstacle_cells: tuple[tuple[int, int], ...] = ()
@@ -134,8 +147,15 @@ class Scene:
         if self.gear is not None:
             pb.removeConstraint(self.gear, physicsClientId=c)
         self.gear = pb.createConstraint(
-            self.robot, FINGERS[0], self.robot, FINGERS[1], pb.JOINT_GEAR, (1, 0, 0),
-            (0, 0, 0), (0, 0, 0), physicsClientId=c,
+            self.robot,
+            FINGERS[0],
+            self.robot,
+            FINGERS[1],
+            pb.JOINT_GEAR,
+            (1, 0, 0),
+            (0, 0, 0),
+            (0, 0, 0),
+            physicsClientId=c,
         )
         pb.changeConstraint(self.gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=c)
 
@@ -176,7 +196,7 @@ class Scene:
         (x0, x1), (y0, y1) = self.cfg.table_x, self.cfg.table_y
         return x0 <= x <= x1 and y0 <= y <= y1
 
-    # --- state -------------------------------------------------------------------------------------
+    # --- state ------------------------------------------------------------------------------
     def layout(
         self,
         cubes: Sequence[tuple[float, float]],
@@ -229,8 +249,10 @@ class Scene:
             tuple(pb.getJointState(self.robot, j, physicsClientId=c)[:2]) for j in (*ARM, *FINGERS)
         )
         bodies = tuple(
-            (*pb.getBasePositionAndOrientation(b, physicsClientId=c),
-             *pb.getBaseVelocity(b, physicsClientId=c))
+            (
+                *pb.getBasePositionAndOrientation(b, physicsClientId=c),
+                *pb.getBaseVelocity(b, physicsClientId=c),
+            )
             for b in (*self.cubes, *self.obstacles)
         )
         return Snapshot(joints, bodies, self.obstacle_cells)
@@ -253,7 +275,9 @@ class Scene:
         self._clean()
         for j, (q, v) in zip((*ARM, *FINGERS), snap.joints, strict=True):
             pb.resetJointState(self.robot, j, q, v, physicsClientId=c)
-        for b, (pos, orn, lin, ang) in zip((*self.cubes, *self.obstacles), snap.bodies, strict=True):
+        for b, (pos, orn, lin, ang) in zip(
+            (*self.cubes, *self.obstacles), snap.bodies, strict=True
+        ):
             pb.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=c)
             pb.resetBaseVelocity(b, lin, ang, physicsClientId=c)
         self.obstacle_cells = snap.obstacle_cells
@@ -275,7 +299,9 @@ class Scene:
             self.pb.disconnect(self.cid)
 
 
-def rim_boxes(cfg: SceneConfig) -> list[tuple[tuple[float, float, float], tuple[float, ...]]]:
+def rim_boxes(
+    cfg: SceneConfig,
+) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
     """(half extents, centre) of the four walls of a low tray rim whose inner faces lie
     ``rim_gap`` cells outside the grid. A cube dropped in transport flies on with the hand's
     speed; the rim keeps it where the arm can still reach it (a cube against the rim is off

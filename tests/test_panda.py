@@ -1,0 +1,186 @@
+"""The simulated Panda world: primitives, perception, feasibility, env, harness (headless)."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from neuroplanner.errors import NeuroplannerError  # noqa: E402
+from neuroplanner.world.domain import FailureModel, pick, place  # noqa: E402
+from neuroplanner.world.panda.feasibility import Infeasible, motion_planner  # noqa: E402
+from neuroplanner.world.panda.perception import Status, report  # noqa: E402
+from neuroplanner.world.panda.primitives import (  # noqa: E402
+    Arm,
+    MotionConfig,
+    execute_pick,
+    execute_place,
+)
+from neuroplanner.world.panda.scene import SceneConfig, shared_scene  # noqa: E402
+
+CFG, MOTION = SceneConfig(), MotionConfig()
+
+
+@pytest.fixture()
+def scene():  # noqa: ANN201
+    s = shared_scene(CFG, 2)
+    s.layout([(2, 3), (7, 6)])
+    Arm(s, MOTION).hold()
+    s.step(5)
+    return s
+
+
+def _pick(scene, cube: int) -> Arm:  # noqa: ANN001
+    arm = Arm(scene, MOTION)
+    plan = motion_planner(CFG, 2, MOTION).plan_pick(scene, cube, scene.arm_q())
+    assert not isinstance(plan, Infeasible), plan
+    execute_pick(arm, plan)
+    return arm
+
+
+def test_pick_lifts_the_cube(scene) -> None:  # noqa: ANN001
+    _pick(scene, 0)
+    r = report(scene, 0)
+    assert r.status is Status.HELD
+    assert r.xyz[2] > CFG.cube / 2 + 0.05  # lifted 5 cm or more off the table
+    assert report(scene, 1).status is Status.ON_CELL  # the other cube did not move
+
+
+def test_place_puts_the_cube_on_the_cell_within_tolerance(scene) -> None:  # noqa: ANN001
+    arm = _pick(scene, 0)
+    mp = motion_planner(CFG, 2, MOTION)
+    plan = mp.plan_place(scene, 0, (5.0, 1.0), arm.ee(), arm.hand_yaw(), scene.arm_q())
+    assert not isinstance(plan, Infeasible), plan
+    execute_place(arm, plan)
+    r = report(scene, 0)
+    assert r.status is Status.ON_CELL and r.cell == (5, 1)
+    assert r.offset < 0.005  # within 5 mm of the cell's centre (a cell is 50 mm)
+    assert r.tilt < 2.0
+
+
+def test_perception_reports_cubes_not_flat_on_one_cell(scene) -> None:  # noqa: ANN001
+    pb, c = scene.pb, scene.cid
+    h = CFG.cube / 2
+
+    def put(xy, z=h, orn=(0, 0, 0, 1)) -> Status:  # noqa: ANN001
+        x, y = scene.cell_xy(xy)
+        pb.resetBasePositionAndOrientation(scene.cubes[0], (x, y, z), orn, physicsClientId=c)
+        return report(scene, 0).status
+
+    assert put((4.5, 3)) is Status.BETWEEN
+    assert put((-0.6, 3)) is Status.OFF_GRID
+    assert put((7, 6), z=3 * h) is Status.STACKED  # on cube B
+    assert put((4, 4), orn=pb.getQuaternionFromEuler((0.5, 0, 0))) is Status.TILTED
+    assert put((4, 4), z=-0.3) is Status.OFF_TABLE
+    assert put((4, 4)) is Status.ON_CELL
+
+
+def test_an_infeasible_place_is_not_executed_and_comes_back_as_feedback() -> None:
+    from neuroplanner.world.panda.env import PandaSwap
+
+    env = PandaSwap(p=0.0)
+    env.reset(seed=1, options={"obstacles": [(4, 4)]})
+    start = env.state
+    env.step(pick(0))
+    _, _, _, _, info = env.step(place(4, 4))  # onto the obstacle
+    assert info["infeasible"] is not None and "obstacle" in info["infeasible"]
+    assert env.state.held == 0 and info["failed"] is False  # still held: nothing was done
+    assert env.infeasible_commands == 1
+    assert start.positions[1] == env.state.positions[1]
+
+
+def test_feedback_moves_the_temp_cell_off_an_obstacle() -> None:
+    from neuroplanner.world.panda.env import FeedbackTemp, PandaSwap
+
+    env = FeedbackTemp(PandaSwap(p=0.0, obstacle_on_temp=True))
+    obs, info = env.reset(seed=3)
+    task = env.unwrapped.task
+    old, new = info["temp_moved"]
+    assert old == task.temp and tuple(obs[-2:]) == new != task.temp
+    assert env.unwrapped.place_feasible(new) is None
+    assert env.unwrapped.place_feasible(task.temp) is not None  # the obstacle is there
+
+
+def test_same_interface_as_cubeswap_and_registered() -> None:
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    from neuroplanner.world.env import CubeSwap
+
+    env = gym.make("neuroplanner/PandaSwap-v0", p=0.0).unwrapped
+    ref = CubeSwap()
+    assert env.observation_space == ref.observation_space
+    assert env.action_space == ref.action_space
+    check_env(env, skip_render_check=True)
+
+
+def _episode(seed: int, p: float) -> list[tuple]:
+    from neuroplanner.world.expert import Expert
+    from neuroplanner.world.panda.env import PandaSwap
+
+    env = PandaSwap(p=p)
+    env.reset(seed=seed)
+    ex = Expert(env.domain)
+    ex.reset(env.task)
+    out = []
+    for _ in range(60):
+        a = ex.act(env.state)
+        _, r, term, trunc, info = env.step(a)
+        out.append((str(a), info["perturbation"], info["outcome"], tuple(env.reports[0].xyz)))
+        if term or trunc:
+            return out + [r]
+    return out
+
+
+def test_episodes_are_deterministic_whatever_ran_before() -> None:
+    first = _episode(4, 0.45)
+    _episode(5, 0.45)  # another episode in the same physics client
+    assert _episode(4, 0.45) == first
+
+
+def test_expert_and_network_swap_on_the_panda_headless() -> None:
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.evaluation.panda import world_factory
+    from neuroplanner.evaluation.policies import NetworkPolicy, expert_policy
+    from neuroplanner.evaluation.rollout import run_episodes
+    from neuroplanner.online.planner import load_planner
+    from neuroplanner.world.domain import Domain
+
+    make = world_factory("panda")
+    recs = run_episodes(
+        expert_policy(Encoding(Domain())), 2, FailureModel(0.2), 60, 7, make_env=make
+    )
+    assert all(r.success for r in recs)
+    net = NetworkPolicy(load_planner("models/swap-memory", shield=False, batch=2))
+    recs = run_episodes(net, 2, FailureModel(0.2), 60, 7, make_env=make)
+    assert all(r.success for r in recs)
+
+
+def test_world_panda_without_pybullet_says_how_to_install(monkeypatch) -> None:  # noqa: ANN001
+    from neuroplanner.evaluation.panda import world_factory
+
+    monkeypatch.setitem(sys.modules, "pybullet", None)
+    with pytest.raises(NeuroplannerError, match=r"pip install 'neuroplanner\[sim\]'"):
+        world_factory("panda")
+    assert world_factory("grid") is None
+
+
+def test_perturbed_place_drop_lets_the_cube_fall_where_it_falls() -> None:
+    from neuroplanner.world.panda.env import PandaSwap
+
+    env = PandaSwap(p=0.0, tidy=False)
+    env.reset(seed=2)
+    env.step(pick(0))
+    env.failures = FailureModel(script=(True, True))  # perturb the next attempt
+    env.perturb = type(env.perturb)(place_kinds=("drop",), drop_at=(0.3, 0.3))
+    target = (9.0, 9.0) if env.state.positions[1] != (9.0, 9.0) else (0.0, 0.0)
+    _, _, _, _, info = env.step(place(*target))
+    assert info["perturbation"] == "drop"
+    assert info["failed"] and info["outcome"].startswith("dropped")
+    assert env.state.held is None
+    assert math.isfinite(env.log[-1]["landing_dist"]) and env.log[-1]["landing_dist"] > 1.0
+    assert np.all(np.isfinite(env.reports[0].xyz))
