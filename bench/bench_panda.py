@@ -26,7 +26,7 @@ from neuroplanner.world.panda.scene import SceneConfig  # noqa: E402
 
 VARIANTS = {
     "default": (SceneConfig(), MotionConfig()),
-    "arm links collide": (SceneConfig(arm_collisions=True), MotionConfig()),
+    "arm links out of contact": (SceneConfig(arm_collisions=False), MotionConfig()),
     "solver 50 iterations": (SceneConfig(solver_iterations=50), MotionConfig()),
     "control every step": (SceneConfig(), MotionConfig(control_every=1)),
     "slower motions x1.5": (

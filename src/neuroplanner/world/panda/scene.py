@@ -60,7 +60,7 @@ class SceneConfig:
     rim: float = 0.008  # height of the tray rim around the grid (0: no rim)
     rim_gap: float = 0.5  # cells between the grid's edge and the rim's inner face
     timestep: float = 1.0 / 240.0  # the simulator's rate
-    arm_collisions: bool = False  # the arm's links (not hand, fingers) in collision detection
+    arm_collisions: bool = True  # the arm links (not only hand, fingers) in contact detection
     solver_iterations: int = 20
     friction: float = 1.0
 
@@ -113,8 +113,8 @@ class Scene:
             pb.changeDynamics(self.robot, j, lateralFriction=cfg.friction, physicsClientId=c)
         if not cfg.arm_collisions:
             # the base and the seven arm links stay high above the cubes and obstacles (the
-            # motion planner checks the whole arm on its mirror); leaving them out of contact
-            # detection makes a simulator step about twice as fast
+            # motion planner checks the whole arm on its mirror); bench_panda.py times the
+            # difference (it is small: the step's cost is the solver, not contact detection)
             for link in range(-1, 8):
                 pb.setCollisionFilterGroupMask(self.robot, link, 0, 0, physicsClientId=c)
         self.gear: int | None = None
