@@ -8,9 +8,12 @@ as long as two planners take the same actions. Network decisions are batched acr
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
@@ -66,9 +69,14 @@ def run_episodes(
     grid: int = 10,
     continuous: bool = False,
     progress: bool = False,
+    make_env: Callable[[int], gym.Env] | None = None,
 ) -> list[EpisodeRecord]:
-    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each."""
-    envs = [CubeSwap(grid, continuous, max_steps=budget) for _ in range(n)]
+    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each;
+    ``make_env(budget)`` builds another world with CubeSwap's interface (the Panda's)."""
+    if make_env is None:
+        envs: list[gym.Env] = [CubeSwap(grid, continuous, max_steps=budget) for _ in range(n)]
+    else:
+        envs = [make_env(budget) for _ in range(n)]
     obs = np.stack(
         [e.reset(seed=seed + i, options={"failures": failures})[0] for i, e in enumerate(envs)]
     )
@@ -153,7 +161,10 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
             ok_s[r, t] = d.action == want
     mask = np.arange(obs.shape[1])[None] < lengths[:, None]
     place = mask & (act == enc.place_class)
-    pct = lambda ok, m: round(100.0 * float((ok & m).sum()) / max(1, int(m.sum())), 3)  # noqa: E731
+
+    def pct(ok: np.ndarray, m: np.ndarray) -> float:
+        return round(100.0 * float((ok & m).sum()) / max(1, int(m.sum())), 3)
+
     return {
         "action_acc": pct(ok_a, mask),
         "place_step_acc": pct(ok_s, place),
@@ -163,7 +174,7 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
     }
 
 
-def stress_suite(run, episodes: int = 100, seed: int = 50_000) -> dict:  # noqa: ANN001
+def stress_suite(run: Path | str, episodes: int = 100, seed: int = 50_000) -> dict:
     """Every named stress pattern, plus the first pick failing k times for every k in 1..200;
     shield off. Returns the overall success and each condition's."""
     from neuroplanner.online.planner import load_planner
@@ -181,7 +192,7 @@ def stress_suite(run, episodes: int = 100, seed: int = 50_000) -> dict:  # noqa:
         k = sum(r.success for r in recs)
         per[name] = round(100 * k / n, 3)
         ok, total = ok + k, total + n
-    worst = min(per, key=per.get)  # type: ignore[arg-type]
+    worst = min(per, key=lambda k: per[k])
     return {
         "success": round(100 * ok / total, 3),
         "episodes": total,
