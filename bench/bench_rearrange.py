@@ -50,7 +50,7 @@ class Plan:
 _PLANNERS: dict[str, Any] = {}
 
 
-def _load(path: str) -> Any:  # noqa: ANN401 - online.rearrange.RearrangePlanner
+def _load(path: str) -> Any:
     if path not in _PLANNERS:
         try:
             from neuroplanner.online.rearrange import load_rearrange_planner
@@ -114,12 +114,12 @@ def _replanner(name: str) -> R.RowPolicy:
 def _condition_rows(plan: Plan, cond: R.Condition) -> list[dict]:
     try:
         rows = R.build_table(entries(plan), [cond])
-    except Exception:  # noqa: BLE001 - one planner's crash must not lose the others' rows
+    except Exception:
         rows = []
         for ent in entries(plan):
             try:
                 rows += R.build_table([ent], [cond])
-            except Exception as e:  # noqa: BLE001 - recorded in the table instead
+            except Exception as e:
                 rows.append(
                     {
                         "planner": ent.name,
@@ -174,7 +174,7 @@ def _record(a: argparse.Namespace, plan: Plan, rows: list[dict], t0: float, load
     }
 
 
-def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="models/rearrange", help="the learned planner's directory")
     ap.add_argument("--compare", nargs="*", default=[], help="other designs' model directories")
@@ -194,6 +194,8 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     ap.add_argument("--sweep-cubes", action="store_true", help="latency against N and the plot")
     ap.add_argument("--replan-json", type=Path, default=None, help="reuse replanner latencies")
     ap.add_argument("--sizes", default=None, help="only these N/G pairs, e.g. 2/10,64/16")
+    ap.add_argument("--ps", default="0,0.2,0.45", help="failure probabilities, comma list")
+    ap.add_argument("--qs", default="0,0.05", help="disturbance probabilities, comma list")
     ap.add_argument("--quick", action="store_true", help="100 episodes, 10^4 scan states")
     ap.add_argument("--workers", type=int, default=2, help="processes (one per core)")
     ap.add_argument("--out", type=Path, default=Path("out/rearrange-bench"))
@@ -217,7 +219,9 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     sizes = R.SEEN + R.UNSEEN
     if a.sizes:
         sizes = tuple(tuple(int(v) for v in s.split("/")) for s in a.sizes.split(","))  # type: ignore[misc]
-    conds = R.table_conditions(sizes, episodes=a.episodes, swap_episodes=a.swap_episodes)
+    ps = tuple(float(v) for v in a.ps.split(","))
+    qs = tuple(float(v) for v in a.qs.split(","))
+    conds = R.table_conditions(sizes, ps, qs, a.episodes, a.swap_episodes)
     if a.big_episodes:  # the machine is shared: fewer episodes where N is large, as stated
         conds = [replace(c, episodes=a.big_episodes) if c.n_cubes >= 64 else c for c in conds]
     t0, load0 = time.time(), os.getloadavg()

@@ -36,7 +36,7 @@ def _random_cases(count: int, seed: int) -> list[tuple[int, object, State]]:
     return out
 
 
-def _one(g: int, task, state: State) -> tuple[R.TaskBatch, R.StateBatch, np.ndarray]:  # noqa: ANN001
+def _one(g: int, task, state: State) -> tuple[R.TaskBatch, R.StateBatch, np.ndarray]:
     tb = R.tasks_from([task], g)
     pos = np.array([[R.pos_cell(p, g) for p in state.positions]], np.int64)
     held = np.array([-1 if state.held is None else state.held], np.int64)
@@ -312,7 +312,7 @@ def test_latency_sweep_records_median_and_range_over_runs() -> None:
     assert len(stop) == 1
 
 
-def test_rollout_record_and_sweep_for_the_expert(tmp_path) -> None:  # noqa: ANN001
+def test_rollout_record_and_sweep_for_the_expert(tmp_path) -> None:
     rec = R.rollout("expert", R.Condition(8, 10, 0.45, 0.05, episodes=20))
     assert rec["success"] == 100.0 and rec["steps_over_expert"] == 1.0 and rec["budget"] == 260
     out = R.sweep_cubes(
