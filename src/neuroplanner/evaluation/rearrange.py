@@ -779,12 +779,14 @@ def summarize(ep: Episodes, expert: Episodes | None = None, interventions: int =
     n = len(ep.success)
     ok = ep.success
     lo, hi = wilson(int(ok.sum()), n)
+    over_expert: float | None
+    extra: float | None
     if expert is not None:
         both = ok & expert.success
         over_expert = float(ep.steps[both].sum() / max(1, expert.steps[both].sum()))
         extra = float((ep.steps[both] - expert.steps[both]).mean()) if both.any() else 0.0
-    else:
-        over_expert, extra = float("nan"), float("nan")
+    else:  # no expert run to compare with: JSON null, not NaN
+        over_expert, extra = None, None
     decisions = int(ep.steps.sum())
     return {
         "episodes": n,
@@ -792,8 +794,8 @@ def summarize(ep: Episodes, expert: Episodes | None = None, interventions: int =
         "ci_low": round(lo, 3),
         "ci_high": round(hi, 3),
         "mean_steps": round(float(ep.steps.mean()), 3),
-        "steps_over_expert": round(over_expert, 4),
-        "extra_steps_mean": round(extra, 3),
+        "steps_over_expert": None if over_expert is None else round(over_expert, 4),
+        "extra_steps_mean": None if extra is None else round(extra, 3),
         "steps_over_optimal": round(
             float(ep.steps[ok].sum() / max(1, ep.optimal_ref[ok].sum())), 4
         ),
@@ -1239,7 +1241,7 @@ def load_policy(run: str) -> tuple[RearrangePolicy, Any]:
     if run == "expert":
         return ExpertPolicy(), None
     try:
-        from neuroplanner.online.rearrange import load_rearrange_planner  # type: ignore[import-not-found]
+        from neuroplanner.online.rearrange import load_rearrange_planner
     except ImportError:
         raise NeuroplannerError(
             "this install has no learned rearrangement planner: use 'expert'"
