@@ -26,18 +26,14 @@ def local_ray() -> Iterator[None]:
 
 
 def _tiny() -> ex.Experiment:
+    """A tiny echo task (App. A.1.2): no long set and no rollouts, so the test times Ray."""
     return ex.Experiment(
         "tiny-ray",
-        "4.2.5",
-        GenConfig(episodes=40, seed=2),
+        "A.1.2",
+        GenConfig(task="echo-discrete", episodes=60, maxlen=8, delay=2, seed=2),
         {"core": "lstm", "layers": 1, "units": 8},
-        {"epochs": 2, "batch_size": 8},
-        (
-            ex._acc("test", "action_acc", ex.ACT, "50"),
-            ex._acc("closed_p0.2", "success", ex.CLOSED, "not measured"),
-        ),
-        closed_loop=(0.2,),
-        closed_episodes=10,
+        {"epochs": 3, "batch_size": 8},
+        (ex._acc("test", "accuracy", "accuracy (%)", "100"),),
     )
 
 
