@@ -54,6 +54,9 @@ class RolloutConfig:
     """episodes for the slow pyperplan baseline"""
     traces: int = 2
     """print this many failing traces"""
+    world: str = "grid"
+    """grid (the abstract table) or panda, panda-obstacles, ... (a simulated Franka Panda;
+    needs pybullet: pip install 'neuroplanner[sim]'), see evaluation/panda.py"""
 
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
@@ -184,6 +187,9 @@ def closed_loop(
         if run == "expert":
             raise NeuroplannerError("--stress suite scores a trained planner, not the expert")
         return ClosedLoopReport(suite=stress_suite(run, episodes=cfg.episodes))
+    from neuroplanner.evaluation.panda import world_factory
+
+    make_env = world_factory(cfg.world)
     conds = conditions(cfg)
     pols, enc = policies(run, cfg)
     report = ClosedLoopReport(budgets=cfg.budgets)
@@ -198,10 +204,18 @@ def closed_loop(
                 enc.domain.grid,
                 enc.domain.continuous,
                 progress=progress,
+                make_env=make_env,
             )
             s = summarize_rollouts(recs, pol.interventions, report.budgets, cfg.traces)
             report.rows.append({"planner": pol.name, "condition": cond.name, "p": cond.p, **s})
-            if gif is not None and ci == 0 and pi == 0:
+            if gif is not None and ci == 0 and pi == 0 and make_env is not None:
+                from neuroplanner.world.panda.movie import write_panda_gif
+
+                frames = write_panda_gif(
+                    recs[0].actions, cfg.seed, cond.failures, gif, make_env(cfg.budget)
+                )
+                report.written.append(f"wrote {gif} ({frames} frames)")
+            elif gif is not None and ci == 0 and pi == 0:
                 frames = write_gif(recs[0], cfg.seed, cond.failures, enc, gif)
                 report.written.append(f"wrote {gif} ({frames} frames)")
     if plot is not None and cfg.sweep:
@@ -239,24 +253,20 @@ def _clip(text: str, n: int = 40) -> str:
 def write_gif(
     rec: EpisodeRecord, seed: int, failures: FailureModel, enc: Encoding, path: Path
 ) -> int:
-    """Replay an episode's actions in a fresh env of the same seed and save the frames as an
-    animated GIF; returns the number of frames."""
-    from PIL import Image
-
-    from neuroplanner.io import atomic_path
+    """Replay an episode's actions in a fresh env of the same seed and save it as an animated
+    GIF: cubes labelled, goals outlined in each cube's colour, the temp cell marked, and a
+    caption with the step, the action and whether it failed. Returns the number of frames."""
+    from neuroplanner.world import render
     from neuroplanner.world.env import CubeSwap
 
-    env = CubeSwap(enc.domain.grid, enc.domain.continuous, render_mode="rgb_array")
+    env = CubeSwap(enc.domain.grid, enc.domain.continuous)
     env.reset(seed=seed, options={"failures": failures})
-    frames = [env.render()]
+    assert env.task is not None
+    states, failed = [env.state], []
     for act in rec.actions:
-        env.step(act)
-        frames.append(env.render())
-    imgs = [
-        Image.fromarray(f).resize((f.shape[1] * 2, f.shape[0] * 2), Image.Resampling.NEAREST)
-        for f in frames
-        if not isinstance(f, str | None)
-    ]
-    with atomic_path(path) as tmp:
-        imgs[0].save(tmp, format="GIF", save_all=True, append_images=imgs[1:], duration=500, loop=0)
+        _, _, _, _, info = env.step(act)
+        states.append(env.state)
+        failed.append(bool(info.get("failed", False)))
+    frames = render.episode_frames(env.domain, env.task, states, rec.actions, failed)
+    render.write_gif(frames, path)
     return len(frames)
