@@ -445,11 +445,14 @@ def _backward_steps(
 
 
 def _compiled(fn: Callable) -> Callable:
-    """``fn`` under TorchScript, which runs these step loops ~15 % faster than Python (same
-    kernels, same results); plain ``fn`` where TorchScript is missing or refuses it."""
+    """``fn`` under TorchScript, which runs these step loops without the interpreter between
+    kernels (same kernels, same results); plain ``fn`` where TorchScript is missing or refuses
+    it."""
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)  # deprecated, still the fastest
+            warnings.simplefilter(
+                "ignore", DeprecationWarning
+            )  # deprecated in torch 2.13, still works
             return torch.jit.script(fn)
     except Exception:
         return fn
