@@ -87,7 +87,7 @@ class Planner:
         raw = cls = int(logits.argmax())
         n = enc.n_cubes
         if self.shield:
-            # the gripper bit is exactly 0 or 1 (_check_range), so it indexes the table itself
+            # the gripper bit is exactly 0 or 1 (checked by to_row), so it indexes the table itself
             cls = int((logits + self._penalty[int(row[2 * n])]).argmax())
         shielded = cls != raw
         args: tuple[float, float] = (0.0, 0.0)
