@@ -132,6 +132,28 @@ def test_two_generate_processes_into_one_out_never_both_succeed(tmp_path: Path) 
         assert load(out).meta["seed"] == winner_seed  # the winner's dataset, whole
 
 
+def test_two_train_processes_into_one_out_never_mix_or_both_succeed(
+    tiny_data: Path, tmp_path: Path
+) -> None:
+    env = {**os.environ, "PYTHONPATH": SRC, "OMP_NUM_THREADS": "1"}
+    out = tmp_path / "r"
+    cmds = [
+        [*CLI, "train", "--data", str(tiny_data), "--out", str(out), "--layers", "1"]
+        + ["--units", "8", "--epochs", "3", "--batch-size", "8", "--seed", str(s)]
+        for s in (1, 2)
+    ]
+    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
+    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
+    assert sorted(rc for rc, _ in results) == [0, 2], results
+    loser = next(err for rc, err in results if rc == 2)
+    assert len(loser.strip().splitlines()) == 1
+    winner = 1 if results[0][0] == 0 else 2
+    config = json.loads((out / "config.json").read_text())
+    assert config["train"]["seed"] == winner  # one run, whole: config and weights agree
+    assert read_meta(out)["train"]["seed"] == winner
+    assert read_meta(out / LAST)["train"]["seed"] == winner
+
+
 # --- 3. no hang -----------------------------------------------------------------------------------
 def test_resampling_gives_up_with_the_expected_length_instead_of_hanging() -> None:
     with pytest.raises(NeuroplannerError, match=r"expected episode length is 3434\.3 steps"):
