@@ -1,8 +1,10 @@
 """Median ``Planner.act`` latency (shield on, batch 1) over 3 x 3,000 observations of expert
-rollouts at p 0.3, resetting at each episode start: ``python bench/act_latency.py [MODEL]``.
+rollouts at p 0.3, resetting at each episode start: ``python bench/act_latency.py [MODEL]
+[--no-checks]``; it prints the median in microseconds.
 
-Run it with ``PYTHONPATH`` set to two source trees in turn (e.g. this branch and main) to
-compare them on the same machine state; it prints the median in microseconds.
+``--no-checks`` measures the same planner with the observation checks of
+:mod:`neuroplanner.online.observation` and the episode-boundary check switched off (the row is
+only converted to float32, as before they existed): run both in turn to see what they cost.
 """
 
 from __future__ import annotations
@@ -37,7 +39,17 @@ def observations(n: int = 3000) -> list[np.ndarray]:
 def main() -> None:
     torch.set_num_threads(1)
     obs = observations()
-    planner = load_planner(sys.argv[1] if len(sys.argv) > 1 else "models/swap-memory")
+    args = [a for a in sys.argv[1:] if a != "--no-checks"]
+    planner = load_planner(args[0] if args else "models/swap-memory")
+    if "--no-checks" in sys.argv:
+        from neuroplanner.online import observation
+
+        def unchecked(enc: object, o: object) -> tuple[np.ndarray, list[float]]:
+            row = np.asarray(o, dtype=np.float32)
+            return row, row.tolist()
+
+        observation.checked_row = unchecked  # type: ignore[assignment]
+        planner._advance = lambda obs, rows: None  # type: ignore[method-assign]
     first = [bool(o[-1] != -1) for o in obs]
     ts = []
     for _ in range(3):

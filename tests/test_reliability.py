@@ -277,7 +277,7 @@ IMPOSSIBLE = [
     ([3, 4, 5, 6, 0, 2, -1], "shown only in part"),
     ([math.nan, 4, 5, 6, 0, 1, 1], "finite"),
     ([math.inf, 4, 5, 6, 0, 1, 1], "finite"),
-    ([1e40, 4, 5, 6, 0, 1, 1], "numbers"),
+    ([1e40, 4, 5, 6, 0, 1, 1], "too large for float32"),
     ([3, 4, 5, 6, 0, 1], "shape"),
     ("3456011", "vector of 7 numbers"),
     (["a", 4, 5, 6, 0, 1, 1], "numbers"),
@@ -323,7 +323,7 @@ def test_a_temp_cell_after_t0_starts_a_new_episode_and_a_first_obs_needs_it() ->
 
 def test_the_vector_and_batch_checks_agree_on_random_rows() -> None:
     from neuroplanner.data.encoding import Encoding
-    from neuroplanner.online.observation import bad_rows, row_problem
+    from neuroplanner.online.observation import _plain_ok, bad_rows, row_problem
     from neuroplanner.world.domain import Domain
 
     rng = np.random.default_rng(0)
@@ -335,6 +335,9 @@ def test_the_vector_and_batch_checks_agree_on_random_rows() -> None:
         want = np.array([row_problem(enc, r.tolist()) is not None for r in obs])
         assert (bad_rows(enc, obs) == want).all()
         assert 0 < want.sum() < len(want)
+        if not cont:  # the hot path's fast yes is exact on the grid
+            fast = np.array([_plain_ok(r.tolist(), 4) for r in obs])
+            assert (fast == ~want).all()
 
 
 def test_every_generated_observation_is_accepted() -> None:

@@ -40,16 +40,31 @@ Observation = np.ndarray | Sequence[float] | Mapping[str, Any]
 
 def to_row(enc: Encoding, observation: Observation) -> np.ndarray:
     """The compact row (float32) of a vector or a dict observation, checked by the rules."""
+    return checked_row(enc, observation)[0]
+
+
+def checked_row(enc: Encoding, observation: Observation) -> tuple[np.ndarray, list[float]]:
+    """:func:`to_row`, and the row's values as a list (the hot path reads them again)."""
     if isinstance(observation, Mapping):
         row = dict_row(enc, observation)
     else:
         row = vector_row(enc, observation)
-    check_row(enc, row)
-    return row
+    v = row.tolist()
+    if not (enc.n_cubes == 2 and not enc.domain.continuous and _plain_ok(v, enc.domain.grid)):
+        problem = row_problem(enc, v)
+        if problem is not None:
+            raise NeuroplannerError(f"impossible observation {_fmt(row)}: {problem}")
+    return row, v
 
 
 def vector_row(enc: Encoding, observation: object) -> np.ndarray:
     """A sequence of ``enc.n_obs`` real numbers as float32; anything else is refused."""
+    if (
+        type(observation) is np.ndarray
+        and observation.dtype == np.float32
+        and observation.shape == (enc.n_obs,)
+    ):
+        return observation  # what env.reset and env.step return: nothing to convert
     if isinstance(observation, str | bytes) or not hasattr(observation, "__len__"):
         raise NeuroplannerError(
             f"an observation is a vector of {enc.n_obs} numbers or a dict, got "
@@ -59,9 +74,12 @@ def vector_row(enc: Encoding, observation: object) -> np.ndarray:
         arr = np.asarray(observation)
         if arr.dtype.kind not in "biuf":
             raise TypeError(f"values of type {arr.dtype}")
-        with np.errstate(over="raise", invalid="raise"):
-            row = arr.astype(np.float32)
-    except (TypeError, ValueError, OverflowError, FloatingPointError) as e:
+        wide = arr.astype(np.float64)
+        with np.errstate(over="ignore"):
+            row = wide.astype(np.float32)
+        if not np.array_equal(np.isfinite(wide), np.isfinite(row)):
+            raise ValueError("a value is too large for float32")
+    except (TypeError, ValueError, OverflowError) as e:
         raise NeuroplannerError(f"an observation is a vector of {enc.n_obs} numbers: {e}") from None
     if row.shape != (enc.n_obs,):
         raise NeuroplannerError(f"observation of shape {row.shape}, expected ({enc.n_obs},)")
@@ -125,6 +143,39 @@ def check_row(enc: Encoding, row: np.ndarray) -> None:
     problem = row_problem(enc, row.tolist())
     if problem is not None:
         raise NeuroplannerError(f"impossible observation {_fmt(row)}: {problem}")
+
+
+def _plain_ok(v: list[float], g: int) -> bool:
+    """A fast yes for the rules on a two-cube grid row (False: ask :func:`row_problem`, which
+    names the rule). The robot loop's hot path: a few comparisons, no allocation."""
+    ax, ay, bx, by, grip, tx, ty = v
+    if grip == 0.0:
+        if not (0 <= ax < g and 0 <= ay < g and 0 <= bx < g and 0 <= by < g) or (
+            ax == bx and ay == by
+        ):
+            return False
+        if not (ax == int(ax) and ay == int(ay) and bx == int(bx) and by == int(by)):
+            return False
+    elif grip == 1.0:
+        held_a = ax == -1.0 and ay == -1.0
+        cx, cy = (bx, by) if held_a else (ax, ay)
+        if not (held_a or (bx == -1.0 and by == -1.0)):
+            return False
+        if not (0 <= cx < g and 0 <= cy < g and cx == int(cx) and cy == int(cy)):
+            return False
+        return tx == -1.0 and ty == -1.0
+    else:
+        return False
+    if tx == -1.0 and ty == -1.0:
+        return True
+    return (
+        0 <= tx < g
+        and 0 <= ty < g
+        and tx == int(tx)
+        and ty == int(ty)
+        and not (tx == ax and ty == ay)
+        and not (tx == bx and ty == by)
+    )
 
 
 def row_problem(enc: Encoding, v: list[float]) -> str | None:

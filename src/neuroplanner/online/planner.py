@@ -23,6 +23,11 @@ from neuroplanner.online.shield import gripper, hand_penalty, on_a_cube, place_c
 from neuroplanner.training.checkpoint import load_model
 from neuroplanner.world.domain import Action
 
+NO_TEMP = (
+    "the first observation of an episode must show the temp cell (pass what env.reset() "
+    "returned): without it the task cannot be planned"
+)
+
 
 @dataclass
 class Decision:
@@ -70,12 +75,15 @@ class Planner:
         An observation that shows the temp cell after the first step starts a new episode: the
         planner resets itself. A first observation without it is refused (see ``act_batch``).
         """
-        row = self.to_row(observation)
-        if self._t[0] > 0 and ob.shows_temp(self.encoding, row):
+        row, v = ob.checked_row(self.encoding, observation)
+        shown = v[-2] != ob.NULL or v[-1] != ob.NULL  # the temp cell: an episode's first step
+        if shown and self._t[0] > 0:
             self.reset()
         if self.batch != 1 or self.npi is not None or self.domain.continuous:
             return self.act_batch(row[None])[0].action
-        self._advance(row[None], None)
+        if not shown and self._t[0] == 0:
+            raise NeuroplannerError(NO_TEMP)
+        self._t[0] += 1
         return self._act_one(row)
 
     def _act_one(self, row: np.ndarray) -> Action:
@@ -183,10 +191,7 @@ class Planner:
         t = self._t[idx]
         shown = (obs[:, -2] != ob.NULL) | (obs[:, -1] != ob.NULL)
         if ((t == 0) & ~shown).any():
-            raise NeuroplannerError(
-                "the first observation of an episode must show the temp cell (pass what "
-                "env.reset() returned): without it the task cannot be planned"
-            )
+            raise NeuroplannerError(NO_TEMP)
         if ((t > 0) & shown).any():
             raise NeuroplannerError(
                 "an observation shows the temp cell after the first step: that is a new "
