@@ -333,8 +333,9 @@ def advance(
     """The world's answer to ``action``: a failure with probability ``p`` (a failed pick changes
     nothing, a failed place drops the cube on a random free cell), None if inapplicable.
 
-    The same rules as :meth:`Domain.apply` / :meth:`Domain.apply_failed`, written out because
-    those name cubes by letter and so stop at 26 cubes.
+    The same rules as :meth:`Domain.apply` / :meth:`Domain.apply_failed` (and the same draws:
+    the failure, then the drop cell), with the failure draw in the same place, and without
+    building the named preconditions at every step of a 128-cube episode.
     """
     if action.kind is Primitive.DONE:
         return state
