@@ -252,6 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t.add_argument("--worlds", default="panda", help=f"comma list of: {', '.join(WORLDS)}")
     t.add_argument("--baselines", default="expert,pyperplan")
     t.add_argument("--baseline-episodes", type=int, default=200, help="pyperplan's episodes")
+    t.add_argument("--budget", type=int, default=1000, help="step budget per episode")
     t.add_argument("--json", action="store_true")
     o = sub.add_parser("outcomes", help="outcome rates per primitive; where dropped cubes land")
     o.add_argument("--p", type=float, default=0.45)
@@ -270,6 +271,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             worlds=tuple(a.worlds.split(",")),
             baselines=tuple(b for b in a.baselines.split(",") if b),
             baseline_episodes=a.baseline_episodes,
+            budget=a.budget,
         )
         res = panda_table(cfg)
         print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])

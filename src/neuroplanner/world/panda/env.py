@@ -111,7 +111,7 @@ class PandaSwap(CubeSwap):
         """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells)."""
         super(CubeSwap, self).reset(seed=seed)
         options = options or {}
-        self.task = options.get("task") or random_swap_task(self.domain, self.np_random)
+        self.task = options.get("task") or self._random_task()
         self.failures = options.get("failures") or self.default_failures
         self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(self.task))
         self.tracker = AttemptTracker()
@@ -327,17 +327,29 @@ class PandaSwap(CubeSwap):
             return Perturbation("drop", drop_at=float(rng.uniform(*pc.drop_at)))
         return Perturbation("high", release_height=float(rng.uniform(*pc.release_height)))
 
+    def _random_task(self) -> Task:
+        """A random swap; with an obstacle on the temp cell, the temp cell is redrawn until it
+        is not next to a start cell (the obstacle would block the grasp there)."""
+        while True:
+            task = random_swap_task(self.domain, self.np_random)
+            t = task.temp
+            if not self.obstacle_on_temp or all(
+                max(abs(t[0] - x), abs(t[1] - y)) > 1 for x, y in task.start
+            ):
+                return task
+
     def _random_obstacles(self, task: Task) -> list[tuple[int, int]]:
-        cells: list[tuple[int, int]] = []
-        taken = {(int(x), int(y)) for x, y in task.start}
-        if self.obstacle_on_temp:
-            cells.append((int(task.temp[0]), int(task.temp[1])))
-        taken.add((int(task.temp[0]), int(task.temp[1])))
+        """Obstacle cells: one on the temp cell if asked, the others random; none within one
+        cell (8-neighbourhood) of a start cell, so the posed swap stays executable (the open
+        fingers reach 52 mm from a cube's centre, past the next cell's obstacle face)."""
         g = self.domain.grid
-        while len(cells) < self.n_obstacles + self.obstacle_on_temp:
-            c = (int(self.np_random.integers(g)), int(self.np_random.integers(g)))
-            if c not in taken and c not in cells:
-                cells.append(c)
+        starts = [(int(x), int(y)) for x, y in task.start]
+        near = {(x + dx, y + dy) for x, y in starts for dx in (-1, 0, 1) for dy in (-1, 0, 1)}
+        temp = (int(task.temp[0]), int(task.temp[1]))
+        cells: list[tuple[int, int]] = [temp] if self.obstacle_on_temp else []
+        free = [(i, j) for i in range(g) for j in range(g) if (i, j) not in near | {temp}]
+        for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
+            cells.append(free[int(k)])
         return cells
 
     # --- saved state -----------------------------------------------------------------------------
