@@ -3,7 +3,9 @@
 Each configuration runs the same episodes (the expert at p 0.2, seeds 0..E-1) ``--repeats``
 times; reported per configuration: wall seconds per episode (median and min-max over the
 repeats), simulator steps per second and the real-time factor (simulated / wall seconds).
-The first row is the default configuration; the others are the knobs tuned for speed, timed
+CPU seconds (``time.process_time``) are what one free core would take: on a shared,
+loaded machine the wall clock also counts time spent waiting for a core. The first row is
+the default configuration; the others are the knobs tuned for speed, timed
 in the same run so that they compare as ratios. Run: ``python bench/bench_panda.py``.
 """
 
@@ -97,15 +99,15 @@ def main() -> None:
         return
     print(
         "| variant | wall s / episode (median, min-max) | CPU s / episode | sim steps / "
-        "episode | steps / s (wall) | real-time factor (wall) | solved |"
+        "episode | steps / s (wall, CPU) | real-time factor (wall, CPU) | solved |"
     )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['variant']} | {r['wall_s_per_episode_median']} ({r['wall_min']}-"
             f"{r['wall_max']}) | {r['cpu_s_per_episode_median']} | {r['steps_per_episode']} | "
-            f"{r['steps_per_s']} | "
-            f"{r['real_time_factor']} | {r['solved']} |"
+            f"{r['steps_per_s']}, {r['steps_per_cpu_s']} | "
+            f"{r['real_time_factor']}, {r['real_time_factor_cpu']} | {r['solved']} |"
         )
     print(f"\nload: {os.getloadavg()[0]:.2f} (1 min average), {os.cpu_count()} cores")
 
