@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.io import check_out_file
 from neuroplanner.world.domain import FailureModel, parse_script
 
 if TYPE_CHECKING:
@@ -60,6 +61,11 @@ class RolloutConfig:
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
             raise NeuroplannerError("episodes and budget must be at least 1")
+        if not 0 <= self.seed <= 2**32 - 1 - self.episodes:
+            raise NeuroplannerError(
+                f"seed must be in 0..{2**32 - 1 - self.episodes} (episode i is seeded seed + i), "
+                f"got {self.seed}"
+            )
         unknown = set(self.baseline) - set(BASELINES)
         if unknown:
             raise NeuroplannerError(
@@ -146,7 +152,7 @@ def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[Policy, int]], En
         planner = load_planner(run, shield=cfg.shield, batch=cfg.episodes)
         enc = planner.encoding
         path = Path(run)
-        name = path.name if path.is_dir() else path.parent.name
+        name = path.name if path.is_dir() or not path.exists() else path.parent.name
         out.append((NetworkPolicy(planner, name + ("+shield" if cfg.shield else "")), cfg.episodes))
     if run == "expert" or "expert" in cfg.baseline:
         out.append((expert_policy(enc), cfg.episodes))
@@ -174,6 +180,9 @@ def closed_loop(
     from neuroplanner.evaluation.rollout import run_episodes, stress_suite, summarize_rollouts
 
     cfg.validate()
+    for path, flag in ((gif, "--gif"), (plot, "--plot")):
+        if path is not None:  # before the work, not after it
+            check_out_file(path, flag)
     if cfg.stress == "suite":
         if run == "expert":
             raise NeuroplannerError("--stress suite scores a trained planner, not the expert")
@@ -244,24 +253,20 @@ def _clip(text: str, n: int = 40) -> str:
 def write_gif(
     rec: EpisodeRecord, seed: int, failures: FailureModel, enc: Encoding, path: Path
 ) -> int:
-    """Replay an episode's actions in a fresh env of the same seed and save the frames as an
-    animated GIF; returns the number of frames."""
-    from PIL import Image
-
-    from neuroplanner.io import atomic_path
+    """Replay an episode's actions in a fresh env of the same seed and save it as an animated
+    GIF: cubes labelled, goals outlined in each cube's colour, the temp cell marked, and a
+    caption with the step, the action and whether it failed. Returns the number of frames."""
+    from neuroplanner.world import render
     from neuroplanner.world.env import CubeSwap
 
-    env = CubeSwap(enc.domain.grid, enc.domain.continuous, render_mode="rgb_array")
+    env = CubeSwap(enc.domain.grid, enc.domain.continuous)
     env.reset(seed=seed, options={"failures": failures})
-    frames = [env.render()]
+    assert env.task is not None
+    states, failed = [env.state], []
     for act in rec.actions:
-        env.step(act)
-        frames.append(env.render())
-    imgs = [
-        Image.fromarray(f).resize((f.shape[1] * 2, f.shape[0] * 2), Image.Resampling.NEAREST)
-        for f in frames
-        if not isinstance(f, str | None)
-    ]
-    with atomic_path(path) as tmp:
-        imgs[0].save(tmp, format="GIF", save_all=True, append_images=imgs[1:], duration=500, loop=0)
+        _, _, _, _, info = env.step(act)
+        states.append(env.state)
+        failed.append(bool(info.get("failed", False)))
+    frames = render.episode_frames(env.domain, env.task, states, rec.actions, failed)
+    render.write_gif(frames, path)
     return len(frames)
