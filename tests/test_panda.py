@@ -184,3 +184,22 @@ def test_perturbed_place_drop_lets_the_cube_fall_where_it_falls() -> None:
     assert env.state.held is None
     assert math.isfinite(env.log[-1]["landing_dist"]) and env.log[-1]["landing_dist"] > 1.0
     assert np.all(np.isfinite(env.reports[0].xyz))
+
+
+def test_cli_world_panda_without_pybullet_is_one_line_exit_2(monkeypatch, capsys) -> None:  # noqa: ANN001
+    from neuroplanner.cli import main
+
+    monkeypatch.setitem(sys.modules, "pybullet", None)
+    rc = main(["rollout", "expert", "--world", "panda", "--episodes", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "pip install 'neuroplanner[sim]'" in err[0]
+
+
+def test_cli_rollout_on_the_panda(capsys) -> None:  # noqa: ANN001
+    from neuroplanner.cli import main
+
+    rc = main(["rollout", "expert", "--world", "panda", "--episodes", "2", "--p", "0.2", "--json"])
+    import json
+
+    rows = json.loads(capsys.readouterr().out)
+    assert rc == 0 and rows[0]["success"] == 100.0 and rows[0]["episodes"] == 2
