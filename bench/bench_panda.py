@@ -20,11 +20,11 @@ from dataclasses import replace
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from neuroplanner.world.domain import FailureModel  # noqa: E402
-from neuroplanner.world.expert import Expert  # noqa: E402
-from neuroplanner.world.panda.env import PandaSwap  # noqa: E402
-from neuroplanner.world.panda.primitives import MotionConfig  # noqa: E402
-from neuroplanner.world.panda.scene import SceneConfig  # noqa: E402
+from neuroplanner.world.domain import FailureModel
+from neuroplanner.world.expert import Expert
+from neuroplanner.world.panda.env import PandaSwap
+from neuroplanner.world.panda.primitives import MotionConfig
+from neuroplanner.world.panda.scene import SceneConfig
 
 VARIANTS = {
     "default": (SceneConfig(), MotionConfig()),

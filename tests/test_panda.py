@@ -10,23 +10,23 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from neuroplanner.errors import NeuroplannerError  # noqa: E402
-from neuroplanner.world.domain import FailureModel, pick, place  # noqa: E402
-from neuroplanner.world.panda.feasibility import Infeasible, motion_planner  # noqa: E402
-from neuroplanner.world.panda.perception import Status, report  # noqa: E402
-from neuroplanner.world.panda.primitives import (  # noqa: E402
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import FailureModel, pick, place
+from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
+from neuroplanner.world.panda.perception import Status, report
+from neuroplanner.world.panda.primitives import (
     Arm,
     MotionConfig,
     execute_pick,
     execute_place,
 )
-from neuroplanner.world.panda.scene import SceneConfig, shared_scene  # noqa: E402
+from neuroplanner.world.panda.scene import SceneConfig, shared_scene
 
 CFG, MOTION = SceneConfig(), MotionConfig()
 
 
 @pytest.fixture()
-def scene():  # noqa: ANN201
+def scene():
     s = shared_scene(CFG, 2)
     s.layout([(2, 3), (7, 6)])
     Arm(s, MOTION).hold()
@@ -34,7 +34,7 @@ def scene():  # noqa: ANN201
     return s
 
 
-def _pick(scene, cube: int) -> Arm:  # noqa: ANN001
+def _pick(scene, cube: int) -> Arm:
     arm = Arm(scene, MOTION)
     plan = motion_planner(CFG, 2, MOTION).plan_pick(scene, cube, scene.arm_q())
     assert not isinstance(plan, Infeasible), plan
@@ -42,7 +42,7 @@ def _pick(scene, cube: int) -> Arm:  # noqa: ANN001
     return arm
 
 
-def test_pick_lifts_the_cube(scene) -> None:  # noqa: ANN001
+def test_pick_lifts_the_cube(scene) -> None:
     _pick(scene, 0)
     r = report(scene, 0)
     assert r.status is Status.HELD
@@ -50,7 +50,7 @@ def test_pick_lifts_the_cube(scene) -> None:  # noqa: ANN001
     assert report(scene, 1).status is Status.ON_CELL  # the other cube did not move
 
 
-def test_place_puts_the_cube_on_the_cell_within_tolerance(scene) -> None:  # noqa: ANN001
+def test_place_puts_the_cube_on_the_cell_within_tolerance(scene) -> None:
     arm = _pick(scene, 0)
     mp = motion_planner(CFG, 2, MOTION)
     plan = mp.plan_place(scene, 0, (5.0, 1.0), arm.ee(), arm.hand_yaw(), scene.arm_q())
@@ -62,11 +62,11 @@ def test_place_puts_the_cube_on_the_cell_within_tolerance(scene) -> None:  # noq
     assert r.tilt < 2.0
 
 
-def test_perception_reports_cubes_not_flat_on_one_cell(scene) -> None:  # noqa: ANN001
+def test_perception_reports_cubes_not_flat_on_one_cell(scene) -> None:
     pb, c = scene.pb, scene.cid
     h = CFG.cube / 2
 
-    def put(xy, z=h, orn=(0, 0, 0, 1)) -> Status:  # noqa: ANN001
+    def put(xy, z=h, orn=(0, 0, 0, 1)) -> Status:
         x, y = scene.cell_xy(xy)
         pb.resetBasePositionAndOrientation(scene.cubes[0], (x, y, z), orn, physicsClientId=c)
         return report(scene, 0).status
@@ -160,7 +160,7 @@ def test_expert_and_network_swap_on_the_panda_headless() -> None:
     assert all(r.success for r in recs)
 
 
-def test_world_panda_without_pybullet_says_how_to_install(monkeypatch) -> None:  # noqa: ANN001
+def test_world_panda_without_pybullet_says_how_to_install(monkeypatch) -> None:
     from neuroplanner.evaluation.panda import world_factory
 
     monkeypatch.setitem(sys.modules, "pybullet", None)
@@ -186,7 +186,7 @@ def test_perturbed_place_drop_lets_the_cube_fall_where_it_falls() -> None:
     assert np.all(np.isfinite(env.reports[0].xyz))
 
 
-def test_cli_world_panda_without_pybullet_is_one_line_exit_2(monkeypatch, capsys) -> None:  # noqa: ANN001
+def test_cli_world_panda_without_pybullet_is_one_line_exit_2(monkeypatch, capsys) -> None:
     from neuroplanner.cli import main
 
     monkeypatch.setitem(sys.modules, "pybullet", None)
@@ -195,7 +195,7 @@ def test_cli_world_panda_without_pybullet_is_one_line_exit_2(monkeypatch, capsys
     assert rc == 2 and len(err) == 1 and "pip install 'neuroplanner[sim]'" in err[0]
 
 
-def test_cli_rollout_on_the_panda(capsys) -> None:  # noqa: ANN001
+def test_cli_rollout_on_the_panda(capsys) -> None:
     from neuroplanner.cli import main
 
     rc = main(["rollout", "expert", "--world", "panda", "--episodes", "2", "--p", "0.2", "--json"])

@@ -45,7 +45,7 @@ class CubeReport:
     xyz: tuple[float, float, float]
 
 
-def tilt_deg(orn: np.ndarray, pb) -> float:  # noqa: ANN001 - the pybullet module
+def tilt_deg(orn: np.ndarray, pb) -> float:
     """Angle (deg) between world up and the cube's most vertical axis."""
     m = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
     return math.degrees(math.acos(min(1.0, float(np.abs(m[2]).max()))))

@@ -51,12 +51,12 @@ class Perturbation:
     release_height: float = 0.08
 
 
-def top_down(pb, yaw: float) -> tuple[float, ...]:  # noqa: ANN001 - the pybullet module
+def top_down(pb, yaw: float) -> tuple[float, ...]:
     """Quaternion of a hand pointing down, fingers closing along world (-sin yaw, cos yaw)."""
     return tuple(pb.getQuaternionFromEuler((math.pi, 0.0, yaw)))
 
 
-def grid_yaw(orn: np.ndarray, pb) -> float:  # noqa: ANN001
+def grid_yaw(orn: np.ndarray, pb) -> float:
     """A cube's yaw folded into (-pi/4, pi/4]: a square is the same every quarter turn."""
     yaw = pb.getEulerFromQuaternion(orn)[2]
     return (yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
