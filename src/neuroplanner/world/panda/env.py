@@ -33,7 +33,14 @@ from neuroplanner.world.domain import (
 )
 from neuroplanner.world.env import CubeSwap
 from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
-from neuroplanner.world.panda.perception import CubeReport, Status, perceive, settled_on, to_state
+from neuroplanner.world.panda.perception import (
+    CubeReport,
+    Status,
+    held_by_hand,
+    perceive,
+    settled_on,
+    to_state,
+)
 from neuroplanner.world.panda.primitives import (
     Arm,
     MotionConfig,
@@ -56,6 +63,7 @@ class PerturbConfig:
     release_height: tuple[float, float] = (0.04, 0.14)  # m above a normal release
 
 
+FULL_OPEN = 0.04  # m per finger, the Panda hand's limit
 TIDY = {Status.TILTED, Status.STACKED, Status.BETWEEN, Status.OFF_GRID}
 
 
@@ -214,6 +222,12 @@ class PandaSwap(CubeSwap):
         else:
             drop = pert.drop_at if pert is not None and pert.kind == "drop" else None
             execute_place(arm, plan, drop_at=drop)
+            held = before.held
+            if held is not None and held_by_hand(self.scene, held):
+                # a cube wedged askew between the pads stays in the hand when they part
+                # by the usual width: open fully (here, above the cell), once
+                arm.grip(FULL_OPEN, self.motion.grip_s)
+                self.scene.step(round(self.motion.settle_s / self.cfg.timestep))
         self.grip = arm.finger_target
         self._perceive()
         self._placed = None
