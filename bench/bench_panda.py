@@ -91,6 +91,8 @@ def main() -> None:
                 "steps_per_episode": round(runs[0]["steps"]),
                 "steps_per_s": round(runs[0]["steps"] / med),
                 "real_time_factor": round(runs[0]["sim_s"] / med, 1),
+                "steps_per_cpu_s": round(runs[0]["steps"] / statistics.median(cpus)),
+                "real_time_factor_cpu": round(runs[0]["sim_s"] / statistics.median(cpus), 1),
                 "solved": f"{runs[0]['ok']}/{a.episodes}",
             }
         )
