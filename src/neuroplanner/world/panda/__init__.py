@@ -14,7 +14,7 @@ INSTALL_HINT = "the Panda world needs pybullet: pip install 'neuroplanner[sim]'"
 def require_pybullet() -> None:
     """Raise a one-line :class:`NeuroplannerError` saying how to install pybullet if missing."""
     try:
-        import pybullet  # type: ignore[import-not-found]  # noqa: F401
-        import pybullet_data  # type: ignore[import-untyped]  # noqa: F401
+        import pybullet  # noqa: F401
+        import pybullet_data  # noqa: F401
     except ImportError:
         raise NeuroplannerError(INSTALL_HINT) from None

@@ -188,7 +188,7 @@ class PandaSwap(CubeSwap):
         assert self.task is not None
         return all(settled_on(r, g) for r, g in zip(self.reports, self.task.goal, strict=True))
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
         from neuroplanner.world.panda.camera import snapshot
@@ -432,7 +432,7 @@ class FeedbackTemp(gym.Wrapper):
     def __init__(self, env: PandaSwap) -> None:
         super().__init__(env)
 
-    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:  # type: ignore[override]
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
         obs, info = self.env.reset(**kwargs)
         env: PandaSwap = self.env  # type: ignore[assignment]
         assert env.task is not None

@@ -56,8 +56,8 @@ class MotionPlanner:
         motion: MotionConfig | None = None,
         check: CheckConfig | None = None,
     ) -> None:
-        import pybullet as pb  # type: ignore[import-not-found]
-        import pybullet_data  # type: ignore[import-untyped]
+        import pybullet as pb
+        import pybullet_data
 
         self.pb, self.cfg = pb, cfg
         self.motion, self.check = motion or MotionConfig(), check or CheckConfig()

@@ -78,8 +78,8 @@ class Scene:
 
     def __init__(self, cfg: SceneConfig = SceneConfig(), n_cubes: int = 2) -> None:
         require_pybullet()
-        import pybullet as pb  # type: ignore[import-not-found]
-        import pybullet_data  # type: ignore[import-untyped]
+        import pybullet as pb
+        import pybullet_data
 
         self.cfg, self.n_cubes, self.pb = cfg, n_cubes, pb
         self.cid = pb.connect(pb.DIRECT)
