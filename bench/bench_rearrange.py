@@ -50,7 +50,7 @@ class Plan:
 _PLANNERS: dict[str, Any] = {}
 
 
-def _load(path: str) -> Any:  # noqa: ANN401 - online.rearrange.RearrangePlanner
+def _load(path: str) -> Any:
     if path not in _PLANNERS:
         try:
             from neuroplanner.online.rearrange import load_rearrange_planner
@@ -114,12 +114,12 @@ def _replanner(name: str) -> R.RowPolicy:
 def _condition_rows(plan: Plan, cond: R.Condition) -> list[dict]:
     try:
         rows = R.build_table(entries(plan), [cond])
-    except Exception:  # noqa: BLE001 - one planner's crash must not lose the others' rows
+    except Exception:
         rows = []
         for ent in entries(plan):
             try:
                 rows += R.build_table([ent], [cond])
-            except Exception as e:  # noqa: BLE001 - recorded in the table instead
+            except Exception as e:
                 rows.append(
                     {
                         "planner": ent.name,
@@ -160,7 +160,21 @@ def replan_latency(sizes: tuple[int, ...], decisions: int) -> list[dict]:
     return list(mod.measure(ns=sizes, decisions=decisions))
 
 
-def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
+def _record(a: argparse.Namespace, plan: Plan, rows: list[dict], t0: float, load0: Any) -> dict:
+    return {
+        "command": " ".join(sys.argv),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+        "load_before": [round(x, 2) for x in load0],
+        "load_after": [round(x, 2) for x in os.getloadavg()],
+        "table_seconds": round(time.time() - t0, 1),
+        "plan": asdict(plan),
+        "seed": R.EVAL_SEED,
+        "rows": rows,
+    }
+
+
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="models/rearrange", help="the learned planner's directory")
     ap.add_argument("--compare", nargs="*", default=[], help="other designs' model directories")
@@ -180,6 +194,8 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     ap.add_argument("--sweep-cubes", action="store_true", help="latency against N and the plot")
     ap.add_argument("--replan-json", type=Path, default=None, help="reuse replanner latencies")
     ap.add_argument("--sizes", default=None, help="only these N/G pairs, e.g. 2/10,64/16")
+    ap.add_argument("--ps", default="0,0.2,0.45", help="failure probabilities, comma list")
+    ap.add_argument("--qs", default="0,0.05", help="disturbance probabilities, comma list")
     ap.add_argument("--quick", action="store_true", help="100 episodes, 10^4 scan states")
     ap.add_argument("--workers", type=int, default=2, help="processes (one per core)")
     ap.add_argument("--out", type=Path, default=Path("out/rearrange-bench"))
@@ -203,11 +219,16 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
     sizes = R.SEEN + R.UNSEEN
     if a.sizes:
         sizes = tuple(tuple(int(v) for v in s.split("/")) for s in a.sizes.split(","))  # type: ignore[misc]
-    conds = R.table_conditions(sizes, episodes=a.episodes, swap_episodes=a.swap_episodes)
+    ps = tuple(float(v) for v in a.ps.split(","))
+    qs = tuple(float(v) for v in a.qs.split(","))
+    conds = R.table_conditions(sizes, ps, qs, a.episodes, a.swap_episodes)
     if a.big_episodes:  # the machine is shared: fewer episodes where N is large, as stated
         conds = [replace(c, episodes=a.big_episodes) if c.n_cubes >= 64 else c for c in conds]
     t0, load0 = time.time(), os.getloadavg()
-    scans = [(w, n, g) for w in ([model] if model else []) + ["expert"] for n, g in R.SCAN_SIZES]
+    names = [e.name for e in entries(plan)]
+    who = ([model] if model else []) + ["expert"]
+    scans = [(w, n, g) for w in who for n, g in R.SCAN_SIZES] if a.scan_states else []
+    a.out.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(a.workers) as pool:
         order = sorted(range(len(conds)), key=lambda i: -_cost(conds[i]))  # longest first
         jobs = {i: pool.submit(_condition_rows, plan, conds[i]) for i in order}
@@ -218,10 +239,15 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
             for w, n, g in scans
         ]
         rows = [r for i in range(len(conds)) for r in jobs[i].result()]
+        record = _record(a, plan, rows, t0, load0)
+        write_json(a.out / "table.json", record)  # before the scans end: nothing is lost
+        write_text(a.out / "table.md", R.table_compact(rows, names) + "\n" + R.table_markdown(rows))
         scan = [j.result() for j in scan_jobs]
-    table_s = round(time.time() - t0, 1)
-    latency: list[dict] = []
+    if scan:
+        write_json(a.out / "scan.json", {"load_after": os.getloadavg(), "scans": scan})
+        write_text(a.out / "scan.md", R.scan_markdown(scan))
     if a.sweep_cubes:
+        latency: list[dict] = []
         if model:
             pol = R.PlannerPolicy(_load(model), label(model))
             latency += R.latency_sweep(label(model), pol.bound, decisions=100, runs=5)
@@ -229,33 +255,12 @@ def main() -> None:  # noqa: PLR0915 - one top-to-bottom script
             latency += json.loads(a.replan_json.read_text())["rows"]
         elif a.replanners:
             latency += replan_latency((2, 4, 8, 16, 32), decisions=5)
-    record = {
-        "command": " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-        "load_before": [round(x, 2) for x in load0],
-        "load_after": [round(x, 2) for x in os.getloadavg()],
-        "table_seconds": table_s,
-        "wall_seconds": round(time.time() - t0, 1),
-        "plan": asdict(plan),
-        "seed": R.EVAL_SEED,
-        "rows": rows,
-    }
-    a.out.mkdir(parents=True, exist_ok=True)
-    write_json(a.out / "table.json", record)
-    names = [e.name for e in entries(plan)]
-    write_text(
-        a.out / "table.md",
-        R.table_compact(rows, names) + "\n" + R.table_markdown(rows),
-    )
-    write_json(a.out / "scan.json", scan)
-    write_text(a.out / "scan.md", R.scan_markdown(scan))
-    if a.sweep_cubes:
-        write_json(a.out / "latency.json", latency)
+        write_json(a.out / "latency.json", {"load_after": os.getloadavg(), "rows": latency})
         R.sweep_plot(rows, latency, a.out / "sweep.png")
     print(R.table_compact(rows, names))
-    print(R.scan_markdown(scan))
-    print(f"wrote {a.out} in {record['wall_seconds']} s (load {record['load_after']})")
+    if scan:
+        print(R.scan_markdown(scan))
+    print(f"wrote {a.out} in {round(time.time() - t0, 1)} s (load {os.getloadavg()})")
 
 
 if __name__ == "__main__":
