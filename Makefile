@@ -6,7 +6,7 @@ NP    := $(VENV)/bin/neuroplanner
 STAMP := $(VENV)/.installed-stamp
 OUT   ?= out
 
-.PHONY: install test typecheck lint demo bench reproduce model clean
+.PHONY: install test typecheck lint demo bench reproduce model model-rearrange clean
 
 $(STAMP): pyproject.toml .ci/constraints.txt
 	python3 -m venv $(VENV)
@@ -36,10 +36,17 @@ demo: install
 	$(NP) reproduce discrete-p0.2-3x50 --out $(OUT)/reproduce
 	$(NP) rollout $(OUT)/reproduce/runs/$$($(PY) -c "from neuroplanner.experiments.registry import EXPERIMENTS as E; print(E['discrete-p0.2-3x50'].run_key)") --no-shield --episodes 2000 --p 0.2 --traces 1
 	$(NP) rollout models/swap-memory --no-shield --episodes 2000 --p 0.45 --baseline expert --gif $(OUT)/demo-episode.gif --traces 1
+	$(NP) rollout models/rearrange --cubes 16 --grid 10 --p 0.2 --disturb 0.05 --episodes 200 \
+		--no-shield --gif $(OUT)/demo-rearrange.gif
+	$(PY) -m neuroplanner.evaluation.panda demo --out $(OUT)/demo-panda.gif
 
 bench: install
 	$(PY) bench/bench_generate.py
 	$(PY) bench/bench_latency.py
+	$(PY) bench/bench_batched.py
+	$(PY) bench/rearrange_planner_latency.py models/rearrange --sizes 16x10,128x32
+	$(PY) bench/bench_panda.py --episodes 4 --repeats 5
+	$(PY) bench/bench_rearrange.py --model models/rearrange --quick --out $(OUT)/rearrange-bench
 
 reproduce: install
 	$(NP) reproduce --out $(OUT)/reproduce
@@ -56,6 +63,12 @@ model: install
 	mkdir -p models/swap-memory
 	cp $(OUT)/swap-memory/best.safetensors $(OUT)/swap-memory/config.json \
 		$(OUT)/swap-memory/metrics.csv $(OUT)/swap-memory/curves_*.png models/swap-memory/
+
+# Rebuild the shipped rearrangement planner (trained on N <= 4, G = 10) and its self-check.
+model-rearrange: install
+	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.rearrange --out $(OUT)/rearrange
+	$(PY) bench/rearrange_selfcheck.py $(OUT)/rearrange --episodes 100 --big-episodes 100 \
+		--swap-episodes 10000 --scan 100000 --json $(OUT)/rearrange/metrics.json
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache
