@@ -22,6 +22,7 @@ from neuroplanner.world.domain import FailureModel, parse_script
 if TYPE_CHECKING:
     from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.policies import Policy
+    from neuroplanner.evaluation.rearrange_run import RearrangeReport
     from neuroplanner.evaluation.rollout import EpisodeRecord
 
 BASELINES = ("expert", "pyperplan")
@@ -57,6 +58,16 @@ class RolloutConfig:
     world: str = "grid"
     """grid (the abstract table) or panda, panda-obstacles, ... (a simulated Franka Panda;
     needs pybullet: pip install 'neuroplanner[sim]'), see evaluation/panda.py"""
+    cubes: int | None = None
+    """rearrangement: N cubes (a rearrangement model such as models/rearrange, or 'expert';
+    a model's default is 4)"""
+    grid: int = 10
+    """rearrangement: the G x G grid"""
+    disturb: float = 0.0
+    """rearrangement: probability q per step that a cube on the table is moved elsewhere"""
+    sweep_cubes: bool = False
+    """rearrangement: success at --p/--disturb for N = 2 .. 128 and batch-1 latency against N,
+    as the PNG --plot"""
 
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
@@ -171,8 +182,9 @@ def closed_loop(
     gif: Path | None = None,
     plot: Path | None = None,
     progress: bool = False,
-) -> ClosedLoopReport:
-    """Run every condition of ``cfg`` for every policy (see the module docstring).
+) -> ClosedLoopReport | RearrangeReport:
+    """Run every condition of ``cfg`` for every policy (see the module docstring); a
+    rearrangement run goes to :mod:`neuroplanner.evaluation.rearrange_run`.
 
     ``gif``: episode 0 of the first policy and condition as an animated GIF; ``plot`` (with a
     sweep): success against p.
@@ -180,6 +192,10 @@ def closed_loop(
     from neuroplanner.evaluation.rollout import run_episodes, stress_suite, summarize_rollouts
 
     cfg.validate()
+    from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop, wants_rearrange
+
+    if wants_rearrange(run, cfg):
+        return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
     for path, flag in ((gif, "--gif"), (plot, "--plot")):
         if path is not None:  # before the work, not after it
             check_out_file(path, flag)
