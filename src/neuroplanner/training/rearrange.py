@@ -38,47 +38,19 @@ from neuroplanner.data.rearrange import (
     structured_state,
 )
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path, write_json
+from neuroplanner.io import atomic_path, check_out_dir, output_lock, write_json
 from neuroplanner.networks.flat import FlatConfig, FlatNet
 from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
 from neuroplanner.training.checkpoint import shipped
+from neuroplanner.training.rearrange_config import RearrangeConfig
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
 from neuroplanner.world.rearrange import Disturbance, expert_action, random_task, solved
 
 WEIGHTS, CONFIG = "weights.safetensors", "config.json"
 Net = RearrangeNet | FlatNet
+TrainConfig = RearrangeConfig  # the name this module has always used
 Policy = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
 """A batched decision rule: rows of (task, spec, state) -> one action each."""
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """One training run; saved in ``config.json`` beside the weights."""
-
-    design: str = "relational"
-    """relational (shipped) | deepset (no pairwise relations) | flat (thesis-style, N = 4)"""
-    seed: int = 0
-    cubes: tuple[int, ...] = (1, 2, 3, 4)
-    """cube counts trained on (flat: exactly one)"""
-    grid: int = 10
-    p_max: float = 0.2
-    """failure probability of the expert and DAgger episodes, drawn uniformly in [0, p_max]"""
-    random_states: int = 40_000
-    expert_episodes: int = 2_000
-    dagger_rounds: int = 2
-    dagger_episodes: int = 1_000
-    steps: int = 1_500
-    """optimizer steps before DAgger and after each round"""
-    batch: int = 256
-    lr: float = 3e-3
-    hidden: int = 32
-    """width of the object-centric designs (flat: units per layer)"""
-
-    def __post_init__(self) -> None:
-        if self.design not in ("relational", "deepset", "flat"):
-            raise NeuroplannerError(f"unknown design {self.design!r}: relational|deepset|flat")
-        if self.design == "flat" and len(self.cubes) != 1:
-            raise NeuroplannerError("the flat baseline takes exactly one cube count: --cubes 4")
 
 
 def make_net(cfg: TrainConfig) -> Net:
@@ -341,6 +313,22 @@ def load(path: Path | str) -> tuple[Net, dict]:
     return net, meta
 
 
+def train_to(out: Path | str, cfg: TrainConfig, log: Callable[[str], None] = print) -> dict:
+    """``neuroplanner train --task rearrange``: train ``cfg`` and save it in the new directory
+    ``out`` (refused when it exists with files in it: a model is never overwritten); the
+    training record. The output lock keeps a second command from writing ``out`` meanwhile."""
+    out = check_out_dir(out)
+    with output_lock(out, "--out"):
+        if out.is_dir() and any(out.iterdir()):
+            raise NeuroplannerError(
+                f"--out {out} already holds files: choose a new directory (a model is never "
+                "overwritten)"
+            )
+        net, record = train(cfg, log)
+        save(out, net, cfg, record)
+    return record
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description="Train a rearrangement planner (N <= 4, G = 10).")
     ap.add_argument("--out", type=Path, required=True, help="directory for weights + config")
@@ -355,8 +343,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         cubes=tuple(int(c) for c in args.cubes.split(",")),
         hidden=args.hidden,
     )
-    net, record = train(cfg)
-    save(args.out, net, cfg, record)
+    record = train_to(args.out, cfg)
     print(f"saved {args.out} ({record['train_seconds']} s wall, {record['cpu_seconds']} s CPU)")
 
 
