@@ -16,7 +16,12 @@ HELP = "closed-loop task success under failures"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("run", help="run directory, models/NAME or checkpoint; or 'expert'")
     add_flags(p, RolloutConfig)
-    p.add_argument("--plot", type=Path, default=None, help="with --sweep: PNG of success vs p; with --sweep-cubes: success and latency vs N")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        help="with --sweep: PNG of success vs p; with --sweep-cubes: success and latency vs N",
+    )
     p.add_argument("--gif", type=Path, default=None, help="write episode 0 as an animated GIF")
     p.add_argument("--json", action="store_true", help="print JSON")
 

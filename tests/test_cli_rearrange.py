@@ -1,0 +1,125 @@
+"""The rearrangement world through the CLI: rollout (one condition, the sweep over N, the GIF)
+and train --task rearrange, with the bad combinations (one line, exit 2)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from neuroplanner.cli import main
+from neuroplanner.evaluation.rearrange import Condition, rollout
+
+TINY = (
+    "--random-states",
+    "200",
+    "--expert-episodes",
+    "10",
+    "--dagger-rounds",
+    "1",
+    "--dagger-episodes",
+    "5",
+    "--steps",
+    "5",
+    "--batch",
+    "16",
+)
+
+
+def run(capsys: pytest.CaptureFixture, *argv: object) -> tuple[int, str, str]:
+    rc = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_rollout_json_is_the_library_record(capsys: pytest.CaptureFixture) -> None:
+    rc, out, _ = run(
+        capsys,
+        *("rollout", "models/rearrange", "--cubes", "16", "--grid", "8", "--p", "0.45"),
+        *("--disturb", "0.05", "--episodes", "6", "--no-shield", "--json"),
+    )
+    assert rc == 0
+    rec = json.loads(out)
+    want = rollout("models/rearrange", Condition(16, 8, 0.45, 0.05, 6))
+    for k in ("success", "ci_low", "steps_over_expert", "failures_total", "disturbances_total"):
+        assert rec[k] == want[k]
+    assert rec["n_cubes"] == 16 and rec["grid"] == 8 and rec["q"] == 0.05
+
+
+def test_bare_name_resolves_to_the_shipped_model(capsys: pytest.CaptureFixture) -> None:
+    rc, out, _ = run(capsys, "rollout", "rearrange", "--cubes", "3", "--episodes", "4")
+    assert rc == 0 and "| rearrange | N=3 G=10 p=0.2 q=0.0 | 4 |" in out
+
+
+def test_rollout_expert_table_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from PIL import Image
+
+    gif = tmp_path / "ep.gif"
+    rc, out, err = run(
+        capsys, "rollout", "expert", "--cubes", "8", "--p", "0.3", "--episodes", "3", "--gif", gif
+    )
+    assert rc == 0 and "| expert | N=8 G=10 p=0.3 q=0.0 | 3 | 100.0 |" in out
+    with Image.open(gif) as im:
+        assert im.n_frames > 8  # at least two primitives per misplaced cube, plus the start
+    assert f"wrote {gif}" in err
+
+
+def test_sweep_cubes_writes_the_plot(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    png = tmp_path / "sweep.png"
+    rc, out, _ = run(
+        capsys, "rollout", "expert", "--sweep-cubes", "--episodes", "1", "--plot", png, "--json"
+    )
+    rec = json.loads(out)
+    assert rc == 0 and png.stat().st_size > 1000
+    assert [r["n_cubes"] for r in rec["rows"]][-1] == 128 and rec["latency"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (("rollout", "swap-memory", "--cubes", "4"), "--cubes needs a rearrangement model"),
+        (("rollout", "expert", "--cubes", "4", "--disturb", "1.0"), "must lie in [0, 1)"),
+        (("rollout", "expert", "--cubes", "4", "--disturb", "-0.1"), "must lie in [0, 1)"),
+        (("rollout", "expert", "--cubes", "0"), "at least one cube"),
+        (("rollout", "expert", "--cubes", "16", "--grid", "4"), "do not fit a 4x4 grid"),
+        (("rollout", "rearrange", "--sweep"), "--sweep is for the swap task"),
+        (("rollout", "expert", "--sweep-cubes"), "give --plot"),
+        (
+            ("train", "--task", "rearrange", "--out", "x", "--cubes", "2,3", "--design", "flat"),
+            "exactly one cube count",
+        ),
+    ],
+)
+def test_bad_combinations_are_one_line_exit_2(
+    argv: tuple[str, ...], says: str, capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    argv = tuple(str(tmp_path / a) if a == "x" else a for a in argv)
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2 and out == "" and says in err and len(err.strip().splitlines()) == 1
+
+
+def test_train_rearrange_then_rollout_it(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out_dir = tmp_path / "m"
+    argv = ("train", "--task", "rearrange", "--out", out_dir, "--seed", "5", "--design", "deepset")
+    rc, out, _ = run(capsys, *argv, *TINY)
+    assert rc == 0 and "deepset, seed 5" in out
+    meta = json.loads((out_dir / "config.json").read_text())
+    assert meta["train"]["seed"] == 5 and meta["train"]["steps"] == 5
+    assert meta["model"]["design"] == "deepset"
+    weights = (out_dir / "weights.safetensors").read_bytes()
+    rc, _, err = run(capsys, *argv, *TINY)  # a model is never overwritten
+    assert rc == 2 and "already holds files" in err
+    assert (out_dir / "weights.safetensors").read_bytes() == weights
+    again = tmp_path / "m2"
+    rc, _, _ = run(capsys, *argv[:4], again, *argv[5:], *TINY)
+    assert rc == 0 and (again / "weights.safetensors").read_bytes() == weights  # same seed
+    rc, out, _ = run(capsys, "rollout", out_dir, "--cubes", "2", "--episodes", "3", "--json")
+    assert rc == 0 and json.loads(out)["episodes"] == 3
+
+
+def test_train_swap_still_needs_data(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
+    rc, _, err = run(capsys, "train", "--out", tmp_path / "r")
+    assert rc == 2 and "--data is required" in err
+    rc, _, err = run(
+        capsys, "train", "--task", "rearrange", "--data", tmp_path, "--out", tmp_path / "r"
+    )
+    assert rc == 2 and "drop --data" in err
