@@ -119,7 +119,36 @@ def test_train_rearrange_then_rollout_it(tmp_path: Path, capsys: pytest.CaptureF
 def test_train_swap_still_needs_data(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     rc, _, err = run(capsys, "train", "--out", tmp_path / "r")
     assert rc == 2 and "--data is required" in err
-    rc, _, err = run(
-        capsys, "train", "--task", "rearrange", "--data", tmp_path, "--out", tmp_path / "r"
-    )
-    assert rc == 2 and "drop --data" in err
+    rc, _, err = run(capsys, "train", "--task", "rearrange", "--resume", "--out", tmp_path / "r")
+    assert rc == 2 and "drop --resume" in err
+
+
+def test_generate_decisions_then_train_on_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    import numpy as np
+
+    from neuroplanner.training.rearrange import TrainConfig, initial_data, load_decisions
+    from neuroplanner.world.domain import Domain
+
+    d = tmp_path / "d"
+    gen = ("generate", "--task", "rearrange", "--cubes", "1-3", "--grid", "6", "--p", "0.2")
+    small = ("--random-states", "60", "--expert-episodes", "6", "--seed", "2")
+    rc, out, _ = run(capsys, *gen, "--out", d, *small)
+    assert rc == 0 and "cubes 1,2,3, grid 6" in out
+    got, meta = load_decisions(d)
+    cfg = TrainConfig(seed=2, cubes=(1, 2, 3), grid=6, random_states=60, expert_episodes=6)
+    want = initial_data(cfg, Domain(6), np.random.default_rng(2))
+    assert meta["decisions"] == len(want) == len(got) > 60
+    for g, w in zip(got, want, strict=True):  # states and optimal-action labels round-trip
+        assert g.task == w.task and g.state == w.state and (g.label == w.label).all()
+    rc, _, err = run(capsys, *gen, "--out", d, *small)
+    assert rc == 2 and "already holds files" in err
+    m = tmp_path / "m"
+    rc, out, _ = run(capsys, "train", "--task", "rearrange", "--data", d, "--out", m, *TINY)
+    assert rc == 0 and f"{len(want)} decisions" not in out  # DAgger added its own states
+    meta = json.loads((m / "config.json").read_text())
+    assert meta["train"]["grid"] == 6 and meta["record"]["data"] == str(d)
+    assert meta["record"]["phases"][0]["decisions"] == len(want)
+    rc, _, err = run(capsys, "train", "--task", "rearrange", "--data", tmp_path, "--out", m)
+    assert rc == 2 and "holds no decision dataset" in err

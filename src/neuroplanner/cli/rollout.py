@@ -27,9 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from neuroplanner.evaluation.closed_loop import closed_loop
+    from neuroplanner.evaluation.closed_loop import rollout_report
 
-    report = closed_loop(
+    report = rollout_report(
         a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot, progress=sys.stderr.isatty()
     )
     for line in report.written:

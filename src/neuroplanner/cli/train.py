@@ -10,8 +10,8 @@ from pathlib import Path
 
 from neuroplanner.cli.flags import add_flags, build
 from neuroplanner.data.spec import VIEWS
-from neuroplanner.networks.config import Architecture
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.networks.config import Architecture
 from neuroplanner.training.config import TrainConfig
 from neuroplanner.training.rearrange_config import RearrangeConfig
 
@@ -24,9 +24,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="swap",
         choices=("swap", "rearrange"),
         help="swap: a network on --data (the thesis); rearrange: an N-cube rearrangement "
-        "planner on expert and DAgger decisions drawn from --seed (no --data) (default: swap)",
+        "planner on expert and DAgger decisions drawn from --seed, or read from --data (a "
+        "`generate --task rearrange` dataset) (default: swap)",
     )
-    p.add_argument("--data", type=Path, default=None, help="dataset directory (--task swap)")
+    p.add_argument("--data", type=Path, default=None, help="dataset directory")
     p.add_argument("--out", type=Path, required=True, help="run directory to write")
     add_flags(p.add_argument_group("network"), Architecture)
     add_flags(p.add_argument_group("training"), TrainConfig)
@@ -70,14 +71,12 @@ def run(a: argparse.Namespace) -> int:
 def _rearrange(a: argparse.Namespace) -> int:
     from neuroplanner.training.rearrange import train_to
 
-    if a.data is not None or a.resume:
-        raise NeuroplannerError(
-            "--task rearrange draws its own decisions from --seed: drop --data and --resume"
-        )
+    if a.resume:
+        raise NeuroplannerError("--task rearrange trains in one go: drop --resume")
     cfg = build(RearrangeConfig, a, exclude=("seed", "lr"))
     cfg = dataclasses.replace(cfg, seed=a.seed)
     log = (lambda m: print(m, file=sys.stderr)) if sys.stderr.isatty() else (lambda m: None)
-    record = train_to(a.out, cfg, log)
+    record = train_to(a.out, cfg, log, data=a.data)
     print(
         f"wrote {a.out}/weights.safetensors and config.json ({cfg.design}, seed {cfg.seed}, "
         f"{record['phases'][-1]['decisions']} decisions, {record['cpu_seconds']} s CPU)"

@@ -182,9 +182,10 @@ def closed_loop(
     gif: Path | None = None,
     plot: Path | None = None,
     progress: bool = False,
-) -> ClosedLoopReport | RearrangeReport:
-    """Run every condition of ``cfg`` for every policy (see the module docstring); a
-    rearrangement run goes to :mod:`neuroplanner.evaluation.rearrange_run`.
+) -> ClosedLoopReport:
+    """Run every condition of ``cfg`` for every policy (see the module docstring). The swap
+    task only: ``neuroplanner rollout`` calls :func:`rollout_report`, which sends a
+    rearrangement run to :mod:`neuroplanner.evaluation.rearrange_run`.
 
     ``gif``: episode 0 of the first policy and condition as an animated GIF; ``plot`` (with a
     sweep): success against p.
@@ -192,10 +193,6 @@ def closed_loop(
     from neuroplanner.evaluation.rollout import run_episodes, stress_suite, summarize_rollouts
 
     cfg.validate()
-    from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop, wants_rearrange
-
-    if wants_rearrange(run, cfg):
-        return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
     for path, flag in ((gif, "--gif"), (plot, "--plot")):
         if path is not None:  # before the work, not after it
             check_out_file(path, flag)
@@ -240,6 +237,25 @@ def closed_loop(
         success_vs_p(report.rows, plot)
         report.written.append(f"wrote {plot}")
     return report
+
+
+def rollout_report(
+    run: str,
+    cfg: RolloutConfig,
+    *,
+    gif: Path | None = None,
+    plot: Path | None = None,
+    progress: bool = False,
+) -> ClosedLoopReport | RearrangeReport:
+    """``neuroplanner rollout``: a rearrangement model (or ``expert`` with ``--cubes`` or
+    ``--sweep-cubes``) through :func:`~neuroplanner.evaluation.rearrange_run.
+    rearrange_closed_loop`, anything else through :func:`closed_loop`."""
+    from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop, wants_rearrange
+
+    cfg.validate()
+    if wants_rearrange(run, cfg):
+        return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
+    return closed_loop(run, cfg, gif=gif, plot=plot, progress=progress)
 
 
 def format_table(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> str:

@@ -1,6 +1,6 @@
 """``neuroplanner rollout`` for rearrangement planners: one call from the verb's flags.
 
-:func:`closed_loop` in :mod:`neuroplanner.evaluation.closed_loop` comes here when the run is a
+:func:`~neuroplanner.evaluation.closed_loop.rollout_report` comes here when the run is a
 rearrangement model (recognised by its ``config.json`` format; a bare name such as
 ``rearrange`` means the shipped model) or when ``expert`` is asked for cubes (``--cubes`` or
 ``--sweep-cubes``). The work is :func:`neuroplanner.evaluation.rearrange.rollout` (one

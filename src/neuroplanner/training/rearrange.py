@@ -15,7 +15,7 @@ import argparse
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from neuroplanner.data.rearrange import (
+    N_EXTRA,
     Example,
     Spec,
     action_of,
@@ -239,8 +240,13 @@ def fit(
     return loss_v
 
 
-def train(cfg: TrainConfig, log: Callable[[str], None] = print) -> tuple[Net, dict]:
-    """Train one design from scratch; the net and a record of what was done."""
+def train(
+    cfg: TrainConfig,
+    log: Callable[[str], None] = print,
+    data: Sequence[Example] | None = None,
+) -> tuple[Net, dict]:
+    """Train one design from scratch; the net and a record of what was done. ``data`` (from
+    :func:`load_decisions`) replaces the initial decisions drawn from the seed."""
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -249,7 +255,7 @@ def train(cfg: TrainConfig, log: Callable[[str], None] = print) -> tuple[Net, di
     t0, c0 = time.perf_counter(), time.process_time()
     net = make_net(cfg)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    examples = initial_data(cfg, domain, rng)
+    examples = initial_data(cfg, domain, rng) if data is None else list(data)
     log(f"data: {len(examples)} decisions ({time.perf_counter() - t0:.1f} s)")
     record: dict = {"phases": []}
     loss = fit(net, tensors_of(cfg, domain, examples), cfg, cfg.steps, gen, opt)
@@ -313,20 +319,126 @@ def load(path: Path | str) -> tuple[Net, dict]:
     return net, meta
 
 
-def train_to(out: Path | str, cfg: TrainConfig, log: Callable[[str], None] = print) -> dict:
+def train_to(
+    out: Path | str,
+    cfg: TrainConfig,
+    log: Callable[[str], None] = print,
+    data: Path | str | None = None,
+) -> dict:
     """``neuroplanner train --task rearrange``: train ``cfg`` and save it in the new directory
     ``out`` (refused when it exists with files in it: a model is never overwritten); the
-    training record. The output lock keeps a second command from writing ``out`` meanwhile."""
+    training record. The output lock keeps a second command from writing ``out`` meanwhile.
+    With ``data`` (a decision dataset) the initial decisions are read, and the dataset's cube
+    counts, grid and p_max replace those of ``cfg``."""
     out = check_out_dir(out)
+    examples = None
+    if data is not None:
+        examples, meta = load_decisions(data)
+        g = meta["config"]
+        cfg = replace(cfg, cubes=tuple(g["cubes"]), grid=g["grid"], p_max=g["p_max"])
     with output_lock(out, "--out"):
-        if out.is_dir() and any(out.iterdir()):
-            raise NeuroplannerError(
-                f"--out {out} already holds files: choose a new directory (a model is never "
-                "overwritten)"
-            )
-        net, record = train(cfg, log)
+        _refuse_files(out)
+        net, record = train(cfg, log, examples)
+        if data is not None:
+            record["data"] = str(data)
         save(out, net, cfg, record)
     return record
+
+
+# --- the decision dataset ------------------------------------------------------------------------
+DATA, DATA_META, DATA_FORMAT = "decisions.safetensors", "meta.json", "neuroplanner-decisions-1"
+
+
+def generate_to(out: Path | str, cfg: TrainConfig) -> int:
+    """``neuroplanner generate --task rearrange``: :func:`initial_data` of ``cfg`` written to
+    the new directory ``out`` (``decisions.safetensors``, then ``meta.json`` with the config:
+    a directory without ``meta.json`` is no dataset); the number of decisions."""
+    out = check_out_dir(out)
+    with output_lock(out, "--out"):
+        _refuse_files(out)
+        out.mkdir(parents=True, exist_ok=True)
+        rng = np.random.default_rng(cfg.seed)
+        domain = Domain(cfg.grid)
+        examples = initial_data(cfg, domain, rng)
+        arrays = _decision_arrays(examples)
+        with atomic_path(out / DATA) as tmp:
+            save_file(arrays, str(tmp))
+        gen = {k: v for k, v in asdict(cfg).items() if k in _DATA_KEYS}
+        write_json(
+            out / DATA_META,
+            {"format": DATA_FORMAT, "decisions": len(examples), "config": gen},
+        )
+    return len(examples)
+
+
+_DATA_KEYS = ("seed", "cubes", "grid", "p_max", "random_states", "expert_episodes")
+
+
+def _refuse_files(out: Path) -> None:
+    if out.is_dir() and any(out.iterdir()):
+        raise NeuroplannerError(
+            f"--out {out} already holds files: choose a new directory (nothing is overwritten)"
+        )
+
+
+def _decision_arrays(examples: Sequence[Example]) -> dict[str, torch.Tensor]:
+    """Tasks, states and label masks padded to the largest N (NaN: held or padding)."""
+    b, n = len(examples), max(e.task.n_cubes for e in examples)
+    width = max(len(e.label) for e in examples)
+    start = np.full((b, n, 2), np.nan, np.float32)
+    goal = np.full((b, n, 2), np.nan, np.float32)
+    pos = np.full((b, n, 2), np.nan, np.float32)
+    temp = np.zeros((b, 2), np.float32)
+    held = np.full(b, -1, np.int64)
+    cubes = np.zeros(b, np.int64)
+    label = np.zeros((b, width), np.bool_)
+    for i, e in enumerate(examples):
+        k = e.task.n_cubes
+        cubes[i] = k
+        start[i, :k], goal[i, :k] = e.task.start, e.task.goal
+        temp[i] = e.task.temp
+        for c, p in enumerate(e.state.positions):
+            if p is not None:
+                pos[i, c] = p
+        held[i] = -1 if e.state.held is None else e.state.held
+        label[i, : len(e.label)] = e.label
+    arrays: dict[str, np.ndarray] = {"start": start, "goal": goal, "pos": pos, "temp": temp}
+    arrays |= {"held": held, "cubes": cubes, "label": label}
+    return {k: torch.from_numpy(v) for k, v in arrays.items()}
+
+
+def _points(row: np.ndarray, k: int) -> tuple[tuple[float, float], ...]:
+    return tuple((float(x), float(y)) for x, y in row[:k])
+
+
+def load_decisions(path: Path | str) -> tuple[list[Example], dict]:
+    """The examples of a decision dataset and its generating config; the labels are the
+    stored ones (safetensors only: nothing is unpickled)."""
+    path = Path(path)
+    if not (path / DATA_META).is_file() or not (path / DATA).is_file():
+        raise NeuroplannerError(
+            f"{path} holds no decision dataset ({DATA} + {DATA_META}): write one with "
+            "`neuroplanner generate --task rearrange --out DIR`"
+        )
+    meta = json.loads((path / DATA_META).read_text())
+    if meta.get("format") != DATA_FORMAT:
+        raise NeuroplannerError(f"{path / DATA_META} is not a rearrangement decision dataset")
+    a = {k: v.numpy() for k, v in load_file(str(path / DATA)).items()}
+    out = []
+    for i in range(len(a["cubes"])):
+        k = int(a["cubes"][i])
+        task = Task(
+            _points(a["start"][i], k),
+            _points(a["goal"][i], k),
+            (float(a["temp"][i, 0]), float(a["temp"][i, 1])),
+        )
+        h = int(a["held"][i])
+        positions = tuple(None if c == h else p for c, p in enumerate(_points(a["pos"][i], k)))
+        state = State(positions, None if h < 0 else h)
+        out.append(Example(task, state, a["label"][i, : 2 * k + 1 + N_EXTRA].copy()))
+    if len(out) != meta.get("decisions"):
+        raise NeuroplannerError(f"{path} holds {len(out)} decisions, meta.json says otherwise")
+    return out, meta
 
 
 def main(argv: Sequence[str] | None = None) -> None:

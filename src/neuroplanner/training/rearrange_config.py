@@ -38,3 +38,45 @@ class RearrangeConfig:
             raise NeuroplannerError(f"unknown design {self.design!r}: relational|deepset|flat")
         if self.design == "flat" and len(self.cubes) != 1:
             raise NeuroplannerError("the flat baseline takes exactly one cube count: --cubes 4")
+
+
+def parse_cubes(text: str) -> tuple[int, ...]:
+    """``1-4`` or ``1,2,4``: the cube counts of a dataset or a training run."""
+    import argparse
+
+    try:
+        if "-" in text:
+            lo, hi = (int(v) for v in text.split("-"))
+            out = tuple(range(lo, hi + 1))
+        else:
+            out = tuple(int(v) for v in text.split(",") if v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} must look like 1-4 or 1,2,4") from None
+    if not out or min(out) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} names no cube count of at least 1")
+    return out
+
+
+@dataclass(frozen=True)
+class DecisionDataConfig:
+    """The decision dataset ``generate --task rearrange`` writes: random legal states plus
+    every state of expert episodes with failures, each with its optimal-action labels."""
+
+    cubes: tuple[int, ...] = field(
+        default=(1, 2, 3, 4), metadata={"parse": parse_cubes, "metavar": "LO-HI"}
+    )
+    """rearrangement: cube counts, 1-4 or 1,2,4"""
+    random_states: int = 40_000
+    """rearrangement: random legal states (half uniform, half built from chains and cycles)"""
+    expert_episodes: int = 2_000
+    """rearrangement: expert episodes with failures p ~ U[0, --p], every state kept"""
+
+    def train_config(self, grid: int, p: float, seed: int) -> RearrangeConfig:
+        return RearrangeConfig(
+            seed=seed,
+            cubes=self.cubes,
+            grid=grid,
+            p_max=p,
+            random_states=self.random_states,
+            expert_episodes=self.expert_episodes,
+        )
