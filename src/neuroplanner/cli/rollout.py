@@ -16,15 +16,20 @@ HELP = "closed-loop task success under failures"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("run", help="run directory, models/NAME or checkpoint; or 'expert'")
     add_flags(p, RolloutConfig)
-    p.add_argument("--plot", type=Path, default=None, help="with --sweep: PNG of success vs p")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        help="with --sweep: PNG of success vs p; with --sweep-cubes: success and latency vs N",
+    )
     p.add_argument("--gif", type=Path, default=None, help="write episode 0 as an animated GIF")
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
 def run(a: argparse.Namespace) -> int:
-    from neuroplanner.evaluation.closed_loop import closed_loop
+    from neuroplanner.evaluation.closed_loop import rollout_report
 
-    report = closed_loop(
+    report = rollout_report(
         a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot, progress=sys.stderr.isatty()
     )
     for line in report.written:

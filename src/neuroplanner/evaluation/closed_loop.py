@@ -22,6 +22,7 @@ from neuroplanner.world.domain import FailureModel, parse_script
 if TYPE_CHECKING:
     from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.policies import Policy
+    from neuroplanner.evaluation.rearrange_run import RearrangeReport
     from neuroplanner.evaluation.rollout import EpisodeRecord
 
 BASELINES = ("expert", "pyperplan")
@@ -57,6 +58,16 @@ class RolloutConfig:
     world: str = "grid"
     """grid (the abstract table) or panda, panda-obstacles, ... (a simulated Franka Panda;
     needs pybullet: pip install 'neuroplanner[sim]'), see evaluation/panda.py"""
+    cubes: int | None = None
+    """rearrangement: N cubes (a rearrangement model such as models/rearrange, or 'expert';
+    a model's default is 4)"""
+    grid: int = 10
+    """rearrangement: the G x G grid"""
+    disturb: float = 0.0
+    """rearrangement: probability q per step that a cube on the table is moved elsewhere"""
+    sweep_cubes: bool = False
+    """rearrangement: success at --p/--disturb for N = 2 .. 128 and batch-1 latency against N,
+    as the PNG --plot"""
 
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
@@ -172,7 +183,9 @@ def closed_loop(
     plot: Path | None = None,
     progress: bool = False,
 ) -> ClosedLoopReport:
-    """Run every condition of ``cfg`` for every policy (see the module docstring).
+    """Run every condition of ``cfg`` for every policy (see the module docstring). The swap
+    task only: ``neuroplanner rollout`` calls :func:`rollout_report`, which sends a
+    rearrangement run to :mod:`neuroplanner.evaluation.rearrange_run`.
 
     ``gif``: episode 0 of the first policy and condition as an animated GIF; ``plot`` (with a
     sweep): success against p.
@@ -224,6 +237,25 @@ def closed_loop(
         success_vs_p(report.rows, plot)
         report.written.append(f"wrote {plot}")
     return report
+
+
+def rollout_report(
+    run: str,
+    cfg: RolloutConfig,
+    *,
+    gif: Path | None = None,
+    plot: Path | None = None,
+    progress: bool = False,
+) -> ClosedLoopReport | RearrangeReport:
+    """``neuroplanner rollout``: a rearrangement model (or ``expert`` with ``--cubes`` or
+    ``--sweep-cubes``) through :func:`~neuroplanner.evaluation.rearrange_run.
+    rearrange_closed_loop`, anything else through :func:`closed_loop`."""
+    from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop, wants_rearrange
+
+    cfg.validate()
+    if wants_rearrange(run, cfg):
+        return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
+    return closed_loop(run, cfg, gif=gif, plot=plot, progress=progress)
 
 
 def format_table(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> str:
