@@ -131,12 +131,12 @@ def test_reproduce_tabulates_a_tiny_experiment(
     from neuroplanner.experiments import registry as ex
 
     tiny = ex.Experiment(
-        "tiny",
-        "4.2.5",
-        GenConfig(episodes=40, seed=2),
-        {"core": "lstm", "layers": 1, "units": 8},
-        {"epochs": 1, "batch_size": 8},
-        (
+        name="tiny",
+        section="4.2.5",
+        gen=GenConfig(episodes=40, seed=2),
+        model={"core": "lstm", "layers": 1, "units": 8},
+        train={"epochs": 1, "batch_size": 8},
+        metrics=(
             ex._acc("test", "action_acc", ex.ACT, "97.3"),
             ex._acc("stepwise_test", "step_acc", "step"),
         ),

@@ -28,12 +28,12 @@ def local_ray() -> Iterator[None]:
 def _tiny() -> ex.Experiment:
     """A tiny echo task (App. A.1.2): no long set and no rollouts, so the test times Ray."""
     return ex.Experiment(
-        "tiny-ray",
-        "A.1.2",
-        GenConfig(task="echo-discrete", episodes=60, maxlen=8, delay=2, seed=2),
-        {"core": "lstm", "layers": 1, "units": 8},
-        {"epochs": 3, "batch_size": 8},
-        (ex._acc("test", "accuracy", "accuracy (%)", "100"),),
+        name="tiny-ray",
+        section="A.1.2",
+        gen=GenConfig(task="echo-discrete", episodes=60, maxlen=8, delay=2, seed=2),
+        model={"core": "lstm", "layers": 1, "units": 8},
+        train={"epochs": 3, "batch_size": 8},
+        metrics=(ex._acc("test", "accuracy", "accuracy (%)", "100"),),
     )
 
 

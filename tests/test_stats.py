@@ -38,12 +38,12 @@ def test_only_a_plain_number_is_a_thesis_target() -> None:
 
 def _tiny(name: str = "tiny") -> ex.Experiment:
     return ex.Experiment(
-        name,
-        "4.2.5",
-        GenConfig(episodes=40, seed=2),
-        {"core": "lstm", "layers": 1, "units": 8},
-        {"epochs": 2, "batch_size": 8},
-        (
+        name=name,
+        section="4.2.5",
+        gen=GenConfig(episodes=40, seed=2),
+        model={"core": "lstm", "layers": 1, "units": 8},
+        train={"epochs": 2, "batch_size": 8},
+        metrics=(
             ex._acc("test", "action_acc", ex.ACT, "50"),
             ex._acc("closed_p0.2", "success", ex.CLOSED, "not measured"),
         ),

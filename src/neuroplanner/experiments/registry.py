@@ -29,7 +29,7 @@ from neuroplanner.experiments.backends import Backend
 from neuroplanner.io import check_out_dir, write_json, write_text
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Metric:
     """A number to report: where it sits in the evaluation, and what the thesis says."""
 
@@ -38,7 +38,7 @@ class Metric:
     thesis: str = ""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Experiment:
     name: str
     section: str
@@ -101,7 +101,7 @@ def _lstm(layers: int, units: int = 50) -> dict:
 
 
 def _acc(where: str, key: str, label: str, thesis: str = "") -> Metric:
-    return Metric(label, (where, key), thesis)
+    return Metric(label=label, path=(where, key), thesis=thesis)
 
 
 ACT = "action acc. (test, %)"
@@ -114,7 +114,12 @@ ECHO_TRAIN = {"epochs": 20, "batch_size": 16}
 
 def _echo(name: str, section: str, metric: Metric) -> Experiment:
     return Experiment(
-        name, section, GenConfig(task=name, **ECHO_GEN), _lstm(1), ECHO_TRAIN, (metric,)
+        name=name,
+        section=section,
+        gen=GenConfig(task=name, **ECHO_GEN),
+        model=_lstm(1),
+        train=ECHO_TRAIN,
+        metrics=(metric,),
     )
 
 
@@ -122,7 +127,15 @@ def _disc(
     name: str, section: str, gen: GenConfig, model: dict, train: dict, metrics: tuple[Metric, ...]
 ) -> Experiment:
     closed = _acc("closed_p0.2", "success", CLOSED, "not measured")
-    return Experiment(name, section, gen, model, train, (*metrics, closed), closed_loop=(0.2,))
+    return Experiment(
+        name=name,
+        section=section,
+        gen=gen,
+        model=model,
+        train=train,
+        metrics=(*metrics, closed),
+        closed_loop=(0.2,),
+    )
 
 
 # The validation accuracy of the error-prone runs sits on a plateau (~91 %) for 10-20 epochs
@@ -138,31 +151,31 @@ THESIS = [
     ),
     _echo("echo-discrete", "A.1.2", _acc("test", "accuracy", "accuracy (%)", "100")),
     Experiment(
-        "echo-variable",
-        "A.1.3",
-        GenConfig(task="echo-variable", **ECHO_GEN),
-        _lstm(1),
-        {"epochs": 60, "batch_size": 16},
-        (_acc("test", "accuracy", "accuracy (%)", "100"),),
+        name="echo-variable",
+        section="A.1.3",
+        gen=GenConfig(task="echo-variable", **ECHO_GEN),
+        model=_lstm(1),
+        train={"epochs": 60, "batch_size": 16},
+        metrics=(_acc("test", "accuracy", "accuracy (%)", "100"),),
     ),
     Experiment(
-        "continuous-errfree",
-        "4.2.2",
-        _swap(0.0, continuous=True),
-        _lstm(1),
-        {"epochs": 30, "monitor": "all"},
-        (
+        name="continuous-errfree",
+        section="4.2.2",
+        gen=_swap(0.0, continuous=True),
+        model=_lstm(1),
+        train={"epochs": 30, "monitor": "all"},
+        metrics=(
             _acc("test", "action_acc", ACT, "learned"),
             _acc("test", "args_within_cell_pct", CELL, "approximate"),
         ),
     ),
     Experiment(
-        "continuous-p0.2",
-        "4.2.3",
-        _swap(0.2, continuous=True),
-        _lstm(1),
-        {"epochs": 30, "patience": PLATEAU},
-        (
+        name="continuous-p0.2",
+        section="4.2.3",
+        gen=_swap(0.2, continuous=True),
+        model=_lstm(1),
+        train={"epochs": 30, "patience": PLATEAU},
+        metrics=(
             _acc("test", "action_acc", ACT, "worse than 4.2.2"),
             _acc("test", "args_within_cell_pct", CELL, "quite off"),
         ),
@@ -226,20 +239,20 @@ THESIS = [
         (_acc("test", "action_acc", ACT, "~97"),),
     ),
     Experiment(
-        "long-1x50",
-        "4.2.7",
-        _swap(0.2),
-        _lstm(1),
-        THESIS_TRAIN,
-        (_acc("long", "action_acc", "action acc. (long set, %)", "85"),),
+        name="long-1x50",
+        section="4.2.7",
+        gen=_swap(0.2),
+        model=_lstm(1),
+        train=THESIS_TRAIN,
+        metrics=(_acc("long", "action_acc", "action acc. (long set, %)", "85"),),
     ),
     Experiment(
-        "long-3x50",
-        "4.2.7",
-        _swap(0.2),
-        _lstm(3),
-        THESIS_TRAIN,
-        (_acc("long", "action_acc", "action acc. (long set, %)", "91"),),
+        name="long-3x50",
+        section="4.2.7",
+        gen=_swap(0.2),
+        model=_lstm(3),
+        train=THESIS_TRAIN,
+        metrics=(_acc("long", "action_acc", "action acc. (long set, %)", "91"),),
     ),
 ]
 
@@ -261,7 +274,17 @@ FAST = {"epochs": 12, "batch_size": 128, "schedule": "cosine", "patience": 100}
 
 def _beyond(name: str, gen: GenConfig, model: dict, train: dict, view: str = "flat") -> Experiment:
     return Experiment(
-        name, "beyond", gen, model, train, BEYOND_METRICS, view, "beyond", CLOSED_P, 10_000, True
+        name=name,
+        section="beyond",
+        gen=gen,
+        model=model,
+        train=train,
+        metrics=BEYOND_METRICS,
+        view=view,
+        group="beyond",
+        closed_loop=CLOSED_P,
+        closed_episodes=10_000,
+        stress=True,
     )
 
 
