@@ -109,6 +109,9 @@ def test_load_refuses_corrupt_truncated_and_mismatched(tmp_path: Path) -> None:
     (tmp_path / "d/meta.json").write_text(json.dumps(meta))
     with pytest.raises(NeuroplannerError, match="format version 99"):
         load(tmp_path / "d")
+    (tmp_path / "d/meta.json").write_text(json.dumps({"format": "neuroplanner-decisions-1"}))
+    with pytest.raises(NeuroplannerError, match="rearrangement decision dataset"):
+        load(tmp_path / "d")
     with pytest.raises(NeuroplannerError, match="not a dataset"):
         load(tmp_path / "nothing")
 

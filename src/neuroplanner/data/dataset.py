@@ -556,6 +556,10 @@ def _check_meta(path: Path, meta: object) -> None:
     if not isinstance(meta, dict):
         raise NeuroplannerError(f"{path}/meta.json is not a JSON object: corrupt")
     got = meta.get("format_version")
+    if str(meta.get("format", "")).startswith("neuroplanner-decisions"):
+        raise NeuroplannerError(
+            f"{path} is a rearrangement decision dataset: train it with --task rearrange"
+        )
     if got != FORMAT_VERSION:
         hint = (
             ": regenerate it with the same `generate` command and --overwrite" if got == 1 else ""
