@@ -203,3 +203,14 @@ def test_cli_rollout_on_the_panda(capsys) -> None:
 
     rows = json.loads(capsys.readouterr().out)
     assert rc == 0 and rows[0]["success"] == 100.0 and rows[0]["episodes"] == 2
+
+
+def test_panda_script_refuses_a_mistake_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from neuroplanner.evaluation.panda import main
+
+    for argv in (["outcomes", "--episodes", "0"], ["table", "--worlds", "mars", "--episodes", "1"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "error:" in err

@@ -239,7 +239,6 @@ def panda_demo(
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m neuroplanner.evaluation.panda table|outcomes|demo ...`` (see --help)."""
     import argparse
-    import json
 
     ap = argparse.ArgumentParser(
         prog="python -m neuroplanner.evaluation.panda", description=__doc__.splitlines()[0]
@@ -263,6 +262,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     d.add_argument("--p", type=float, default=0.2)
     d.add_argument("--seed", type=int, default=10_000)
     a = ap.parse_args(argv)
+    try:
+        return _run_verb(a)
+    except NeuroplannerError as e:  # a user's mistake: one line, exit 2, as the CLI does
+        ap.exit(2, f"{ap.prog}: error: {e}\n")
+
+
+def _run_verb(a: Any) -> int:
+    import json
+
+    if a.verb != "demo" and a.episodes < 1:
+        raise NeuroplannerError(f"--episodes must be at least 1, got {a.episodes}")
     if a.verb == "table":
         cfg = PandaTableConfig(
             run=a.run,
