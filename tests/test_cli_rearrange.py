@@ -83,6 +83,8 @@ def test_sweep_cubes_writes_the_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
         (("rollout", "expert", "--cubes", "16", "--grid", "4"), "do not fit a 4x4 grid"),
         (("rollout", "rearrange", "--sweep"), "--sweep is for the swap task"),
         (("rollout", "expert", "--sweep-cubes"), "give --plot"),
+        (("export", "rearrange", "--onnx", "x"), "rearrange is a rearrangement model"),
+        (("evaluate", "models/rearrange"), "is a rearrangement model"),
         (
             ("train", "--task", "rearrange", "--out", "x", "--cubes", "2,3", "--design", "flat"),
             "exactly one cube count",

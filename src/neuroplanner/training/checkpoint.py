@@ -59,12 +59,25 @@ def shipped(name: str) -> Path:
     return Path(str(files("neuroplanner") / "models" / name))
 
 
+def _is_rearrange_model(path: Path) -> bool:
+    try:
+        meta = json.loads((path / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(meta, dict) and meta.get("format") == "neuroplanner-rearrange-1"
+
+
 def resolve(path: Path | str) -> Path:
     """A run directory means its best checkpoint; a bare name that is no path here (such as
     ``swap-memory``) means the model shipped inside the package, so it loads from a wheel."""
-    path = Path(path)
+    path = given = Path(path)
     if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
         path = shipped(path.name)
+    if path.is_dir() and not (path / BEST).exists() and _is_rearrange_model(path):
+        raise NeuroplannerError(
+            f"{given} is a rearrangement model: `neuroplanner rollout {given} --cubes N` runs it "
+            "(this verb takes a swap run)"
+        )
     if path.is_dir():
         path = path / BEST
     if not path.exists():
