@@ -84,6 +84,8 @@ def test_sweep_cubes_writes_the_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
         (("rollout", "rearrange", "--sweep"), "--sweep is for the swap task"),
         (("rollout", "expert", "--sweep-cubes"), "give --plot"),
         (("export", "rearrange", "--onnx", "x"), "rearrange is a rearrangement model"),
+        (("generate", "--task", "rearrange", "--random-states", "-1", "--out", "x"), "at least 0"),
+        (("train", "--task", "rearrange", "--batch", "0", "--out", "x"), "at least 1"),
         (("evaluate", "models/rearrange"), "is a rearrangement model"),
         (
             ("train", "--task", "rearrange", "--out", "x", "--cubes", "2,3", "--design", "flat"),

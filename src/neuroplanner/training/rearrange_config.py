@@ -38,6 +38,15 @@ class RearrangeConfig:
             raise NeuroplannerError(f"unknown design {self.design!r}: relational|deepset|flat")
         if self.design == "flat" and len(self.cubes) != 1:
             raise NeuroplannerError("the flat baseline takes exactly one cube count: --cubes 4")
+        counts = ("random_states", "expert_episodes", "dagger_rounds", "dagger_episodes", "steps")
+        for name in counts:
+            if getattr(self, name) < 0:
+                flag = "--" + name.replace("_", "-")
+                raise NeuroplannerError(f"{flag} must be at least 0, got {getattr(self, name)}")
+        if self.batch < 1 or self.hidden < 1:
+            raise NeuroplannerError(
+                f"--batch and --hidden must be at least 1, got {self.batch}, {self.hidden}"
+            )
 
 
 def parse_cubes(text: str) -> tuple[int, ...]:
