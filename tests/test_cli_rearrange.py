@@ -87,6 +87,7 @@ def test_sweep_cubes_writes_the_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
         (("generate", "--task", "rearrange", "--random-states", "-1", "--out", "x"), "at least 0"),
         (("train", "--task", "rearrange", "--batch", "0", "--out", "x"), "at least 1"),
         (("evaluate", "models/rearrange"), "is a rearrangement model"),
+        (("evaluate", "rearrange"), "rearrange is a rearrangement model"),
         (
             ("train", "--task", "rearrange", "--out", "x", "--cubes", "2,3", "--design", "flat"),
             "exactly one cube count",
