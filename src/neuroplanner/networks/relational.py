@@ -430,6 +430,17 @@ def _at_most_one(s: frozenset[int], group: set[int]) -> bool:
     return len(s & group) <= 1
 
 
+def _legal_code_sets() -> list[frozenset[int]]:
+    """The sets of pair codes one token can see at once in a legal grid state: a cell holds one
+    cube ({1, 3} at most once), a cell is one cube's goal ({2, 3, 6} at most once), and one
+    cube is held ({4, 6} at most once)."""
+    return [
+        s
+        for s in _subsets((1, 2, 3, 4, 6))
+        if _at_most_one(s, {1, 3}) and _at_most_one(s, {2, 3, 6}) and _at_most_one(s, {4, 6})
+    ]
+
+
 def cube_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]]]:
     """Every (own bits, relation codes present) a cube token can show in a legal grid state,
     by what the expert makes of it. Own bits: held, on its goal, on the buffer, hand empty.
@@ -449,11 +460,7 @@ def cube_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
         "on_goal": [],
         "holding": [],
     }
-    for s in _subsets((1, 2, 3, 4, 6)):
-        if not (_at_most_one(s, {1, 3}) and _at_most_one(s, {2, 3, 6})):
-            continue
-        if not _at_most_one(s, {4, 6}):
-            continue
+    for s in _legal_code_sets():
         held_other = bool(s & {4, 6})
         for held_i, on_goal, on_buf in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 0, 0)):
             if held_i and (held_other or s & {2, 3}):
@@ -494,11 +501,7 @@ def cell_signatures() -> dict[str, list[tuple[tuple[float, ...], frozenset[int]]
         "taken": [],
         "idle": [],
     }
-    for s in _subsets((1, 2, 3, 4, 6)):
-        if not (_at_most_one(s, {1, 3}) and _at_most_one(s, {2, 3, 6})):
-            continue
-        if not _at_most_one(s, {4, 6}):
-            continue
+    for s in _legal_code_sets():
         for buf in (0.0, 1.0):
             if buf and s & {2, 3, 6}:
                 continue
