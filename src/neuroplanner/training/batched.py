@@ -281,12 +281,14 @@ class _Stack:
         return (torch.stack(per_head, -1) * self.weights).sum(-1)
 
     @torch.no_grad()
-    def metrics(self, data: Batch, chunk: int = 256) -> list[dict[str, float]]:
+    def metrics(self, data: Batch, chunk: int = 128) -> list[dict[str, float]]:
         """Each member's :func:`head_metrics` over ``data``, all members in one pass.
 
         Episodes go in order of length, so a chunk runs only as many steps as its longest
         episode (about a third of the padded length on the §4.2.5 data); sums over steps do not
         depend on the order, so the figures are those of ``head_metrics`` to float tolerance.
+        Chunks of 128 episodes: on the §4.2.5 data 12 % less CPU than 256 (less padding) and
+        than 64 (fewer steps), measured with both splits.
         """
         heads = self.mc.heads
         k = len(self.members)
@@ -486,7 +488,8 @@ class _StackedLSTMLayer(torch.autograd.Function):
         gates = x.new_empty(n_t, k, b, 4 * u)
         cells = x.new_empty(n_t, k, b, u)
         hs = x.new_empty(n_t, k, b, u)
-        _forward_steps_c(zx, w_hh.transpose(1, 2), gates, cells, hs)
+        # contiguous: a bmm against the transposed view is the slow path (7 % of an epoch)
+        _forward_steps_c(zx, w_hh.transpose(1, 2).contiguous(), gates, cells, hs)
         ctx.save_for_backward(x, w_ih, w_hh, gates, cells, hs)
         return hs
 
