@@ -91,6 +91,23 @@ def test_batched_resume_goes_on_from_runs_cut_at_different_epochs(
         _same_run(tmp_path / f"alone{k}", cut[k])
 
 
+def test_a_batched_run_cut_by_stop_after_resumes_to_the_same_weights(
+    tiny_data: Path, tmp_path: Path
+) -> None:
+    ds = load(tiny_data)
+    mc = _model(ds)
+    cfgs = [TrainConfig(batch_size=8, epochs=3, seed=s) for s in (1, 2)]
+    whole = [tmp_path / f"whole{k}" for k in range(2)]
+    cut = [tmp_path / f"cut{k}" for k in range(2)]
+    train_batched(ds, whole, mc, cfgs)
+    train_batched(ds, cut, mc, cfgs, stop_after=1)
+    assert [len(json.loads((c / "metrics.json").read_text())) for c in cut] == [1, 1]
+    train_batched(ds, cut, mc, cfgs, resume=True, stop_after=1)
+    train_batched(ds, cut, mc, cfgs, resume=True)
+    for k in range(2):
+        _same_run(whole[k], cut[k])
+
+
 def test_stacked_lstm_gradients_equal_nn_lstm() -> None:
     torch.manual_seed(0)
     nets = [torch.nn.LSTM(5, 8, 1, batch_first=True) for _ in range(3)]

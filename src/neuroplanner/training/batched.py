@@ -82,11 +82,13 @@ def train_batched(
     resume: bool = False,
     view: str = "flat",
     log: Callable[[str], None] | None = None,
+    stop_after: int | None = None,
 ) -> list[dict]:
     """Train member ``k`` with ``cfgs[k]`` into ``outs[k]``; returns each member's summary.
 
     With ``resume``, members that finished are read back, and the others go on from their
     ``last.safetensors`` (members that stopped at different epochs are resumed as groups).
+    ``stop_after`` ends every group after that many epochs as if killed (as in ``train()``).
     """
     if len(outs) != len(cfgs) or len({str(Path(o)) for o in outs}) != len(outs):
         raise NeuroplannerError("batched training needs one distinct run directory per member")
@@ -112,7 +114,7 @@ def train_batched(
         if not m.done:
             by_epoch.setdefault(m.state["epoch"], []).append(m)
     for group in by_epoch.values():
-        _Stack(model_cfg, group).fit(train_b, val_b, log)
+        _Stack(model_cfg, group).fit(train_b, val_b, log, stop_after)
     return [m.finish() for m in members]
 
 
@@ -324,9 +326,17 @@ class _Stack:
         ]
 
     # --- the loop ----------------------------------------------------------------------------
-    def fit(self, train_b: Batch, val_b: Batch, log: Callable[[str], None] | None) -> None:
+    def fit(
+        self,
+        train_b: Batch,
+        val_b: Batch,
+        log: Callable[[str], None] | None,
+        stop_after: int | None = None,
+    ) -> None:
         cfg = self.members[0].cfg
-        while self.members:
+        epochs_run = 0
+        while self.members and (stop_after is None or epochs_run < stop_after):
+            epochs_run += 1
             epoch = self.members[0].state["epoch"]
             t0 = time.perf_counter()
             losses = self._epoch(train_b, cfg, epoch)
