@@ -1,0 +1,91 @@
+"""Where a batched epoch of the §4.2.5 setup spends its time, phase by phase (CPU seconds).
+
+K members of ``discrete-p0.2-3x50`` (3x50 LSTM, batch 4, 1800 training episodes) stacked as
+in ``train_batched``; one epoch's steps timed phase by phase with this process's CPU clock
+(what other jobs on a shared machine disturb least): collating the batch, the stacked LSTM
+forward, heads and losses, backward, Adam, then the train and validation metric passes.
+Averaged over ``--epochs``. Run: python bench/batched_phases.py [--seeds 5] [--epochs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from neuroplanner.data.dataset import GenConfig, generate
+from neuroplanner.data.spec import TaskSpec
+from neuroplanner.networks.config import Architecture, ModelConfig
+from neuroplanner.timing import describe, machine
+from neuroplanner.training.batched import _Member, _Stack
+from neuroplanner.training.config import TrainConfig
+from neuroplanner.training.tensors import to_batch
+
+PHASES = ("collate", "lstm forward", "heads + losses", "backward", "adam", "metrics")
+
+
+def _epoch(stack: _Stack, data, epoch: int, batch: int, clock: dict[str, float]) -> None:
+    """``_Stack._epoch`` with a clock between its phases."""
+    orders = np.stack(
+        [np.random.default_rng([m.cfg.seed, epoch]).permutation(len(data)) for m in stack.members]
+    )
+    steps = data.step_mask.sum(1)
+    for lo in range(0, orders.shape[1], batch):
+        t0 = time.process_time()
+        idx = torch.from_numpy(orders[:, lo : lo + batch])
+        t = int(steps[idx].max())
+        x = data.x[idx][:, :, :t].permute(2, 0, 1, 3).contiguous()
+        tg = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.targets.items()}
+        mk = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.masks.items()}
+        t1 = time.process_time()
+        out = stack.forward(x)
+        t2 = time.process_time()
+        loss = stack.losses(out, tg, mk)
+        t3 = time.process_time()
+        stack.opt.zero_grad(set_to_none=True)
+        loss.sum().backward()
+        t4 = time.process_time()
+        stack.opt.step()
+        t5 = time.process_time()
+        for name, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=False):
+            clock[name] += dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5, help="members K")
+    ap.add_argument("--epochs", type=int, default=2, help="epochs to average over")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    before = machine()
+    ds = generate(GenConfig(p=0.2, seed=1, episodes=3000))
+    spec = TaskSpec.of_dataset(ds.meta)
+    mc = ModelConfig.build(spec, Architecture(core="lstm", layers=3, units=50))
+    mc = replace(mc, n_input=spec.n_input, heads=spec.heads)
+    cfgs = [TrainConfig(batch_size=4, seed=s) for s in range(1, args.seeds + 1)]
+    train_b, val_b = to_batch(ds, "train"), to_batch(ds, "val")
+    clock = dict.fromkeys(PHASES, 0.0)
+    with tempfile.TemporaryDirectory() as d:
+        members = [_Member.start(ds, Path(d) / f"m{c.seed}", mc, c, False, spec) for c in cfgs]
+        stack = _Stack(mc, members)
+        for e in range(args.epochs):
+            _epoch(stack, train_b, e, cfgs[0].batch_size, clock)
+            t0 = time.process_time()
+            stack.metrics(train_b)
+            stack.metrics(val_b)
+            clock["metrics"] += time.process_time() - t0
+    total = sum(clock.values())
+    for name in PHASES:
+        v = clock[name] / args.epochs
+        print(f"{name:15s} {v:6.3f} s  {100 * clock[name] / total:5.1f} %")
+    print(f"{'epoch':15s} {total / args.epochs:6.3f} s CPU, K={args.seeds}")
+    print(f"machine: {describe(before)} before, load {' '.join(map(str, machine()['load']))} after")
+
+
+if __name__ == "__main__":
+    main()
