@@ -561,6 +561,21 @@ CASES: list[Case] = [
         match="exists: remove it or choose another path",
     ),
     Case("E59", "+", "`generate --p nan`", (*GEN, "x", "--p", "nan"), match="out of range"),
+    Case("E60", "+", "`rollout --traces -1`", ("rollout", "r", "--traces", "-1"), match="traces"),
+    Case(
+        "E61",
+        "+",
+        "`--budget` on a rearrangement rollout (its budget is 20·N + 100)",
+        ("rollout", "rearrange", "--cubes", "4", "--budget", "50"),
+        match="budget is 20·N + 100",
+    ),
+    Case(
+        "E62",
+        "+",
+        "`train --task rearrange --steps 0` (would save untrained weights)",
+        ("train", "--task", "rearrange", "--out", "rr", "--steps", "0"),
+        match="--steps must be at least 1",
+    ),
 ]
 
 

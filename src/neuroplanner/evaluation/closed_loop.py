@@ -72,6 +72,8 @@ class RolloutConfig:
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
             raise NeuroplannerError("episodes and budget must be at least 1")
+        if self.traces < 0:
+            raise NeuroplannerError(f"--traces must be at least 0, got {self.traces}")
         if not 0 <= self.seed <= 2**32 - 1 - self.episodes:
             raise NeuroplannerError(
                 f"seed must be in 0..{2**32 - 1 - self.episodes} (episode i is seeded seed + i), "

@@ -99,6 +99,13 @@ class RearrangeReport:
 
 
 def _check(cfg: RolloutConfig) -> None:
+    from neuroplanner.evaluation.closed_loop import RolloutConfig
+
+    if cfg.budget != RolloutConfig.budget:  # the harness's budget is the issue's, per N
+        raise NeuroplannerError(
+            f"--budget {cfg.budget} is for the swap task; a rearrangement episode's step "
+            "budget is 20·N + 100"
+        )
     for on, flag in (
         (cfg.stress is not None, "--stress"),
         (cfg.script is not None, "--script"),

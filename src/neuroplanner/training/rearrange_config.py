@@ -43,6 +43,8 @@ class RearrangeConfig:
             if getattr(self, name) < 0:
                 flag = "--" + name.replace("_", "-")
                 raise NeuroplannerError(f"{flag} must be at least 0, got {getattr(self, name)}")
+        if self.steps < 1:  # 0 would save the untrained initial weights as a model
+            raise NeuroplannerError(f"--steps must be at least 1, got {self.steps}")
         if self.batch < 1 or self.hidden < 1:
             raise NeuroplannerError(
                 f"--batch and --hidden must be at least 1, got {self.batch}, {self.hidden}"
