@@ -4,7 +4,11 @@ K members of ``discrete-p0.2-3x50`` (3x50 LSTM, batch 4, 1800 training episodes)
 in ``train_batched``; one epoch's steps timed phase by phase with this process's CPU clock
 (what other jobs on a shared machine disturb least): collating the batch, the stacked LSTM
 forward, heads and losses, backward, Adam, then the train and validation metric passes.
-Averaged over ``--epochs``. Run: python bench/batched_phases.py [--seeds 5] [--epochs 2]
+Averaged over ``--epochs``. Then one recurrent step's matrix product three ways (the median
+of 5 runs of 2,000 each): the stacked ``bmm`` used here, the same against the transposed view
+of the weights, and one block-diagonal product of a single wide LSTM (hidden K x 50), which
+does K times the arithmetic in one kernel.
+Run: python bench/batched_phases.py [--seeds 5] [--epochs 2]
 """
 
 from __future__ import annotations
@@ -56,6 +60,29 @@ def _epoch(stack: _Stack, data, epoch: int, batch: int, clock: dict[str, float])
             clock[name] += dt
 
 
+def _us(fn, n: int = 2000) -> float:
+    """Median over 5 runs of ``fn``'s CPU time per call, in microseconds."""
+    for _ in range(200):
+        fn()
+    runs = []
+    for _ in range(5):
+        t0 = time.process_time()
+        for _ in range(n):
+            fn()
+        runs.append((time.process_time() - t0) / n * 1e6)
+    return sorted(runs)[2]
+
+
+def _products(k: int, b: int = 4, u: int = 50) -> None:
+    h, w = torch.randn(k, b, u), torch.randn(k, u, 4 * u)
+    w_t = torch.randn(k, 4 * u, u)
+    wide_h, wide_w = torch.randn(b, k * u), torch.randn(k * u, 4 * k * u)
+    print(f"one step's recurrent product, K={k}, B={b}, U={u} (CPU us per call):")
+    print(f"  stacked bmm            {_us(lambda: torch.bmm(h, w)):7.1f}")
+    print(f"  bmm, transposed view   {_us(lambda: torch.bmm(h, w_t.transpose(1, 2))):7.1f}")
+    print(f"  one wide block-diag mm {_us(lambda: wide_h @ wide_w):7.1f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5, help="members K")
@@ -84,6 +111,7 @@ def main() -> None:
         v = clock[name] / args.epochs
         print(f"{name:15s} {v:6.3f} s  {100 * clock[name] / total:5.1f} %")
     print(f"{'epoch':15s} {total / args.epochs:6.3f} s CPU, K={args.seeds}")
+    _products(args.seeds)
     print(f"machine: {describe(before)} before, load {' '.join(map(str, machine()['load']))} after")
 
 
