@@ -13,7 +13,9 @@ It prints, per epoch, the validation accuracies and how far batched and nudged a
 (largest |weight difference| and |validation action-loss difference|). If the nudged run
 leaves alone at the same epoch and by as much as the batched one, the drift is not an error of
 batched training but the run's own amplification of rounding: any change of kernel, BLAS or
-CPU does the same. Run: python bench/batched_drift.py [--epochs 12] [--seeds 5]
+CPU does the same. ``--experiment NAME`` takes another registry experiment's data, network and
+training settings instead (e.g. ``echo-variable``).
+Run: python bench/batched_drift.py [--epochs 12] [--seeds 5] [--experiment discrete-p0.2-3x50]
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ from pathlib import Path
 
 import torch
 
-from neuroplanner.data.dataset import GenConfig, generate
+from neuroplanner.data.dataset import generate
 from neuroplanner.data.spec import TaskSpec
+from neuroplanner.experiments.registry import DEFAULT_TRAIN, EXPERIMENTS
 from neuroplanner.networks.config import Architecture, ModelConfig
 from neuroplanner.timing import describe, machine
 from neuroplanner.training.batched import train_batched
@@ -58,15 +61,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--epochs", type=int, default=12)
     ap.add_argument("--seeds", type=int, default=5, help="batch size K; seed 1 is compared")
+    ap.add_argument("--experiment", default="discrete-p0.2-3x50", choices=list(EXPERIMENTS))
     args = ap.parse_args()
     torch.set_num_threads(1)
     before = machine()
-    ds = generate(GenConfig(p=0.2, seed=1, episodes=3000))
-    mc = ModelConfig.build(TaskSpec.of_dataset(ds.meta), Architecture(layers=3, units=50))
-    cfgs = [
-        TrainConfig(epochs=args.epochs, patience=25, batch_size=4, seed=s)
-        for s in range(1, args.seeds + 1)
-    ]
+    ex = EXPERIMENTS[args.experiment]
+    ds = generate(ex.gen)
+    mc = ModelConfig.build(TaskSpec.of_dataset(ds.meta), Architecture(**ex.model))
+    # no early stopping: a plateau must not end one of the compared runs before the others
+    base = {**DEFAULT_TRAIN, **ex.train, "epochs": args.epochs, "patience": 10**6}
+    cfgs = [TrainConfig(**{**base, "seed": s}) for s in range(1, args.seeds + 1)]
     rows = []
     with tempfile.TemporaryDirectory() as d:
         work = Path(d)
@@ -82,21 +86,23 @@ def main() -> None:
                 train(ds, nudged, mc, cfgs[0], resume=True, stop_after=1)
             a = _history(alone)[-1]
             b, n = _history(members[0])[-1], _history(nudged)[-1]
+            acc = next(k for k in a if k.startswith("val/") and k.endswith("_acc"))
+            loss = acc.replace("_acc", "_loss")
             rows.append(
                 {
                     "epoch": e,
-                    "val_acc_alone": a["val/action_acc"],
-                    "val_acc_batched": b["val/action_acc"],
-                    "val_acc_nudged": n["val/action_acc"],
+                    "val_acc_alone": a[acc],
+                    "val_acc_batched": b[acc],
+                    "val_acc_nudged": n[acc],
                     "weights_batched": _weight_gap(alone / LAST, members[0] / LAST),
                     "weights_nudged": _weight_gap(alone / LAST, nudged / LAST),
-                    "loss_batched": abs(a["val/action_loss"] - b["val/action_loss"]),
-                    "loss_nudged": abs(a["val/action_loss"] - n["val/action_loss"]),
+                    "loss_batched": abs(a[loss] - b[loss]),
+                    "loss_nudged": abs(a[loss] - n[loss]),
                 }
             )
             r = rows[-1]
             print(
-                f"epoch {e:3d}  val/action_acc alone {r['val_acc_alone']:.6f} batched "
+                f"epoch {e:3d}  {acc} alone {r['val_acc_alone']:.6f} batched "
                 f"{r['val_acc_batched']:.6f} nudged {r['val_acc_nudged']:.6f}  |weights - alone| "
                 f"batched {r['weights_batched']:.2e} nudged {r['weights_nudged']:.2e}  "
                 f"|val loss - alone| batched {r['loss_batched']:.2e} "
