@@ -26,9 +26,10 @@ import numpy as np
 
 from neuroplanner.data.rearrange import Spec, action_of, positions_of, spec_of
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks.relational import NumpyRelational, RearrangeNet, first_best
+from neuroplanner.networks.relational import NEG, NumpyRelational, RearrangeNet, first_best
 from neuroplanner.training.rearrange import Net, decide, load
 from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, Primitive, State, Task
+from neuroplanner.world.feedback import Feedback
 from neuroplanner.world.rearrange import check_task
 
 Observation = State | Mapping[str, Any]
@@ -91,11 +92,20 @@ class RearrangePlanner:
             cell[sl] = np.where(best > n, c, -1)
         return kind, cube, cell
 
-    def act(self, observation: Observation) -> Action:
-        """The next action for the current state of the episode begun by :meth:`reset`."""
+    def act(self, observation: Observation, feedback: Feedback | None = None) -> Action:
+        """The next action for the current state of the episode begun by :meth:`reset`.
+
+        ``feedback`` (optional, the relational design on a grid): what the layer below says
+        beside the state (:class:`~neuroplanner.world.feedback.Feedback`, e.g. a Panda env's
+        ``info["feedback"]``). The planner then never points at an infeasible cell or an
+        unpickable cube, and an off-cell cube (in the observation at its nearest cell) is
+        shown to the network on no cell, so that it is picked again. ``None`` (the default)
+        decides exactly as before."""
         if self.spec is None or self.task is None:
             raise NeuroplannerError("call reset(task) before act(observation)")
         state = self.to_state(observation)
+        if feedback is not None:
+            return self._act_with_feedback(state, feedback)
         if self.fast is None:
             return decide(self.net, [self.spec], [state])[0]
         if self.domain.continuous:
@@ -104,6 +114,36 @@ class RearrangePlanner:
         pos, held = _cells(state, g)
         kind, cube, cell = self.decide_cells(self._goal, self._buffer, pos[None], np.array([held]))
         return _action(int(kind[0]), int(cube[0]), int(cell[0]), g)
+
+    def _act_with_feedback(self, state: State, fb: Feedback) -> Action:
+        """:meth:`act` with the feedback as an input: off-cell cubes at no cell (``-1``, hand
+        state unchanged), then the outputs of infeasible cubes and candidate cells masked
+        below every feasible one before the usual first-best choice (``Done`` is never
+        masked: with nothing feasible left the planner gives up rather than loop)."""
+        if self.fast is None or self.domain.continuous:
+            raise NeuroplannerError("feedback needs the relational design on a grid")
+        g, n = self.domain.grid, len(state.positions)
+        for i in (*fb.cubes, *fb.off_cell):
+            if not 0 <= i < n:
+                raise NeuroplannerError(f"feedback names cube {i}; the task has {n} cubes")
+        pos, held = _cells(state, g)
+        for i in fb.off_cell:
+            if i != held:
+                pos[i] = -1
+        logits, cand = self.fast.grid_logits(
+            pos[None], np.array([held]), self._goal, self._buffer, g
+        )
+        masked = 2 * NEG  # below padding (NEG): an infeasible output is never chosen over it
+        for i in fb.cubes:
+            logits[0, i] = masked
+        bad = np.isin(cand[0], fb.cell_ids(g)) & (cand[0] >= 0)
+        logits[0, n + 1 :][bad] = masked
+        best = int(first_best(logits)[0])
+        if best < n:
+            return _action(int(Primitive.PICK), best, -1, g)
+        if best == n:
+            return _action(int(Primitive.DONE), -1, -1, g)
+        return _action(int(Primitive.PLACE), -1, int(cand[0, best - n - 1]), g)
 
     def logits(self, state: State) -> np.ndarray:
         """The relational network's outputs ``[Pick 0..N-1, Done, Place candidate 0..M-1]``."""

@@ -67,108 +67,39 @@ FULL_OPEN = 0.04  # m per finger, the Panda hand's limit
 TIDY = {Status.TILTED, Status.STACKED, Status.BETWEEN, Status.OFF_GRID}
 
 
-class PandaSwap(CubeSwap):
-    """Swap two cubes with a simulated Panda; CubeSwap's spaces, ``Done`` ends the episode.
+class PandaExecutive:
+    """The layer below the task planner, shared by the Panda envs (swap and rearrangement):
+    execute a primitive as arm motions, judge it by perception, tidy what perception finds
+    not flat on a cell, save and restore the scene, answer feasibility queries.
 
-    ``info`` adds ``outcome`` (what perception saw after the primitive), ``perturbation``
-    (its kind, or ``None``), ``infeasible`` (the motion planner's reason, or ``None``),
-    ``reports`` (per-cube :class:`CubeReport`), ``tidied`` (what the executive's reflex
-    did, see :meth:`_tidy`; ``tidy=False`` turns it off) and ``lost`` (a cube fell off the
-    table).
-    """
+    A host env provides ``domain``, ``task``, ``state``, ``failures``, ``tracker``, ``t``,
+    ``np_random``, ``scene``, ``planner``, ``cfg``, ``motion``, ``perturb``, ``tidy``,
+    ``tidy_rounds``, ``grip``, ``reports``, ``obstacles``, ``primitive_failures``,
+    ``infeasible_commands``, ``lost`` and ``_snap`` (see :class:`PandaSwap`)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
-
-    def __init__(
-        self,
-        grid: int = 10,
-        continuous: bool = False,
-        p: float = 0.2,
-        max_steps: int = 1000,
-        render_mode: str | None = None,
-        strict: bool = False,
-        obstacles: int = 0,
-        obstacle_on_temp: bool = False,
-        scene: SceneConfig | None = None,
-        motion: MotionConfig | None = None,
-        perturb: PerturbConfig | None = None,
-        tidy: bool = True,
-        tidy_rounds: int = 3,
-    ) -> None:
-        if continuous:
-            raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
-        super().__init__(grid, False, p, max_steps, None, strict)
-        self.render_mode = render_mode
-        cfg = scene or SceneConfig(grid=grid)
-        if cfg.grid != grid:
-            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
-        if obstacles + obstacle_on_temp > cfg.max_obstacles:
-            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
-        self.cfg, self.motion = cfg, motion or MotionConfig()
-        self.perturb = perturb or PerturbConfig()
-        self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
-        self.tidy, self.tidy_rounds = tidy, tidy_rounds
-        self.scene: Scene = shared_scene(cfg, 2)
-        self.planner = motion_planner(cfg, 2, self.motion)
-        self._snap: Snapshot | None = None
-
-    # --- gymnasium API -------------------------------------------------------------------------
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict]:
-        """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells)."""
-        super(CubeSwap, self).reset(seed=seed)
-        options = options or {}
-        self.task = options.get("task") or self._random_task()
-        self.failures = options.get("failures") or self.default_failures
-        self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(self.task))
-        self.tracker = AttemptTracker()
-        self.t = 0
-        self.primitive_failures = 0
-        self.infeasible_commands = 0
-        self.lost = False
-        self.log: list[dict[str, Any]] = []  # per executed or refused primitive, for statistics
-        self.grip = self.motion.open_width
-        s = self.scene
-        s.layout(self.task.start, self.obstacles)
-        Arm(s, self.motion).hold()
-        s.step(5)
-        self.reports = perceive(s)
-        self.state = to_state(self.reports)
-        self._save()
-        info = {"solved": False, "failed": False, "obstacles": self.obstacles}
-        return self._obs(first=True), info
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        act = self.to_action(action)
-        info: dict[str, Any] = {
-            "failed": False,
-            "inapplicable": None,
-            "infeasible": None,
-            "action": act,
-            "perturbation": None,
-            "outcome": None,
-        }
-        terminated = False
-        if act.kind is Primitive.DONE:
-            terminated = True
-        elif not self.domain.applicable(self.state, act):
-            if self.strict:
-                self.domain.check(self.state, act)
-            failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
-            info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
-        else:
-            self._execute(act, info)
-            terminated = self.lost
-            self.log.append(self._log_entry(act, info))
-        self.t += 1
-        solved = self.solved()
-        info["solved"] = solved
-        info["lost"] = self.lost
-        info["reports"] = self.reports
-        truncated = not terminated and self.t >= self.max_steps
-        reward = 1.0 if act.kind is Primitive.DONE and solved else 0.0
-        return self._obs(first=False), reward, terminated, truncated, info
+    domain: Any
+    task: Any
+    state: State
+    failures: Any
+    tracker: AttemptTracker
+    t: int
+    np_random: np.random.Generator
+    scene: Scene
+    planner: Any
+    cfg: SceneConfig
+    motion: MotionConfig
+    perturb: PerturbConfig
+    tidy: bool
+    tidy_rounds: int
+    grip: float
+    reports: list[CubeReport]
+    obstacles: tuple[tuple[int, int], ...]
+    primitive_failures: int
+    infeasible_commands: int
+    lost: bool
+    _snap: Snapshot | None
+    _placed: tuple[float, float] | None
+    render_mode: str | None
 
     def _log_entry(self, act: Any, info: dict[str, Any]) -> dict[str, Any]:
         """One primitive for the statistics: its perturbation, outcome, refusal, and for a
@@ -199,7 +130,6 @@ class PandaSwap(CubeSwap):
     def close(self) -> None:
         self._snap = None
 
-    # --- execution -------------------------------------------------------------------------------
     def _execute(self, act: Any, info: dict[str, Any]) -> None:
         self._placed = None
         att = self.tracker.next(self.t, act)
@@ -341,41 +271,14 @@ class PandaSwap(CubeSwap):
             return Perturbation("drop", drop_at=float(rng.uniform(*pc.drop_at)))
         return Perturbation("high", release_height=float(rng.uniform(*pc.release_height)))
 
-    def _random_task(self) -> Task:
-        """A random swap; with an obstacle on the temp cell, the temp cell is redrawn until it
-        is not next to a start cell (the obstacle would block the grasp there)."""
-        while True:
-            task = random_swap_task(self.domain, self.np_random)
-            t = task.temp
-            if not self.obstacle_on_temp or all(
-                max(abs(t[0] - x), abs(t[1] - y)) > 1 for x, y in task.start
-            ):
-                return task
-
-    def _random_obstacles(self, task: Task) -> list[tuple[int, int]]:
-        """Obstacle cells: one on the temp cell if asked, the others random; none within one
-        cell (8-neighbourhood) of a start cell, so the posed swap stays executable (the open
-        fingers reach 52 mm from a cube's centre, past the next cell's obstacle face)."""
-        g = self.domain.grid
-        starts = [(int(x), int(y)) for x, y in task.start]
-        near = {(x + dx, y + dy) for x, y in starts for dx in (-1, 0, 1) for dy in (-1, 0, 1)}
-        temp = (int(task.temp[0]), int(task.temp[1]))
-        cells: list[tuple[int, int]] = [temp] if self.obstacle_on_temp else []
-        free = [(i, j) for i in range(g) for j in range(g) if (i, j) not in near | {temp}]
-        for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
-            cells.append(free[int(k)])
-        return cells
-
-    # --- saved state -----------------------------------------------------------------------------
     def _save(self) -> None:
         self._snap = self.scene.save()
 
     def _restore(self) -> None:
         if self._snap is None:
-            raise NeuroplannerError("PandaSwap: call reset() before step()")
+            raise NeuroplannerError(f"{type(self).__name__}: call reset() before step()")
         self.scene.restore(self._snap)
 
-    # --- feedback --------------------------------------------------------------------------------
     def place_feasible(self, cell: Pos) -> Infeasible | None:
         """Whether a cube could be set down on ``cell`` now (the motion planner's check for a
         cube held as a fresh grasp would hold it): ``None`` if so, else the reason."""
@@ -407,6 +310,134 @@ class PandaSwap(CubeSwap):
                 for i in range(g)
             ]
         )
+
+
+class PandaSwap(PandaExecutive, CubeSwap):
+    """Swap two cubes with a simulated Panda; CubeSwap's spaces, ``Done`` ends the episode.
+
+    ``info`` adds ``outcome`` (what perception saw after the primitive), ``perturbation``
+    (its kind, or ``None``), ``infeasible`` (the motion planner's reason, or ``None``),
+    ``reports`` (per-cube :class:`CubeReport`), ``tidied`` (what the executive's reflex
+    did, see :meth:`_tidy`; ``tidy=False`` turns it off) and ``lost`` (a cube fell off the
+    table).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        grid: int = 10,
+        continuous: bool = False,
+        p: float = 0.2,
+        max_steps: int = 1000,
+        render_mode: str | None = None,
+        strict: bool = False,
+        obstacles: int = 0,
+        obstacle_on_temp: bool = False,
+        scene: SceneConfig | None = None,
+        motion: MotionConfig | None = None,
+        perturb: PerturbConfig | None = None,
+        tidy: bool = True,
+        tidy_rounds: int = 3,
+    ) -> None:
+        if continuous:
+            raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
+        super().__init__(grid, False, p, max_steps, None, strict)
+        self.render_mode = render_mode
+        cfg = scene or SceneConfig(grid=grid)
+        if cfg.grid != grid:
+            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
+        if obstacles + obstacle_on_temp > cfg.max_obstacles:
+            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
+        self.cfg, self.motion = cfg, motion or MotionConfig()
+        self.perturb = perturb or PerturbConfig()
+        self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
+        self.tidy, self.tidy_rounds = tidy, tidy_rounds
+        self.scene: Scene = shared_scene(cfg, 2)
+        self.planner = motion_planner(cfg, 2, self.motion)
+        self._snap: Snapshot | None = None
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells)."""
+        super(CubeSwap, self).reset(seed=seed)
+        options = options or {}
+        self.task = options.get("task") or self._random_task()
+        self.failures = options.get("failures") or self.default_failures
+        self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(self.task))
+        self.tracker = AttemptTracker()
+        self.t = 0
+        self.primitive_failures = 0
+        self.infeasible_commands = 0
+        self.lost = False
+        self.log: list[dict[str, Any]] = []  # per executed or refused primitive, for statistics
+        self.grip = self.motion.open_width
+        s = self.scene
+        s.layout(self.task.start, self.obstacles)
+        Arm(s, self.motion).hold()
+        s.step(5)
+        self.reports = perceive(s)
+        self.state = to_state(self.reports)
+        self._save()
+        info = {"solved": False, "failed": False, "obstacles": self.obstacles}
+        return self._obs(first=True), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        act = self.to_action(action)
+        info: dict[str, Any] = {
+            "failed": False,
+            "inapplicable": None,
+            "infeasible": None,
+            "action": act,
+            "perturbation": None,
+            "outcome": None,
+        }
+        terminated = False
+        if act.kind is Primitive.DONE:
+            terminated = True
+        elif not self.domain.applicable(self.state, act):
+            if self.strict:
+                self.domain.check(self.state, act)
+            failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
+            info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+        else:
+            self._execute(act, info)
+            terminated = self.lost
+            self.log.append(self._log_entry(act, info))
+        self.t += 1
+        solved = self.solved()
+        info["solved"] = solved
+        info["lost"] = self.lost
+        info["reports"] = self.reports
+        truncated = not terminated and self.t >= self.max_steps
+        reward = 1.0 if act.kind is Primitive.DONE and solved else 0.0
+        return self._obs(first=False), reward, terminated, truncated, info
+
+    def _random_task(self) -> Task:
+        """A random swap; with an obstacle on the temp cell, the temp cell is redrawn until it
+        is not next to a start cell (the obstacle would block the grasp there)."""
+        while True:
+            task = random_swap_task(self.domain, self.np_random)
+            t = task.temp
+            if not self.obstacle_on_temp or all(
+                max(abs(t[0] - x), abs(t[1] - y)) > 1 for x, y in task.start
+            ):
+                return task
+
+    def _random_obstacles(self, task: Task) -> list[tuple[int, int]]:
+        """Obstacle cells: one on the temp cell if asked, the others random; none within one
+        cell (8-neighbourhood) of a start cell, so the posed swap stays executable (the open
+        fingers reach 52 mm from a cube's centre, past the next cell's obstacle face)."""
+        g = self.domain.grid
+        starts = [(int(x), int(y)) for x, y in task.start]
+        near = {(x + dx, y + dy) for x, y in starts for dx in (-1, 0, 1) for dy in (-1, 0, 1)}
+        temp = (int(task.temp[0]), int(task.temp[1]))
+        cells: list[tuple[int, int]] = [temp] if self.obstacle_on_temp else []
+        free = [(i, j) for i in range(g) for j in range(g) if (i, j) not in near | {temp}]
+        for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
+            cells.append(free[int(k)])
+        return cells
 
 
 def _cell_hits(env: PandaSwap, cell: Pos) -> list[str]:

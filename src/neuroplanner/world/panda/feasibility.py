@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from neuroplanner.world.domain import cube_name
 from neuroplanner.world.panda.primitives import MotionConfig, Plan, grid_yaw, top_down
 from neuroplanner.world.panda.scene import (
     ARM,
@@ -166,7 +167,7 @@ class MotionPlanner:
         """Names of the bodies the arm (with open fingers) comes within ``margin`` of."""
         self._set(q, fingers)
         pb, c, m = self.pb, self.cid, self.check.margin
-        named = [(f"cube {'ABCDEFGH'[i]}", b) for i, b in enumerate(self.cubes) if i != ignore]
+        named = [(f"cube {cube_name(i)}", b) for i, b in enumerate(self.cubes) if i != ignore]
         named += [(f"obstacle {k}", b) for k, b in enumerate(self.obstacles)]
         named += [("the rim", b) for b in self.rims]
         return [n for n, b in named if pb.getClosestPoints(self.robot, b, m, physicsClientId=c)]
@@ -176,7 +177,7 @@ class MotionPlanner:
         pb, c, cfg = self.pb, self.cid, self.cfg
         h = cfg.cube / 2
         shape = self.probe
-        named = [(f"cube {'ABCDEFGH'[i]}", b) for i, b in enumerate(self.cubes) if i != ignore]
+        named = [(f"cube {cube_name(i)}", b) for i, b in enumerate(self.cubes) if i != ignore]
         named += [(f"obstacle {k}", b) for k, b in enumerate(self.obstacles)]
         hits = []
         for n, b in named:

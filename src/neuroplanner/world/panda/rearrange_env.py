@@ -1,0 +1,327 @@
+"""``PandaRearrange``: N-cube rearrangement on a simulated Franka Panda, behind ``Rearrange-v0``'s
+interface, with the motion planner's feedback in ``info`` at every decision.
+
+Same observation (each cube's cell, ``-1`` while held; the gripper; goals and buffer at reset
+only) and action (primitive, cube, target cell) as
+:class:`~neuroplanner.world.rearrange_env.RearrangeEnv`, so the rearrangement planner, the
+optimal expert and the classical replanners drive it unchanged. In between, the same layer as
+:class:`~neuroplanner.world.panda.env.PandaSwap` (:class:`~neuroplanner.world.panda.env.
+PandaExecutive`): primitives as arm motions, perception back into cells, the failure model
+deciding only *whether* a primitive is perturbed and physics what follows, and the motion
+planner's check before every command (an infeasible command is not executed).
+
+Feedback (``info["feedback"]``, a :class:`~neuroplanner.world.feedback.Feedback`, after every
+reset and step unless ``feedback=False``): with a cube in the hand, the cells where it cannot be
+set down now (taken by a cube or an obstacle, or the hand would collide or not reach); with the
+hand empty, the cubes that cannot be grasped now; always, the cubes perception finds not flat on
+one cell (only with ``tidy=False``; by default the executive's reflex tidies them), and whatever
+command the motion planner refused since the world last changed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task
+from neuroplanner.world.feedback import Feedback
+from neuroplanner.world.panda.env import TIDY, PandaExecutive, PerturbConfig
+from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
+from neuroplanner.world.panda.perception import Status, perceive, to_state
+from neuroplanner.world.panda.primitives import Arm, MotionConfig
+from neuroplanner.world.panda.scene import SceneConfig, shared_scene
+from neuroplanner.world.rearrange import check_task, random_task
+from neuroplanner.world.rearrange_env import RearrangeEnv
+
+ENV_ID = "neuroplanner/PandaRearrange-v0"
+MAX_DRAWS = 100_000  # task redraws (spaced layouts, a buffer obstacle clear of the cubes)
+
+
+class PandaRearrange(PandaExecutive, RearrangeEnv):
+    """Rearrange ``cubes`` cubes on the Panda's ``grid`` x ``grid`` cells; ``Done`` ends it.
+
+    ``obstacles`` fixed 4 cm boxes on random cells (none within one cell of a start or goal
+    cell, so the task stays executable), ``obstacle_on_buffer`` one more on the buffer cell.
+    ``info`` as :class:`~neuroplanner.world.panda.env.PandaSwap`'s (``outcome``,
+    ``perturbation``, ``infeasible``, ``reports``, ``tidied``, ``lost``) plus ``feedback``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        cubes: int = 4,
+        grid: int = 10,
+        p: float = 0.2,
+        q: float = 0.0,
+        continuous: bool = False,
+        max_steps: int | None = None,
+        render_mode: str | None = None,
+        obstacles: int = 0,
+        obstacle_on_buffer: bool = False,
+        scene: SceneConfig | None = None,
+        motion: MotionConfig | None = None,
+        perturb: PerturbConfig | None = None,
+        tidy: bool = True,
+        tidy_rounds: int = 3,
+        feedback: bool = True,
+        spaced: bool = True,
+    ) -> None:
+        if continuous:
+            raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
+        if q:
+            raise NeuroplannerError("the Panda world has no disturbances: use q=0")
+        super().__init__(cubes, grid, p, 0.0, False, max_steps, None)
+        self.render_mode = render_mode
+        cfg = scene or SceneConfig(grid=grid)
+        if cfg.grid != grid:
+            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
+        if obstacles + obstacle_on_buffer > cfg.max_obstacles:
+            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
+        self.cfg, self.motion = cfg, motion or MotionConfig()
+        self.perturb = perturb or PerturbConfig()
+        self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
+        self.tidy, self.tidy_rounds, self.with_feedback = tidy, tidy_rounds, feedback
+        self.spaced = spaced
+        self.scene = shared_scene(cfg, cubes)
+        self.planner = motion_planner(cfg, cubes, self.motion)
+        self._snap = None
+        self.refused: set[tuple[str, Any]] = set()
+
+    # --- gymnasium API -------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict]:
+        """Options: ``task`` (a :class:`Task`), ``p`` / ``failures``, ``obstacles`` (a list of
+        cells), ``start_xy`` (each cube's start in fractional cell coordinates, to pose a cube
+        between cells; its nearest cell is then the cube's observed cell)."""
+        super(RearrangeEnv, self).reset(seed=seed)
+        options = options or {}
+        task = options.get("task") or self._random_task()
+        if task.n_cubes != self.n_cubes:
+            raise NeuroplannerError(
+                f"the task has {task.n_cubes} cubes but this env was made for {self.n_cubes}"
+            )
+        check_task(self.domain, task)
+        self.task = task
+        self.failures = options.get("failures") or FailureModel(
+            options.get("p", self.default_failures.p)
+        )
+        obstacles = options.get("obstacles")
+        self.obstacles = tuple(
+            (int(x), int(y)) for x, y in (obstacles or self._random_obstacles(task))
+        )
+        self.tracker = AttemptTracker()
+        self.t = 0
+        self.primitive_failures = 0
+        self.infeasible_commands = 0
+        self.lost = False
+        self.log: list[dict[str, Any]] = []
+        self.refused = set()
+        self.grip = self.motion.open_width
+        s = self.scene
+        s.layout(options.get("start_xy") or task.start, self.obstacles)
+        Arm(s, self.motion).hold()
+        s.step(5)
+        self.reports = perceive(s)
+        self.state = to_state(self.reports)
+        self._save()
+        info: dict[str, Any] = {
+            "solved": self.solved(),
+            "failed": False,
+            "obstacles": self.obstacles,
+            "reports": self.reports,
+            "feedback": self.feedback() if self.with_feedback else None,
+        }
+        return self._obs(first=True), info
+
+    def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict]:
+        assert self.task is not None, "call reset() first"
+        act = self.to_action(action)
+        info: dict[str, Any] = {
+            "action": act,
+            "failed": False,
+            "inapplicable": None,
+            "infeasible": None,
+            "disturbed": None,
+            "perturbation": None,
+            "outcome": None,
+            "tidied": [],
+        }
+        terminated = act.kind is Primitive.DONE
+        if not terminated:
+            if not self.domain.applicable(self.state, act):
+                failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
+                info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+            else:
+                self._execute(act, info)
+                terminated = self.lost
+                self.log.append(self._log_entry(act, info))
+                if info["infeasible"] is None:
+                    self.refused = set()  # the world moved: earlier refusals may not hold
+                elif act.kind is Primitive.PICK:
+                    self.refused.add(("cube", act.cube))
+                else:
+                    assert act.target is not None
+                    self.refused.add(("cell", (int(act.target[0]), int(act.target[1]))))
+        self.t += 1
+        info["solved"] = self.solved()
+        info["lost"] = self.lost
+        info["reports"] = self.reports
+        info["feedback"] = self.feedback() if self.with_feedback else None
+        reward = 1.0 if act.kind is Primitive.DONE and info["solved"] else 0.0
+        truncated = not terminated and self.t >= self.max_steps
+        return self._obs(first=False), reward, terminated, truncated, info
+
+    # --- feedback --------------------------------------------------------------------------------
+    def off_cell(self) -> frozenset[int]:
+        """Cubes on the table but not flat on one cell (tilted, stacked, between, off grid)."""
+        return frozenset(r.cube for r in self.reports if r.status in TIDY)
+
+    def feedback(self) -> Feedback:
+        """The motion planner's and perception's report for the next decision (see module)."""
+        off = self.off_cell()
+        cubes = {c for k, c in self.refused if k == "cube"}
+        cells = {c for k, c in self.refused if k == "cell"}
+        if self.lost:
+            return Feedback.of(cells, cubes, off)
+        self._restore()
+        if self.state.held is None:
+            cubes |= self.unpickable()
+        else:
+            cells |= self.unplaceable(self.state.held)
+        return Feedback.of(cells, cubes, off)
+
+    def unpickable(self) -> set[int]:
+        """Cubes on the table that no top-down grasp reaches without a collision now."""
+        q = self.scene.arm_q()
+        return {
+            r.cube
+            for r in self.reports
+            if r.status is not Status.HELD
+            and isinstance(self.planner.plan_pick(self.scene, r.cube, q), Infeasible)
+        }
+
+    def unplaceable(self, held: int) -> set[tuple[int, int]]:
+        """Cells where the held cube cannot be set down now: taken (a cube-sized probe touches
+        a cube or an obstacle), or the place motion is infeasible (IK, hand collisions). Only
+        cells within one cell of a body can fail a plan: elsewhere the open hand
+        is a cell's width from everything (``feasibility.py``; the rim leaves every border cell
+        feasible, which ``tests/test_panda_rearrange.py`` checks). A refused command is in the
+        feedback anyway (``refused``)."""
+        s, g = self.scene, self.domain.grid
+        arm = Arm(s, self.motion)
+        ee, yaw, q = arm.ee(), arm.hand_yaw(), s.arm_q()
+        near: set[tuple[int, int]] = set()
+        bodies = [r.cell for r in self.reports if r.status is not Status.HELD]
+        bodies += list(self.obstacles)
+        for x, y in bodies:
+            near |= {(x + dx, y + dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)}
+        bad = set()
+        for c in sorted(near):
+            if not (0 <= c[0] < g and 0 <= c[1] < g):
+                continue
+            cell = (float(c[0]), float(c[1]))
+            plan = self.planner.plan_place(s, held, cell, ee, yaw, q)
+            if isinstance(plan, Infeasible):
+                bad.add(c)
+        return bad
+
+    # --- scene generation ------------------------------------------------------------------------
+    def _random_task(self) -> Task:
+        """A random rearrangement task (``random_task``), redrawn until it suits the arm: with
+        ``spaced``, no two of its distinct start, goal and buffer cells side by side (a cube
+        set down between neighbours on both axes would meet the open fingers whichever way the
+        hand turns, so an adjacent layout can be infeasible in some orders); with an obstacle
+        on the buffer, the buffer more than one cell from every start and goal."""
+        for _ in range(MAX_DRAWS):
+            task = random_task(self.domain, self.n_cubes, self.np_random)
+            b = task.temp
+            if self.spaced and not spaced(task):
+                continue
+            if not self.obstacle_on_buffer or all(
+                max(abs(b[0] - x), abs(b[1] - y)) > 1 for x, y in (*task.start, *task.goal)
+            ):
+                return task
+        raise NeuroplannerError(
+            f"no {'spaced ' if self.spaced else ''}task"
+            f"{' with a buffer obstacle' if self.obstacle_on_buffer else ''} for "
+            f"{self.n_cubes} cubes in {MAX_DRAWS} draws: use fewer cubes or a larger grid"
+        )
+
+    def _random_obstacles(self, task: Task) -> list[tuple[int, int]]:
+        """One obstacle on the buffer if asked, the others on random cells none within one cell
+        (8-neighbourhood) of a start or goal cell, nor on the buffer."""
+        g = self.domain.grid
+        keep = [(int(x), int(y)) for x, y in (*task.start, *task.goal)]
+        near = {(x + dx, y + dy) for x, y in keep for dx in (-1, 0, 1) for dy in (-1, 0, 1)}
+        buf = (int(task.temp[0]), int(task.temp[1]))
+        cells: list[tuple[int, int]] = [buf] if self.obstacle_on_buffer else []
+        free = [(i, j) for i in range(g) for j in range(g) if (i, j) not in near | {buf}]
+        for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
+            cells.append(free[int(k)])
+        return cells
+
+
+def spaced(task: Task) -> bool:
+    """No two distinct cells among the task's starts, goals and buffer are side by side."""
+    cells = {(int(x), int(y)) for x, y in (*task.start, *task.goal, task.temp)}
+    return not any((x + 1, y) in cells or (x, y + 1) in cells for x, y in cells)
+
+
+def feedback_of(info: dict[str, Any]) -> Feedback:
+    """The feedback of a reset's or step's ``info`` (empty if the env computed none)."""
+    fb = info.get("feedback")
+    return fb if isinstance(fb, Feedback) else Feedback()
+
+
+def run_panda_episode(
+    policy: Any,
+    env: PandaRearrange,
+    seed: int,
+    use_feedback: bool = False,
+    options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """One episode of a rearrangement ``policy`` (``reset(task)``, ``act(state)``, with
+    ``use_feedback`` ``act(state, feedback=info["feedback"])``) on the Panda, seeded ``seed``.
+
+    Returns the record: ``success`` (``Done`` on a solved table), ``steps``, ``failures``
+    (primitives that perception judged failed), ``infeasible`` (commands the motion planner
+    refused), ``inapplicable``, ``lost``, ``tidied`` (cubes the reflex set back), ``off_cell``
+    (decisions taken with a cube not flat on one cell), ``sim_steps``, ``wall_s``, ``cpu_s``
+    (the env and the policy together) and the ``actions``.
+    """
+    import time
+
+    from neuroplanner.world.rearrange_env import state_of
+
+    t0, c0, s0 = time.perf_counter(), time.process_time(), env.scene.steps
+    obs, info = env.reset(seed=seed, options=options)
+    assert env.task is not None
+    policy.reset(env.task)
+    rec: dict[str, Any] = {"seed": seed, "actions": [], "inapplicable": 0, "tidied": 0}
+    rec["off_cell"] = 0
+    while True:
+        state = state_of(obs)
+        rec["off_cell"] += bool(env.off_cell())
+        if use_feedback:
+            act = policy.act(state, feedback=feedback_of(info))
+        else:
+            act = policy.act(state)
+        obs, _, term, trunc, info = env.step(act)
+        rec["actions"].append(str(act))
+        rec["inapplicable"] += info["inapplicable"] is not None
+        rec["tidied"] += len(info.get("tidied") or [])
+        if term or trunc:
+            break
+    rec.update(
+        success=bool(term and info["solved"] and not env.lost),
+        steps=len(rec["actions"]),
+        failures=env.primitive_failures,
+        infeasible=env.infeasible_commands,
+        lost=env.lost,
+        sim_steps=env.scene.steps - s0,
+        wall_s=time.perf_counter() - t0,
+        cpu_s=time.process_time() - c0,
+    )
+    return rec
