@@ -68,6 +68,33 @@ class PandaTableConfig:
     budget: int = 1000
     seed: int = 10_000
     shield: bool = False
+    rearrange: str | None = "models/rearrange"
+    """the rearrangement planner on the same swap episodes (its N = 2 case), or None"""
+
+
+def rearrange_swap_policy(run: str, domain: Domain) -> Any:
+    """The rearrangement planner (``models/rearrange``) behind the swap harness's batched
+    policy API: each episode's swap task (start cells, swapped goals, temp cell = buffer) is
+    read off its first observation, as the expert's is, and every decision is the planner's
+    stateless ``act_batch`` on (task, state)."""
+    from neuroplanner.data.encoding import Encoding
+    from neuroplanner.evaluation.policies import BatchPolicy
+    from neuroplanner.online.rearrange import load_rearrange_planner
+    from neuroplanner.world.domain import swap_task
+
+    planner = load_rearrange_planner(run, grid=domain.grid)
+    tasks: dict[int, Any] = {}
+
+    def decide(row: int, state: State, temp: Any) -> Any:
+        if row not in tasks:
+            a0, b0 = state.positions[0], state.positions[1]
+            if a0 is None or b0 is None or temp is None:
+                raise NeuroplannerError("a swap episode starts with both cubes down")
+            tasks[row] = swap_task(a0, b0, temp)
+        return planner.act_batch([tasks[row]], [state])[0]
+
+    name = run.rstrip("/").split("/")[-1]
+    return BatchPolicy(name, decide, tasks.clear, Encoding(domain))
 
 
 def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = False) -> dict:
@@ -87,6 +114,8 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
     for world in cfg.worlds:
         for p in cfg.ps:
             pols, enc = policies(cfg.run, rc)
+            if cfg.rearrange:
+                pols.insert(1, (rearrange_swap_policy(cfg.rearrange, enc.domain), cfg.episodes))
             for pol, n in pols:
                 made: list[gym.Env] = []
                 t0 = time.perf_counter()
@@ -131,6 +160,127 @@ def table_markdown(rows: Sequence[dict]) -> str:
         f"{r['ci_low']:.2f}-{r['ci_high']:.2f} | {r['mean_steps']} | "
         f"{r['infeasible_commands']} | {r['lost']} | {r['inapplicable']} | "
         f"{r['wall_s_per_episode']} |\n"
+        for r in rows
+    )
+
+
+# --- the rearrangement task on the Panda ----------------------------------------------------
+REARRANGE_WORLDS: dict[str, dict[str, Any]] = {
+    "panda": {},
+    "panda-notidy": {"tidy": False},
+    "panda-obstacles": {"obstacles": 2, "obstacle_on_buffer": True},
+}
+"""World name -> :class:`~neuroplanner.world.panda.rearrange_env.PandaRearrange` keywords."""
+REARRANGE_PLANNERS = ("model", "model+feedback", "expert", "pyperplan")
+
+
+@dataclass(frozen=True)
+class PandaRearrangeConfig:
+    """The rearrangement table on the Panda: planners x worlds x N x p, the same seeds."""
+
+    run: str = "models/rearrange"
+    cubes: tuple[int, ...] = (4, 8)
+    ps: tuple[float, ...] = (0.2, 0.45)
+    episodes: int = 50
+    worlds: tuple[str, ...] = ("panda",)
+    planners: tuple[str, ...] = REARRANGE_PLANNERS
+    baseline_episodes: int = 50  # for pyperplan, which plans afresh at every decision
+    seed: int = 30_000
+    budget: int | None = None  # default 20 N + 100, as for the abstract world
+
+
+def _rearrange_policy(name: str, run: str, domain: Domain) -> Any:
+    if name in ("model", "model+feedback"):
+        from neuroplanner.online.rearrange import load_rearrange_planner
+
+        return load_rearrange_planner(run, grid=domain.grid)
+    if name == "expert":
+        from neuroplanner.world.rearrange_env import ExpertPolicy
+
+        return ExpertPolicy(domain)
+    if name in ("pyperplan", "fd"):
+        from neuroplanner.baselines.rearrange_replan import RearrangeReplanner
+
+        return RearrangeReplanner(name, domain)
+    raise NeuroplannerError(f"unknown planner {name!r}: use {', '.join(REARRANGE_PLANNERS)} or fd")
+
+
+def rearrange_table(cfg: PandaRearrangeConfig = PandaRearrangeConfig()) -> dict:
+    """Every planner x world x N x p on the Panda, episode ``k`` seeded ``seed + k`` for every
+    planner (so they face the same tasks and, while they act alike, the same perturbations);
+    shield off, every episode counted. Returns ``rows`` and ``markdown``."""
+    from neuroplanner.world.panda import require_pybullet
+
+    require_pybullet()
+    from neuroplanner.world.panda.rearrange_env import PandaRearrange, run_panda_episode
+
+    for w in cfg.worlds:
+        if w not in REARRANGE_WORLDS:
+            raise NeuroplannerError(
+                f"unknown world {w!r}: use one of {', '.join(REARRANGE_WORLDS)}"
+            )
+    rows = []
+    for world in cfg.worlds:
+        for n in cfg.cubes:
+            for p in cfg.ps:
+                env = PandaRearrange(cubes=n, p=p, max_steps=cfg.budget, **REARRANGE_WORLDS[world])
+                for name in cfg.planners:
+                    pol = _rearrange_policy(name, cfg.run, env.domain)
+                    fb = name.endswith("+feedback")
+                    env.with_feedback = fb
+                    k = cfg.baseline_episodes if name in ("pyperplan", "fd") else cfg.episodes
+                    recs = [run_panda_episode(pol, env, cfg.seed + e, fb) for e in range(k)]
+                    rows.append(rearrange_row(name, world, n, p, recs))
+    return {"rows": rows, "markdown": rearrange_markdown(rows)}
+
+
+def rearrange_row(planner: str, world: str, n: int, p: float, recs: list[dict]) -> dict:
+    """One line of the table from the episode records of :func:`run_panda_episode`."""
+    from neuroplanner.evaluation.rollout import wilson
+
+    k = len(recs)
+    ok = sum(r["success"] for r in recs)
+    lo, hi = wilson(ok, k)
+    wall = [r["wall_s"] for r in recs]
+    cpu = [r["cpu_s"] for r in recs]
+    return {
+        "planner": planner,
+        "world": world,
+        "cubes": n,
+        "p": p,
+        "episodes": k,
+        "success": round(100 * ok / k, 1),
+        "ci_low": round(lo, 2),
+        "ci_high": round(hi, 2),
+        "mean_steps": round(float(np.mean([r["steps"] for r in recs])), 2),
+        "failed_primitives_per_episode": round(float(np.mean([r["failures"] for r in recs])), 2),
+        "infeasible_commands": int(sum(r["infeasible"] for r in recs)),
+        "episodes_with_infeasible": int(sum(r["infeasible"] > 0 for r in recs)),
+        "inapplicable": int(sum(r["inapplicable"] for r in recs)),
+        "lost": int(sum(r["lost"] for r in recs)),
+        "tidied": int(sum(r["tidied"] for r in recs)),
+        "off_cell_decisions": int(sum(r["off_cell"] for r in recs)),
+        "wall_s_per_episode": round(float(np.mean(wall)), 3),
+        "wall_s_median": round(float(np.median(wall)), 3),
+        "cpu_s_per_episode": round(float(np.mean(cpu)), 3),
+        "sim_steps_per_episode": round(float(np.mean([r["sim_steps"] for r in recs]))),
+        "failed_seeds": [r["seed"] for r in recs if not r["success"]][:10],
+    }
+
+
+def rearrange_markdown(rows: Sequence[dict]) -> str:
+    cols = (
+        "| planner | world | N | p | episodes | success % | 95% CI | mean steps | failed prim. "
+        "/ ep | infeasible commands (episodes) | inapplicable | cube lost | tidied | off-cell "
+        "decisions | wall s / ep (median) | CPU s / ep |\n" + "|---" * 16 + "|\n"
+    )
+    return cols + "".join(
+        f"| {r['planner']} | {r['world']} | {r['cubes']} | {r['p']} | {r['episodes']} | "
+        f"{r['success']} | {r['ci_low']:.2f}-{r['ci_high']:.2f} | {r['mean_steps']} | "
+        f"{r['failed_primitives_per_episode']} | {r['infeasible_commands']} "
+        f"({r['episodes_with_infeasible']}) | {r['inapplicable']} | {r['lost']} | "
+        f"{r['tidied']} | {r['off_cell_decisions']} | {r['wall_s_per_episode']} "
+        f"({r['wall_s_median']}) | {r['cpu_s_per_episode']} |\n"
         for r in rows
     )
 
@@ -237,7 +387,7 @@ def panda_demo(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m neuroplanner.evaluation.panda table|outcomes|demo ...`` (see --help)."""
+    """``python -m neuroplanner.evaluation.panda table|rearrange|outcomes|demo ...`` (--help)."""
     import argparse
 
     ap = argparse.ArgumentParser(
@@ -253,6 +403,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     t.add_argument("--baseline-episodes", type=int, default=200, help="pyperplan's episodes")
     t.add_argument("--budget", type=int, default=1000, help="step budget per episode")
     t.add_argument("--json", action="store_true")
+    t.add_argument("--rearrange", default="models/rearrange", help="'' to leave it out")
+    r = sub.add_parser("rearrange", help="the rearrangement task on the Panda (PandaRearrange-v0)")
+    r.add_argument("--run", default="models/rearrange")
+    r.add_argument("--cubes", default="4,8", help="comma list of N")
+    r.add_argument("--ps", default="0.2,0.45")
+    r.add_argument("--episodes", type=int, default=50)
+    r.add_argument(
+        "--worlds", default="panda", help=f"comma list of: {', '.join(REARRANGE_WORLDS)}"
+    )
+    r.add_argument("--planners", default=",".join(REARRANGE_PLANNERS))
+    r.add_argument("--baseline-episodes", type=int, default=50, help="pyperplan's episodes")
+    r.add_argument("--seed", type=int, default=30_000)
+    r.add_argument("--budget", type=int, default=None, help="step budget (default 20 N + 100)")
+    r.add_argument("--json", action="store_true")
     o = sub.add_parser("outcomes", help="outcome rates per primitive; where dropped cubes land")
     o.add_argument("--p", type=float, default=0.45)
     o.add_argument("--episodes", type=int, default=200)
@@ -282,8 +446,23 @@ def _run_verb(a: Any) -> int:
             baselines=tuple(b for b in a.baselines.split(",") if b),
             baseline_episodes=a.baseline_episodes,
             budget=a.budget,
+            rearrange=a.rearrange or None,
         )
         res = panda_table(cfg)
+        print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
+    elif a.verb == "rearrange":
+        rc = PandaRearrangeConfig(
+            run=a.run,
+            cubes=tuple(int(x) for x in a.cubes.split(",")),
+            ps=tuple(float(x) for x in a.ps.split(",")),
+            episodes=a.episodes,
+            worlds=tuple(a.worlds.split(",")),
+            planners=tuple(x for x in a.planners.split(",") if x),
+            baseline_episodes=a.baseline_episodes,
+            seed=a.seed,
+            budget=a.budget,
+        )
+        res = rearrange_table(rc)
         print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
     elif a.verb == "outcomes":
         print(json.dumps(outcome_stats(a.p, a.episodes), indent=2))
