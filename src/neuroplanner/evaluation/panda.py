@@ -285,6 +285,97 @@ def rearrange_markdown(rows: Sequence[dict]) -> str:
     )
 
 
+def off_cell_check(
+    run: str = "models/rearrange",
+    cubes: Sequence[int] = (2, 4, 8),
+    states: int = 2000,
+    seed: int = 0,
+) -> list[dict]:
+    """What the rearrangement planner does with a cube perception finds on no cell (no physics).
+
+    Random tasks and legal states on the 10 x 10 grid; one table cube ``c`` (not the held one)
+    is made off-cell: the observation shows it at its cell ``x`` (the nearest cell), and the
+    truth is a cube between cells there. The reference is the expert on the *same state with
+    ``c`` on a neutral free cell* (no start, goal, buffer or cube there), the cell ``x``
+    infeasible: its optimal actions minus a place on ``x``. ``c`` lies anywhere, or over its own
+    goal cell (the case that looks placed when projected), or over its own goal with every other
+    cube on its goal and the hand empty (the table looks solved). Counted per N, for the planner
+    without feedback (the projection: ``c`` seen on ``x``) and with ``Feedback(off_cell={c},
+    cells={x})``: decisions among those optimal actions, and ``Done`` on an unsolved table.
+    States where no optimal action is left feasible are skipped (counted in ``skipped``)."""
+    from neuroplanner.online.rearrange import load_rearrange_planner
+    from neuroplanner.world.domain import Primitive, Task
+    from neuroplanner.world.feedback import Feedback
+    from neuroplanner.world.rearrange import optimal_actions, random_state, random_task
+
+    dom = Domain(10)
+    planner = load_rearrange_planner(run, grid=10)
+    rng = np.random.default_rng(seed)
+    out = []
+    modes = ("anywhere", "over its own goal", "over its own goal, the rest solved")
+    for n, mode in ((n, m) for n in cubes for m in modes):
+        own_goal = mode != "anywhere"
+        counts = Counter[str]()
+        while counts["states"] < states:
+            task = random_task(dom, n, rng)
+            st = random_state(dom, n, rng)
+            if mode.endswith("solved"):
+                st = State(task.goal, None)
+            table = [i for i, q in enumerate(st.positions) if q is not None]
+            c = int(rng.choice(table))
+            if own_goal:  # c lies (off-cell) over its own goal: it looks placed when projected
+                pos = list(st.positions)
+                j = next((k for k, q in enumerate(pos) if q == task.goal[c]), None)
+                if j is not None:
+                    pos[j] = pos[c]
+                pos[c] = task.goal[c]
+                st = State(tuple(pos), st.held)
+            x = st.positions[c]
+            assert x is not None
+            taken = {(q[0], q[1]) for q in (*st.positions, *task.goal, task.temp) if q is not None}
+            taken |= {(q[0], q[1]) for q in task.start}
+            free = [(float(i), float(j)) for i in range(10) for j in range(10)]
+            free = [f for f in free if f not in taken]
+            if not free:
+                counts["skipped"] += 1
+                continue
+            neutral = free[int(rng.integers(len(free)))]
+            ref_state = State(
+                tuple(neutral if i == c else q for i, q in enumerate(st.positions)), st.held
+            )
+            best = [
+                a
+                for a in optimal_actions(dom, task, ref_state)
+                if a.target is None or (a.target[0], a.target[1]) != (x[0], x[1])
+            ]
+            if not best:
+                counts["skipped"] += 1
+                continue
+            counts["states"] += 1
+            planner.reset(Task(task.start, task.goal, task.temp))
+            for key, fb in (
+                ("no_feedback", None),
+                ("feedback", Feedback.of(cells=[x], off_cell=[c])),
+            ):
+                a = planner.act(st, feedback=fb)
+                counts[f"{key}_optimal"] += a in best
+                counts[f"{key}_done_unsolved"] += a.kind is Primitive.DONE
+        k = counts["states"]
+        out.append(
+            {
+                "cubes": n,
+                "off_cell_cube": mode,
+                "states": k,
+                "skipped": counts["skipped"],
+                "no_feedback_optimal_pct": round(100 * counts["no_feedback_optimal"] / k, 2),
+                "no_feedback_done_unsolved": counts["no_feedback_done_unsolved"],
+                "feedback_optimal_pct": round(100 * counts["feedback_optimal"] / k, 2),
+                "feedback_done_unsolved": counts["feedback_done_unsolved"],
+            }
+        )
+    return out
+
+
 # --- failures from physics -------------------------------------------------------------------
 def outcome_stats(
     p: float = 0.45, episodes: int = 200, seed: int = 20_000, world: str = "panda"
@@ -417,6 +508,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--seed", type=int, default=30_000)
     r.add_argument("--budget", type=int, default=None, help="step budget (default 20 N + 100)")
     r.add_argument("--json", action="store_true")
+    oc = sub.add_parser("offcell", help="the rearrangement planner given a cube on no cell")
+    oc.add_argument("--run", default="models/rearrange")
+    oc.add_argument("--cubes", default="2,4,8")
+    oc.add_argument("--states", type=int, default=2000)
     o = sub.add_parser("outcomes", help="outcome rates per primitive; where dropped cubes land")
     o.add_argument("--p", type=float, default=0.45)
     o.add_argument("--episodes", type=int, default=200)
@@ -435,7 +530,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run_verb(a: Any) -> int:
     import json
 
-    if a.verb != "demo" and a.episodes < 1:
+    if a.verb not in ("demo", "offcell") and a.episodes < 1:
         raise NeuroplannerError(f"--episodes must be at least 1, got {a.episodes}")
     if a.verb == "table":
         cfg = PandaTableConfig(
@@ -464,6 +559,9 @@ def _run_verb(a: Any) -> int:
         )
         res = rearrange_table(rc)
         print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
+    elif a.verb == "offcell":
+        cubes = tuple(int(x) for x in a.cubes.split(","))
+        print(json.dumps(off_cell_check(a.run, cubes, a.states), indent=2))
     elif a.verb == "outcomes":
         print(json.dumps(outcome_stats(a.p, a.episodes), indent=2))
     else:
