@@ -24,6 +24,11 @@ if "neuroplanner/Rearrange-v0" not in registry:
     )
 if "neuroplanner/PandaSwap-v0" not in registry:  # needs pybullet (neuroplanner[sim])
     register(id="neuroplanner/PandaSwap-v0", entry_point="neuroplanner.world.panda.env:PandaSwap")
+if "neuroplanner/PandaRearrange-v0" not in registry:  # needs pybullet (neuroplanner[sim])
+    register(
+        id="neuroplanner/PandaRearrange-v0",
+        entry_point="neuroplanner.world.panda.rearrange_env:PandaRearrange",
+    )
 
 
 def load_planner(path: str | Path, shield: bool = True, batch: int = 1) -> Planner:

@@ -304,10 +304,8 @@ def run_panda_episode(
     while True:
         state = state_of(obs)
         rec["off_cell"] += bool(env.off_cell())
-        if use_feedback:
-            act = policy.act(state, feedback=feedback_of(info))
-        else:
-            act = policy.act(state)
+        kw = {"feedback": feedback_of(info)} if use_feedback else {}
+        act = policy.act(state, **kw)
         obs, _, term, trunc, info = env.step(act)
         rec["actions"].append(str(act))
         rec["inapplicable"] += info["inapplicable"] is not None
