@@ -440,7 +440,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
         return cells
 
 
-def _cell_hits(env: PandaSwap, cell: Pos) -> list[str]:
+def _cell_hits(env: PandaExecutive, cell: Pos) -> list[str]:
     env.planner.sync(env.scene)
     return env.planner.free_cell(env.scene.cell_xy(cell), ignore=None)
 
