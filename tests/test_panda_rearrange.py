@@ -194,3 +194,18 @@ def test_rearrange_table_and_cli(capsys) -> None:
         main(["rearrange", "--worlds", "nowhere", "--episodes", "1"])
     assert e.value.code == 2
     assert "unknown world 'nowhere'" in capsys.readouterr().err
+
+
+def test_cli_rollout_rearrangement_on_the_panda(capsys) -> None:
+    import json
+
+    from neuroplanner.cli import main
+
+    argv = ["rollout", "models/rearrange", "--world", "panda", "--cubes", "2", "--p", "0"]
+    rc = main([*argv, "--episodes", "1", "--baseline", "expert", "--json"])
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert rc == 0 and [r["planner"] for r in rows] == ["model+feedback", "expert"]
+    assert all(r["success"] == 100.0 and r["infeasible_commands"] == 0 for r in rows)
+    rc = main([*argv, "--grid", "16", "--episodes", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--grid is not available on the Panda" in err[0]

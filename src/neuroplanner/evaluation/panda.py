@@ -234,6 +234,55 @@ def rearrange_table(cfg: PandaRearrangeConfig = PandaRearrangeConfig()) -> dict:
     return {"rows": rows, "markdown": rearrange_markdown(rows)}
 
 
+def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
+    """``neuroplanner rollout models/rearrange --world panda[-notidy|-obstacles] --cubes N
+    --p P --episodes E [--baseline expert,pyperplan]``: the rearrangement planner on the
+    Panda with the motion planner's feedback as its input (``model+feedback``; ``expert``
+    alone for ``run == "expert"``), and the baselines on the same seeds. Returns the record
+    (``rows`` as :func:`rearrange_table`'s, with the rollout report's keys)."""
+    from neuroplanner.evaluation.rearrange_run import DEFAULT_CUBES, model_dir
+
+    if cfg.world not in REARRANGE_WORLDS:
+        raise NeuroplannerError(
+            f"--world {cfg.world} is a swap world; a rearrangement runs on "
+            f"{', '.join(REARRANGE_WORLDS)}"
+        )
+    for on, flag in (
+        (cfg.stress is not None, "--stress"),
+        (cfg.script is not None, "--script"),
+        (cfg.sweep or cfg.sweep_cubes, "--sweep/--sweep-cubes"),
+        (cfg.disturb != 0.0, "--disturb"),
+        (cfg.grid != 10, "--grid"),
+    ):
+        if on:
+            raise NeuroplannerError(f"{flag} is not available on the Panda (10 x 10 cells)")
+    path = "models/rearrange" if run == "expert" else run
+    if run != "expert":
+        found = model_dir(run)
+        if found is None:
+            raise NeuroplannerError(f"{run} is not a rearrangement model")
+        path = str(found)
+    planners = ("expert",) if run == "expert" else ("model+feedback", *cfg.baseline)
+    n = DEFAULT_CUBES if cfg.cubes is None else cfg.cubes
+    rc = PandaRearrangeConfig(
+        run=path,
+        cubes=(n,),
+        ps=(cfg.p,),
+        episodes=cfg.episodes,
+        worlds=(cfg.world,),
+        planners=tuple(dict.fromkeys(planners)),
+        baseline_episodes=cfg.baseline_episodes,
+        seed=cfg.seed,
+    )
+    rows = rearrange_table(rc)["rows"]
+    for r in rows:
+        r["condition"] = f"N={r['cubes']} G=10 p={r['p']} {r['world']}"
+        r["steps_over_expert"] = None
+        r["failures_total"] = round(r["failed_primitives_per_episode"] * r["episodes"])
+        r["failing_traces"] = []
+    return {"rows": rows}
+
+
 def rearrange_row(planner: str, world: str, n: int, p: float, recs: list[dict]) -> dict:
     """One line of the table from the episode records of :func:`run_panda_episode`."""
     from neuroplanner.evaluation.rollout import wilson

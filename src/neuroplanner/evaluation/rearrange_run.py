@@ -129,6 +129,10 @@ def rearrange_closed_loop(
     over N; optionally episode 0 as a GIF."""
     from neuroplanner.evaluation import rearrange as R
 
+    if cfg.world != "grid":  # the simulated Panda: evaluation/panda.py runs it
+        from neuroplanner.evaluation.panda import panda_rearrange_rollout
+
+        return RearrangeReport(panda_rearrange_rollout(run, cfg))
     _check(cfg)
     cond = condition(cfg)
     if plot is not None and not cfg.sweep_cubes:
