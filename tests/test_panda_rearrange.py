@@ -208,4 +208,8 @@ def test_cli_rollout_rearrangement_on_the_panda(capsys) -> None:
     assert all(r["success"] == 100.0 and r["infeasible_commands"] == 0 for r in rows)
     rc = main([*argv, "--grid", "16", "--episodes", "1"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "--grid is not available on the Panda" in err[0]
+    assert (
+        rc == 2
+        and len(err) == 1
+        and "--grid is not available for a rearrangement on the Panda" in err[0]
+    )

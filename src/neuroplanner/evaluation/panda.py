@@ -253,9 +253,13 @@ def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
         (cfg.sweep or cfg.sweep_cubes, "--sweep/--sweep-cubes"),
         (cfg.disturb != 0.0, "--disturb"),
         (cfg.grid != 10, "--grid"),
+        (cfg.budget != type(cfg).budget, "--budget"),  # a rearrangement's is 20 N + 100
     ):
         if on:
-            raise NeuroplannerError(f"{flag} is not available on the Panda (10 x 10 cells)")
+            raise NeuroplannerError(
+                f"{flag} is not available for a rearrangement on the Panda (10 x 10 cells, "
+                "step budget 20·N + 100)"
+            )
     path = "models/rearrange" if run == "expert" else run
     if run != "expert":
         found = model_dir(run)
