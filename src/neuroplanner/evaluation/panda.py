@@ -205,10 +205,16 @@ def _rearrange_policy(name: str, run: str, domain: Domain) -> Any:
     raise NeuroplannerError(f"unknown planner {name!r}: use {', '.join(REARRANGE_PLANNERS)} or fd")
 
 
-def rearrange_table(cfg: PandaRearrangeConfig = PandaRearrangeConfig()) -> dict:
+def rearrange_table(
+    cfg: PandaRearrangeConfig = PandaRearrangeConfig(), progress: bool = False
+) -> dict:
     """Every planner x world x N x p on the Panda, episode ``k`` seeded ``seed + k`` for every
     planner (so they face the same tasks and, while they act alike, the same perturbations);
-    shield off, every episode counted. Returns ``rows`` and ``markdown``."""
+    shield off, every episode counted. Returns ``rows`` and ``markdown``; with ``progress``
+    each row is also printed to stderr as JSON when done."""
+    import json
+    import sys
+
     from neuroplanner.world.panda import require_pybullet
 
     require_pybullet()
@@ -231,6 +237,8 @@ def rearrange_table(cfg: PandaRearrangeConfig = PandaRearrangeConfig()) -> dict:
                     k = cfg.baseline_episodes if name in ("pyperplan", "fd") else cfg.episodes
                     recs = [run_panda_episode(pol, env, cfg.seed + e, fb) for e in range(k)]
                     rows.append(rearrange_row(name, world, n, p, recs))
+                    if progress:  # a row as soon as it is done: long runs keep what they did
+                        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return {"rows": rows, "markdown": rearrange_markdown(rows)}
 
 
@@ -610,7 +618,7 @@ def _run_verb(a: Any) -> int:
             seed=a.seed,
             budget=a.budget,
         )
-        res = rearrange_table(rc)
+        res = rearrange_table(rc, progress=True)
         print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
     elif a.verb == "offcell":
         cubes = tuple(int(x) for x in a.cubes.split(","))
