@@ -169,6 +169,7 @@ REARRANGE_WORLDS: dict[str, dict[str, Any]] = {
     "panda": {},
     "panda-notidy": {"tidy": False},
     "panda-obstacles": {"obstacles": 2, "obstacle_on_buffer": True},
+    "panda-obstacles-cycle": {"obstacles": 2, "obstacle_on_buffer": True, "cycle": True},
 }
 """World name -> :class:`~neuroplanner.world.panda.rearrange_env.PandaRearrange` keywords."""
 REARRANGE_PLANNERS = ("model", "model+feedback", "expert", "pyperplan")

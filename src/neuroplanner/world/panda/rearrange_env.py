@@ -42,6 +42,8 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
 
     ``obstacles`` fixed 4 cm boxes on random cells (none within one cell of a start or goal
     cell, so the task stays executable), ``obstacle_on_buffer`` one more on the buffer cell.
+    ``cycle``: every task is one cycle through the start cells (cube ``i`` goes to cube
+    ``i + 1``'s start; N = 2 is the swap), so a cube must be parked.
     ``info`` as :class:`~neuroplanner.world.panda.env.PandaSwap`'s (``outcome``,
     ``perturbation``, ``infeasible``, ``reports``, ``tidied``, ``lost``) plus ``feedback``.
     """
@@ -66,6 +68,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         tidy_rounds: int = 3,
         feedback: bool = True,
         spaced: bool = True,
+        cycle: bool = False,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -82,7 +85,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.perturb = perturb or PerturbConfig()
         self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
         self.tidy, self.tidy_rounds, self.with_feedback = tidy, tidy_rounds, feedback
-        self.spaced = spaced
+        self.spaced, self.cycle = spaced, cycle
         self.scene = shared_scene(cfg, cubes)
         self.planner = motion_planner(cfg, cubes, self.motion)
         self._snap = None
@@ -236,6 +239,8 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         on the buffer, the buffer more than one cell from every start and goal."""
         for _ in range(MAX_DRAWS):
             task = random_task(self.domain, self.n_cubes, self.np_random)
+            if self.cycle:  # one cycle through the start cells: the buffer must be used
+                task = Task(task.start, task.start[1:] + task.start[:1], task.temp)
             b = task.temp
             if self.spaced and not spaced(task):
                 continue
