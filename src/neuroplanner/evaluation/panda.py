@@ -168,6 +168,7 @@ def table_markdown(rows: Sequence[dict]) -> str:
 REARRANGE_WORLDS: dict[str, dict[str, Any]] = {
     "panda": {},
     "panda-notidy": {"tidy": False},
+    "panda-notidy-between": {"tidy": False, "between_is_off_cell": True},
     "panda-obstacles": {"obstacles": 2, "obstacle_on_buffer": True},
     "panda-obstacles-cycle": {"obstacles": 2, "obstacle_on_buffer": True, "cycle": True},
 }

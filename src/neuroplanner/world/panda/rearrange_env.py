@@ -69,6 +69,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         feedback: bool = True,
         spaced: bool = True,
         cycle: bool = False,
+        between_is_off_cell: bool = False,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -86,6 +87,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
         self.tidy, self.tidy_rounds, self.with_feedback = tidy, tidy_rounds, feedback
         self.spaced, self.cycle = spaced, cycle
+        self.between_is_off_cell = between_is_off_cell
         self.scene = shared_scene(cfg, cubes)
         self.planner = motion_planner(cfg, cubes, self.motion)
         self._snap = None
@@ -178,8 +180,11 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
 
     # --- feedback --------------------------------------------------------------------------------
     def off_cell(self) -> frozenset[int]:
-        """Cubes on the table but not flat on one cell (tilted, stacked, between, off grid)."""
-        return frozenset(r.cube for r in self.reports if r.status in TIDY)
+        """Cubes on the table but on no cell: tilted, stacked, off the grid; with
+        ``between_is_off_cell`` also cubes flat but off-centre on a cell's square (success
+        counts those as on that cell, and the cells they overlap are infeasible anyway)."""
+        kinds = TIDY if self.between_is_off_cell else TIDY - {Status.BETWEEN}
+        return frozenset(r.cube for r in self.reports if r.status in kinds)
 
     def feedback(self) -> Feedback:
         """The motion planner's and perception's report for the next decision (see module)."""
