@@ -3,8 +3,9 @@
 A :class:`Feedback` is an explicit, optional input of a planner's decision: the cells where the
 motion planner finds that no cube can be set down now (an obstacle, a cube in the way, out of
 reach, the hand would collide), the cubes it cannot pick now, and the cubes that perception
-finds on the table but not flat on one cell (tilted, on another cube, between cells, off the
-grid). A world that knows these (``neuroplanner/PandaRearrange-v0``) puts one in
+finds on the table but on no cell (tilted, on another cube, off the grid; a cube flat but
+off-centre on a cell counts as on it). A world that knows these
+(``neuroplanner/PandaRearrange-v0``) puts one in
 ``info["feedback"]`` after every reset and step; a planner that takes it
 (:meth:`neuroplanner.online.rearrange.RearrangePlanner.act` with ``feedback=``) never points at
 an infeasible cell or cube, and treats an off-cell cube as on no cell (to be picked again).
