@@ -24,14 +24,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--gif", type=Path, default=None, help="write episode 0 as an animated GIF")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--continuous",
+        action="store_true",
+        help="rearrangement in the continuous domain [0,1]^2 (models/rearrange-continuous, "
+        "chosen by itself for that model; --grid G sets the cell width 1/G)",
+    )
 
 
 def run(a: argparse.Namespace) -> int:
     from neuroplanner.evaluation.closed_loop import rollout_report
+    from neuroplanner.evaluation.rearrange_continuous import closed_loop, is_continuous_model
 
-    report = rollout_report(
-        a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot, progress=sys.stderr.isatty()
-    )
+    if a.continuous or is_continuous_model(a.run):
+        report = closed_loop(a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot)
+    else:
+        report = rollout_report(
+            a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot, progress=sys.stderr.isatty()
+        )
     for line in report.written:
         print(line, file=sys.stderr)
     print(report.to_json() if a.json else report.text())

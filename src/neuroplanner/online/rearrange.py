@@ -25,8 +25,10 @@ from typing import Any
 import numpy as np
 
 from neuroplanner.data.rearrange import Spec, action_of, positions_of, spec_of
+from neuroplanner.data.rearrange_continuous import cspec_of
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.relational import NumpyRelational, RearrangeNet, first_best
+from neuroplanner.networks.relational_continuous import ContinuousNet, NumpyContinuous
 from neuroplanner.training.rearrange import Net, decide, load
 from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, Primitive, State, Task
 from neuroplanner.world.rearrange import check_task
@@ -48,16 +50,28 @@ class RearrangePlanner:
             if isinstance(net, RearrangeNet) and net.cfg.design == "relational"
             else None
         )
+        # the continuous design (models/rearrange-continuous) decides on its own numpy path
+        self.cfast = NumpyContinuous(net) if isinstance(net, ContinuousNet) else None
+        if self.cfast is not None and not self.domain.continuous:
+            raise NeuroplannerError(
+                "this model plans in the continuous domain only: load it with continuous=True"
+            )
         self.task: Task | None = None
         self.spec: Spec | None = None
+
+    def _spec(self, task: Task) -> Spec:
+        """The task's spec arrays as this design reads them."""
+        return cspec_of(self.domain, task) if self.cfast is not None else spec_of(self.domain, task)
 
     def reset(self, task: Task, domain: Domain | None = None) -> None:
         """Start an episode of ``task`` (optionally on another ``domain``): the spec is kept."""
         if domain is not None:
+            if self.cfast is not None and not domain.continuous:
+                raise NeuroplannerError("this model plans in the continuous domain only")
             self.domain = domain
         check_task(self.domain, task)
         self._check_size(task.n_cubes)
-        self.task, self.spec = task, spec_of(self.domain, task)
+        self.task, self.spec = task, self._spec(task)
         if not self.domain.continuous:
             g = self.domain.grid
             self._goal = np.array([[_cell(p, g) for p in task.goal]], dtype=np.int64)
@@ -96,6 +110,11 @@ class RearrangePlanner:
         if self.spec is None or self.task is None:
             raise NeuroplannerError("call reset(task) before act(observation)")
         state = self.to_state(observation)
+        if self.cfast is not None:
+            s = self.spec
+            pos, held = positions_of(state)
+            logits = self.cfast.logits(pos, held, s.goal, s.buffer, s.cand, s.cand_valid, s.tol)
+            return action_of(s, int(first_best(logits)))
         if self.fast is None:
             return decide(self.net, [self.spec], [state])[0]
         if self.domain.continuous:
@@ -136,7 +155,7 @@ class RearrangePlanner:
             step = max(1, CHUNK // max(1, n * (n + 26)))
             for k in range(0, len(rows), step):
                 part = rows[k : k + step]
-                specs = [spec_of(self.domain, tasks[i]) for i in part]
+                specs = [self._spec(tasks[i]) for i in part]
                 for i, a in zip(
                     part, decide(self.net, specs, [states[i] for i in part]), strict=True
                 ):
@@ -223,10 +242,14 @@ def _pos(p: Any) -> Pos | None:
 
 
 def load_rearrange_planner(
-    path: Path | str, grid: int | None = None, continuous: bool = False
+    path: Path | str, grid: int | None = None, continuous: bool | None = None
 ) -> RearrangePlanner:
     """A planner from a model directory (``weights.safetensors`` + ``config.json``), for a
-    ``grid`` x ``grid`` table (default: the training grid) or the continuous domain."""
+    ``grid`` x ``grid`` table (default: the training grid) or the continuous domain (default:
+    the model's own, continuous for ``models/rearrange-continuous``; ``grid`` then sets the
+    cell width 1/G)."""
     net, meta = load(path)
     g = grid if grid is not None else int(meta["train"]["grid"])
+    if continuous is None:
+        continuous = isinstance(net, ContinuousNet)
     return RearrangePlanner(net, meta, Domain(g, continuous))

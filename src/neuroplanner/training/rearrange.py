@@ -42,19 +42,22 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, check_out_dir, output_lock, write_json
 from neuroplanner.networks.flat import FlatConfig, FlatNet
 from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
+from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNet
 from neuroplanner.training.checkpoint import shipped
 from neuroplanner.training.rearrange_config import RearrangeConfig
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
 from neuroplanner.world.rearrange import Disturbance, expert_action, random_task, solved
 
 WEIGHTS, CONFIG = "weights.safetensors", "config.json"
-Net = RearrangeNet | FlatNet
+Net = RearrangeNet | FlatNet | ContinuousNet
 TrainConfig = RearrangeConfig  # the name this module has always used
 Policy = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
 """A batched decision rule: rows of (task, spec, state) -> one action each."""
 
 
 def make_net(cfg: TrainConfig) -> Net:
+    if cfg.design == "continuous":
+        return ContinuousNet(ContConfig(hidden=cfg.hidden))
     if cfg.design == "flat":
         return FlatNet(FlatConfig(n_cubes=cfg.cubes[0], grid=cfg.grid, units=cfg.hidden))
     return RearrangeNet(RelConfig(design=cfg.design, hidden=cfg.hidden))
@@ -68,6 +71,10 @@ def decide(net: Net, specs: Sequence[Spec], states: Sequence[State]) -> list[Act
     with torch.no_grad():
         if isinstance(net, FlatNet):
             return _decide_flat(net, specs, states)
+        if isinstance(net, ContinuousNet):
+            from neuroplanner.training.rearrange_continuous import decide as decide_continuous
+
+            return decide_continuous(net, specs, states)
         n = max(s.n_cubes for s in specs)
         x = {k: torch.from_numpy(v) for k, v in pack(specs, states, n).items()}
         logits, _ = net(x)
@@ -247,6 +254,10 @@ def train(
 ) -> tuple[Net, dict]:
     """Train one design from scratch; the net and a record of what was done. ``data`` (from
     :func:`load_decisions`) replaces the initial decisions drawn from the seed."""
+    if cfg.design == "continuous":  # the continuous domain's own data and labels
+        from neuroplanner.training.rearrange_continuous import train as train_continuous
+
+        return train_continuous(cfg, log, data)
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -311,9 +322,13 @@ def load(path: Path | str) -> tuple[Net, dict]:
         raise NeuroplannerError(f"{path / CONFIG} is not a rearrangement model config")
     m = dict(meta["model"])
     design = m.pop("design")
-    net: Net = (
-        FlatNet(FlatConfig(**m)) if design == "flat" else RearrangeNet(RelConfig(design, **m))
-    )
+    net: Net
+    if design == "continuous":
+        net = ContinuousNet(ContConfig(design, **m))
+    elif design == "flat":
+        net = FlatNet(FlatConfig(**m))
+    else:
+        net = RearrangeNet(RelConfig(design, **m))
     net.load_state_dict(load_file(str(path / WEIGHTS)), strict=True)
     net.eval()
     return net, meta
@@ -444,7 +459,9 @@ def load_decisions(path: Path | str) -> tuple[list[Example], dict]:
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description="Train a rearrangement planner (N <= 4, G = 10).")
     ap.add_argument("--out", type=Path, required=True, help="directory for weights + config")
-    ap.add_argument("--design", default="relational", help="relational | deepset | flat")
+    ap.add_argument(
+        "--design", default="relational", help="relational | deepset | flat | continuous"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
     ap.add_argument("--hidden", type=int, default=32, help="width (flat: units per layer)")

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 from neuroplanner.errors import NeuroplannerError
 
-DESIGNS = ("relational", "deepset", "flat")
+DESIGNS = ("relational", "deepset", "flat", "continuous")
 
 
 @dataclass(frozen=True)
@@ -15,7 +15,8 @@ class RearrangeConfig:
     """One training run; saved in ``config.json`` beside the weights."""
 
     design: str = field(default="relational", metadata={"choices": DESIGNS})
-    """relational (shipped) | deepset (no pairwise relations) | flat (thesis-style, N = 4)"""
+    """relational (shipped) | deepset (no pairwise relations) | flat (thesis-style, N = 4) |
+    continuous (the relational design for [0,1]^2, see training/rearrange_continuous.py)"""
     seed: int = 0
     cubes: tuple[int, ...] = (1, 2, 3, 4)
     """cube counts trained on (flat: exactly one)"""
@@ -34,8 +35,8 @@ class RearrangeConfig:
     """width of the object-centric designs (flat: units per layer)"""
 
     def __post_init__(self) -> None:
-        if self.design not in ("relational", "deepset", "flat"):
-            raise NeuroplannerError(f"unknown design {self.design!r}: relational|deepset|flat")
+        if self.design not in DESIGNS:
+            raise NeuroplannerError(f"unknown design {self.design!r}: {'|'.join(DESIGNS)}")
         if self.design == "flat" and len(self.cubes) != 1:
             raise NeuroplannerError("the flat baseline takes exactly one cube count: --cubes 4")
         counts = ("random_states", "expert_episodes", "dagger_rounds", "dagger_episodes", "steps")

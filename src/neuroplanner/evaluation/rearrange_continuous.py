@@ -1,0 +1,309 @@
+"""Closed-loop evaluation in the continuous domain: the scalar reference loop, per episode.
+
+The batched harness (:mod:`neuroplanner.evaluation.rearrange`) holds cells as integers, so it
+is grid-only. Here every episode runs through the Gymnasium environment itself
+(:func:`~neuroplanner.world.rearrange_env.run_episode` on ``RearrangeEnv(continuous=True)``):
+episode ``e`` of a condition is seeded ``seed + e``, which fixes its task and its three draw
+streams (failures, drop points, disturbances), so the planner and the expert meet the same
+failure draws; ``steps_over_expert`` compares them on the episodes both finish. A cube counts
+as on its goal within ``TOLERANCE`` = 1/4 cell width (Chebyshev), the world's success test.
+
+Every decision is also checked against :func:`~neuroplanner.world.rearrange.is_optimal`
+(the continuous expert's rule, whose plans there are not proved optimal): the share of
+decisions the expert's rule accepts. Conditions run in worker processes (``workers``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.rollout import wilson
+from neuroplanner.world.domain import Primitive
+from neuroplanner.world.rearrange import is_optimal
+from neuroplanner.world.rearrange_env import (
+    Episode,
+    ExpertPolicy,
+    Policy,
+    RearrangeEnv,
+    run_episode,
+)
+
+EVAL_SEED = 8_000_000  # episode e of a condition is seeded EVAL_SEED + e (training seeds < 2**63
+# are drawn from generators, never small consecutive integers like these)
+SIZES = (2, 4, 8, 16)
+TABLE_P = (0.2, 0.45)
+TABLE_Q = (0.0, 0.05)
+
+
+@dataclass(frozen=True)
+class CCondition:
+    """One continuous condition: N cubes, cell width 1/G, failure p, disturbance q."""
+
+    n_cubes: int
+    grid: int = 10
+    p: float = 0.0
+    q: float = 0.0
+    episodes: int = 1000
+    seed: int = EVAL_SEED
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.p < 1.0 or not 0.0 <= self.q < 1.0:
+            raise NeuroplannerError(f"p {self.p} and q {self.q} must lie in [0, 1)")
+        if self.n_cubes < 1:
+            raise NeuroplannerError(f"a rearrangement needs at least one cube, got {self.n_cubes}")
+        if self.episodes < 1:
+            raise NeuroplannerError(f"episodes must be at least 1, got {self.episodes}")
+
+    @property
+    def budget(self) -> int:
+        return 20 * self.n_cubes + 100
+
+    @property
+    def name(self) -> str:
+        return f"continuous N={self.n_cubes} G={self.grid} p={self.p} q={self.q}"
+
+    def env(self) -> RearrangeEnv:
+        return RearrangeEnv(
+            cubes=self.n_cubes,
+            grid=self.grid,
+            p=self.p,
+            q=self.q,
+            continuous=True,
+            max_steps=self.budget,
+        )
+
+
+@dataclass
+class CEpisodes:
+    """Per-episode outcomes of one policy on one condition (index = episode)."""
+
+    success: np.ndarray
+    steps: np.ndarray
+    failures: np.ndarray
+    disturbances: np.ndarray
+    inapplicable: np.ndarray
+    suboptimal: np.ndarray
+    done_unsolved: np.ndarray
+    truncated: np.ndarray
+    seconds: float
+    traces: dict[int, tuple[int, str]]
+
+
+def make_policy(run: str, grid: int) -> Policy:
+    """``"expert"`` or a continuous model directory (a bare name: the shipped model)."""
+    from neuroplanner.world.domain import Domain
+
+    if run == "expert":
+        return ExpertPolicy(Domain(grid, continuous=True))
+    from neuroplanner.online.rearrange import load_rearrange_planner
+
+    planner = load_rearrange_planner(run, grid=grid, continuous=True)
+    if planner.cfast is None:
+        raise NeuroplannerError(
+            f"{run} is a grid model; the continuous domain takes models/rearrange-continuous"
+        )
+    return planner
+
+
+def run_condition(
+    policy: Policy, cond: CCondition, check: bool = True, traces: int = 3
+) -> CEpisodes:
+    """Every episode of ``cond`` through the environment (episode e seeded ``cond.seed + e``);
+    ``check`` counts the decisions the expert's rule does not accept."""
+    env = cond.env()
+    e = cond.episodes
+    z = lambda: np.zeros(e, np.int64)  # noqa: E731
+    out = CEpisodes(np.zeros(e, bool), z(), z(), z(), z(), z(), z(), np.zeros(e, bool), 0.0, {})
+    t0 = time.perf_counter()
+    for k in range(e):
+        ep = run_episode(policy, env, seed=cond.seed + k)
+        out.success[k] = ep.success
+        out.steps[k] = ep.steps
+        out.failures[k] = ep.failures
+        out.disturbances[k] = sum(d is not None for d in ep.disturbed)
+        out.inapplicable[k] = ep.inapplicable
+        last = ep.actions[-1]
+        ended_done = last.kind is Primitive.DONE
+        out.done_unsolved[k] = ended_done and not ep.success
+        out.truncated[k] = not ended_done
+        if check:
+            out.suboptimal[k] = _suboptimal(env, ep)
+        if not ep.success and len(out.traces) < traces:
+            out.traces[k] = (ep.steps, _listing(ep))
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _suboptimal(env: RearrangeEnv, ep: Episode) -> int:
+    return sum(
+        not is_optimal(env.domain, ep.task, s, a)
+        for s, a in zip(ep.states, ep.actions, strict=False)
+    )
+
+
+def _listing(ep: Episode, limit: int = 60) -> str:
+    lines = [f"{a};" + ("  // failed!" if f else "") for a, f in zip(ep.actions, ep.failed)]
+    if len(lines) > limit:
+        lines = [f"... {len(lines) - limit} earlier steps", *lines[-limit:]]
+    return "\n".join(lines)
+
+
+def summarize(ep: CEpisodes, expert: CEpisodes | None = None) -> dict[str, Any]:
+    """The rollout record (keys as the grid harness's where they mean the same)."""
+    n = len(ep.success)
+    lo, hi = wilson(int(ep.success.sum()), n)
+    over = extra = None
+    if expert is not None:
+        both = ep.success & expert.success
+        over = round(float(ep.steps[both].sum() / max(1, expert.steps[both].sum())), 4)
+        extra = round(float((ep.steps[both] - expert.steps[both]).mean()), 3) if both.any() else 0.0
+    decisions = int(ep.steps.sum())
+    return {
+        "episodes": n,
+        "success": round(100 * float(ep.success.mean()), 3),
+        "ci_low": round(lo, 3),
+        "ci_high": round(hi, 3),
+        "mean_steps": round(float(ep.steps.mean()), 3),
+        "steps_over_expert": over,
+        "extra_steps_mean": extra,
+        "failures_total": int(ep.failures.sum()),
+        "failures_recovered": int(ep.failures[ep.success].sum()),
+        "disturbances_total": int(ep.disturbances.sum()),
+        "inapplicable": int(ep.inapplicable.sum()),
+        "suboptimal_decisions": int(ep.suboptimal.sum()),
+        "expert_rule_decisions_pct": round(100 * (1 - ep.suboptimal.sum() / max(1, decisions)), 4),
+        "done_unsolved": int(ep.done_unsolved.sum()),
+        "truncated": int(ep.truncated.sum()),
+        "seconds": round(ep.seconds, 3),
+        "failing_traces": [
+            {"episode": k, "steps": s, "listing": t} for k, (s, t) in ep.traces.items()
+        ],
+    }
+
+
+def rollout(run: str, cond: CCondition, traces: int = 3, check: bool = True) -> dict[str, Any]:
+    """One condition's record for ``run`` with the expert on the same episodes and draws."""
+    ex = run_condition(make_policy("expert", cond.grid), cond, check=check, traces=0)
+    ep = ex if run == "expert" else run_condition(make_policy(run, cond.grid), cond, check, traces)
+    return {
+        "planner": run,
+        "condition": cond.name,
+        "domain": "continuous",
+        **{k: v for k, v in asdict(cond).items()},
+        "budget": cond.budget,
+        "expert_success": round(100 * float(ex.success.mean()), 3),
+        "expert_mean_steps": round(float(ex.steps.mean()), 3),
+        **summarize(ep, ex),
+    }
+
+
+def _rollout_job(args: tuple[str, CCondition, bool]) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(1)
+    run, cond, check = args
+    return rollout(run, cond, check=check)
+
+
+def table(
+    run: str,
+    sizes: Sequence[int] = SIZES,
+    ps: Sequence[float] = TABLE_P,
+    qs: Sequence[float] = TABLE_Q,
+    episodes: int = 1000,
+    grid: int = 10,
+    workers: int = 1,
+    check: bool = True,
+) -> list[dict[str, Any]]:
+    """Every (N, p, q) condition's record, in worker processes when ``workers`` > 1."""
+    conds = [CCondition(n, grid, p, q, episodes) for n in sizes for p in ps for q in qs]
+    jobs = [(run, c, check) for c in conds]
+    if workers <= 1:
+        return [_rollout_job(j) for j in jobs]
+    with ProcessPoolExecutor(workers) as pool:
+        return list(pool.map(_rollout_job, jobs))
+
+
+def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """One line per condition: success (95 % Wilson bounds), steps / expert, and the rest."""
+    head = (
+        "| N, G | p | q | episodes | success % | 95 % CI | steps / expert | expert success % "
+        "| expert-rule decisions % | failures met | disturbances met | inapplicable | "
+        "Done unsolved | truncated | mean steps (expert) |"
+    )
+    lines = [head, "|" + "---|" * 15]
+    for r in rows:
+        lines.append(
+            f"| {r['n_cubes']}, {r['grid']} | {r['p']} | {r['q']} | {r['episodes']} | "
+            f"{r['success']} | {r['ci_low']}–{r['ci_high']} | {r['steps_over_expert']} | "
+            f"{r['expert_success']} | {r['expert_rule_decisions_pct']} | "
+            f"{r['failures_total']:,} | {r['disturbances_total']:,} | {r['inapplicable']} | "
+            f"{r['done_unsolved']} | {r['truncated']} | "
+            f"{r['mean_steps']} ({r['expert_mean_steps']}) |"
+        )
+    return "\n".join(lines)
+
+
+# --- the rollout verb ------------------------------------------------------------------------
+def is_continuous_model(run: str) -> bool:
+    """Whether ``run`` names a continuous-design rearrangement model directory."""
+    import json
+
+    from neuroplanner.evaluation.rearrange_run import model_dir
+
+    path = model_dir(run)
+    if path is None:
+        return False
+    meta = json.loads((path / "config.json").read_text())
+    return bool(meta.get("model", {}).get("design") == "continuous")
+
+
+def closed_loop(
+    run: str, cfg: Any, *, gif: Any = None, plot: Any = None
+) -> Any:  # (str, RolloutConfig, Path | None, Path | None) -> RearrangeReport
+    """``neuroplanner rollout RUN --continuous``: one continuous condition from the verb's
+    flags (``--cubes``, ``--grid`` for the cell width, ``--p``, ``--disturb``, ``--episodes``,
+    ``--seed``), with the expert on the same episodes; ``--gif`` writes episode 0."""
+    from neuroplanner.evaluation.rearrange_run import DEFAULT_CUBES, DEFAULT_SEED, RearrangeReport
+    from neuroplanner.io import check_out_file
+
+    for on, flag in (
+        (cfg.stress is not None, "--stress"),
+        (cfg.script is not None, "--script"),
+        (cfg.sweep, "--sweep"),
+        (bool(cfg.baseline), "--baseline"),
+        (cfg.world != "grid", "--world"),
+        (cfg.sweep_cubes, "--sweep-cubes"),
+        (plot is not None, "--plot"),
+    ):
+        if on:
+            raise NeuroplannerError(
+                f"{flag} is not for the continuous domain; a continuous rollout takes --cubes, "
+                "--grid, --p, --disturb, --episodes, --seed and --gif"
+            )
+    if run != "expert" and not is_continuous_model(run):
+        raise NeuroplannerError(
+            f"--continuous needs a continuous model (models/rearrange-continuous) or 'expert', "
+            f"not {run}"
+        )
+    if gif is not None:
+        check_out_file(gif, "--gif")
+    seed = EVAL_SEED if cfg.seed == DEFAULT_SEED else cfg.seed
+    n = DEFAULT_CUBES if cfg.cubes is None else cfg.cubes
+    cond = CCondition(n, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, seed)
+    report = RearrangeReport(rollout(run, cond, traces=cfg.traces))
+    if gif is not None:
+        from neuroplanner.world.render import episode_gif
+
+        env = cond.env()
+        ep = run_episode(make_policy(run, cond.grid), env, seed=cond.seed)
+        episode_gif(gif, env.domain, ep.task, ep.states, ep.actions, ep.failed, ep.disturbed)
+        report.written.append(f"wrote {gif} ({len(ep.states)} frames)")
+    return report

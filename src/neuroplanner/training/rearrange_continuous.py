@@ -1,0 +1,176 @@
+"""Train the continuous-domain relational planner (``--design continuous``).
+
+The grid recipe of :mod:`neuroplanner.training.rearrange` in [0,1]^2 (N <= 4, G = 10, p <= 0.2,
+no disturbances): random legal states (cubes on, near and across goals, chains and cycles,
+packed goals), every state of continuous-expert episodes with failures, then DAgger rounds of
+the learner's own greedy episodes with failures, each state labelled with the set of optimal
+outputs (:func:`~neuroplanner.data.rearrange_continuous.clabel_mask`). Same seed, same weights.
+
+``python -m neuroplanner.training.rearrange_continuous --out models/rearrange-continuous``
+rebuilds the shipped model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from neuroplanner.data.rearrange import Spec, action_of, output_index
+from neuroplanner.data.rearrange_continuous import (
+    CExample,
+    ccollate,
+    cexample,
+    cpack,
+    cspec_of,
+    random_cstate,
+    train_task,
+)
+from neuroplanner.networks.relational import first_best
+from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNet
+from neuroplanner.training.rearrange import (
+    Policy,
+    TrainConfig,
+    expert_policy,
+    fit,
+    rollout,
+    train_to,
+)
+from neuroplanner.world.domain import Action, Domain, State, Task
+
+
+CHUNK = 128  # rows per torch call when deciding
+
+
+def domain_of(cfg: TrainConfig) -> Domain:
+    return Domain(cfg.grid, continuous=True)
+
+
+def make_net(cfg: TrainConfig) -> ContinuousNet:
+    return ContinuousNet(ContConfig(hidden=cfg.hidden))
+
+
+def decide(net: ContinuousNet, specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
+    """Greedy actions for a batch of continuous (spec, state) rows of any cube counts."""
+    out: list[Action] = []
+    for a in range(0, len(specs), CHUNK):  # bounded memory: every row scores ~430 candidates
+        part, sts = specs[a : a + CHUNK], states[a : a + CHUNK]
+        n = max(s.n_cubes for s in part)
+        with torch.no_grad():
+            x = {k: torch.from_numpy(v) for k, v in cpack(part, sts, n).items()}
+            logits, _ = net(x)
+        best = first_best(logits.numpy()).tolist()
+        out += [action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(part, best, strict=True)]
+    return out
+
+
+def policy_of(net: ContinuousNet, domain: Domain) -> Policy:
+    """The network's greedy decisions (its own continuous spec of each task)."""
+
+    def run(tasks: Sequence[Task], specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
+        return decide(net, [cspec_of(domain, t) for t in tasks], states)
+
+    return run
+
+
+def _tasks(cfg: TrainConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
+    return [train_task(domain, int(rng.choice(cfg.cubes)), rng) for _ in range(k)]
+
+
+def _visited(
+    cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
+) -> list[CExample]:
+    p = rng.uniform(0.0, cfg.p_max, size=len(tasks))
+    rngs = [np.random.default_rng(int(s)) for s in rng.integers(0, 2**63 - 1, size=len(tasks))]
+    eps = rollout(domain, policy, tasks, p.tolist(), rngs, keep_states=True)
+    return [cexample(domain, ep.task, s, rng) for ep in eps for s in ep.states]
+
+
+def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> list[CExample]:
+    """Random legal continuous states plus every state of expert episodes with failures."""
+    data = [
+        cexample(domain, t, random_cstate(domain, t, rng), rng)
+        for t in _tasks(cfg, domain, rng, cfg.random_states)
+    ]
+    tasks = _tasks(cfg, domain, rng, cfg.expert_episodes)
+    return data + _visited(cfg, domain, expert_policy(domain), tasks, rng)
+
+
+def tensors_of(data: Sequence[CExample]) -> dict:
+    return {k: torch.from_numpy(v) for k, v in ccollate(data).items()}
+
+
+def train(
+    cfg: TrainConfig, log: Callable[[str], None] = print, data: Sequence[object] | None = None
+) -> tuple[ContinuousNet, dict]:
+    """Train the continuous design from scratch; the net and a record of what was done."""
+    if data is not None:
+        from neuroplanner.errors import NeuroplannerError
+
+        raise NeuroplannerError("--data holds grid decisions; the continuous design draws its own")
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    domain = domain_of(cfg)
+    t0, c0 = time.perf_counter(), time.process_time()
+    net = make_net(cfg)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    examples = initial_data(cfg, domain, rng)
+    log(f"data: {len(examples)} decisions ({time.perf_counter() - t0:.1f} s)")
+    record: dict = {"phases": [], "domain": "continuous"}
+    loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)  # type: ignore[arg-type]
+    record["phases"].append({"decisions": len(examples), "loss": loss})
+    log(f"phase 0: loss {loss:.4f} ({time.perf_counter() - t0:.1f} s)")
+    for r in range(cfg.dagger_rounds):
+        tasks = _tasks(cfg, domain, rng, cfg.dagger_episodes)
+        new = _visited(cfg, domain, policy_of(net, domain), tasks, rng)
+        examples += new
+        loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)  # type: ignore[arg-type]
+        record["phases"].append(
+            {"dagger_states": len(new), "decisions": len(examples), "loss": loss}
+        )
+        log(
+            f"dagger {r + 1}: +{len(new)} states, loss {loss:.4f} "
+            f"({time.perf_counter() - t0:.1f} s)"
+        )
+    record["train_seconds"] = round(time.perf_counter() - t0, 1)
+    record["cpu_seconds"] = round(time.process_time() - c0, 1)
+    return net, record
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(
+        description="Train the continuous-domain rearrangement planner (N <= 4, G = 10)."
+    )
+    ap.add_argument("--out", type=Path, required=True, help="directory for weights + config")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
+    ap.add_argument("--hidden", type=int, default=32)
+    ap.add_argument("--random-states", type=int, default=40_000)
+    ap.add_argument("--expert-episodes", type=int, default=2_000)
+    ap.add_argument("--dagger-rounds", type=int, default=2)
+    ap.add_argument("--dagger-episodes", type=int, default=1_000)
+    ap.add_argument("--steps", type=int, default=1_500)
+    args = ap.parse_args(argv)
+    cfg = TrainConfig(
+        design="continuous",
+        seed=args.seed,
+        cubes=tuple(int(c) for c in args.cubes.split(",")),
+        hidden=args.hidden,
+        random_states=args.random_states,
+        expert_episodes=args.expert_episodes,
+        dagger_rounds=args.dagger_rounds,
+        dagger_episodes=args.dagger_episodes,
+        steps=args.steps,
+    )
+    record = train_to(args.out, cfg)
+    print(f"saved {args.out} ({record['train_seconds']} s wall, {record['cpu_seconds']} s CPU)")
+
+
+if __name__ == "__main__":
+    main()
