@@ -7,6 +7,7 @@ of a cell width. Every episode runs through ``RearrangeEnv(continuous=True)``
 
 Run:  python bench/bench_rearrange_continuous.py [--model models/rearrange-continuous]
       [--sizes 2,4,8,16] [--ps 0.2,0.45] [--qs 0,0.05] [--episodes 1000] [--workers 2]
+      [--compare models/rearrange MODEL:block-only] [--compare-episodes 200]
       [--out out/rearrange-continuous]
 Writes table.json and table.md under --out (the markdown is docs/rearrange-continuous.md's).
 """
@@ -37,19 +38,38 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-check", action="store_true", help="skip the per-decision rule check")
+    ap.add_argument(
+        "--compare",
+        nargs="*",
+        default=[],
+        help="other designs on the same episodes: a grid model (models/rearrange) or "
+        "MODEL:block-only (no lattice candidates)",
+    )
+    ap.add_argument("--compare-episodes", type=int, default=200)
     ap.add_argument("--out", type=Path, default=Path("out/rearrange-continuous"))
     a = ap.parse_args()
     t0, c0, load0 = time.time(), time.process_time(), os.getloadavg()
-    rows = C.table(
-        a.model,
-        sizes=[int(v) for v in a.sizes.split(",")],
-        ps=_floats(a.ps),
-        qs=_floats(a.qs),
-        episodes=a.episodes,
-        grid=a.grid,
-        workers=a.workers,
-        check=not a.no_check,
-    )
+    grid = dict(sizes=[int(v) for v in a.sizes.split(",")], ps=_floats(a.ps), qs=_floats(a.qs))
+    rows = []
+    if a.episodes > 0:
+        rows += C.table(
+            a.model,
+            **grid,
+            episodes=a.episodes,
+            grid=a.grid,
+            workers=a.workers,
+            check=not a.no_check,
+        )
+    for other in a.compare:
+        rows += C.table(
+            other,
+            **grid,
+            episodes=a.compare_episodes,
+            grid=a.grid,
+            workers=a.workers,
+            check=not a.no_check,
+            any_design=True,
+        )
     md = C.table_markdown(rows)
     meta = {
         "model": a.model,

@@ -95,7 +95,10 @@ def test_shipped_model_solves_continuous_episodes_under_failures():
         ep = run_episode(planner, env, seed=seed)
         assert ep.success and ep.inapplicable == 0, seed
         failures += ep.failures
-        ok = [is_optimal(env.domain, ep.task, s, a) for s, a in zip(ep.states, ep.actions)]
+        ok = [
+            is_optimal(env.domain, ep.task, s, a)
+            for s, a in zip(ep.states, ep.actions, strict=False)
+        ]
         assert sum(ok) >= len(ok) - 1  # the expert's rule accepts (almost) every decision
     assert failures > 20  # they really were recovered from
 
@@ -141,3 +144,14 @@ def test_rollout_cli_continuous(capsys: pytest.CaptureFixture) -> None:
     rc = main(["rollout", "models/rearrange", "--continuous", "--cubes", "2", "--episodes", "1"])
     assert rc == 2
     assert "continuous model" in capsys.readouterr().err
+
+
+def test_batched_torch_decisions_equal_batch_one_numpy_decisions():
+    planner = load_rearrange_planner(MODEL)
+    rng = np.random.default_rng(4)
+    tasks = [random_task(D, int(rng.integers(1, 9)), rng) for _ in range(12)]
+    states = [random_cstate(D, t, rng) for t in tasks]
+    batched = planner.act_batch(tasks, states)  # the torch network, rows of mixed N
+    for t, s, a in zip(tasks, states, batched, strict=True):
+        planner.reset(t)
+        assert planner.act(s) == a  # the numpy path, one row

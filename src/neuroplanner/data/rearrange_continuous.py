@@ -117,7 +117,7 @@ def tight_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
     w = domain.cell_width
     base = random_task(domain, n_cubes, rng)
     goals: list[Pos] = []
-    for i in range(n_cubes):
+    for _goal in range(n_cubes):
         for _ in range(50):
             r = rng.random()
             if r < 0.35 and n_cubes > 1:
@@ -140,8 +140,10 @@ def tight_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
 
 def train_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
     """Half uniform random tasks, half :func:`tight_task`."""
-    return random_task(domain, n_cubes, rng) if rng.random() < 0.5 else tight_task(
-        domain, n_cubes, rng
+    return (
+        random_task(domain, n_cubes, rng)
+        if rng.random() < 0.5
+        else tight_task(domain, n_cubes, rng)
     )
 
 

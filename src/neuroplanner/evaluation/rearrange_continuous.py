@@ -25,7 +25,7 @@ import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.rollout import wilson
-from neuroplanner.world.domain import Primitive
+from neuroplanner.world.domain import Action, Primitive, State, Task
 from neuroplanner.world.rearrange import is_optimal
 from neuroplanner.world.rearrange_env import (
     Episode,
@@ -96,20 +96,44 @@ class CEpisodes:
     traces: dict[int, tuple[int, str]]
 
 
-def make_policy(run: str, grid: int) -> Policy:
-    """``"expert"`` or a continuous model directory (a bare name: the shipped model)."""
+BLOCK_ONLY = ":block-only"  # run suffix: the planner without the lattice (the buffer's block)
+
+
+def make_policy(run: str, grid: int, any_design: bool = False) -> Policy:
+    """``"expert"`` or a continuous model directory (a bare name: the shipped model). For the
+    comparison table, ``any_design`` also takes a grid model (its one "same place" test at a
+    cell width, candidates at the buffer's block), and ``PATH:block-only`` is the continuous
+    model with the buffer's 25 points as its only parking candidates (no lattice)."""
     from neuroplanner.world.domain import Domain
 
     if run == "expert":
         return ExpertPolicy(Domain(grid, continuous=True))
     from neuroplanner.online.rearrange import load_rearrange_planner
 
-    planner = load_rearrange_planner(run, grid=grid, continuous=True)
-    if planner.cfast is None:
+    block_only = run.endswith(BLOCK_ONLY)
+    path = run[: -len(BLOCK_ONLY)] if block_only else run
+    planner = load_rearrange_planner(path, grid=grid, continuous=True)
+    if planner.cfast is None and not any_design:
         raise NeuroplannerError(
             f"{run} is a grid model; the continuous domain takes models/rearrange-continuous"
         )
-    return planner
+    return _BlockOnly(planner) if block_only else planner
+
+
+@dataclass
+class _BlockOnly:
+    """A continuous planner whose parking candidates are the buffer's block only."""
+
+    planner: Any
+
+    def reset(self, task: Task) -> None:
+        from neuroplanner.data.rearrange_continuous import cspec_of
+
+        self.planner.reset(task)
+        self.planner.spec = cspec_of(self.planner.domain, task, np.zeros((0, 2)))
+
+    def act(self, state: State) -> Action:
+        return self.planner.act(state)
 
 
 def run_condition(
@@ -149,7 +173,9 @@ def _suboptimal(env: RearrangeEnv, ep: Episode) -> int:
 
 
 def _listing(ep: Episode, limit: int = 60) -> str:
-    lines = [f"{a};" + ("  // failed!" if f else "") for a, f in zip(ep.actions, ep.failed)]
+    lines = [
+        f"{a};" + ("  // failed!" if f else "") for a, f in zip(ep.actions, ep.failed, strict=True)
+    ]
     if len(lines) > limit:
         lines = [f"... {len(lines) - limit} earlier steps", *lines[-limit:]]
     return "\n".join(lines)
@@ -188,10 +214,17 @@ def summarize(ep: CEpisodes, expert: CEpisodes | None = None) -> dict[str, Any]:
     }
 
 
-def rollout(run: str, cond: CCondition, traces: int = 3, check: bool = True) -> dict[str, Any]:
-    """One condition's record for ``run`` with the expert on the same episodes and draws."""
+def rollout(
+    run: str, cond: CCondition, traces: int = 3, check: bool = True, any_design: bool = False
+) -> dict[str, Any]:
+    """One condition's record for ``run`` with the expert on the same episodes and draws
+    (``any_design``: see :func:`make_policy`)."""
     ex = run_condition(make_policy("expert", cond.grid), cond, check=check, traces=0)
-    ep = ex if run == "expert" else run_condition(make_policy(run, cond.grid), cond, check, traces)
+    ep = (
+        ex
+        if run == "expert"
+        else run_condition(make_policy(run, cond.grid, any_design), cond, check, traces)
+    )
     return {
         "planner": run,
         "condition": cond.name,
@@ -204,12 +237,12 @@ def rollout(run: str, cond: CCondition, traces: int = 3, check: bool = True) -> 
     }
 
 
-def _rollout_job(args: tuple[str, CCondition, bool]) -> dict[str, Any]:
+def _rollout_job(args: tuple[str, CCondition, bool, bool]) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    run, cond, check = args
-    return rollout(run, cond, check=check)
+    run, cond, check, any_design = args
+    return rollout(run, cond, check=check, any_design=any_design)
 
 
 def table(
@@ -221,10 +254,11 @@ def table(
     grid: int = 10,
     workers: int = 1,
     check: bool = True,
+    any_design: bool = False,
 ) -> list[dict[str, Any]]:
     """Every (N, p, q) condition's record, in worker processes when ``workers`` > 1."""
     conds = [CCondition(n, grid, p, q, episodes) for n in sizes for p in ps for q in qs]
-    jobs = [(run, c, check) for c in conds]
+    jobs = [(run, c, check, any_design) for c in conds]
     if workers <= 1:
         return [_rollout_job(j) for j in jobs]
     with ProcessPoolExecutor(workers) as pool:
@@ -234,15 +268,16 @@ def table(
 def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
     """One line per condition: success (95 % Wilson bounds), steps / expert, and the rest."""
     head = (
-        "| N, G | p | q | episodes | success % | 95 % CI | steps / expert | expert success % "
-        "| expert-rule decisions % | failures met | disturbances met | inapplicable | "
-        "Done unsolved | truncated | mean steps (expert) |"
+        "| planner | N, G | p | q | episodes | success % | 95 % CI | steps / expert "
+        "| expert success % | expert-rule decisions % | failures met | disturbances met "
+        "| inapplicable | Done unsolved | truncated | mean steps (expert) |"
     )
-    lines = [head, "|" + "---|" * 15]
+    lines = [head, "|" + "---|" * 16]
     for r in rows:
         lines.append(
-            f"| {r['n_cubes']}, {r['grid']} | {r['p']} | {r['q']} | {r['episodes']} | "
-            f"{r['success']} | {r['ci_low']}–{r['ci_high']} | {r['steps_over_expert']} | "
+            f"| {r['planner']} | {r['n_cubes']}, {r['grid']} | {r['p']} | {r['q']} | "
+            f"{r['episodes']} | {r['success']} | {r['ci_low']}–{r['ci_high']} | "
+            f"{r['steps_over_expert']} | "
             f"{r['expert_success']} | {r['expert_rule_decisions_pct']} | "
             f"{r['failures_total']:,} | {r['disturbances_total']:,} | {r['inapplicable']} | "
             f"{r['done_unsolved']} | {r['truncated']} | "

@@ -186,12 +186,14 @@ class NumpyContinuous:
                 blocks_mine + 2 * blocks_mine.T + 4 * hb[None, :] + 8 * on_goal[None, :]
             ).astype(np.int64)
             np.fill_diagonal(code, 0)
-            dc = np.abs(cand[:, None, :] - pos[None, :, :])
-            dg = np.abs(cand[:, None, :] - goal[None, :, :])
+            dcx = np.abs(cand[:, None, 0] - pos[None, :, 0])  # (M, N) per axis: cheaper
+            dcy = np.abs(cand[:, None, 1] - pos[None, :, 1])
+            dgx = np.abs(cand[:, None, 0] - goal[None, :, 0])
+            dgy = np.abs(cand[:, None, 1] - goal[None, :, 1])
             code_c = (
-                (dc < w).all(-1)
-                + 2 * (dg < w).all(-1)
-                + 4 * (dg <= tg).all(-1)
+                ((dcx < w) & (dcy < w))
+                + 2 * ((dgx < w) & (dgy < w))
+                + 4 * ((dgx <= tg) & (dgy <= tg))
                 + 8 * hb[None, :]
                 + 16 * on_goal[None, :]
             ).astype(np.int64)
@@ -201,10 +203,24 @@ class NumpyContinuous:
         empty = 0.0 if hb.any() else 1.0
         own = np.stack([held, on_goal, own_overlap, own_buf, np.full(n, empty)], -1)
         pick = self.cube(np.concatenate([own, _np_pool(code, self.t_cube)], -1))[:, 0]
-        own_c = np.stack([cand_buf, np.full(len(cand), empty)], -1)
-        cell = self.cell(np.concatenate([own_c, _np_pool(code_c, self.t_cand)], -1))[:, 0]
+        cell = self._cells(code_c, cand_buf, empty)
         cell = np.where(cand_valid, cell, NEG)
         return np.concatenate([pick, [self.done_w * empty + self.done_b], cell])
+
+    def _cells(self, code_c: np.ndarray, cand_buf: np.ndarray, empty: float) -> np.ndarray:
+        """Candidate logits, computed once per distinct signature: a candidate's logit is a
+        function of its own bits and the *set* of codes present, and most of the lattice's
+        points relate to no cube at all, so a few dozen MLP rows stand for ~400 points."""
+        if code_c.shape[1] == 0:
+            mask = np.zeros(len(code_c), np.int64)
+        else:
+            mask = np.bitwise_or.reduce(np.left_shift(1, code_c), axis=1) & ~1  # codes present
+        key = mask * 2 + cand_buf.astype(np.int64)
+        uniq, inv = np.unique(key, return_inverse=True)
+        present = (uniq[:, None] >> 1 >> np.arange(self.t_cand.shape[0])[None, :]) & 1  # (U, 32)
+        pooled = (present[:, :, None] * self.t_cand[None]).max(1)  # absent codes count as 0
+        own_c = np.stack([(uniq & 1).astype(np.float64), np.full(len(uniq), empty)], -1)
+        return self.cell(np.concatenate([own_c, pooled], -1))[:, 0][inv.reshape(-1)]
 
 
 def _np_pool(code: np.ndarray, table: np.ndarray) -> np.ndarray:

@@ -112,8 +112,8 @@ class RearrangePlanner:
         state = self.to_state(observation)
         if self.cfast is not None:
             s = self.spec
-            pos, held = positions_of(state)
-            logits = self.cfast.logits(pos, held, s.goal, s.buffer, s.cand, s.cand_valid, s.tol)
+            xy, hb = positions_of(state)
+            logits = self.cfast.logits(xy, hb, s.goal, s.buffer, s.cand, s.cand_valid, s.tol)
             return action_of(s, int(first_best(logits)))
         if self.fast is None:
             return decide(self.net, [self.spec], [state])[0]

@@ -42,7 +42,6 @@ from neuroplanner.training.rearrange import (
 )
 from neuroplanner.world.domain import Action, Domain, State, Task
 
-
 CHUNK = 128  # rows per torch call when deciding
 
 
@@ -64,7 +63,9 @@ def decide(net: ContinuousNet, specs: Sequence[Spec], states: Sequence[State]) -
             x = {k: torch.from_numpy(v) for k, v in cpack(part, sts, n).items()}
             logits, _ = net(x)
         best = first_best(logits.numpy()).tolist()
-        out += [action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(part, best, strict=True)]
+        out += [
+            action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(part, best, strict=True)
+        ]
     return out
 
 
@@ -123,14 +124,14 @@ def train(
     examples = initial_data(cfg, domain, rng)
     log(f"data: {len(examples)} decisions ({time.perf_counter() - t0:.1f} s)")
     record: dict = {"phases": [], "domain": "continuous"}
-    loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)  # type: ignore[arg-type]
+    loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)
     record["phases"].append({"decisions": len(examples), "loss": loss})
     log(f"phase 0: loss {loss:.4f} ({time.perf_counter() - t0:.1f} s)")
     for r in range(cfg.dagger_rounds):
         tasks = _tasks(cfg, domain, rng, cfg.dagger_episodes)
         new = _visited(cfg, domain, policy_of(net, domain), tasks, rng)
         examples += new
-        loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)  # type: ignore[arg-type]
+        loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)
         record["phases"].append(
             {"dagger_states": len(new), "decisions": len(examples), "loss": loss}
         )
