@@ -46,6 +46,7 @@ def main() -> None:
         "MODEL:block-only (no lattice candidates)",
     )
     ap.add_argument("--compare-episodes", type=int, default=200)
+    ap.add_argument("--latency", action="store_true", help="also time batch-1 decisions against N")
     ap.add_argument("--out", type=Path, default=Path("out/rearrange-continuous"))
     a = ap.parse_args()
     t0, c0, load0 = time.time(), time.process_time(), os.getloadavg()
@@ -71,6 +72,7 @@ def main() -> None:
             any_design=True,
         )
     md = C.table_markdown(rows)
+    lat = C.latency(a.model, sizes=grid["sizes"], grid=a.grid) if a.latency else []
     meta = {
         "model": a.model,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
@@ -79,9 +81,11 @@ def main() -> None:
         "wall_s": round(time.time() - t0, 1),
         "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t0)),
     }
-    write_json(a.out / "table.json", {"meta": meta, "rows": rows})
+    write_json(a.out / "table.json", {"meta": meta, "rows": rows, "latency": lat})
     write_text(a.out / "table.md", md + "\n")
     print(md)
+    for r in lat:
+        print(r)
     worst = min(rows, key=lambda r: r["ci_low"])
     print(
         f"\nworst lower bound {worst['ci_low']} % ({worst['condition']}); "

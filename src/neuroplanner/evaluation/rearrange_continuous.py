@@ -342,3 +342,44 @@ def closed_loop(
         episode_gif(gif, env.domain, ep.task, ep.states, ep.actions, ep.failed, ep.disturbed)
         report.written.append(f"wrote {gif} ({len(ep.states)} frames)")
     return report
+
+
+def latency(
+    run: str, sizes: Sequence[int] = SIZES, decisions: int = 200, runs: int = 5, grid: int = 10
+) -> list[dict[str, Any]]:
+    """Batch-1 decision time of ``run`` (``reset`` not timed) on the states of expert episodes
+    with failures (p 0.2): per N the median and min-max over ``runs`` of the mean over the same
+    ``decisions`` decisions."""
+    from neuroplanner.world.domain import Domain
+
+    rows = []
+    for n in sizes:
+        env = CCondition(n, grid, 0.2).env()
+        rows_st: list[tuple[Task, State]] = []
+        seed = 0
+        while len(rows_st) < decisions:
+            ep = run_episode(ExpertPolicy(Domain(grid, continuous=True)), env, seed=seed)
+            rows_st += [(ep.task, s) for s in ep.states[:-1]]
+            seed += 1
+        rows_st = rows_st[:decisions]
+        pol = make_policy(run, grid)
+        means = []
+        for _ in range(runs):
+            total = 0.0
+            for task, st in rows_st:
+                pol.reset(task)
+                t0 = time.perf_counter()
+                pol.act(st)
+                total += time.perf_counter() - t0
+            means.append(1e3 * total / decisions)
+        rows.append(
+            {
+                "planner": run,
+                "n_cubes": n,
+                "grid": grid,
+                "ms_median": round(float(np.median(means)), 4),
+                "ms_min_max": [round(min(means), 4), round(max(means), 4)],
+                "decisions_x_runs": f"{decisions} x {runs}",
+            }
+        )
+    return rows
