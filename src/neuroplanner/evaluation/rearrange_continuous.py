@@ -306,18 +306,16 @@ def closed_loop(
     """``neuroplanner rollout RUN --continuous``: one continuous condition from the verb's
     flags (``--cubes``, ``--grid`` for the cell width, ``--p``, ``--disturb``, ``--episodes``,
     ``--seed``), with the expert on the same episodes; ``--gif`` writes episode 0."""
-    from neuroplanner.evaluation.rearrange_run import DEFAULT_CUBES, DEFAULT_SEED, RearrangeReport
+    from neuroplanner.evaluation.rearrange_run import (
+        DEFAULT_CUBES,
+        DEFAULT_SEED,
+        RearrangeReport,
+        _check,
+    )
     from neuroplanner.io import check_out_file
 
-    for on, flag in (
-        (cfg.stress is not None, "--stress"),
-        (cfg.script is not None, "--script"),
-        (cfg.sweep, "--sweep"),
-        (bool(cfg.baseline), "--baseline"),
-        (cfg.world != "grid", "--world"),
-        (cfg.sweep_cubes, "--sweep-cubes"),
-        (plot is not None, "--plot"),
-    ):
+    _check(cfg)  # the swap-only flags and --budget, as for a grid rearrangement
+    for on, flag in ((cfg.sweep_cubes, "--sweep-cubes"), (plot is not None, "--plot")):
         if on:
             raise NeuroplannerError(
                 f"{flag} is not for the continuous domain; a continuous rollout takes --cubes, "
