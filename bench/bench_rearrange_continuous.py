@@ -73,6 +73,7 @@ def main() -> None:
         )
     md = C.table_markdown(rows)
     lat = C.latency(a.model, sizes=grid["sizes"], grid=a.grid) if a.latency else []
+    scan = [C.done_scan(a.model, n, a.scan, a.grid) for n in grid["sizes"]] if a.scan else []
     meta = {
         "model": a.model,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
@@ -81,10 +82,10 @@ def main() -> None:
         "wall_s": round(time.time() - t0, 1),
         "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t0)),
     }
-    write_json(a.out / "table.json", {"meta": meta, "rows": rows, "latency": lat})
+    write_json(a.out / "table.json", {"meta": meta, "rows": rows, "latency": lat, "scan": scan})
     write_text(a.out / "table.md", md + "\n")
     print(md)
-    for r in lat:
+    for r in [*lat, *scan]:
         print(r)
     worst = min(rows, key=lambda r: r["ci_low"])
     print(

@@ -381,3 +381,40 @@ def latency(
             }
         )
     return rows
+
+
+def done_scan(
+    run: str, n_cubes: int, states: int, grid: int = 10, seed: int = 0, check: bool = True
+) -> dict[str, Any]:
+    """One decision per uniformly random legal continuous state (a random task each; a cube
+    held with probability 1/2): how often ``run`` says ``Done`` on an unsolved table, how many
+    decisions are inapplicable, and (``check``) how many the expert's rule accepts."""
+    from neuroplanner.world.domain import Domain
+    from neuroplanner.world.rearrange import random_state, random_task, solved
+
+    d = Domain(grid, continuous=True)
+    pol = make_policy(run, grid)
+    rng = np.random.default_rng(seed)
+    unsolved = done_bad = inapplicable = accepted = 0
+    t0 = time.perf_counter()
+    for _ in range(states):
+        task = random_task(d, n_cubes, rng)
+        st = random_state(d, n_cubes, rng)
+        pol.reset(task)
+        a = pol.act(st)
+        bad = not solved(d, task, st)
+        unsolved += bad
+        done_bad += bad and a.kind is Primitive.DONE
+        inapplicable += a.kind is not Primitive.DONE and not d.applicable(st, a)
+        accepted += check and is_optimal(d, task, st, a)
+    return {
+        "planner": run,
+        "n_cubes": n_cubes,
+        "grid": grid,
+        "states": states,
+        "unsolved": unsolved,
+        "done_unsolved": done_bad,
+        "inapplicable": inapplicable,
+        "expert_rule_pct": round(100 * accepted / states, 4) if check else None,
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
