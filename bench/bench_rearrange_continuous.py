@@ -47,6 +47,9 @@ def main() -> None:
     )
     ap.add_argument("--compare-episodes", type=int, default=200)
     ap.add_argument("--latency", action="store_true", help="also time batch-1 decisions against N")
+    ap.add_argument(
+        "--scan", type=int, default=0, help="Done-scan: this many random legal states per N"
+    )
     ap.add_argument("--out", type=Path, default=Path("out/rearrange-continuous"))
     a = ap.parse_args()
     t0, c0, load0 = time.time(), time.process_time(), os.getloadavg()
@@ -87,7 +90,7 @@ def main() -> None:
     print(md)
     for r in [*lat, *scan]:
         print(r)
-    worst = min(rows, key=lambda r: r["ci_low"])
+    worst = min(rows, key=lambda r: r["ci_low"], default={"ci_low": None, "condition": "-"})
     print(
         f"\nworst lower bound {worst['ci_low']} % ({worst['condition']}); "
         f"wall {meta['wall_s']} s, load {meta['load_before']} -> {meta['load_after']}; "
