@@ -473,13 +473,17 @@ class GreedyPolicy:
 class PlannerPolicy:
     """A learned rearrangement planner (online.rearrange.RearrangePlanner) in the harness.
 
-    It uses the planner's array API ``decide_cells(goal, buffer, pos, held)`` where it has one
-    (cells as in this module, thousands of rows per call), else its stateless
+    The relational design decides through its signature table
+    (:class:`~neuroplanner.networks.relational_table.SignatureTable`, the same decisions as
+    the planner's ``decide_cells`` at a fraction of the cost; ``table=False`` uses
+    ``decide_cells`` itself). Other designs use the planner's stateless
     ``act_batch(tasks, states)``. The planner's domain is set to each condition's grid.
     """
 
-    def __init__(self, planner: Any, name: str) -> None:
-        self.planner, self.name = planner, name
+    def __init__(self, planner: Any, name: str, table: bool = True) -> None:
+        self.planner, self.name, self.use_table = planner, name, table
+        self._table: Any = None
+        self._table_of: Any = None
 
     def reset(self, tasks: TaskBatch) -> None:
         self.tasks = tasks
@@ -487,9 +491,19 @@ class PlannerPolicy:
         self.cells = getattr(self.planner, "fast", None) is not None and hasattr(
             self.planner, "decide_cells"
         )
+        self.table = None
+        if self.cells and self.use_table:
+            from neuroplanner.networks.relational_table import SignatureTable, goal_owner
+
+            if self._table_of is not self.planner.fast:
+                self._table, self._table_of = SignatureTable(self.planner.fast), self.planner.fast
+            self.table = self._table
+            self.owner = goal_owner(tasks.goal, tasks.grid)
 
     def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch:
         t = self.tasks.take(rows)
+        if self.table is not None:
+            return _table_decide(self.table, t, states, self.owner[rows])
         if self.cells:
             kind, cube, cell = self.planner.decide_cells(t.goal, t.buffer, states.pos, states.held)
             return ActionBatch(np.asarray(kind), np.asarray(cube), np.asarray(cell))
@@ -501,6 +515,26 @@ class PlannerPolicy:
     def bound(self, domain: Domain) -> StepPolicy:
         """The planner's batch-1 API on ``domain`` (``reset(task)``, ``act(state)``)."""
         return _Bound(self.planner, domain)
+
+
+def _table_decide(table: Any, t: TaskBatch, states: StateBatch, owner: np.ndarray) -> ActionBatch:
+    """The planner's decisions through its signature table (networks.relational_table), with
+    the argmax of ``RearrangePlanner.decide_cells``."""
+    from neuroplanner.networks.relational import first_best
+    from neuroplanner.online.crowded import crowded_place
+
+    n = t.n_cubes
+    logits, cand = table.grid_logits(states.pos, states.held, t.goal, t.buffer, t.grid, owner)
+    best = first_best(logits)
+    kind = np.where(best < n, PICK, PLACE)
+    kind[best == n] = STOP
+    cube = np.where(best < n, best, -1)
+    c = np.take_along_axis(cand, np.clip(best - n - 1, 0, None)[:, None], 1)[:, 0]
+    cell = np.where(best > n, c, -1)
+    crowd = crowded_place(t.goal, t.buffer, states.pos, states.held, cand, t.grid)
+    on = crowd >= 0
+    kind[on], cube[on], cell[on] = PLACE, -1, crowd[on]
+    return ActionBatch(kind, cube, cell)
 
 
 class _Bound:

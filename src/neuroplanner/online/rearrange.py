@@ -27,6 +27,7 @@ import numpy as np
 from neuroplanner.data.rearrange import Spec, action_of, positions_of, spec_of
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.relational import NumpyRelational, RearrangeNet, first_best
+from neuroplanner.online.crowded import crowded_place
 from neuroplanner.training.rearrange import Net, decide, load
 from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, Primitive, State, Task
 from neuroplanner.world.rearrange import check_task
@@ -70,7 +71,9 @@ class RearrangePlanner:
         ``x * grid + y``: ``goal`` (E, N) and ``buffer`` (E,) are the task specs, ``pos``
         (E, N) the cube cells with -1 while held, ``held`` (E,) the held cube or -1. Returns
         ``kind`` (E,) (Primitive values: Pick 0, Place 1, Done 2), ``cube`` (E,) for Pick
-        (else -1) and ``cell`` (E,) for Place (else -1). Rows are decided in chunks."""
+        (else -1) and ``cell`` (E,) for Place (else -1). Rows are decided in chunks. On a
+        crowded table a held cube with no good candidate goes where
+        :func:`~neuroplanner.online.crowded.crowded_place` says."""
         if self.fast is None or self.domain.continuous:
             raise NeuroplannerError("decide_cells needs the relational design on a grid")
         g = self.domain.grid
@@ -89,6 +92,10 @@ class RearrangePlanner:
             cube[sl] = np.where(best < n, best, -1)
             c = np.take_along_axis(cand, np.clip(best - n - 1, 0, None)[:, None], 1)[:, 0]
             cell[sl] = np.where(best > n, c, -1)
+            crowd = crowded_place(goal[sl], buffer[sl], pos[sl], held[sl], cand, g)
+            kind[sl] = np.where(crowd >= 0, int(Primitive.PLACE), kind[sl])
+            cube[sl] = np.where(crowd >= 0, -1, cube[sl])
+            cell[sl] = np.where(crowd >= 0, crowd, cell[sl])
         return kind, cube, cell
 
     def act(self, observation: Observation) -> Action:
