@@ -531,7 +531,7 @@ def _table_decide(table: Any, t: TaskBatch, states: StateBatch, owner: np.ndarra
     cube = np.where(best < n, best, -1)
     c = np.take_along_axis(cand, np.clip(best - n - 1, 0, None)[:, None], 1)[:, 0]
     cell = np.where(best > n, c, -1)
-    crowd = crowded_place(t.goal, t.buffer, states.pos, states.held, cand, t.grid)
+    crowd = crowded_place(t.goal, t.buffer, states.pos, states.held, cand, t.grid, cell)
     on = crowd >= 0
     kind[on], cube[on], cell[on] = PLACE, -1, crowd[on]
     return ActionBatch(kind, cube, cell)

@@ -34,15 +34,26 @@ def crowded_place(
     held: np.ndarray,
     cand: np.ndarray,
     grid: int,
+    chosen: np.ndarray | None = None,
 ) -> np.ndarray:
     """(E,) the cell a held cube must go to on a crowded table, -1 in every other row.
 
     ``goal`` (E, N), ``buffer`` (E,), ``pos`` (E, N) with -1 while held, ``held`` (E,) with -1
     for an empty hand, ``cand`` (E, M) the candidate cells (-1 off the table), cells as
-    ``x * grid + y``."""
+    ``x * grid + y``. ``chosen`` (E,), the network's Place cell (-1 for another action), lets
+    the common rows out early: a free cell that is nobody's goal, or the held cube's own free
+    goal, means the network's choice stands."""
     e, n = pos.shape
     out = np.full(e, -1, np.int64)
-    rows = np.flatnonzero(held >= 0)
+    hold = held >= 0
+    if not hold.any():
+        return out
+    if chosen is not None:
+        c = chosen[:, None]
+        own = goal[np.arange(e), np.maximum(held, 0)] == chosen
+        fine = (chosen >= 0) & ~(pos == c).any(1) & (own | ~(goal == c).any(1))
+        hold &= ~fine
+    rows = np.flatnonzero(hold)
     if not len(rows):
         return out
     cells = grid * grid

@@ -92,7 +92,7 @@ class RearrangePlanner:
             cube[sl] = np.where(best < n, best, -1)
             c = np.take_along_axis(cand, np.clip(best - n - 1, 0, None)[:, None], 1)[:, 0]
             cell[sl] = np.where(best > n, c, -1)
-            crowd = crowded_place(goal[sl], buffer[sl], pos[sl], held[sl], cand, g)
+            crowd = crowded_place(goal[sl], buffer[sl], pos[sl], held[sl], cand, g, cell[sl])
             kind[sl] = np.where(crowd >= 0, int(Primitive.PLACE), kind[sl])
             cube[sl] = np.where(crowd >= 0, -1, cube[sl])
             cell[sl] = np.where(crowd >= 0, crowd, cell[sl])
