@@ -39,6 +39,7 @@ from neuroplanner.evaluation import rearrange as R
 from neuroplanner.io import write_json, write_text
 
 REPLAN_PQ = ((0.2, 0.05), (0.45, 0.05))  # the replanners' conditions (they are slow)
+CROWDED = ((7, 3), (8, 3), (14, 4), (15, 4))  # tables nearly full: every free cell may be a goal
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,7 @@ class Plan:
     replan_max_cubes: int = 4
     fd_max_cubes: int = 2  # Fast Downward pays seconds per decision even at N = 2
     other_episodes: int | None = None
+    other_max_cubes: int | None = None
 
 
 _PLANNERS: dict[str, Any] = {}
@@ -88,6 +90,7 @@ def entries(plan: Plan) -> list[R.Entry]:
                 label(path),
                 lambda c, p=path: R.PlannerPolicy(_load(p), p),
                 max_episodes=plan.other_episodes,
+                max_cubes=plan.other_max_cubes,
             )
         )
     if plan.fixed:
@@ -252,6 +255,12 @@ def _args() -> argparse.Namespace:
     ap.add_argument("--episodes", type=int, default=1000, help="episodes per condition")
     ap.add_argument("--swap-episodes", type=int, default=10_000, help="swap at p 0.6")
     ap.add_argument("--other-episodes", type=int, default=None, help="cap for --compare designs")
+    ap.add_argument("--other-max-cubes", type=int, default=None, help="largest N for --compare")
+    ap.add_argument(
+        "--crowded",
+        action="store_true",
+        help="add the crowded tables (N/G 7/3, 8/3, 14/4, 15/4 at p 0.2, 0.45)",
+    )
     ap.add_argument("--replan-episodes", type=int, default=20, help="episodes for replanners")
     ap.add_argument("--replan-max-cubes", type=int, default=4, help="largest N for pyperplan")
     ap.add_argument("--fd-max-cubes", type=int, default=2, help="largest N for Fast Downward")
@@ -293,6 +302,7 @@ def main() -> None:
         a.replan_max_cubes,
         a.fd_max_cubes,
         a.other_episodes,
+        a.other_max_cubes,
     )
     sizes = R.SEEN + R.UNSEEN
     if a.sizes:
@@ -300,6 +310,10 @@ def main() -> None:
     ps = tuple(float(v) for v in a.ps.split(","))
     qs = tuple(float(v) for v in a.qs.split(","))
     conds = R.table_conditions(sizes, ps, qs, a.episodes, a.swap_episodes)
+    if a.crowded:  # outside the buffer block's reach: online.crowded decides the parking
+        conds += [
+            R.Condition(n, g, p, q, a.episodes) for n, g in CROWDED for p in (0.2, 0.45) for q in qs
+        ]
     if a.big_episodes:  # the machine is shared: fewer episodes where N is large, as stated
         conds = [replace(c, episodes=a.big_episodes) if c.n_cubes >= 64 else c for c in conds]
     t0, load0, cpu0 = time.time(), os.getloadavg(), _cpu_seconds()
