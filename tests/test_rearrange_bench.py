@@ -115,3 +115,48 @@ def test_crowded_place_only_where_no_candidate_can_take_the_held_cube():
         if free_ng:  # ...on a free non-goal cell when there is one anywhere
             assert got[e] in free_ng
     assert (got >= 0).any()
+
+
+def _bench():
+    import importlib.util
+    import sys
+
+    path = Path(__file__).parents[1] / "bench" / "bench_rearrange.py"
+    spec = importlib.util.spec_from_file_location("bench_rearrange", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@shipped
+def test_bench_latency_rows_interleave_planners_per_n_and_stop_a_slow_replanner():
+    b = _bench()
+    rows = b.latency_rows(
+        str(MODEL), ("pyperplan",), sizes=(2, 4), replan_sizes=(2, 4), decisions=3, runs=1,
+        replan_decisions=1, limit_s=1e-9,
+    )  # fmt: skip
+    who = [(r["planner"], r["n_cubes"]) for r in rows]
+    # the learned planner at N = 2, then pyperplan at 2 (past the tiny limit: dropped), then 4
+    assert who == [
+        ("relational (rearrange)", 2),
+        ("pyperplan-replan", 2),
+        ("relational (rearrange)", 4),
+    ]
+    assert all(r["median_s"] > 0 and "load" in r for r in rows)
+    md = b.latency_markdown(rows)
+    assert md.count("\n") == 4 and "pyperplan-replan" in md
+
+
+def test_bench_runs_each_replanner_condition_as_its_own_job():
+    b = _bench()
+    plan = b.Plan(None, replanners=("pyperplan", "fd"), replan_max_cubes=4, fd_max_cubes=2)
+    conds = R.table_conditions(((2, 10), (4, 10), (8, 10)), (0.0, 0.2, 0.45), (0.0, 0.05), 10, 0)
+    jobs = b._replan_jobs(plan, conds)
+    got = sorted((conds[i].n_cubes, conds[i].p, name) for i, name in jobs)
+    assert got == [
+        (2, 0.2, "fd-replan"), (2, 0.2, "pyperplan-replan"), (2, 0.45, "fd-replan"),
+        (2, 0.45, "pyperplan-replan"), (4, 0.2, "pyperplan-replan"), (4, 0.45, "pyperplan-replan"),
+    ]  # fmt: skip
+    assert all(conds[i].q == 0.05 for i, _ in jobs)
