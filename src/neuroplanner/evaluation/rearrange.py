@@ -1216,9 +1216,11 @@ def sweep_plot(
     path: str | object,
     p: float = 0.45,
     q: float = 0.05,
+    sizes: Sequence[tuple[int, int]] | None = None,
 ) -> None:
     """The success-and-latency-against-N figure: left, success (95 % interval) per planner at
-    (p, q); right, seconds per batch-1 decision (median, min-max bars) per planner, log scale."""
+    (p, q) on ``sizes`` (default: the issue's table sizes, SEEN + UNSEEN); right, seconds per
+    batch-1 decision (median, min-max bars) per planner, log scale."""
     from pathlib import Path
 
     from neuroplanner.plots import _plt, _save
@@ -1228,7 +1230,10 @@ def sweep_plot(
     rows = [
         r
         for r in table
-        if not r.get("skipped") and r.get("task") == "rearrange" and r["episodes"] >= 100
+        if not r.get("skipped")
+        and r.get("task") == "rearrange"
+        and r["episodes"] >= 100
+        and (r["n_cubes"], r["grid"]) in set(sizes if sizes is not None else SEEN + UNSEEN)
     ]
     for name in dict.fromkeys(r["planner"] for r in rows):
         pts = sorted(
@@ -1322,5 +1327,5 @@ def sweep_cubes(
     ]
     make = ScalarExpert if planner is None else pol.bound  # type: ignore[attr-defined]
     latency = [*latency_sweep(run, make, latency_sizes), *replan]
-    sweep_plot(rows, latency, path, p, q)
+    sweep_plot(rows, latency, path, p, q, sizes)
     return {"rows": rows, "latency": latency}
