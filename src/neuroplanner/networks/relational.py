@@ -533,7 +533,9 @@ def certify(fast: NumpyRelational) -> dict[str, float]:
     its goal and every Place. Holding: the held cube's free goal beats every other cell, a
     free non-goal cell beats a free goal (perhaps the own chain head's), a taken cell, every
     Pick and Done. The last margin, a free goal above a taken cell, is the fallback when no
-    free non-goal cell is among the candidates (never the case at the densities evaluated).
+    free non-goal cell is among the candidates: on crowded tables
+    :func:`neuroplanner.online.crowded.crowded_place` then adds one from anywhere on the table
+    or, when every free cell is a goal, decides by the expert's rule (not the network).
     """
     cubes = {k: [fast.token_logit(o, s) for o, s in v] for k, v in cube_signatures().items()}
     cells = {k: [fast.cell_logit(o, s) for o, s in v] for k, v in cell_signatures().items()}
