@@ -54,8 +54,8 @@ def test_planner_and_expert_rearrange_four_cubes_on_the_panda(planner) -> None:
 
 def test_feedback_none_or_empty_decides_exactly_as_before(planner) -> None:
     dom, rng = Domain(10), np.random.default_rng(1)
-    for n in (2, 4, 8):
-        for _ in range(100):
+    for n, k in ((2, 100), (4, 100), (8, 100), (97, 30)):  # 97: a crowded table
+        for _ in range(k):
             task, st = random_task(dom, n, rng), random_state(dom, n, rng)
             planner.reset(task)
             assert planner.act(st, feedback=Feedback()) == planner.act(st)

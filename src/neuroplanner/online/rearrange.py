@@ -25,8 +25,11 @@ from typing import Any
 import numpy as np
 
 from neuroplanner.data.rearrange import Spec, action_of, positions_of, spec_of
+from neuroplanner.data.rearrange_continuous import cspec_of
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.relational import NEG, NumpyRelational, RearrangeNet, first_best
+from neuroplanner.networks.relational_continuous import ContinuousNet, NumpyContinuous
+from neuroplanner.online.crowded import crowded_place
 from neuroplanner.training.rearrange import Net, decide, load
 from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, Primitive, State, Task
 from neuroplanner.world.feedback import Feedback
@@ -49,16 +52,28 @@ class RearrangePlanner:
             if isinstance(net, RearrangeNet) and net.cfg.design == "relational"
             else None
         )
+        # the continuous design (models/rearrange-continuous) decides on its own numpy path
+        self.cfast = NumpyContinuous(net) if isinstance(net, ContinuousNet) else None
+        if self.cfast is not None and not self.domain.continuous:
+            raise NeuroplannerError(
+                "this model plans in the continuous domain only: load it with continuous=True"
+            )
         self.task: Task | None = None
         self.spec: Spec | None = None
+
+    def _spec(self, task: Task) -> Spec:
+        """The task's spec arrays as this design reads them."""
+        return cspec_of(self.domain, task) if self.cfast is not None else spec_of(self.domain, task)
 
     def reset(self, task: Task, domain: Domain | None = None) -> None:
         """Start an episode of ``task`` (optionally on another ``domain``): the spec is kept."""
         if domain is not None:
+            if self.cfast is not None and not domain.continuous:
+                raise NeuroplannerError("this model plans in the continuous domain only")
             self.domain = domain
         check_task(self.domain, task)
         self._check_size(task.n_cubes)
-        self.task, self.spec = task, spec_of(self.domain, task)
+        self.task, self.spec = task, self._spec(task)
         if not self.domain.continuous:
             g = self.domain.grid
             self._goal = np.array([[_cell(p, g) for p in task.goal]], dtype=np.int64)
@@ -71,7 +86,9 @@ class RearrangePlanner:
         ``x * grid + y``: ``goal`` (E, N) and ``buffer`` (E,) are the task specs, ``pos``
         (E, N) the cube cells with -1 while held, ``held`` (E,) the held cube or -1. Returns
         ``kind`` (E,) (Primitive values: Pick 0, Place 1, Done 2), ``cube`` (E,) for Pick
-        (else -1) and ``cell`` (E,) for Place (else -1). Rows are decided in chunks."""
+        (else -1) and ``cell`` (E,) for Place (else -1). Rows are decided in chunks. On a
+        crowded table a held cube with no good candidate goes where
+        :func:`~neuroplanner.online.crowded.crowded_place` says."""
         if self.fast is None or self.domain.continuous:
             raise NeuroplannerError("decide_cells needs the relational design on a grid")
         g = self.domain.grid
@@ -90,6 +107,10 @@ class RearrangePlanner:
             cube[sl] = np.where(best < n, best, -1)
             c = np.take_along_axis(cand, np.clip(best - n - 1, 0, None)[:, None], 1)[:, 0]
             cell[sl] = np.where(best > n, c, -1)
+            crowd = crowded_place(goal[sl], buffer[sl], pos[sl], held[sl], cand, g, cell[sl])
+            kind[sl] = np.where(crowd >= 0, int(Primitive.PLACE), kind[sl])
+            cube[sl] = np.where(crowd >= 0, -1, cube[sl])
+            cell[sl] = np.where(crowd >= 0, crowd, cell[sl])
         return kind, cube, cell
 
     def act(self, observation: Observation, feedback: Feedback | None = None) -> Action:
@@ -106,6 +127,11 @@ class RearrangePlanner:
         state = self.to_state(observation)
         if feedback is not None:
             return self._act_with_feedback(state, feedback)
+        if self.cfast is not None:
+            s = self.spec
+            xy, hb = positions_of(state)
+            logits = self.cfast.logits(xy, hb, s.goal, s.buffer, s.cand, s.cand_valid, s.tol)
+            return action_of(s, int(first_best(logits)))
         if self.fast is None:
             return decide(self.net, [self.spec], [state])[0]
         if self.domain.continuous:
@@ -139,11 +165,17 @@ class RearrangePlanner:
         bad = np.isin(cand[0], fb.cell_ids(g)) & (cand[0] >= 0)
         logits[0, n + 1 :][bad] = masked
         best = int(first_best(logits)[0])
+        chosen = int(cand[0, best - n - 1]) if best > n else -1
+        crowd = crowded_place(  # as decide_cells does, unless the motion planner refuses it
+            self._goal, self._buffer, pos[None], np.array([held]), cand, g, np.array([chosen])
+        )[0]
+        if crowd >= 0 and int(crowd) not in set(fb.cell_ids(g).tolist()):
+            return _action(int(Primitive.PLACE), -1, int(crowd), g)
         if best < n:
             return _action(int(Primitive.PICK), best, -1, g)
         if best == n:
             return _action(int(Primitive.DONE), -1, -1, g)
-        return _action(int(Primitive.PLACE), -1, int(cand[0, best - n - 1]), g)
+        return _action(int(Primitive.PLACE), -1, chosen, g)
 
     def logits(self, state: State) -> np.ndarray:
         """The relational network's outputs ``[Pick 0..N-1, Done, Place candidate 0..M-1]``."""
@@ -176,7 +208,7 @@ class RearrangePlanner:
             step = max(1, CHUNK // max(1, n * (n + 26)))
             for k in range(0, len(rows), step):
                 part = rows[k : k + step]
-                specs = [spec_of(self.domain, tasks[i]) for i in part]
+                specs = [self._spec(tasks[i]) for i in part]
                 for i, a in zip(
                     part, decide(self.net, specs, [states[i] for i in part]), strict=True
                 ):
@@ -263,10 +295,14 @@ def _pos(p: Any) -> Pos | None:
 
 
 def load_rearrange_planner(
-    path: Path | str, grid: int | None = None, continuous: bool = False
+    path: Path | str, grid: int | None = None, continuous: bool | None = None
 ) -> RearrangePlanner:
     """A planner from a model directory (``weights.safetensors`` + ``config.json``), for a
-    ``grid`` x ``grid`` table (default: the training grid) or the continuous domain."""
+    ``grid`` x ``grid`` table (default: the training grid) or the continuous domain (default:
+    the model's own, continuous for ``models/rearrange-continuous``; ``grid`` then sets the
+    cell width 1/G)."""
     net, meta = load(path)
     g = grid if grid is not None else int(meta["train"]["grid"])
+    if continuous is None:
+        continuous = isinstance(net, ContinuousNet)
     return RearrangePlanner(net, meta, Domain(g, continuous))
