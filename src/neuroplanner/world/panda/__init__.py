@@ -1,4 +1,4 @@
-"""The swap world on a simulated Franka Panda (PyBullet, headless): scene, primitives executed
+"""The swap and rearrangement worlds on a simulated Franka Panda (PyBullet, headless): scene,
 as motions, perception back into cells, motion-planner feasibility, a Gymnasium env.
 
 Optional: needs ``pybullet`` (``pip install 'neuroplanner[sim]'``); nothing here imports torch.
