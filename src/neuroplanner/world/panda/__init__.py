@@ -1,5 +1,6 @@
 """The swap and rearrangement worlds on a simulated Franka Panda (PyBullet, headless): scene,
-as motions, perception back into cells, motion-planner feasibility, a Gymnasium env.
+primitives executed as motions, perception back into cells, motion-planner feasibility, the
+Gymnasium envs (``PandaSwap``, ``PandaRearrange``).
 
 Optional: needs ``pybullet`` (``pip install 'neuroplanner[sim]'``); nothing here imports torch.
 """
