@@ -9,6 +9,10 @@ See :func:`neuroplanner.baselines.rearrange_pddl.check_optimality` for what is c
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -21,9 +25,27 @@ from neuroplanner.baselines.rearrange_pddl import (
 )
 from neuroplanner.world.domain import Domain, State, Task, place
 
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+PROOF = """
+import json, sys
+from pathlib import Path
+from neuroplanner.baselines.rearrange_pddl import check_optimality, proof_cases
+print(json.dumps(check_optimality("pyperplan", proof_cases(201, seed=2026), Path(sys.argv[1]))))
+"""
+
 
 def test_expert_is_optimal_against_pyperplan_astar_lmcut(tmp_path: Path) -> None:
-    out = check_optimality("pyperplan", proof_cases(201, seed=2026), tmp_path)
+    # pyperplan breaks ties between equally good actions in set order, i.e. by the process's
+    # string hash seed; how often it differs from the expert (second_calls, 2 to 38 of 201 seen)
+    # follows it, so the check runs in a child with a fixed seed: the same cases, every time.
+    env = {**os.environ, "PYTHONHASHSEED": "0", "PYTHONPATH": str(SRC)}
+    run = subprocess.run(
+        [sys.executable, "-c", PROOF, str(tmp_path)], env=env, capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = json.loads(run.stdout.splitlines()[-1])
     assert out["mismatches"] == []
     assert out["tasks"] >= 200 and out["states_on_plans"] > 5 * out["tasks"]
     # the hard states are all well represented
