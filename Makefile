@@ -6,7 +6,7 @@ NP    := $(VENV)/bin/neuroplanner
 STAMP := $(VENV)/.installed-stamp
 OUT   ?= out
 
-.PHONY: install test typecheck lint demo bench reproduce model model-rearrange clean
+.PHONY: install test typecheck lint demo bench reproduce model model-rearrange clean model-rearrange-continuous
 
 $(STAMP): pyproject.toml .ci/constraints.txt
 	python3 -m venv $(VENV)
@@ -47,6 +47,8 @@ bench: install
 	$(PY) bench/rearrange_planner_latency.py models/rearrange --sizes 16x10,128x32
 	$(PY) bench/bench_panda.py --episodes 4 --repeats 5
 	$(PY) bench/bench_rearrange.py --model models/rearrange --quick --out $(OUT)/rearrange-bench
+	$(PY) bench/bench_rearrange_continuous.py --episodes 100 --latency --out $(OUT)/rearrange-continuous
+	$(PY) bench/bench_panda_rearrange.py --episodes 2 --repeats 5
 
 reproduce: install
 	$(NP) reproduce --out $(OUT)/reproduce
@@ -69,6 +71,9 @@ model-rearrange: install
 	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.rearrange --out $(OUT)/rearrange
 	$(PY) bench/rearrange_selfcheck.py $(OUT)/rearrange --episodes 100 --big-episodes 100 \
 		--swap-episodes 10000 --scan 100000 --json $(OUT)/rearrange/metrics.json
+
+model-rearrange-continuous: install
+	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.rearrange_continuous --out $(OUT)/rearrange-continuous-model
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache
