@@ -101,6 +101,28 @@ class PandaExecutive:
     _placed: tuple[float, float] | None
     render_mode: str | None
 
+    def _configure(
+        self,
+        grid: int,
+        scene: SceneConfig | None,
+        motion: MotionConfig | None,
+        perturb: PerturbConfig | None,
+        obstacles: int,
+        tidy: bool,
+        tidy_rounds: int,
+    ) -> SceneConfig:
+        """Check and keep the scene, motion, perturbation and tidy settings of a host env
+        (``obstacles``: how many the task asks for, a fixed one included)."""
+        cfg = scene or SceneConfig(grid=grid)
+        if cfg.grid != grid:
+            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
+        if obstacles > cfg.max_obstacles:
+            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
+        self.cfg, self.motion = cfg, motion or MotionConfig()
+        self.perturb = perturb or PerturbConfig()
+        self.tidy, self.tidy_rounds = tidy, tidy_rounds
+        return cfg
+
     def _log_entry(self, act: Any, info: dict[str, Any]) -> dict[str, Any]:
         """One primitive for the statistics: its perturbation, outcome, refusal, and for a
         place where the cube came to rest (in cells) and how far from the target."""
@@ -344,15 +366,10 @@ class PandaSwap(PandaExecutive, CubeSwap):
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
         super().__init__(grid, False, p, max_steps, None, strict)
         self.render_mode = render_mode
-        cfg = scene or SceneConfig(grid=grid)
-        if cfg.grid != grid:
-            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
-        if obstacles + obstacle_on_temp > cfg.max_obstacles:
-            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
-        self.cfg, self.motion = cfg, motion or MotionConfig()
-        self.perturb = perturb or PerturbConfig()
+        cfg = self._configure(
+            grid, scene, motion, perturb, obstacles + obstacle_on_temp, tidy, tidy_rounds
+        )
         self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
-        self.tidy, self.tidy_rounds = tidy, tidy_rounds
         self.scene: Scene = shared_scene(cfg, 2)
         self.planner = motion_planner(cfg, 2, self.motion)
         self._snap: Snapshot | None = None

@@ -77,15 +77,11 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             raise NeuroplannerError("the Panda world has no disturbances: use q=0")
         super().__init__(cubes, grid, p, 0.0, False, max_steps, None)
         self.render_mode = render_mode
-        cfg = scene or SceneConfig(grid=grid)
-        if cfg.grid != grid:
-            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
-        if obstacles + obstacle_on_buffer > cfg.max_obstacles:
-            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
-        self.cfg, self.motion = cfg, motion or MotionConfig()
-        self.perturb = perturb or PerturbConfig()
+        cfg = self._configure(
+            grid, scene, motion, perturb, obstacles + obstacle_on_buffer, tidy, tidy_rounds
+        )
         self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
-        self.tidy, self.tidy_rounds, self.with_feedback = tidy, tidy_rounds, feedback
+        self.with_feedback = feedback
         self.spaced, self.cycle = spaced, cycle
         self.between_is_off_cell = between_is_off_cell
         self.scene = shared_scene(cfg, cubes)
