@@ -26,7 +26,7 @@ from neuroplanner.data.dataset import GenConfig, generate
 from neuroplanner.data.spec import TaskSpec
 from neuroplanner.networks.config import Architecture, ModelConfig
 from neuroplanner.timing import describe, machine
-from neuroplanner.training.batched import _Member, _Stack
+from neuroplanner.training.batched import _lengths, _Member, _Stack
 from neuroplanner.training.config import TrainConfig
 from neuroplanner.training.tensors import to_batch
 
@@ -38,16 +38,16 @@ def _epoch(stack: _Stack, data, epoch: int, batch: int, clock: dict[str, float])
     orders = np.stack(
         [np.random.default_rng([m.cfg.seed, epoch]).permutation(len(data)) for m in stack.members]
     )
-    steps = data.step_mask.sum(1)
+    steps = _lengths(data.step_mask)
     for lo in range(0, orders.shape[1], batch):
         t0 = time.process_time()
         idx = torch.from_numpy(orders[:, lo : lo + batch])
         t = int(steps[idx].max())
-        x = data.x[idx][:, :, :t].permute(2, 0, 1, 3).contiguous()
+        x = data.x[idx][:, :, :t].transpose(1, 2).contiguous()
         tg = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.targets.items()}
         mk = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.masks.items()}
         t1 = time.process_time()
-        out = stack.forward(x)
+        out = stack.forward(x, steps[idx].to(torch.int32))
         t2 = time.process_time()
         loss = stack.losses(out, tg, mk)
         t3 = time.process_time()

@@ -13,6 +13,7 @@ from neuroplanner.data.dataset import load
 from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.config import Architecture, ModelConfig
+from neuroplanner.training import native
 from neuroplanner.training.batched import _StackedLSTMLayer, train_batched
 from neuroplanner.training.checkpoint import load_tensors
 from neuroplanner.training.config import TrainConfig
@@ -108,24 +109,48 @@ def test_a_batched_run_cut_by_stop_after_resumes_to_the_same_weights(
         _same_run(whole[k], cut[k])
 
 
-def test_stacked_lstm_gradients_equal_nn_lstm() -> None:
+@pytest.mark.parametrize("path", ["native", "torch"])
+def test_stacked_lstm_gradients_equal_nn_lstm(path: str) -> None:
+    """Both recurrences (C, and torch where no compiler is found) give nn.LSTM's outputs and
+    gradients; the C one, told each row's length, also every gradient of the rows cut there."""
+    if path == "native" and not native.available():
+        pytest.skip("no C compiler here: the torch path is the one in use")
     torch.manual_seed(0)
     nets = [torch.nn.LSTM(5, 8, 1, batch_first=True) for _ in range(3)]
     x = torch.randn(3, 2, 6, 5)  # (K, B, T, F)
+    lengths = torch.tensor([[6, 3], [1, 6], [4, 5]], dtype=torch.int32)
     stacked = [
         torch.stack([getattr(n, f"{w}_l0") for n in nets]).detach()
         for w in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
     ]
     stacked = [w.requires_grad_() for w in stacked]
-    out = _StackedLSTMLayer.apply(x.transpose(1, 2).transpose(0, 1), *stacked)  # (T, K, B, U)
-    probe = torch.randn_like(out)
+    rows = lengths if path == "native" else None
+    out = _StackedLSTMLayer.apply(x.transpose(1, 2).contiguous(), *stacked, rows)  # (K, T, B, U)
+    steps = torch.arange(6)[None, :, None] < lengths[:, None, :]  # (K, T, B): the rows' steps
+    probe = torch.randn_like(out) * steps[..., None]
     (out * probe).sum().backward()
     for k, n in enumerate(nets):
-        y, _ = n(x[k])
-        torch.testing.assert_close(y.transpose(0, 1), out[:, k], **TOL)
-        (y.transpose(0, 1) * probe[:, k]).sum().backward()
+        y, _ = n(x[k])  # (B, T, U)
+        kept = steps[k].transpose(0, 1)[..., None]
+        torch.testing.assert_close(y * kept, out[k].transpose(0, 1) * kept, **TOL)
+        (y * probe[k].transpose(0, 1)).sum().backward()
         for w, s in zip(("weight_ih", "weight_hh", "bias_ih", "bias_hh"), stacked, strict=True):
             torch.testing.assert_close(getattr(n, f"{w}_l0").grad, s.grad[k], **TOL)
+
+
+def test_batched_training_is_the_same_on_both_recurrences(
+    tiny_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if not native.available():
+        pytest.skip("no C compiler here: the torch path is the one in use")
+    ds = load(tiny_data)
+    mc = _model(ds)
+    cfgs = [TrainConfig(batch_size=4, epochs=2, seed=s) for s in (1, 2)]
+    train_batched(ds, [tmp_path / f"c{k}" for k in range(2)], mc, cfgs)
+    monkeypatch.setattr(native, "available", lambda: False)
+    train_batched(ds, [tmp_path / f"t{k}" for k in range(2)], mc, cfgs)
+    for k in range(2):
+        _same_run(tmp_path / f"c{k}", tmp_path / f"t{k}")
 
 
 def test_members_that_cannot_share_a_stack_are_refused(tiny_data: Path, tmp_path: Path) -> None:

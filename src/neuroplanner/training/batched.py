@@ -12,7 +12,7 @@ Each member is the run :func:`neuroplanner.training.train.train` would make alon
 tolerance (a test holds it so): the same initial weights (``torch.manual_seed(seed)``), the same
 batches (``default_rng([seed, epoch])``), the same validation, early stopping, checkpoints and
 files in its own run directory. A member that stops early leaves the stack, so the others run
-on without it. Layout inside: time-major, ``(T, K, B, ...)``.
+on without it. Layout inside: member-major, ``(K, T, B, ...)``.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json
 from neuroplanner.networks.config import Architecture, ModelConfig
 from neuroplanner.networks.model import PlannerNet, n_params
+from neuroplanner.training import native
 from neuroplanner.training.checkpoint import BEST, save_checkpoint
 from neuroplanner.training.config import TrainConfig
 from neuroplanner.training.tensors import Batch, primary_metric, to_batch
@@ -237,11 +238,16 @@ class _Stack:
         )  # (K, H)
 
     # --- forward ------------------------------------------------------------------------------
-    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Inputs (T, K, B, F) -> per head (K, T, B, size), member-major for the losses."""
+    def forward(
+        self, x: torch.Tensor, lengths: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
+        """Inputs (K, T, B, F) -> per head (K, T, B, size).
+
+        ``lengths`` (K, B), each row's steps, lets the LSTM skip the steps past them (their
+        outputs are zeros there, which the masked losses and metrics never read)."""
         p, mc = self.params, self.mc
         if mc.memory:
-            x = torch.cat([x, x[:1].expand_as(x)], -1)
+            x = torch.cat([x, x[:, :1].expand_as(x)], -1)
         h = x
         if mc.core == "lstm":
             for i in range(mc.layers):
@@ -251,13 +257,14 @@ class _Stack:
                     p[f"core.weight_hh_l{i}"],
                     p[f"core.bias_ih_l{i}"],
                     p[f"core.bias_hh_l{i}"],
+                    lengths,
                 )
         else:
             for i in range(mc.layers):
                 w, b = p[f"core.{2 * i}.weight"], p[f"core.{2 * i}.bias"]
-                h = torch.relu(kmm(h, w) + b[None, :, None])
-        n_t, k, n_b, u = h.shape
-        flat = h.transpose(0, 1).reshape(k, n_t * n_b, u)  # (K, T*B, U)
+                h = torch.relu(kmm(h, w) + b[:, None, None])
+        k, n_t, n_b, u = h.shape
+        flat = h.reshape(k, n_t * n_b, u)  # (K, T*B, U)
         return {
             hd.name: torch.baddbmm(
                 p[f"heads.{hd.name}.bias"][:, None],
@@ -294,15 +301,16 @@ class _Stack:
         """
         heads = self.mc.heads
         k = len(self.members)
-        lengths = data.step_mask.sum(1)
+        lengths = _lengths(data.step_mask)
         order = torch.argsort(lengths, stable=True)
         sums: dict[str, torch.Tensor] = {}
         counts: dict[str, float] = {}
         for lo in range(0, len(order), chunk):
             idx = order[lo : lo + chunk]
             t = int(lengths[idx].max())
-            x = data.x[idx, :t].transpose(0, 1)[:, None].expand(-1, k, -1, -1)  # (T, K, B, F)
-            out = self.forward(x)
+            x = data.x[idx, :t].transpose(0, 1)[None].expand(k, -1, -1, -1)  # (K, T, B, F)
+            rows = lengths[idx].to(torch.int32)[None].expand(k, -1).contiguous()
+            out = self.forward(x, rows)
             for hd in heads:
                 m = data.masks[hd.name][idx, :t].transpose(0, 1)[None]  # (1, T, B)
                 n = float(m.sum())
@@ -361,15 +369,16 @@ class _Stack:
                 for m in self.members
             ]
         )  # (K, N)
-        steps = data.step_mask.sum(1)
+        steps = _lengths(data.step_mask)
         totals = torch.zeros(len(self.members), dtype=torch.float64)
         for lo in range(0, orders.shape[1], cfg.batch_size):
             idx = torch.from_numpy(orders[:, lo : lo + cfg.batch_size])  # (K, B)
             t = int(steps[idx].max())  # the longest episode among every member's batch
-            x = data.x[idx][:, :, :t].permute(2, 0, 1, 3)  # (T, K, B, F)
+            x = data.x[idx][:, :, :t].transpose(1, 2)  # (K, T, B, F)
             tg = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.targets.items()}  # (K,T,B)
             mk = {k: v[idx][:, :, :t].transpose(1, 2) for k, v in data.masks.items()}
-            loss = self.losses(self.forward(x.contiguous()), tg, mk)
+            rows = steps[idx].to(torch.int32)  # (K, B)
+            loss = self.losses(self.forward(x.contiguous(), rows), tg, mk)
             self.opt.zero_grad(set_to_none=True)
             loss.sum().backward()  # members share no parameters: each gets its own gradient
             self.opt.step()
@@ -406,11 +415,16 @@ def _metric_order(heads: tuple, key: str) -> tuple[int, int]:
     return [h.name for h in heads].index(name), 0 if what == "loss" else 1
 
 
+def _lengths(step_mask: torch.Tensor) -> torch.Tensor:
+    """Each episode's steps up to its last real one (N,): the steps the LSTM must run."""
+    t = torch.arange(1, step_mask.shape[1] + 1)
+    return (step_mask * t).amax(1) if step_mask.shape[1] else step_mask.sum(1)
+
+
 def kmm(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    """Each member's ``x @ w.T``: (T, K, B, F) and (K, O, F) -> (T, K, B, O), one bmm."""
-    n_t, k, b, n_f = x.shape
-    flat = x.transpose(0, 1).reshape(k, n_t * b, n_f)  # (K, T*B, F)
-    return torch.bmm(flat, w.transpose(1, 2)).view(k, n_t, b, -1).transpose(0, 1)
+    """Each member's ``x @ w.T``: (K, T, B, F) and (K, O, F) -> (K, T, B, O), one bmm."""
+    k, n_t, b, n_f = x.shape
+    return torch.bmm(x.reshape(k, n_t * b, n_f), w.transpose(1, 2)).view(k, n_t, b, -1)
 
 
 def _forward_steps(
@@ -486,44 +500,80 @@ class _StackedLSTMLayer(torch.autograd.Function):
     @staticmethod
     def forward(
         ctx,
-        x: torch.Tensor,  # (T, K, B, F)
+        x: torch.Tensor,  # (K, T, B, F)
         w_ih: torch.Tensor,  # (K, 4U, F)
         w_hh: torch.Tensor,  # (K, 4U, U)
         b_ih: torch.Tensor,  # (K, 4U)
         b_hh: torch.Tensor,  # (K, 4U)
+        lengths: torch.Tensor | None = None,  # (K, B) int32: each row's steps, for the C path
     ) -> torch.Tensor:
-        n_t, k, b, _ = x.shape
-        u = w_hh.shape[-1]
-        zx = kmm(x, w_ih) + (b_ih + b_hh)[None, :, None]  # (T, K, B, 4U)
-        gates = x.new_empty(n_t, k, b, 4 * u)
-        cells = x.new_empty(n_t, k, b, u)
-        hs = x.new_empty(n_t, k, b, u)
+        k, n_t, b, n_f = x.shape
+        zx = torch.baddbmm(
+            (b_ih + b_hh)[:, None], x.reshape(k, n_t * b, n_f), w_ih.transpose(1, 2)
+        ).view(k, n_t, b, -1)  # (K, T, B, 4U)
         # contiguous: a bmm against the transposed view is the slow path (7 % of an epoch)
-        _forward_steps_c(zx, w_hh.transpose(1, 2).contiguous(), gates, cells, hs)
+        w_hh_t = w_hh.transpose(1, 2).contiguous()
+        ctx.native = lengths is not None and native.available() and x.dtype == torch.float32
+        if ctx.native and lengths is not None:
+            gates, cells, hs = native.lstm_forward(zx, w_hh_t, lengths)
+        else:
+            gates, cells, hs = _recurrence(zx, w_hh_t)
+        ctx.lengths = lengths
         ctx.save_for_backward(x, w_ih, w_hh, gates, cells, hs)
         return hs
 
     @staticmethod
     def backward(ctx, d_hs: torch.Tensor):
         x, w_ih, w_hh, gates, cells, hs = ctx.saved_tensors
-        n_t, k, b, u4 = gates.shape
+        k, n_t, b, u4 = gates.shape
         u = u4 // 4
-        i, f, g, o = gates.split(u, -1)
-        tc = torch.tanh(cells)
-        c_prev = torch.cat([cells.new_zeros(1, k, b, u), cells[:-1]])
-        slope = torch.addcmul(gates, gates, gates, value=-1)  # sigmoid' = a - a^2 on i, f, o
-        slope[..., 2 * u : 3 * u].add_(1).sub_(g)  # tanh' = 1 - g^2 on g
-        # dz = [dc*g, dc*c_prev, dc*i, dh*tc] * slope: all but dc and dh is known before the loop
-        coef = torch.cat([g, c_prev, i, tc], -1) * slope
-        o_dtc = torch.addcmul(o, o * tc, tc, value=-1)  # o * tanh'(c)
-        dz = torch.empty_like(gates)
-        _backward_steps_c(d_hs.contiguous(), o_dtc, coef, f, w_hh, dz)
-        h_prev = torch.cat([hs.new_zeros(1, k, b, u), hs[:-1]])
-        dz_f = dz.transpose(0, 1).reshape(k, n_t * b, u4)  # (K, T*B, 4U)
+        if ctx.native:
+            dz = native.lstm_backward(d_hs.contiguous(), gates, cells, w_hh, ctx.lengths)
+        else:
+            dz = _gate_gradients(d_hs, gates, cells, w_hh)
+        h_prev = torch.cat([hs.new_zeros(k, 1, b, u), hs[:, :-1]], 1)
+        dz_f = dz.view(k, n_t * b, u4)  # (K, T*B, 4U)
         d_b = dz_f.sum(1)
-        d_w_ih = torch.bmm(dz_f.transpose(1, 2), x.transpose(0, 1).reshape(k, n_t * b, -1))
-        d_w_hh = torch.bmm(dz_f.transpose(1, 2), h_prev.transpose(0, 1).reshape(k, n_t * b, u))
+        d_w_ih = torch.bmm(dz_f.transpose(1, 2), x.reshape(k, n_t * b, -1))
+        d_w_hh = torch.bmm(dz_f.transpose(1, 2), h_prev.view(k, n_t * b, u))
         d_x = None
         if ctx.needs_input_grad[0]:
-            d_x = torch.bmm(dz_f, w_ih).view(k, n_t, b, -1).transpose(0, 1)
-        return d_x, d_w_ih, d_w_hh, d_b, d_b
+            d_x = torch.bmm(dz_f, w_ih).view(k, n_t, b, -1)
+        return d_x, d_w_ih, d_w_hh, d_b, d_b, None
+
+
+def _recurrence(
+    zx: torch.Tensor, w_hh_t: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The torch path of the forward recurrence, member-major in and out (time-major inside,
+    where a step is one slice)."""
+    k, n_t, b, u4 = zx.shape
+    u = u4 // 4
+    gates, cells, hs = (
+        zx.new_empty(n_t, k, b, u4),
+        zx.new_empty(n_t, k, b, u),
+        zx.new_empty(n_t, k, b, u),
+    )
+    _forward_steps_c(zx.transpose(0, 1).contiguous(), w_hh_t, gates, cells, hs)
+    return tuple(t.transpose(0, 1).contiguous() for t in (gates, cells, hs))  # type: ignore[return-value]
+
+
+def _gate_gradients(
+    d_hs: torch.Tensor, gates: torch.Tensor, cells: torch.Tensor, w_hh: torch.Tensor
+) -> torch.Tensor:
+    """The torch path of the backward recurrence: ``dz`` (K, T, B, 4U) from ``d_hs``
+    (time-major inside)."""
+    d_hs, gates, cells = (t.transpose(0, 1).contiguous() for t in (d_hs, gates, cells))
+    _, k, b, u4 = gates.shape
+    u = u4 // 4
+    i, f, g, o = gates.split(u, -1)
+    tc = torch.tanh(cells)
+    c_prev = torch.cat([cells.new_zeros(1, k, b, u), cells[:-1]])
+    slope = torch.addcmul(gates, gates, gates, value=-1)  # sigmoid' = a - a^2 on i, f, o
+    slope[..., 2 * u : 3 * u].add_(1).sub_(g)  # tanh' = 1 - g^2 on g
+    # dz = [dc*g, dc*c_prev, dc*i, dh*tc] * slope: all but dc and dh is known before the loop
+    coef = torch.cat([g, c_prev, i, tc], -1) * slope
+    o_dtc = torch.addcmul(o, o * tc, tc, value=-1)  # o * tanh'(c)
+    dz = torch.empty_like(gates)
+    _backward_steps_c(d_hs, o_dtc, coef, f, w_hh, dz)
+    return dz.transpose(0, 1).contiguous()
