@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -109,12 +112,20 @@ def test_a_batched_run_cut_by_stop_after_resumes_to_the_same_weights(
         _same_run(whole[k], cut[k])
 
 
-@pytest.mark.parametrize("path", ["native", "torch"])
-def test_stacked_lstm_gradients_equal_nn_lstm(path: str) -> None:
-    """Both recurrences (C, and torch where no compiler is found) give nn.LSTM's outputs and
-    gradients; the C one, told each row's length, also every gradient of the rows cut there."""
-    if path == "native" and not native.available():
+# the C source built for no particular CPU: the loops the compiler vectorises, no AVX-512 code
+PORTABLE = ("-O2", "-fno-trapping-math", "-fPIC", "-shared")
+
+
+@pytest.mark.parametrize("path", ["native", "portable", "torch"])
+def test_stacked_lstm_gradients_equal_nn_lstm(path: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every recurrence (C for this CPU, C for any CPU, and torch where no compiler is found)
+    gives nn.LSTM's outputs and gradients; the C ones, told each row's length, also every
+    gradient of rows cut short."""
+    if path != "torch" and not native.available():
         pytest.skip("no C compiler here: the torch path is the one in use")
+    if path == "portable":
+        lib = native.load(os.environ.get("CC") or "cc", PORTABLE)
+        monkeypatch.setattr(native, "_library", lambda: lib)
     torch.manual_seed(0)
     nets = [torch.nn.LSTM(5, 8, 1, batch_first=True) for _ in range(3)]
     x = torch.randn(3, 2, 6, 5)  # (K, B, T, F)
@@ -124,7 +135,7 @@ def test_stacked_lstm_gradients_equal_nn_lstm(path: str) -> None:
         for w in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
     ]
     stacked = [w.requires_grad_() for w in stacked]
-    rows = lengths if path == "native" else None
+    rows = None if path == "torch" else lengths
     out = _StackedLSTMLayer.apply(x.transpose(1, 2).contiguous(), *stacked, rows)  # (K, T, B, U)
     steps = torch.arange(6)[None, :, None] < lengths[:, None, :]  # (K, T, B): the rows' steps
     probe = torch.randn_like(out) * steps[..., None]
@@ -163,3 +174,11 @@ def test_members_that_cannot_share_a_stack_are_refused(tiny_data: Path, tmp_path
         train_batched(ds, outs, replace(mc, core="gru"), [TrainConfig(), TrainConfig(seed=1)])
     with pytest.raises(NeuroplannerError, match="distinct run directory"):
         train_batched(ds, [outs[0], outs[0]], mc, [TrainConfig(), TrainConfig(seed=1)])
+
+
+def test_without_a_compiler_the_torch_path_is_used(tmp_path: Path) -> None:
+    assert native.load(str(tmp_path / "no-such-cc"), native.FLAGS) is None
+    env = {**os.environ, "NEUROPLANNER_NATIVE": "0"}
+    probe = "from neuroplanner.training import native; print(native.available())"
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "False", out.stderr

@@ -27,9 +27,10 @@ from pathlib import Path
 import torch
 
 SOURCE = Path(__file__).with_name("lstm_native.c")
-# -fno-trapping-math lets the gate loops vectorise (their clamps become selects)
-FLAGS: tuple[str, ...] = ("-O3", "-march=native", "-mprefer-vector-width=512")
-FLAGS += ("-fno-trapping-math", "-fPIC", "-shared")
+# -fno-trapping-math lets the portable gate loops vectorise (their clamps become selects)
+FLAGS: tuple[str, ...] = ("-O3", "-march=native", "-fno-trapping-math", "-fPIC", "-shared")
+if platform.machine() in ("x86_64", "AMD64"):
+    FLAGS += ("-mprefer-vector-width=512",)
 _F = ctypes.POINTER(ctypes.c_float)
 _I = ctypes.POINTER(ctypes.c_int32)
 _INT = ctypes.c_int
@@ -53,10 +54,10 @@ def _cache_dir() -> Path:
     return Path(base) / "neuroplanner"
 
 
-def _build(cc: str) -> Path:
+def _build(cc: str, flags: tuple[str, ...]) -> Path:
     """Compile the source to a shared library in the cache (atomically), or reuse it."""
     src = SOURCE.read_bytes()
-    key = hashlib.sha256(src + " ".join((cc, *FLAGS, _cpu())).encode()).hexdigest()[:16]
+    key = hashlib.sha256(src + " ".join((cc, *flags, _cpu())).encode()).hexdigest()[:16]
     out_dir = _cache_dir()
     out_dir.mkdir(parents=True, exist_ok=True)
     lib = out_dir / f"lstm_native-{key}.so"
@@ -66,7 +67,7 @@ def _build(cc: str) -> Path:
     os.close(fd)
     try:
         subprocess.run(
-            [cc, *FLAGS, "-o", tmp, str(SOURCE)],
+            [cc, *flags, "-o", tmp, str(SOURCE)],
             check=True,
             capture_output=True,
             timeout=120,
@@ -81,8 +82,13 @@ def _build(cc: str) -> Path:
 def _library() -> ctypes.CDLL | None:
     if os.environ.get("NEUROPLANNER_NATIVE", "1") == "0":
         return None
+    return load(os.environ.get("CC") or "cc", FLAGS)
+
+
+def load(cc: str, flags: tuple[str, ...]) -> ctypes.CDLL | None:
+    """The library built by ``cc`` with ``flags`` (cached), or None where that fails."""
     try:
-        lib = ctypes.CDLL(str(_build(os.environ.get("CC") or "cc")))
+        lib = ctypes.CDLL(str(_build(cc, flags)))
     except (OSError, subprocess.SubprocessError):
         return None
     lib.np_lstm_forward.argtypes = [_INT] * 4 + [_F, _F, _I, _F, _F, _F, _F]
