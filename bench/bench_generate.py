@@ -2,7 +2,10 @@
 
 Both produce the same padded arrays for the same kind of episodes (discrete 10x10, p 0.2,
 maxlen 30); the loop runs the scalar expert and domain one step at a time. Pinned to one core.
-Run: python bench/bench_generate.py [--episodes N]
+Each of ``--repeats`` runs times both once (so load hits them alike); the figures are the median
+and min-max over the runs, the speed-up per run, and a target counts as met only where the
+worst run meets it (``neuroplanner.timing``).
+Run: python bench/bench_generate.py [--episodes N] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 from neuroplanner.data.dataset import episodes_to_arrays
 from neuroplanner.data.encoding import Encoding
 from neuroplanner.data.simulate import simulate_swap
+from neuroplanner.timing import Timing, claim, describe, machine
 from neuroplanner.world.domain import Domain, FailureModel, random_swap_task
 from neuroplanner.world.expert import run_expert
 
@@ -41,26 +45,37 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=200_000, help="vectorised episodes per run")
     ap.add_argument("--loop-episodes", type=int, default=5_000, help="plain-loop episodes")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5, help="runs (at least 5 for a claim)")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    vec = [vectorised(args.episodes, s) for s in range(args.repeats)]
-    loop = [plain_loop(args.loop_episodes, s) for s in range(args.repeats)]
-    v_rate = max(s / t for s, t in vec)
-    l_rate = max(s / t for s, t in loop)
+    before = machine()
+    vec_rates, loop_rates = [], []
+    for s in range(args.repeats):  # both once per run, so load hits them alike
+        steps, t = vectorised(args.episodes, s)
+        vec_rates.append(steps / t)
+        steps, t = plain_loop(args.loop_episodes, s)
+        loop_rates.append(steps / t)
+    after = machine()
+    vec = Timing(tuple(vec_rates), "timesteps/s", True)
+    loop = Timing(tuple(loop_rates), "timesteps/s", True)
+    ratio = Timing(tuple(v / w for v, w in zip(vec_rates, loop_rates, strict=True)), "x", True)
     res = {
-        "vectorised_timesteps_per_s": round(v_rate),
-        "plain_loop_timesteps_per_s": round(l_rate),
-        "speedup": round(v_rate / l_rate, 1),
+        "machine_before": before,
+        "machine_after": after,
+        "vectorised_timesteps_per_s": vec.to_dict(),
+        "plain_loop_timesteps_per_s": loop.to_dict(),
+        "speedup": ratio.to_dict(),
         "episodes": args.episodes,
-        "cores": 1,
+        "loop_episodes": args.loop_episodes,
+        "cores_used": 1,
     }
     print(json.dumps(res, indent=2))
-    print(
-        f"vectorised {v_rate / 1e6:.2f} M timesteps/s, plain loop {l_rate / 1e3:.1f} k/s: "
-        f"{v_rate / l_rate:.0f}x (best of {args.repeats}, one core)"
-    )
+    print(f"machine: {describe(before)} before, load {' '.join(map(str, after['load']))} after")
+    print(f"vectorised {vec}")
+    print(f"plain loop {loop}")
+    print(claim("vectorised generation", vec, 1e6))
+    print(claim("speed-up over the plain loop", ratio, 10.0))
 
 
 if __name__ == "__main__":
