@@ -203,6 +203,7 @@ def test_cli_rollout_on_the_panda(capsys) -> None:
 
     rows = json.loads(capsys.readouterr().out)
     assert rc == 0 and rows[0]["success"] == 100.0 and rows[0]["episodes"] == 2
+    assert rows[0]["condition"].endswith(" panda")  # the table names the world it ran in
 
 
 def test_panda_script_refuses_a_mistake_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:

@@ -42,7 +42,7 @@ def run(a: argparse.Namespace) -> int:
         report = rollout_report(
             a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot, progress=sys.stderr.isatty()
         )
-    for line in report.written:
+    print(report.to_json() if a.json else report.text(), flush=True)
+    for line in report.written:  # after the table, so that a terminal shows them in this order
         print(line, file=sys.stderr)
-    print(report.to_json() if a.json else report.text())
     return 0

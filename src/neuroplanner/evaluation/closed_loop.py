@@ -222,7 +222,8 @@ def closed_loop(
                 make_env=make_env,
             )
             s = summarize_rollouts(recs, pol.interventions, report.budgets, cfg.traces)
-            report.rows.append({"planner": pol.name, "condition": cond.name, "p": cond.p, **s})
+            name = cond.name if cfg.world == "grid" else f"{cond.name} {cfg.world}"
+            report.rows.append({"planner": pol.name, "condition": name, "p": cond.p, **s})
             if gif is not None and ci == 0 and pi == 0 and make_env is not None:
                 from neuroplanner.world.panda.movie import write_panda_gif
 
