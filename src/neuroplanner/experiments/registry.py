@@ -317,7 +317,16 @@ BEYOND = [
         {**FAST, "epochs": 4},
     ),
 ]
-EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND}
+# Follow-ups, in no group (run by name): echo-variable reaches 100 % in 2 of 5 seeds at the
+# default patience of 10 (A.1.3's 60 epochs); is that patience or the seed?
+FOLLOW_UPS = [
+    replace(
+        next(e for e in THESIS if e.name == "echo-variable"),
+        name="echo-variable-patience25",
+        train={"epochs": 60, "batch_size": 16, "patience": 25},
+    ),
+]
+EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND + FOLLOW_UPS}
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
 SECTION_425 = _swap(0.2)  # the dataset whose test split every design is scored on
