@@ -43,6 +43,7 @@ demo: install
 bench: install
 	$(PY) bench/bench_generate.py
 	$(PY) bench/bench_latency.py
+	$(PY) bench/bench_rollout.py
 	$(PY) bench/bench_batched.py
 	$(PY) bench/rearrange_planner_latency.py models/rearrange --sizes 16x10,128x32
 	$(PY) bench/bench_panda.py --episodes 4 --repeats 5
