@@ -213,3 +213,33 @@ def test_cli_rollout_rearrangement_on_the_panda(capsys) -> None:
         and len(err) == 1
         and "--grid is not available for a rearrangement on the Panda" in err[0]
     )
+
+
+def test_a_cube_flung_past_the_reach_in_a_far_corner_is_picked_again() -> None:
+    """Seed 30016 at N = 8, p 0.45: a dropped cube came to rest off the grid beyond the far
+    corner cell (9, 0), 0.806 m from the base, past the hand's top-down reach (0.803 m); no
+    grasp at its centre converges, and the cube was lost to every planner. A grasp a few mm
+    nearer the base holds it: it is picked and set on (9, 0)."""
+    from neuroplanner.world.domain import place
+    from neuroplanner.world.panda.feasibility import (
+        CheckConfig,
+        Infeasible,
+        Plan,
+        motion_planner,
+    )
+
+    task = Task(start=((9.0, 0.0), (3.0, 6.0)), goal=((9.0, 0.0), (5.0, 8.0)), temp=(1.0, 2.0))
+    opts = {"task": task, "start_xy": [(9.566, -0.063), (3.0, 6.0)]}
+    env = PandaRearrange(cubes=2, p=0.0, max_steps=20, tidy=False)
+    _, info = env.reset(seed=0, options=opts)
+    x, y, _ = env.reports[0].xyz
+    assert np.hypot(x, y) > 0.805 and env.reports[0].status == "off grid"
+    assert isinstance(env.planner.plan_pick(env.scene, 0, env.scene.arm_q()), Plan)
+    assert 0 not in feedback_of(info).cubes
+    centred = motion_planner(env.cfg, 2, env.motion, CheckConfig(reach_shifts=()))
+    before = centred.plan_pick(env.scene, 0, env.scene.arm_q())  # the grasp at the centre only
+    assert isinstance(before, Infeasible) and "inverse kinematics" in str(before)
+    _, _, _, _, info = env.step(pick(0))
+    assert info["infeasible"] is None and info["outcome"] == "held"
+    _, _, _, _, info = env.step(place(9.0, 0.0))
+    assert info["outcome"] == "on target" and env.reports[0].status == "on cell"

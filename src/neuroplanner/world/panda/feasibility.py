@@ -30,11 +30,18 @@ from neuroplanner.world.panda.scene import (
 )
 
 
+UNREACH = "unreachable: inverse kinematics does not converge"
+
+
 @dataclass(frozen=True)
 class CheckConfig:
     ik_iterations: int = 6  # rounds of IK, each seeded with the last solution
     ik_tol: float = 0.004  # m (plus 0.05 m per radian): farther means IK did not converge
     margin: float = 0.002  # m: closer than this to another body counts as a collision
+    # m: grasp points nearer the base, tried when no grasp at a cube's centre is in reach (a
+    # cube flung into a far corner of the tray lies past the hand's top-down reach, 0.803 m
+    # from the base; the pads still hold a face grasped this far off its centre)
+    reach_shifts: tuple[float, ...] = (0.004, 0.008)
 
 
 @dataclass(frozen=True)
@@ -203,7 +210,7 @@ class MotionPlanner:
         ignore: int | None,
     ) -> Plan | Infeasible:
         m = self.motion
-        why = "unreachable: inverse kinematics does not converge"
+        why = UNREACH
         for yaw in yaws:
             down = None
             for z in (m.transport_z, *m.low_approach):  # lower near the base, where needed
@@ -241,7 +248,34 @@ class MotionPlanner:
             )
         else:
             xy = (float(pos[0]), float(pos[1]))
-        return self._plan(xy, float(pos[2]) + self.motion.grasp_dz, yaws, seed, ignore=cube)
+        down_z = float(pos[2]) + self.motion.grasp_dz
+        plan = self._plan(xy, down_z, yaws, seed, ignore=cube)
+        if isinstance(plan, Plan) or shift != (0.0, 0.0) or not plan.reason.startswith(UNREACH):
+            return plan
+        return self._reach_pick(xy, down_z, yaws, seed, cube) or plan
+
+    def _reach_pick(
+        self,
+        xy: tuple[float, float],
+        down_z: float,
+        yaws: list[float],
+        seed: np.ndarray,
+        cube: int,
+    ) -> Plan | None:
+        """A grasp of a cube just past the hand's reach, off its centre toward the base by
+        one of ``reach_shifts``, with the fingers closing across that direction (so the pads
+        stay on the faces and closing moves nothing); ``None`` if none is feasible."""
+        r = math.hypot(*xy)
+        if r == 0.0:
+            return None
+        ux, uy = xy[0] / r, xy[1] / r
+        # fingers close along (-sin yaw, cos yaw): the yaw most nearly across the radius
+        yaw = min(yaws, key=lambda w: abs(-math.sin(w) * ux + math.cos(w) * uy))
+        for d in self.check.reach_shifts:
+            plan = self._plan((xy[0] - d * ux, xy[1] - d * uy), down_z, [yaw], seed, cube)
+            if isinstance(plan, Plan):
+                return plan
+        return None
 
     def plan_place(
         self,
