@@ -3,6 +3,8 @@
 Before a primitive runs, its waypoints are found by inverse kinematics that must converge
 (checked by forward kinematics), and the hand at its lowest pose is checked with
 ``getClosestPoints`` against the table's other contents: the other cubes and the obstacles.
+A cube just past the top-down reach (flung off the grid into a far corner of the tray) is
+grasped a few mm off its centre toward the base (``CheckConfig.reach_shifts``).
 The check runs on a kinematic copy of the scene in a separate client that is never stepped
 (a mirror of the arm and the bodies' current poses), so checking moves nothing in the
 simulation. A command that fails the check is not executed; its reason comes back as feedback.
@@ -28,7 +30,6 @@ from neuroplanner.world.panda.scene import (
     SceneConfig,
     rim_boxes,
 )
-
 
 UNREACH = "unreachable: inverse kinematics does not converge"
 
