@@ -243,3 +243,38 @@ def test_a_cube_flung_past_the_reach_in_a_far_corner_is_picked_again() -> None:
     assert info["infeasible"] is None and info["outcome"] == "held"
     _, _, _, _, info = env.step(place(9.0, 0.0))
     assert info["outcome"] == "on target" and env.reports[0].status == "on cell"
+
+
+def test_a_cube_dropped_between_two_placed_cubes_is_picked_off_centre() -> None:
+    """Seed 30017 at N = 8, p 0.45: a dropped cube came to rest on (5, 6), 7 mm off its
+    centre, with placed cubes on (4, 6) and (5, 5). Every grasp at its centre touches one of
+    them (by 0.8 mm along x, 6.7 mm along y), and every planner lost the episode; with the
+    hand 2-4 mm along its closing axis it is picked, the neighbours stay where they are."""
+    from neuroplanner.world.domain import place
+    from neuroplanner.world.panda.feasibility import (
+        CheckConfig,
+        Infeasible,
+        Plan,
+        motion_planner,
+    )
+
+    task = Task(
+        start=((5.0, 6.0), (4.0, 6.0), (5.0, 5.0)),
+        goal=((2.0, 8.0), (4.0, 6.0), (5.0, 5.0)),
+        temp=(8.0, 8.0),
+    )
+    opts = {"task": task, "start_xy": [(5.138, 5.958), (4.012, 6.004), (4.94, 4.952)]}
+    env = PandaRearrange(cubes=3, p=0.0, max_steps=20)
+    _, info = env.reset(seed=0, options=opts)
+    assert isinstance(env.planner.plan_pick(env.scene, 0, env.scene.arm_q()), Plan)
+    assert 0 not in feedback_of(info).cubes
+    centred = motion_planner(env.cfg, 3, env.motion, CheckConfig(clear_shifts=()))
+    before = centred.plan_pick(env.scene, 0, env.scene.arm_q())  # the grasp at the centre only
+    assert isinstance(before, Infeasible) and "collision" in str(before)
+    around = [np.array(env.reports[i].xyz) for i in (1, 2)]
+    _, _, _, _, info = env.step(pick(0))
+    assert info["infeasible"] is None and info["outcome"] == "held"
+    for i, xyz in zip((1, 2), around, strict=True):
+        assert np.linalg.norm(np.array(env.reports[i].xyz) - xyz) < 0.001
+    _, _, _, _, info = env.step(place(2.0, 8.0))
+    assert info["outcome"] == "on target"

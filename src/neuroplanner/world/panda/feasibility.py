@@ -3,8 +3,10 @@
 Before a primitive runs, its waypoints are found by inverse kinematics that must converge
 (checked by forward kinematics), and the hand at its lowest pose is checked with
 ``getClosestPoints`` against the table's other contents: the other cubes and the obstacles.
-A cube just past the top-down reach (flung off the grid into a far corner of the tray) is
-grasped a few mm off its centre toward the base (``CheckConfig.reach_shifts``).
+When no grasp at a cube's centre is feasible, a few off-centre ones are tried: a cube just past
+the top-down reach (flung off the grid into a far corner of the tray) is grasped a few mm
+nearer the base (``CheckConfig.reach_shifts``), a cube whose neighbour the open hand would
+touch with the hand moved a few mm along its closing axis (``CheckConfig.clear_shifts``).
 The check runs on a kinematic copy of the scene in a separate client that is never stepped
 (a mirror of the arm and the bodies' current poses), so checking moves nothing in the
 simulation. A command that fails the check is not executed; its reason comes back as feedback.
@@ -43,6 +45,10 @@ class CheckConfig:
     # cube flung into a far corner of the tray lies past the hand's top-down reach, 0.803 m
     # from the base; the pads still hold a face grasped this far off its centre)
     reach_shifts: tuple[float, ...] = (0.004, 0.008)
+    # m: grasp points moved along the fingers' closing axis, tried when every grasp at a
+    # cube's centre would touch a neighbour (the open fingers clear the cube's faces by 7 mm;
+    # with 3 left the hand still closes on it, and centres it, moving it that far)
+    clear_shifts: tuple[float, ...] = (0.002, 0.004)
 
 
 @dataclass(frozen=True)
@@ -251,9 +257,11 @@ class MotionPlanner:
             xy = (float(pos[0]), float(pos[1]))
         down_z = float(pos[2]) + self.motion.grasp_dz
         plan = self._plan(xy, down_z, yaws, seed, ignore=cube)
-        if isinstance(plan, Plan) or shift != (0.0, 0.0) or not plan.reason.startswith(UNREACH):
+        if isinstance(plan, Plan) or shift != (0.0, 0.0):
             return plan
-        return self._reach_pick(xy, down_z, yaws, seed, cube) or plan
+        if plan.reason.startswith(UNREACH):
+            return self._reach_pick(xy, down_z, yaws, seed, cube) or plan
+        return self._clear_pick(xy, down_z, yaws, seed, cube) or plan
 
     def _reach_pick(
         self,
@@ -276,6 +284,28 @@ class MotionPlanner:
             plan = self._plan((xy[0] - d * ux, xy[1] - d * uy), down_z, [yaw], seed, cube)
             if isinstance(plan, Plan):
                 return plan
+        return None
+
+    def _clear_pick(
+        self,
+        xy: tuple[float, float],
+        down_z: float,
+        yaws: list[float],
+        seed: np.ndarray,
+        cube: int,
+    ) -> Plan | None:
+        """A grasp of a cube whose centred grasp would touch a neighbour, the hand moved
+        along its closing axis (either way, by one of ``clear_shifts``) away from it: the
+        outer face of one finger clears the neighbour, the other still clears the cube;
+        ``None`` if none is feasible."""
+        for d in self.check.clear_shifts:
+            for yaw in yaws:
+                ax, ay = -math.sin(yaw), math.cos(yaw)  # the closing axis
+                for sign in (1.0, -1.0):
+                    aim = (xy[0] + sign * d * ax, xy[1] + sign * d * ay)
+                    plan = self._plan(aim, down_z, [yaw], seed, cube)
+                    if isinstance(plan, Plan):
+                        return plan
         return None
 
     def plan_place(
