@@ -306,9 +306,10 @@ def rim_boxes(
     ``rim_gap`` cells outside the grid. A cube dropped in transport flies on with the hand's
     speed; the rim keeps it where the arm can still reach it (a cube against the rim is off
     the grid, and perception says so), except in the tray's two far corners: a cube there can
-    rest up to 0.822 m from the base, past the hand's top-down reach (0.803 m, ``examples/panda_reach.py``;
-    the far corner cells are 0.778 m away); a grasp nearer the base (``CheckConfig.reach_shifts``) takes
-    back the first 8 mm of that, see docs/panda-rearrange.md."""
+    rest up to 0.822 m from the base, past the hand's top-down reach (0.803 m, see
+    ``examples/panda_reach.py``; the far corner cells are 0.778 m away); a grasp nearer the
+    base (``CheckConfig.reach_shifts``) takes back the first 8 mm of that
+    (docs/panda-rearrange.md)."""
     if cfg.rim <= 0:
         return []
     half = (cfg.grid / 2 + cfg.rim_gap) * cfg.cell  # grid centre to the rim's inner face
