@@ -61,7 +61,13 @@ def padded(n: int, maxlen: int, enc: Encoding) -> dict[str, np.ndarray]:
 def simulate_swap(
     domain: Domain, n: int, p: float, maxlen: int, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
-    """``n`` swap episodes of the expert under Bernoulli(p) failures, ``maxlen`` steps at most."""
+    """``n`` swap episodes of the expert under Bernoulli(p) failures, ``maxlen`` steps at most.
+
+    Each step works on the episodes still running only (about a third of ``n x maxlen`` on
+    the §4.2.5 setup); the random stream is the one every step of every episode drew before
+    (one uniform per episode and step, then the re-drops in row order), so the same seed
+    gives the same bytes.
+    """
     enc = Encoding(domain)
     a0 = _sample_positions(domain, rng, n)
     b0 = _sample_clear(domain, rng, [a0])
@@ -71,40 +77,77 @@ def simulate_swap(
     mtarget = np.stack([temp, a0, b0], 1)  # (n, 3 moves, 2)
     held = np.full(n, -1, dtype=np.int64)
     k = np.zeros(n, dtype=np.int64)
-    live = np.ones(n, dtype=bool)
-    rows = np.arange(n)
+    live = np.arange(n)  # the running episodes, in row order
     out = padded(n, maxlen, enc)
-    hm = enc.held_marker()
+    out["obs"][:, 0, 5:7] = temp
     for t in range(maxlen):
-        obs = out["obs"][:, t]
-        for c in range(2):
-            obs[:, 2 * c : 2 * c + 2] = np.where((held == c)[:, None], hm, pos[:, c])
-        obs[:, 4] = held >= 0
-        if t == 0:
-            obs[:, 5:7] = temp
-        kc = np.minimum(k, 2)
-        target = mtarget[rows, kc]
-        holding = held >= 0
-        act = np.where(holding, enc.place_class, np.where(k >= 3, enc.done_class, mcube[kc]))
-        fail = (rng.random(n) < p) & live & (act != enc.done_class)
-        out["action"][:, t] = np.where(live, act, -1)
-        out["move"][:, t] = np.where(live, k, -1)
-        out["mask"][:, t] = live
-        out["failed"][:, t] = fail
-        is_place = live & holding
-        out["args"][:, t] = np.where(is_place[:, None], target, NULL)
-        ok_pick = live & ~holding & (k < 3) & ~fail
-        ok_place = is_place & ~fail
-        bad_place = is_place & fail
-        held_c = np.maximum(held, 0)
-        if bad_place.any():
-            idx = np.flatnonzero(bad_place)
-            other = pos[idx, 1 - held_c[idx]]
-            pos[idx, held_c[idx]] = _sample_clear(domain, rng, [target[idx], other])
-        pos[ok_place, held_c[ok_place]] = target[ok_place]
-        k = k + ok_place
-        held = np.where(ok_pick, mcube[kc], np.where(is_place, -1, held))
-        live = live & (act != enc.done_class)
+        draws = rng.random(n)
+        if len(live) == 0:
+            continue
+        live = _step(out, t, live, draws < p, pos, held, k, mcube, mtarget, enc, domain, rng)
+    finished = np.ones(n, dtype=bool)
+    finished[live] = False
+    _fill_ended(out, pos, held, enc)
     out["length"] = out["mask"].sum(1).astype(np.int16)
-    out["finished"] = ~live
+    out["finished"] = finished
     return out
+
+
+def _observe(pos: np.ndarray, held: np.ndarray, enc: Encoding) -> np.ndarray:
+    """The first five observation entries (both cubes, held flag) of rows ``pos``/``held``."""
+    obs = np.empty((len(held), 5), dtype=np.float32)
+    for c in range(2):
+        obs[:, 2 * c : 2 * c + 2] = np.where((held == c)[:, None], enc.held_marker(), pos[:, c])
+    obs[:, 4] = held >= 0
+    return obs
+
+
+def _step(
+    out: dict[str, np.ndarray],
+    t: int,
+    live: np.ndarray,
+    fails: np.ndarray,
+    pos: np.ndarray,
+    held: np.ndarray,
+    k: np.ndarray,
+    mcube: np.ndarray,
+    mtarget: np.ndarray,
+    enc: Encoding,
+    domain: Domain,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Step ``t`` of the running episodes ``live``: record it, apply it; the rows still running."""
+    h, kl = held[live], k[live]
+    out["obs"][live, t, :5] = _observe(pos[live], h, enc)
+    kc = np.minimum(kl, 2)
+    target = mtarget[live, kc]
+    holding = h >= 0
+    act = np.where(holding, enc.place_class, np.where(kl >= 3, enc.done_class, mcube[kc]))
+    fail = fails[live] & (act != enc.done_class)
+    out["action"][live, t] = act
+    out["move"][live, t] = kl
+    out["mask"][live, t] = True
+    out["failed"][live, t] = fail
+    out["args"][live[holding], t] = target[holding]
+    held_c = np.maximum(h, 0)
+    bad = holding & fail  # a failed place drops the cube on a random clear cell
+    if bad.any():
+        rows = live[bad]
+        other = pos[rows, 1 - held_c[bad]]
+        pos[rows, held_c[bad]] = _sample_clear(domain, rng, [target[bad], other])
+    placed = holding & ~fail
+    pos[live[placed], held_c[placed]] = target[placed]
+    k[live] = kl + placed
+    picked = ~holding & (kl < 3) & ~fail
+    held[live] = np.where(picked, mcube[kc], np.where(holding, -1, h))
+    return live[act != enc.done_class]
+
+
+def _fill_ended(
+    out: dict[str, np.ndarray], pos: np.ndarray, held: np.ndarray, enc: Encoding
+) -> None:
+    """The steps after an episode's end show its final table, as every step of it did."""
+    ended = ~out["mask"]
+    ended[:, 0] = False  # every episode runs its first step
+    final = _observe(pos, held, enc)
+    np.copyto(out["obs"][:, :, :5], final[:, None], where=ended[:, :, None])
