@@ -141,3 +141,11 @@ def test_save_refuses_to_overwrite_without_permission(tmp_path: Path) -> None:
 def test_bad_generator_config_is_refused(bad: dict) -> None:
     with pytest.raises(NeuroplannerError):
         generate(GenConfig(**bad))
+
+
+def test_steps_after_an_episode_ends_show_its_final_table() -> None:
+    out = simulate_swap(Domain(5), 300, 0.3, 20, np.random.default_rng(3))
+    for r in np.flatnonzero(out["finished"]):
+        n = int(out["length"][r])  # its last step is Done, which moves nothing
+        assert (out["obs"][r, n:, :5] == out["obs"][r, n - 1, :5]).all()
+        assert (out["obs"][r, 1:, 5:7] == out["obs"][r, 1, 5:7]).all()  # the temp cell: t = 0
