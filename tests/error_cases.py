@@ -576,13 +576,6 @@ CASES: list[Case] = [
         ("train", "--task", "rearrange", "--out", "rr", "--steps", "0"),
         match="--steps must be at least 1",
     ),
-    Case(
-        "E63",
-        "+",
-        "`--no-shield` on a rearrangement rollout (its planner has no shield)",
-        ("rollout", "rearrange", "--cubes", "4", "--no-shield"),
-        match="--no-shield is for the swap task",
-    ),
 ]
 
 

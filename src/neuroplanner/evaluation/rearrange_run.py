@@ -112,7 +112,6 @@ def _check(cfg: RolloutConfig) -> None:
         (cfg.sweep, "--sweep"),
         (bool(cfg.baseline), "--baseline"),
         (cfg.world != "grid", "--world"),
-        (not cfg.shield, "--no-shield"),  # the rearrangement planner has no shield to turn off
     ):
         if on:
             raise NeuroplannerError(
