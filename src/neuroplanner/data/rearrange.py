@@ -243,36 +243,39 @@ def collate(domain: Domain, examples: Sequence[Example]) -> dict[str, np.ndarray
     specs = [spec_of(domain, e.task) for e in examples]
     states = [e.state for e in examples]
     out = pack(specs, states, n)
-    m = n + N_EXTRA
-    label = np.zeros((len(examples), n + 1 + m), dtype=bool)
-    for b, (e, s) in enumerate(zip(examples, specs, strict=True)):
-        k = s.n_cubes
-        label[b, :k] = e.label[:k]
-        label[b, n] = e.label[k]
-        label[b, n + 1 : n + 1 + k] = e.label[k + 1 : 2 * k + 1]
-        label[b, 2 * n + 1 :] = e.label[2 * k + 1 :]
-    out["label"] = label
+    out["label"] = pad_labels([(e.task.n_cubes, e.label) for e in examples], n, N_EXTRA)
     return out
 
 
 def pack(specs: Sequence[Spec], states: Sequence[State], n: int) -> dict[str, np.ndarray]:
-    """Network inputs for a batch of (spec, state) rows padded to ``n`` cubes."""
-    bsz, m = len(specs), n + N_EXTRA
-    pos = np.full((bsz, n, 2), np.nan, dtype=np.float32)
-    goal = np.full((bsz, n, 2), np.nan, dtype=np.float32)
-    cand = np.full((bsz, m, 2), np.nan, dtype=np.float32)
+    """Network inputs for a batch of (spec, state) rows padded to ``n`` cubes (float32)."""
+    return pad_rows(specs, states, n, N_EXTRA, np.float32)
+
+
+def pad_rows(
+    specs: Sequence[Spec], states: Sequence[State], n: int, extras: int, dtype: type[np.floating]
+) -> dict[str, np.ndarray]:
+    """The batch layout both domains share: rows padded to ``n`` cubes and ``n + extras``
+    candidates (each row's goals first, then its other candidates from index ``n``), so that
+    one output index means the same kind of token in every row. Coordinates and ``tol`` in
+    ``dtype`` (the grid's float32; the continuous domain's float64, for exact comparisons)."""
+    bsz, m = len(specs), n + extras
+    pos = np.full((bsz, n, 2), np.nan, dtype=dtype)
+    goal = np.full((bsz, n, 2), np.nan, dtype=dtype)
+    cand = np.full((bsz, m, 2), np.nan, dtype=dtype)
     held = np.zeros((bsz, n), dtype=np.float32)
     cube_valid = np.zeros((bsz, n), dtype=bool)
     cand_valid = np.zeros((bsz, m), dtype=bool)
-    buffer = np.zeros((bsz, 2), dtype=np.float32)
-    tol = np.zeros(bsz, dtype=np.float32)
+    buffer = np.zeros((bsz, 2), dtype=dtype)
+    tol = np.zeros(bsz, dtype=dtype)
     for b, (s, st) in enumerate(zip(specs, states, strict=True)):
         k = s.n_cubes
         p, h = positions_of(st)
         pos[b, :k], held[b, :k], goal[b, :k] = p, h, s.goal
         cube_valid[b, :k] = True
-        cand[b, :k], cand[b, n:] = s.cand[:k], s.cand[k:]
-        cand_valid[b, :k], cand_valid[b, n:] = s.cand_valid[:k], s.cand_valid[k:]
+        e = len(s.cand) - k
+        cand[b, :k], cand[b, n : n + e] = s.cand[:k], s.cand[k:]
+        cand_valid[b, :k], cand_valid[b, n : n + e] = s.cand_valid[:k], s.cand_valid[k:]
         buffer[b], tol[b] = s.buffer, s.tol
     return {
         "pos": pos,
@@ -284,6 +287,19 @@ def pack(specs: Sequence[Spec], states: Sequence[State], n: int) -> dict[str, np
         "cand_valid": cand_valid,
         "tol": tol,
     }
+
+
+def pad_labels(rows: Sequence[tuple[int, np.ndarray]], n: int, extras: int) -> np.ndarray:
+    """(B, 2 n + 1 + extras) label masks in :func:`pad_rows`'s layout from ``(cubes, mask)``
+    rows in each row's own layout ``[Pick 0..k-1, Done, goals 0..k-1, other candidates]``
+    (the inverse of :func:`output_index`)."""
+    label = np.zeros((len(rows), 2 * n + 1 + extras), dtype=bool)
+    for b, (k, lab) in enumerate(rows):
+        label[b, :k] = lab[:k]
+        label[b, n] = lab[k]
+        label[b, n + 1 : n + 1 + k] = lab[k + 1 : 2 * k + 1]
+        label[b, 2 * n + 1 : 2 * n + 1 + len(lab) - (2 * k + 1)] = lab[2 * k + 1 :]
+    return label
 
 
 def output_index(n_padded: int, n_cubes: int, index: int) -> int:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplanner.data.rearrange import OFFSETS, Spec, positions_of
+from neuroplanner.data.rearrange import OFFSETS, Spec, pad_labels, pad_rows, positions_of
 from neuroplanner.world.domain import Domain, Pos, State, Task
 from neuroplanner.world.rearrange import TOLERANCE, optimal_actions, random_task
 
@@ -231,46 +231,13 @@ def cpack(specs: Sequence[Spec], states: Sequence[State], n: int) -> dict[str, n
     """Network inputs for a batch of continuous (spec, state) rows padded to ``n`` cubes.
     Coordinates stay float64 so that the model's comparisons are the environment's exactly."""
     extras = max(len(s.cand) - s.n_cubes for s in specs)  # buffer, neighbours, lattice
-    bsz, m = len(specs), n + extras
-    pos = np.full((bsz, n, 2), np.nan)
-    goal = np.full((bsz, n, 2), np.nan)
-    cand = np.full((bsz, m, 2), np.nan)
-    held = np.zeros((bsz, n), dtype=np.float32)
-    cube_valid = np.zeros((bsz, n), dtype=bool)
-    cand_valid = np.zeros((bsz, m), dtype=bool)
-    buffer = np.zeros((bsz, 2))
-    tol = np.zeros(bsz)
-    for b, (s, st) in enumerate(zip(specs, states, strict=True)):
-        k = s.n_cubes
-        p, h = positions_of(st)
-        pos[b, :k], held[b, :k], goal[b, :k] = p, h, s.goal
-        cube_valid[b, :k] = True
-        e = len(s.cand) - k
-        cand[b, :k], cand[b, n : n + e] = s.cand[:k], s.cand[k:]
-        cand_valid[b, :k], cand_valid[b, n : n + e] = s.cand_valid[:k], s.cand_valid[k:]
-        buffer[b], tol[b] = s.buffer, s.tol
-    return {
-        "pos": pos,
-        "held": held,
-        "goal": goal,
-        "buffer": buffer,
-        "cand": cand,
-        "cube_valid": cube_valid,
-        "cand_valid": cand_valid,
-        "tol": tol,
-    }
+    return pad_rows(specs, states, n, extras, np.float64)
 
 
 def ccollate(examples: Sequence[CExample]) -> dict[str, np.ndarray]:
     """Pad continuous examples (any N) to one batch: :func:`cpack` plus ``label``."""
     n = max(e.task.n_cubes for e in examples)
     out = cpack([e.spec for e in examples], [e.state for e in examples], n)
-    label = np.zeros((len(examples), n + 1 + out["cand"].shape[1]), dtype=bool)
-    for b, e in enumerate(examples):
-        k, extras = e.task.n_cubes, len(e.spec.cand) - e.task.n_cubes
-        label[b, :k] = e.label[:k]
-        label[b, n] = e.label[k]
-        label[b, n + 1 : n + 1 + k] = e.label[k + 1 : 2 * k + 1]
-        label[b, 2 * n + 1 : 2 * n + 1 + extras] = e.label[2 * k + 1 :]
-    out["label"] = label
+    extras = out["cand"].shape[1] - n
+    out["label"] = pad_labels([(e.task.n_cubes, e.label) for e in examples], n, extras)
     return out
