@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -53,6 +54,7 @@ Net = RearrangeNet | FlatNet | ContinuousNet
 TrainConfig = RearrangeConfig  # the name this module has always used
 Policy = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
 """A batched decision rule: rows of (task, spec, state) -> one action each."""
+E = TypeVar("E")  # a labelled decision of either domain (Example, CExample)
 
 
 def make_net(cfg: TrainConfig) -> Net:
@@ -191,10 +193,18 @@ def _visited(
     cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
 ) -> list[Example]:
     """Every state ``policy`` visits on ``tasks`` with failures p ~ U[0, p_max], labelled."""
+    return [example(domain, t, s) for t, s in visited(cfg, domain, policy, tasks, rng)]
+
+
+def visited(
+    cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
+) -> list[tuple[Task, State]]:
+    """Every (task, state) ``policy`` visits on ``tasks`` with failures p ~ U[0, p_max], in
+    order: both domains' DAgger data, each labelling the states its own way afterwards."""
     p = rng.uniform(0.0, cfg.p_max, size=len(tasks))
     rngs = [np.random.default_rng(int(s)) for s in rng.integers(0, 2**63 - 1, size=len(tasks))]
     eps = rollout(domain, policy, tasks, p.tolist(), rngs, keep_states=True)
-    return [example(domain, ep.task, s) for ep in eps for s in ep.states]
+    return [(ep.task, s) for ep in eps for s in ep.states]
 
 
 def tensors_of(cfg: TrainConfig, domain: Domain, data: Sequence[Example]) -> dict:
@@ -258,35 +268,55 @@ def train(
         from neuroplanner.training.rearrange_continuous import train as train_continuous
 
         return train_continuous(cfg, log, data)
+    domain = Domain(cfg.grid)
+
+    def initial(rng: np.random.Generator) -> list[Example]:
+        return initial_data(cfg, domain, rng) if data is None else list(data)
+
+    def dagger_round(net: Net, rng: np.random.Generator) -> list[Example]:
+        tasks = _tasks(cfg, domain, rng, cfg.dagger_episodes)
+        return _visited(cfg, domain, policy_of(net), tasks, rng)
+
+    return dagger(cfg, log, initial, dagger_round, lambda ex: tensors_of(cfg, domain, ex))
+
+
+def dagger(
+    cfg: TrainConfig,
+    log: Callable[[str], None],
+    initial: Callable[[np.random.Generator], list[E]],
+    dagger_round: Callable[[Net, np.random.Generator], list[E]],
+    tensors: Callable[[Sequence[E]], dict],
+    record: dict | None = None,
+) -> tuple[Net, dict]:
+    """The recipe both domains train by, in one place so that they cannot drift apart: seed
+    torch, numpy and the batch generator from ``cfg.seed``, fit on the ``initial`` decisions,
+    then ``cfg.dagger_rounds`` times add the labelled states of a ``dagger_round`` of the
+    learner's own episodes and fit on everything. ``record`` opens the training record."""
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
-    domain = Domain(cfg.grid)
     t0, c0 = time.perf_counter(), time.process_time()
     net = make_net(cfg)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    examples = initial_data(cfg, domain, rng) if data is None else list(data)
+    examples = initial(rng)
     log(f"data: {len(examples)} decisions ({time.perf_counter() - t0:.1f} s)")
-    record: dict = {"phases": []}
-    loss = fit(net, tensors_of(cfg, domain, examples), cfg, cfg.steps, gen, opt)
-    record["phases"].append({"decisions": len(examples), "loss": loss})
+    rec: dict = {"phases": [], **(record or {})}
+    loss = fit(net, tensors(examples), cfg, cfg.steps, gen, opt)
+    rec["phases"].append({"decisions": len(examples), "loss": loss})
     log(f"phase 0: loss {loss:.4f} ({time.perf_counter() - t0:.1f} s)")
     for r in range(cfg.dagger_rounds):
-        tasks = _tasks(cfg, domain, rng, cfg.dagger_episodes)
-        new = _visited(cfg, domain, policy_of(net), tasks, rng)
+        new = dagger_round(net, rng)
         examples += new
-        loss = fit(net, tensors_of(cfg, domain, examples), cfg, cfg.steps, gen, opt)
-        record["phases"].append(
-            {"dagger_states": len(new), "decisions": len(examples), "loss": loss}
-        )
+        loss = fit(net, tensors(examples), cfg, cfg.steps, gen, opt)
+        rec["phases"].append({"dagger_states": len(new), "decisions": len(examples), "loss": loss})
         log(
             f"dagger {r + 1}: +{len(new)} states, loss {loss:.4f} "
             f"({time.perf_counter() - t0:.1f} s)"
         )
-    record["train_seconds"] = round(time.perf_counter() - t0, 1)
-    record["cpu_seconds"] = round(time.process_time() - c0, 1)  # wall time varies with load
-    return net, record
+    rec["train_seconds"] = round(time.perf_counter() - t0, 1)
+    rec["cpu_seconds"] = round(time.process_time() - c0, 1)  # wall time varies with load
+    return net, rec
 
 
 # --- checkpoints -------------------------------------------------------------------------------

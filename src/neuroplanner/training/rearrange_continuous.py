@@ -13,7 +13,6 @@ rebuilds the shipped model.
 from __future__ import annotations
 
 import argparse
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -31,14 +30,15 @@ from neuroplanner.data.rearrange_continuous import (
     train_task,
 )
 from neuroplanner.networks.relational import first_best
-from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNet
+from neuroplanner.networks.relational_continuous import ContinuousNet
 from neuroplanner.training.rearrange import (
+    Net,
     Policy,
     TrainConfig,
+    dagger,
     expert_policy,
-    fit,
-    rollout,
     train_to,
+    visited,
 )
 from neuroplanner.world.domain import Action, Domain, State, Task
 
@@ -47,10 +47,6 @@ CHUNK = 128  # rows per torch call when deciding
 
 def domain_of(cfg: TrainConfig) -> Domain:
     return Domain(cfg.grid, continuous=True)
-
-
-def make_net(cfg: TrainConfig) -> ContinuousNet:
-    return ContinuousNet(ContConfig(hidden=cfg.hidden))
 
 
 def decide(net: ContinuousNet, specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
@@ -85,10 +81,7 @@ def _tasks(cfg: TrainConfig, domain: Domain, rng: np.random.Generator, k: int) -
 def _visited(
     cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
 ) -> list[CExample]:
-    p = rng.uniform(0.0, cfg.p_max, size=len(tasks))
-    rngs = [np.random.default_rng(int(s)) for s in rng.integers(0, 2**63 - 1, size=len(tasks))]
-    eps = rollout(domain, policy, tasks, p.tolist(), rngs, keep_states=True)
-    return [cexample(domain, ep.task, s, rng) for ep in eps for s in ep.states]
+    return [cexample(domain, t, s, rng) for t, s in visited(cfg, domain, policy, tasks, rng)]
 
 
 def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> list[CExample]:
@@ -107,41 +100,23 @@ def tensors_of(data: Sequence[CExample]) -> dict:
 
 def train(
     cfg: TrainConfig, log: Callable[[str], None] = print, data: Sequence[object] | None = None
-) -> tuple[ContinuousNet, dict]:
+) -> tuple[Net, dict]:
     """Train the continuous design from scratch; the net and a record of what was done."""
     if data is not None:
         from neuroplanner.errors import NeuroplannerError
 
         raise NeuroplannerError("--data holds grid decisions; the continuous design draws its own")
-    torch.set_num_threads(1)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)
     domain = domain_of(cfg)
-    t0, c0 = time.perf_counter(), time.process_time()
-    net = make_net(cfg)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    examples = initial_data(cfg, domain, rng)
-    log(f"data: {len(examples)} decisions ({time.perf_counter() - t0:.1f} s)")
-    record: dict = {"phases": [], "domain": "continuous"}
-    loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)
-    record["phases"].append({"decisions": len(examples), "loss": loss})
-    log(f"phase 0: loss {loss:.4f} ({time.perf_counter() - t0:.1f} s)")
-    for r in range(cfg.dagger_rounds):
+
+    def initial(rng: np.random.Generator) -> list[CExample]:
+        return initial_data(cfg, domain, rng)
+
+    def dagger_round(net: Net, rng: np.random.Generator) -> list[CExample]:
+        assert isinstance(net, ContinuousNet)
         tasks = _tasks(cfg, domain, rng, cfg.dagger_episodes)
-        new = _visited(cfg, domain, policy_of(net, domain), tasks, rng)
-        examples += new
-        loss = fit(net, tensors_of(examples), cfg, cfg.steps, gen, opt)
-        record["phases"].append(
-            {"dagger_states": len(new), "decisions": len(examples), "loss": loss}
-        )
-        log(
-            f"dagger {r + 1}: +{len(new)} states, loss {loss:.4f} "
-            f"({time.perf_counter() - t0:.1f} s)"
-        )
-    record["train_seconds"] = round(time.perf_counter() - t0, 1)
-    record["cpu_seconds"] = round(time.process_time() - c0, 1)
-    return net, record
+        return _visited(cfg, domain, policy_of(net, domain), tasks, rng)
+
+    return dagger(cfg, log, initial, dagger_round, tensors_of, {"domain": "continuous"})
 
 
 def main(argv: Sequence[str] | None = None) -> None:
