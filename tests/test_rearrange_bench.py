@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 import torch
 
+from neuroplanner.data.rearrange import candidate_cells
 from neuroplanner.evaluation import rearrange as R
 from neuroplanner.networks.relational import NumpyRelational, RearrangeNet, RelConfig, first_best
-from neuroplanner.networks.relational_table import SignatureTable, candidates
+from neuroplanner.networks.relational_table import SignatureTable
 from neuroplanner.online.crowded import crowded_place
 from neuroplanner.online.rearrange import RearrangePlanner, load_rearrange_planner
 
@@ -45,7 +46,9 @@ def test_signature_table_gives_the_networks_logits(n, g):
         got, cand2 = SignatureTable(fast).grid_logits(st.pos, st.held, tasks.goal, tasks.buffer, g)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
         assert (first_best(got) == first_best(want)).all()
-        assert (cand == cand2).all() and (candidates(tasks.goal, tasks.buffer, g) == cand).all()
+        assert (cand == cand2).all() and (
+            candidate_cells(tasks.goal, tasks.buffer, g) == cand
+        ).all()
 
 
 def _scalar(planner: RearrangePlanner) -> R.RowPolicy:
@@ -100,7 +103,7 @@ def test_shipped_planner_is_optimal_in_every_crowded_state(n, g):
 def test_crowded_place_only_where_no_candidate_can_take_the_held_cube():
     g = 8
     tasks, st = _states(60, g, 3000, 7)
-    cand = candidates(tasks.goal, tasks.buffer, g)
+    cand = candidate_cells(tasks.goal, tasks.buffer, g)
     got = crowded_place(tasks.goal, tasks.buffer, st.pos, st.held, cand, g)
     occ = R.occupancy(st.pos, g * g)
     for e in range(tasks.episodes):

@@ -69,6 +69,18 @@ def spec_of(domain: Domain, task: Task) -> Spec:
     return Spec(goal, buffer, cand, valid, tolerance(domain))
 
 
+def candidate_cells(goal: np.ndarray, buffer: np.ndarray, grid: int) -> np.ndarray:
+    """:func:`spec_of`'s candidates for ``E`` grid episodes at once, as integer cells
+    ``x * grid + y`` (the numpy planners' layout): (E, N + N_EXTRA) from ``goal`` (E, N) and
+    ``buffer`` (E,), -1 where a neighbour of the buffer is off the table."""
+    off = np.asarray(OFFSETS, dtype=np.int64)
+    bx, by = buffer // grid, buffer % grid
+    nx, ny = bx[:, None] + off[None, :, 0], by[:, None] + off[None, :, 1]
+    ok = (nx >= 0) & (nx < grid) & (ny >= 0) & (ny < grid)
+    near_ = np.where(ok, nx * grid + ny, -1)
+    return np.concatenate([goal, buffer[:, None], near_], 1)
+
+
 def positions_of(state: State) -> tuple[np.ndarray, np.ndarray]:
     """(N, 2) cube positions with NaN for the held cube, and (N,) held flags."""
     pos = np.array(

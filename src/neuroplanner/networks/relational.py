@@ -33,12 +33,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
 from torch import nn
 
-from neuroplanner.data.rearrange import OFFSETS
+from neuroplanner.data.rearrange import candidate_cells
 from neuroplanner.errors import NeuroplannerError
 
 DESIGNS = ("relational", "deepset")
@@ -223,20 +224,40 @@ def first_best(logits: np.ndarray) -> np.ndarray:
 
 
 # --- numpy inference ---------------------------------------------------------------------------
-class NumpyRelational:
+class Heads(Protocol):
+    """The modules every relational design has: ``phi`` per pair kind, a scorer per token
+    kind, and Done's score of the hand bit (:class:`RearrangeNet`, ``ContinuousNet``)."""
+
+    phi_cube: nn.Sequential
+    phi_cand: nn.Sequential
+    cube: nn.Sequential
+    cell: nn.Sequential
+    done: nn.Linear
+
+
+class NumpyHeads:
+    """What the numpy twins of the relational designs share: ``phi`` sees only a few bits, so
+    it is evaluated once per code as a table (float64, like the rest of the numpy path); the
+    token scorers as numpy MLPs; Done's affine score of the hand bit."""
+
+    def __init__(self, net: Heads, cube_codes: torch.Tensor, cand_codes: torch.Tensor) -> None:
+        with torch.no_grad():
+            self.t_cube = net.phi_cube(cube_codes).double().numpy()  # (codes, H)
+            self.t_cand = net.phi_cand(cand_codes).double().numpy()
+        self.cube = _np_mlp(net.cube)
+        self.cell = _np_mlp(net.cell)
+        self.done_w = float(net.done.weight.detach()[0, 0])
+        self.done_b = float(net.done.bias.detach()[0])
+
+
+class NumpyRelational(NumpyHeads):
     """The relational design in numpy for fast batch-1 decisions (a test holds it equal to
     :class:`RearrangeNet`). ``phi`` is precomputed as two 8-row tables."""
 
     def __init__(self, net: RearrangeNet) -> None:
         if net.cfg.design != "relational":
             raise NeuroplannerError("the numpy path implements the relational design only")
-        with torch.no_grad():
-            self.t_cube = net.phi_cube(CODES).double().numpy()  # (8, H)
-            self.t_cand = net.phi_cand(CODES).double().numpy()
-        self.cube = _np_mlp(net.cube)
-        self.cell = _np_mlp(net.cell)
-        self.done_w = float(net.done.weight.detach()[0, 0])
-        self.done_b = float(net.done.bias.detach()[0])
+        super().__init__(net, CODES, CODES)
 
     def logits(
         self,
@@ -249,20 +270,8 @@ class NumpyRelational:
         tol: float,
     ) -> np.ndarray:
         """One episode's logits ``[Pick 0..N-1, Done, Place cand 0..M-1]`` (N, M from input),
-        positions as coordinates (any domain; the grid has the faster :meth:`grid_logits`)."""
-        return self.dense(pos, held, goal, buffer, cand, cand_valid, tol)
-
-    def dense(
-        self,
-        pos: np.ndarray,
-        held: np.ndarray,
-        goal: np.ndarray,
-        buffer: np.ndarray,
-        cand: np.ndarray,
-        cand_valid: np.ndarray,
-        tol: float,
-    ) -> np.ndarray:
-        """:meth:`logits` by comparing every pair: O(N^2), any domain."""
+        positions as coordinates, by comparing every pair: O(N^2), any domain (the grid has
+        the faster :meth:`grid_logits`)."""
         n = len(pos)
         with np.errstate(invalid="ignore"):
             d = np.abs(goal[:, None, :] - pos[None, :, :]) < tol  # (N, N, 2)
@@ -288,6 +297,8 @@ class NumpyRelational:
         cell = np.where(cand_valid, cell, NEG)
         return np.concatenate([pick, [self.done_w * empty + self.done_b], cell])
 
+    dense = logits  # the O(N^2) path by name, which :meth:`grid_logits` is held to
+
     def grid_logits(
         self, pos: np.ndarray, held: np.ndarray, goal: np.ndarray, buffer: np.ndarray, grid: int
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -302,7 +313,7 @@ class NumpyRelational:
         sorted lookup of (episode, cell) ids: O(E N log(E N)), where :meth:`dense` is O(N^2).
         """
         e, n = pos.shape
-        cand = _candidates(goal, buffer, grid)  # (E, M)
+        cand = candidate_cells(goal, buffer, grid)  # (E, M)
         rows = np.arange(e)[:, None] * grid * grid
         pid = np.where(pos >= 0, pos + rows, -1)
         gid = goal + rows
@@ -352,17 +363,6 @@ class NumpyRelational:
         for c in codes:
             m = np.maximum(m, self.t_cand[c])
         return float(self.cell(np.concatenate([own, m])[None])[0, 0])
-
-
-def _candidates(goal: np.ndarray, buffer: np.ndarray, grid: int) -> np.ndarray:
-    """(E, N + N_EXTRA) candidate cells as in ``data.rearrange.spec_of``: goals, the buffer,
-    its neighbours (offsets OFFSETS); -1 where a neighbour is off the table."""
-    off = np.asarray(OFFSETS, dtype=np.int64)
-    bx, by = buffer // grid, buffer % grid
-    nx, ny = bx[:, None] + off[None, :, 0], by[:, None] + off[None, :, 1]
-    ok = (nx >= 0) & (nx < grid) & (ny >= 0) & (ny < grid)
-    near_ = np.where(ok, nx * grid + ny, -1)
-    return np.concatenate([goal, buffer[:, None], near_], 1)
 
 
 def _lookup(keys: np.ndarray, query: np.ndarray) -> np.ndarray:

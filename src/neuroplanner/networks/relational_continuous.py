@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks.relational import NEG, _mlp, _np_mlp
+from neuroplanner.networks.relational import NEG, NumpyHeads, _mlp
 from neuroplanner.world.rearrange import TOLERANCE
 
 DESIGN = "continuous"
@@ -70,6 +70,9 @@ def _within(a: torch.Tensor, b: torch.Tensor, tol: torch.Tensor) -> torch.Tensor
 class ContinuousNet(nn.Module):
     """``forward(batch) -> (logits, loss)`` on :func:`~neuroplanner.data.rearrange_continuous.
     cpack` arrays (coordinates float64, ``tol`` the cell width)."""
+
+    cube_codes: torch.Tensor  # every pair code's bits (buffers, rebuilt, not saved)
+    cand_codes: torch.Tensor
 
     def __init__(self, cfg: ContConfig) -> None:
         super().__init__()
@@ -151,17 +154,12 @@ def _pool(code: torch.Tensor, ok: torch.Tensor, table: torch.Tensor) -> torch.Te
 
 
 # --- numpy inference ---------------------------------------------------------------------------
-class NumpyContinuous:
-    """:class:`ContinuousNet` in numpy for batch-1 decisions (a test holds them equal)."""
+class NumpyContinuous(NumpyHeads):
+    """:class:`ContinuousNet` in numpy for batch-1 decisions (a test holds them equal);
+    ``phi`` as a 16-row (cube pairs) and a 32-row (candidate pairs) table."""
 
     def __init__(self, net: ContinuousNet) -> None:
-        with torch.no_grad():
-            self.t_cube = net.phi_cube(net.cube_codes).double().numpy()  # (16, H)
-            self.t_cand = net.phi_cand(net.cand_codes).double().numpy()  # (32, H)
-        self.cube = _np_mlp(net.cube)
-        self.cell = _np_mlp(net.cell)
-        self.done_w = float(net.done.weight.detach()[0, 0])
-        self.done_b = float(net.done.bias.detach()[0])
+        super().__init__(net, net.cube_codes, net.cand_codes)
         self._mlps: tuple[Callable[[np.ndarray], np.ndarray], ...] = (self.cube, self.cell)
 
     def logits(

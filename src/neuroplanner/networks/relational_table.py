@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from neuroplanner.data.rearrange import OFFSETS
+from neuroplanner.data.rearrange import candidate_cells
 from neuroplanner.networks.relational import NEG, NumpyRelational
 
 _MASKS = 256  # bit c set when pair code c (1..7) is present
@@ -87,7 +87,7 @@ class SignatureTable:
         own = (idx == h) * 1 + (pos == goal) * 2 + (pos == buffer[:, None]) * 4 + empty[:, None] * 8
         pick = self.cube[own * _MASKS + mask]
         # candidate cells: j standing on c, j whose goal c is, the held cube
-        cand = candidates(goal, buffer, grid)
+        cand = candidate_cells(goal, buffer, grid)
         valid = cand >= 0
         cc = np.where(valid, cand, cells)
         ca, cb = occ[r, cc], own_ext[r, cc]
@@ -117,14 +117,3 @@ def goal_owner(goal: np.ndarray, grid: int) -> np.ndarray:
     out = np.full((e, grid * grid), -1, np.int64)
     out[np.arange(e)[:, None], goal] = np.arange(n)[None]
     return out
-
-
-def candidates(goal: np.ndarray, buffer: np.ndarray, grid: int) -> np.ndarray:
-    """(E, N + 25) candidate cells as in ``data.rearrange.spec_of``: goals, the buffer, its
-    neighbours (offsets OFFSETS); -1 where a neighbour is off the table."""
-    off = np.asarray(OFFSETS, dtype=np.int64)
-    bx, by = buffer // grid, buffer % grid
-    nx, ny = bx[:, None] + off[None, :, 0], by[:, None] + off[None, :, 1]
-    ok = (nx >= 0) & (nx < grid) & (ny >= 0) & (ny < grid)
-    near_ = np.where(ok, nx * grid + ny, -1)
-    return np.concatenate([goal, buffer[:, None], near_], 1)
