@@ -136,17 +136,7 @@ def _condition_rows(plan: Plan, cond: R.Condition, only: str | None = None) -> l
                 rows += R.build_table([ent], [cond])
             except Exception as e:
                 rows.append(
-                    {
-                        "planner": ent.name,
-                        "condition": cond.name,
-                        "task": cond.task,
-                        "n_cubes": cond.n_cubes,
-                        "grid": cond.grid,
-                        "p": cond.p,
-                        "q": cond.q,
-                        "skipped": True,
-                        "error": f"{type(e).__name__}: {e}",
-                    }
+                    {**cond.row(ent.name), "skipped": True, "error": f"{type(e).__name__}: {e}"}
                 )
     print(f"[{os.getpid()}] {cond.name} {only or ''}: done", file=sys.stderr, flush=True)
     return rows

@@ -41,7 +41,7 @@ from neuroplanner.world.domain import (
     place,
     random_swap_task,
 )
-from neuroplanner.world.rearrange import random_task
+from neuroplanner.world.rearrange import random_task, step_budget
 
 PICK, PLACE, STOP = int(Primitive.PICK), int(Primitive.PLACE), int(Primitive.DONE)
 EVAL_SEED = 7_000_000  # episode e of a condition is seeded EVAL_SEED + e: far from training seeds
@@ -577,6 +577,16 @@ def _kth_true(mask: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 # --- the closed loop --------------------------------------------------------------------------
+def check_condition(n_cubes: int, p: float, q: float, episodes: int) -> None:
+    """What a cell of any rearrangement table (grid or continuous) must hold, as user errors."""
+    if not 0.0 <= p < 1.0 or not 0.0 <= q < 1.0:
+        raise NeuroplannerError(f"p {p} and q {q} must lie in [0, 1)")
+    if n_cubes < 1:
+        raise NeuroplannerError(f"a rearrangement needs at least one cube, got {n_cubes}")
+    if episodes < 1:
+        raise NeuroplannerError(f"episodes must be at least 1, got {episodes}")
+
+
 @dataclass(frozen=True)
 class Condition:
     """One cell of the table: N cubes on a G x G grid, failure p, disturbance q, episodes."""
@@ -590,12 +600,7 @@ class Condition:
     task: str = "rearrange"
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.p < 1.0 or not 0.0 <= self.q < 1.0:
-            raise NeuroplannerError(f"p {self.p} and q {self.q} must lie in [0, 1)")
-        if self.n_cubes < 1:
-            raise NeuroplannerError(f"a rearrangement needs at least one cube, got {self.n_cubes}")
-        if self.episodes < 1:
-            raise NeuroplannerError(f"episodes must be at least 1, got {self.episodes}")
+        check_condition(self.n_cubes, self.p, self.q, self.episodes)
         if self.n_cubes > self.grid**2 - 1:
             raise NeuroplannerError(
                 f"{self.n_cubes} cubes do not fit a {self.grid}x{self.grid} grid with a buffer"
@@ -603,12 +608,26 @@ class Condition:
 
     @property
     def budget(self) -> int:
-        return 20 * self.n_cubes + 100
+        return step_budget(self.n_cubes)
 
     @property
     def name(self) -> str:
         base = "swap" if self.task == "swap" else f"N={self.n_cubes} G={self.grid}"
         return f"{base} p={self.p} q={self.q}"
+
+    def row(self, planner: str) -> dict[str, Any]:
+        """The columns that open every table row of ``planner`` on this condition (a run's,
+        a skipped one's, a failed one's alike)."""
+        return {
+            "planner": planner,
+            "condition": self.name,
+            "task": self.task,
+            "n_cubes": self.n_cubes,
+            "grid": self.grid,
+            "p": self.p,
+            "q": self.q,
+            "budget": self.budget,
+        }
 
 
 @dataclass
@@ -910,16 +929,7 @@ def build_table(
     for cond in conditions:
         experts: dict[int, Episodes] = {}
         for ent in entries:
-            row = {
-                "planner": ent.name,
-                "condition": cond.name,
-                "task": cond.task,
-                "n_cubes": cond.n_cubes,
-                "grid": cond.grid,
-                "p": cond.p,
-                "q": cond.q,
-                "budget": cond.budget,
-            }
+            row = cond.row(ent.name)
             pol = None if ent.max_cubes and cond.n_cubes > ent.max_cubes else ent.make(cond)
             if pol is None:
                 if not ent.hide_skipped:

@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.rearrange import check_condition
 from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.world.domain import Action, Primitive, State, Task
-from neuroplanner.world.rearrange import is_optimal
+from neuroplanner.world.rearrange import is_optimal, step_budget
 from neuroplanner.world.rearrange_env import (
     Episode,
     ExpertPolicy,
@@ -54,16 +55,11 @@ class CCondition:
     seed: int = EVAL_SEED
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.p < 1.0 or not 0.0 <= self.q < 1.0:
-            raise NeuroplannerError(f"p {self.p} and q {self.q} must lie in [0, 1)")
-        if self.n_cubes < 1:
-            raise NeuroplannerError(f"a rearrangement needs at least one cube, got {self.n_cubes}")
-        if self.episodes < 1:
-            raise NeuroplannerError(f"episodes must be at least 1, got {self.episodes}")
+        check_condition(self.n_cubes, self.p, self.q, self.episodes)
 
     @property
     def budget(self) -> int:
-        return 20 * self.n_cubes + 100
+        return step_budget(self.n_cubes)
 
     @property
     def name(self) -> str:

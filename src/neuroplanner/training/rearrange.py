@@ -47,7 +47,13 @@ from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNe
 from neuroplanner.training.checkpoint import shipped
 from neuroplanner.training.rearrange_config import RearrangeConfig
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
-from neuroplanner.world.rearrange import Disturbance, expert_action, random_task, solved
+from neuroplanner.world.rearrange import (
+    Disturbance,
+    expert_action,
+    random_task,
+    solved,
+    step_budget,
+)
 
 WEIGHTS, CONFIG = "weights.safetensors", "config.json"
 Net = RearrangeNet | FlatNet | ContinuousNet
@@ -146,7 +152,7 @@ def rollout(
     eps = [Episode(t) for t in tasks]
     specs = [spec_of(domain, t) for t in tasks]
     states = [t.initial_state for t in tasks]
-    limits = [budget if budget is not None else 20 * t.n_cubes + 100 for t in tasks]
+    limits = [budget if budget is not None else step_budget(t.n_cubes) for t in tasks]
     ps = [float(p)] * len(tasks) if isinstance(p, float | int) else [float(v) for v in p]
     live = list(range(len(tasks)))
     while live:

@@ -42,6 +42,12 @@ from neuroplanner.world.domain import DONE, Action, Domain, Pos, State, Task, pi
 TOLERANCE = 0.25  # continuous domain: on its goal within a quarter cell width (Chebyshev)
 
 
+def step_budget(n_cubes: int) -> int:
+    """The step budget of a rearrangement episode, ``20 N + 100`` (issue 10): room for the
+    ~2 N primitives of a plan, many times over under failures, yet bounded for a stuck planner."""
+    return 20 * n_cubes + 100
+
+
 # --- tasks and states ------------------------------------------------------------------------
 def random_task(domain: Domain, n_cubes: int, rng: np.random.Generator) -> Task:
     """Uniform random start and goal arrangements of ``n_cubes`` plus a buffer free in both.

@@ -43,6 +43,7 @@ from neuroplanner.world.rearrange import (
     optimal_cost,
     random_task,
     solved,
+    step_budget,
 )
 
 ENV_ID = "neuroplanner/Rearrange-v0"
@@ -85,7 +86,7 @@ class RearrangeEnv(gym.Env):
         self.n_cubes = cubes
         self.default_failures = FailureModel(p)
         self.default_disturbance = Disturbance(q)
-        self.max_steps = max_steps if max_steps is not None else 20 * cubes + 100
+        self.max_steps = max_steps if max_steps is not None else step_budget(cubes)
         if self.max_steps < 1:
             raise NeuroplannerError(f"step budget must be at least 1, got {self.max_steps}")
         self.render_mode = render_mode
