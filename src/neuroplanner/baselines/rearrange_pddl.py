@@ -15,7 +15,6 @@ Every pick and place costs 1, so the optimal plan length is the optimal number o
 from __future__ import annotations
 
 import contextlib
-import logging
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -23,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from neuroplanner.baselines.pddl import DOMAIN_PDDL, cell_name
+from neuroplanner.baselines.pddl import cell_name, parse_action, pyperplan_solve, write_problem
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import DONE, Action, Domain, State, Task, cube_name, pick, place
+from neuroplanner.world.domain import DONE, Action, Domain, State, Task, cube_name
 
 
 def problem_pddl(domain: Domain, task: Task, state: State, name: str = "rearrange") -> str:
@@ -45,51 +44,13 @@ def problem_pddl(domain: Domain, task: Task, state: State, name: str = "rearrang
     )
 
 
-def parse_action(text: str, n_cubes: int) -> Action:
-    """``pick b c1_2`` / ``(place B c3_4)`` / ``pick(b, c1_2)`` -> the world's action."""
-    words = text.replace("(", " ").replace(")", " ").replace(",", " ").split()
-    verb, cube, cell = (w.lower() for w in words[:3])
-    names = {cube_name(i).lower(): i for i in range(n_cubes)}
-    if verb == "pick":
-        return pick(names[cube])
-    x, y = cell[1:].split("_")
-    return place(float(x), float(y))
-
-
 # --- planners ------------------------------------------------------------------------------
-def _write(workdir: Path, domain: Domain, task: Task, state: State) -> tuple[Path, Path]:
-    dom_file, prob_file = workdir / "domain.pddl", workdir / "problem.pddl"
-    if not dom_file.exists():
-        dom_file.write_text(DOMAIN_PDDL)
-    prob_file.write_text(problem_pddl(domain, task, state))
-    return dom_file, prob_file
-
-
 def pyperplan_plan(
     domain: Domain, task: Task, state: State, workdir: Path, optimal: bool = True
 ) -> list[Action]:
     """A plan by pyperplan: A* with LM-cut (optimal) or greedy best-first with h_FF."""
-    try:
-        from pyperplan import grounding
-        from pyperplan.heuristics.lm_cut import LmCutHeuristic
-        from pyperplan.heuristics.relaxation import hFFHeuristic
-        from pyperplan.pddl.parser import Parser
-        from pyperplan.search import astar_search, greedy_best_first_search
-    except ImportError:
-        raise NeuroplannerError(
-            "the pyperplan baseline needs pyperplan: pip install 'neuroplanner[baselines]'"
-        ) from None
-    logging.getLogger().setLevel(logging.WARNING)
-    dom_file, prob_file = _write(workdir, domain, task, state)
-    parser = Parser(str(dom_file), str(prob_file))
-    grounded = grounding.ground(parser.parse_problem(parser.parse_domain()))
-    if optimal:
-        solution = astar_search(grounded, LmCutHeuristic(grounded))
-    else:
-        solution = greedy_best_first_search(grounded, hFFHeuristic(grounded))
-    if solution is None:
-        raise NeuroplannerError("pyperplan found no plan")
-    return [parse_action(op.name, task.n_cubes) for op in solution]
+    names = pyperplan_solve(workdir, problem_pddl(domain, task, state), optimal)
+    return [parse_action(name, task.n_cubes) for name in names]
 
 
 def fd_plan(
@@ -106,7 +67,7 @@ def fd_plan(
             "pip install unified-planning up-fast-downward"
         ) from None
     ups.get_environment().credits_stream = None
-    dom_file, prob_file = _write(workdir, domain, task, state)
+    dom_file, prob_file = write_problem(workdir, problem_pddl(domain, task, state))
     problem = PDDLReader().parse_problem(str(dom_file), str(prob_file))
     name = "fast-downward-opt" if optimal else "fast-downward"
     # Fast Downward's translator writes output.sas into the working directory: run it in ours,

@@ -6,51 +6,17 @@ first action of each fresh plan is executed, so failures are handled by planning
 
 from __future__ import annotations
 
-import logging
 import tempfile
 from pathlib import Path
-from typing import Any
 
-from neuroplanner.baselines.pddl import DOMAIN_PDDL, problem_pddl
-from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import CUBE_NAMES, DONE, Action, Domain, Pos, State, pick, place
-
-
-def _pyperplan() -> tuple[Any, Any, Any, Any]:  # the pyperplan modules we use
-    try:
-        from pyperplan import grounding
-        from pyperplan.heuristics.relaxation import hFFHeuristic
-        from pyperplan.pddl.parser import Parser
-        from pyperplan.search import greedy_best_first_search
-    except ImportError:
-        raise NeuroplannerError(
-            "the pyperplan baseline needs pyperplan: pip install 'neuroplanner[baselines]'"
-        ) from None
-    logging.getLogger().setLevel(logging.WARNING)
-    return Parser, grounding, greedy_best_first_search, hFFHeuristic
+from neuroplanner.baselines.pddl import parse_action, problem_pddl, pyperplan_solve
+from neuroplanner.world.domain import DONE, Action, Domain, Pos, State
 
 
 def plan(domain: Domain, state: State, goal: tuple[Pos, ...], workdir: Path) -> list[Action]:
     """A whole plan from ``state`` to ``goal`` (GBFS with h_FF), parsed and grounded afresh."""
-    parser_cls, grounding, gbfs, hff = _pyperplan()
-    dom_file, prob_file = workdir / "domain.pddl", workdir / "problem.pddl"
-    if not dom_file.exists():
-        dom_file.write_text(DOMAIN_PDDL)
-    prob_file.write_text(problem_pddl(domain, state, goal))
-    parser = parser_cls(str(dom_file), str(prob_file))
-    task = grounding.ground(parser.parse_problem(parser.parse_domain()))
-    solution = gbfs(task, hff(task))
-    if solution is None:
-        raise NeuroplannerError("pyperplan found no plan")
-    return [_action(op.name) for op in solution]
-
-
-def _action(name: str) -> Action:
-    verb, cube, cell = name.strip("()").split()
-    if verb == "pick":
-        return pick(CUBE_NAMES.index(cube.upper()))
-    x, y = cell[1:].split("_")
-    return place(float(x), float(y))
+    names = pyperplan_solve(workdir, problem_pddl(domain, state, goal), optimal=False)
+    return [parse_action(name, len(goal)) for name in names]
 
 
 class ReplanPolicy:
