@@ -99,15 +99,25 @@ class CubeSwap(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
         """Options: ``task`` (a :class:`Task`), ``failures`` (a :class:`FailureModel`)."""
+        self._begin(seed, options)
+        self.state = self._task.initial_state
+        return self._obs(first=True), {"solved": False, "failed": False}
+
+    def _begin(self, seed: int | None, options: dict[str, Any] | None) -> dict[str, Any]:
+        """What every swap episode starts with, here and on the Panda: the env seeded, the
+        task (``options["task"]`` or :meth:`_random_task`) and failure model, the counters at
+        zero. Returns the options, for what a subclass reads from them."""
         super().reset(seed=seed)
         options = options or {}
-        self.task = options.get("task") or random_swap_task(self.domain, self.np_random)
+        self.task = options.get("task") or self._random_task()
         self.failures = options.get("failures") or self.default_failures
-        self.state = self.task.initial_state
         self.tracker = AttemptTracker()
         self.t = 0
         self.primitive_failures = 0
-        return self._obs(first=True), {"solved": False, "failed": False}
+        return options
+
+    def _random_task(self) -> Task:
+        return random_swap_task(self.domain, self.np_random)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         act = self.to_action(action)

@@ -99,20 +99,23 @@ class PandaExecutive:
     lost: bool
     _snap: Snapshot | None
     _placed: tuple[float, float] | None
+    log: list[dict[str, Any]]
     render_mode: str | None
 
     def _configure(
         self,
         grid: int,
+        cubes: int,
         scene: SceneConfig | None,
         motion: MotionConfig | None,
         perturb: PerturbConfig | None,
         obstacles: int,
         tidy: bool,
         tidy_rounds: int,
-    ) -> SceneConfig:
+    ) -> None:
         """Check and keep the scene, motion, perturbation and tidy settings of a host env
-        (``obstacles``: how many the task asks for, a fixed one included)."""
+        (``obstacles``: how many the task asks for, a fixed one included), and build the
+        scene and its motion planner for ``cubes`` cubes."""
         cfg = scene or SceneConfig(grid=grid)
         if cfg.grid != grid:
             raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
@@ -121,7 +124,26 @@ class PandaExecutive:
         self.cfg, self.motion = cfg, motion or MotionConfig()
         self.perturb = perturb or PerturbConfig()
         self.tidy, self.tidy_rounds = tidy, tidy_rounds
-        return cfg
+        self.scene = shared_scene(cfg, cubes)
+        self.planner = motion_planner(cfg, cubes, self.motion)
+        self._snap = None
+
+    def _lay_out(self, start: Any) -> None:
+        """Start an episode's scene (the task and obstacles already drawn): the cubes at
+        ``start``, the obstacles, the arm holding above the table with the hand open, the
+        per-episode counters at zero; the state is what perception then sees, as after every
+        primitive, and the scene is saved for the feasibility queries."""
+        self.infeasible_commands = 0
+        self.lost = False
+        self.log = []  # per executed or refused primitive, for statistics
+        self.grip = self.motion.open_width
+        s = self.scene
+        s.layout(start, self.obstacles)
+        Arm(s, self.motion).hold()
+        s.step(5)
+        self.reports = perceive(s)
+        self.state = to_state(self.reports)
+        self._save()
 
     def _log_entry(self, act: Any, info: dict[str, Any]) -> dict[str, Any]:
         """One primitive for the statistics: its perturbation, outcome, refusal, and for a
@@ -366,37 +388,19 @@ class PandaSwap(PandaExecutive, CubeSwap):
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
         super().__init__(grid, False, p, max_steps, None, strict)
         self.render_mode = render_mode
-        cfg = self._configure(
-            grid, scene, motion, perturb, obstacles + obstacle_on_temp, tidy, tidy_rounds
-        )
         self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
-        self.scene: Scene = shared_scene(cfg, 2)
-        self.planner = motion_planner(cfg, 2, self.motion)
-        self._snap: Snapshot | None = None
+        self._configure(
+            grid, 2, scene, motion, perturb, obstacles + obstacle_on_temp, tidy, tidy_rounds
+        )
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
         """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells)."""
-        super(CubeSwap, self).reset(seed=seed)
-        options = options or {}
-        self.task = options.get("task") or self._random_task()
-        self.failures = options.get("failures") or self.default_failures
-        self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(self.task))
-        self.tracker = AttemptTracker()
-        self.t = 0
-        self.primitive_failures = 0
-        self.infeasible_commands = 0
-        self.lost = False
-        self.log: list[dict[str, Any]] = []  # per executed or refused primitive, for statistics
-        self.grip = self.motion.open_width
-        s = self.scene
-        s.layout(self.task.start, self.obstacles)
-        Arm(s, self.motion).hold()
-        s.step(5)
-        self.reports = perceive(s)
-        self.state = to_state(self.reports)
-        self._save()
+        options = self._begin(seed, options)
+        task = self._task
+        self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(task))
+        self._lay_out(task.start)
         info = {"solved": False, "failed": False, "obstacles": self.obstacles}
         return self._obs(first=True), info
 

@@ -26,10 +26,10 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task
 from neuroplanner.world.feedback import Feedback
 from neuroplanner.world.panda.env import TIDY, PandaExecutive, PerturbConfig
-from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
-from neuroplanner.world.panda.perception import Status, perceive, to_state
+from neuroplanner.world.panda.feasibility import Infeasible
+from neuroplanner.world.panda.perception import Status
 from neuroplanner.world.panda.primitives import Arm, MotionConfig
-from neuroplanner.world.panda.scene import SceneConfig, shared_scene
+from neuroplanner.world.panda.scene import SceneConfig
 from neuroplanner.world.rearrange import check_task, random_task
 from neuroplanner.world.rearrange_env import RearrangeEnv
 
@@ -77,16 +77,13 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             raise NeuroplannerError("the Panda world has no disturbances: use q=0")
         super().__init__(cubes, grid, p, 0.0, False, max_steps, None)
         self.render_mode = render_mode
-        cfg = self._configure(
-            grid, scene, motion, perturb, obstacles + obstacle_on_buffer, tidy, tidy_rounds
-        )
         self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
         self.with_feedback = feedback
         self.spaced, self.cycle = spaced, cycle
         self.between_is_off_cell = between_is_off_cell
-        self.scene = shared_scene(cfg, cubes)
-        self.planner = motion_planner(cfg, cubes, self.motion)
-        self._snap = None
+        self._configure(
+            grid, cubes, scene, motion, perturb, obstacles + obstacle_on_buffer, tidy, tidy_rounds
+        )
         self.refused: set[tuple[str, Any]] = set()
 
     # --- gymnasium API -------------------------------------------------------------------------
@@ -115,18 +112,8 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.tracker = AttemptTracker()
         self.t = 0
         self.primitive_failures = 0
-        self.infeasible_commands = 0
-        self.lost = False
-        self.log: list[dict[str, Any]] = []
         self.refused = set()
-        self.grip = self.motion.open_width
-        s = self.scene
-        s.layout(options.get("start_xy") or task.start, self.obstacles)
-        Arm(s, self.motion).hold()
-        s.step(5)
-        self.reports = perceive(s)
-        self.state = to_state(self.reports)
-        self._save()
+        self._lay_out(options.get("start_xy") or task.start)
         info: dict[str, Any] = {
             "solved": self.solved(),
             "failed": False,
