@@ -157,6 +157,12 @@ class Domain:
     def applicable(self, state: State, action: Action) -> bool:
         return all(ok for _, ok in self.preconditions(state, action))
 
+    def inapplicable(self, state: State, action: Action) -> str | None:
+        """Why ``action`` cannot run in ``state`` (its first failed precondition), as every
+        env reports it in ``info["inapplicable"]``; None when it can."""
+        failed = [name for name, ok in self.preconditions(state, action) if not ok]
+        return f"{action}: precondition {failed[0]} fails" if failed else None
+
     def apply(self, state: State, action: Action) -> State:
         """The successful effect of ``action``; :class:`PreconditionError` if inapplicable."""
         self.check(state, action)

@@ -173,9 +173,8 @@ class RearrangeEnv(gym.Env):
         return self._obs(first=False), reward, terminated, truncated, info
 
     def _attempt(self, act: Action, info: dict[str, Any]) -> None:
-        if not self.domain.applicable(self.state, act):
-            failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
-            info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+        if (why := self.domain.inapplicable(self.state, act)) is not None:
+            info["inapplicable"] = why
             return
         att = self.tracker.next(self.t, act)
         fail = self.failures.fails(att, self.fail_rng)

@@ -417,11 +417,10 @@ class PandaSwap(PandaExecutive, CubeSwap):
         terminated = False
         if act.kind is Primitive.DONE:
             terminated = True
-        elif not self.domain.applicable(self.state, act):
+        elif (why := self.domain.inapplicable(self.state, act)) is not None:
             if self.strict:
                 self.domain.check(self.state, act)
-            failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
-            info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+            info["inapplicable"] = why
         else:
             self._execute(act, info)
             terminated = self.lost

@@ -138,9 +138,8 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         }
         terminated = act.kind is Primitive.DONE
         if not terminated:
-            if not self.domain.applicable(self.state, act):
-                failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
-                info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+            if (why := self.domain.inapplicable(self.state, act)) is not None:
+                info["inapplicable"] = why
             else:
                 self._execute(act, info)
                 terminated = self.lost
