@@ -43,6 +43,7 @@ from neuroplanner.world.rearrange import (
     optimal_cost,
     random_task,
     solved,
+    step_budget,
 )
 
 ENV_ID = "neuroplanner/Rearrange-v0"
@@ -85,7 +86,7 @@ class RearrangeEnv(gym.Env):
         self.n_cubes = cubes
         self.default_failures = FailureModel(p)
         self.default_disturbance = Disturbance(q)
-        self.max_steps = max_steps if max_steps is not None else 20 * cubes + 100
+        self.max_steps = max_steps if max_steps is not None else step_budget(cubes)
         if self.max_steps < 1:
             raise NeuroplannerError(f"step budget must be at least 1, got {self.max_steps}")
         self.render_mode = render_mode
@@ -172,9 +173,8 @@ class RearrangeEnv(gym.Env):
         return self._obs(first=False), reward, terminated, truncated, info
 
     def _attempt(self, act: Action, info: dict[str, Any]) -> None:
-        if not self.domain.applicable(self.state, act):
-            failed = [n for n, ok in self.domain.preconditions(self.state, act) if not ok]
-            info["inapplicable"] = f"{act}: precondition {failed[0]} fails"
+        if (why := self.domain.inapplicable(self.state, act)) is not None:
+            info["inapplicable"] = why
             return
         att = self.tracker.next(self.t, act)
         fail = self.failures.fails(att, self.fail_rng)
