@@ -18,10 +18,10 @@ import time
 import numpy as np
 
 from neuroplanner.data.dataset import episodes_to_arrays
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.data.simulate import simulate_swap
 from neuroplanner.timing import Timing, claim, describe, machine
 from neuroplanner.world.domain import Domain, FailureModel, random_swap_task
+from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import run_expert
 
 

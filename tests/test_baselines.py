@@ -15,9 +15,9 @@ def test_problem_export_names_every_fact() -> None:
 def test_pyperplan_replanner_solves_a_swap_with_failures() -> None:
     pytest.importorskip("pyperplan")  # the PDDL export above does not need it
     from neuroplanner.baselines.replan import ReplanPolicy
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.rollout import BatchPolicy, run_episodes
     from neuroplanner.world.domain import FailureModel
+    from neuroplanner.world.encoding import Encoding
 
     dom = Domain(4)
     rp = ReplanPolicy(dom)

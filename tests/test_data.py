@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from neuroplanner.data.dataset import GenConfig, generate, load, save, simulate_swap
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import Domain, Primitive
+from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import Expert
 
 

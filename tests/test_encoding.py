@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from neuroplanner.data.dataset import GenConfig, generate
-from neuroplanner.data.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import Domain, State, pick, place
+from neuroplanner.world.encoding import NULL, Encoding
 
 
 @pytest.mark.parametrize("continuous", [False, True])

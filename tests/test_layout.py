@@ -17,9 +17,9 @@ STAGES = [
     "experiments",
     "cli",
 ]
-# Known exception: the Gymnasium env emits the compact observation that data/encoding.py
-# defines (it uses no network encoding); the compact format would have to move into world/.
-ALLOWED = {("world/env.py", "neuroplanner.data.encoding")}
+# No known exceptions: the compact observation format (world/encoding.py) lives in world/,
+# where the Gymnasium env that emits it is.
+ALLOWED: set[tuple[str, str]] = set()
 ROOT = Path(neuroplanner.__file__).parent
 
 

@@ -1,8 +1,8 @@
 import pytest
 import torch
 
-from neuroplanner.data.encoding import Head
 from neuroplanner.networks.model import ModelConfig, PlannerNet
+from neuroplanner.world.encoding import Head
 
 HEADS = (Head("action", "class", 4), Head("arg_x", "class", 11), Head("args", "regress", 2))
 
@@ -60,9 +60,9 @@ def test_numpy_stepper_equals_the_torch_step(core: str, memory: bool) -> None:
 
 
 def test_pointer_heads_copy_a_seen_cell_and_match_numpy() -> None:
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.networks.model import NumpyStepper
     from neuroplanner.world.domain import Domain, State
+    from neuroplanner.world.encoding import Encoding
 
     enc = Encoding(Domain(10))
     slots = enc.cell_slots(memory=True)
@@ -92,9 +92,9 @@ def test_pointer_heads_copy_a_seen_cell_and_match_numpy() -> None:
 
 
 def test_compare_features_flag_equal_cells_and_match_numpy() -> None:
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.networks.model import NumpyStepper
     from neuroplanner.world.domain import Domain, State
+    from neuroplanner.world.encoding import Encoding
 
     enc = Encoding(Domain(10))
     cfg = ModelConfig(

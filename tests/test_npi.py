@@ -3,10 +3,10 @@ from pathlib import Path
 import numpy as np
 
 from neuroplanner.data.dataset import GenConfig, episodes_to_arrays, generate, load
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.data.npi_traces import END, MOVE, PICK, PLACE, episode_frames
 from neuroplanner.online.npi import NPIExecutor
 from neuroplanner.world.domain import Domain, FailureModel, parse_script, swap_task
+from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import run_expert
 
 ENC = Encoding(Domain(10))

@@ -143,12 +143,12 @@ def test_episodes_are_deterministic_whatever_ran_before() -> None:
 
 
 def test_expert_and_network_swap_on_the_panda_headless() -> None:
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.panda import world_factory
     from neuroplanner.evaluation.policies import NetworkPolicy, expert_policy
     from neuroplanner.evaluation.rollout import run_episodes
     from neuroplanner.online.planner import load_planner
     from neuroplanner.world.domain import Domain
+    from neuroplanner.world.encoding import Encoding
 
     make = world_factory("panda")
     recs = run_episodes(

@@ -66,8 +66,8 @@ def test_checkpoint_that_is_not_ours_is_refused(tmp_path: Path) -> None:
 
 
 def test_expert_oracle_always_succeeds_in_the_harness() -> None:
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.world.domain import Domain
+    from neuroplanner.world.encoding import Encoding
 
     recs = run_episodes(expert_policy(Encoding(Domain())), 200, FailureModel(0.45), 1000, seed=5)
     s = summarize_rollouts(recs, 0)

@@ -322,9 +322,9 @@ def test_a_temp_cell_after_t0_starts_a_new_episode_and_a_first_obs_needs_it() ->
 
 
 def test_the_vector_and_batch_checks_agree_on_random_rows() -> None:
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.online.observation import _plain_ok, bad_rows, row_problem
     from neuroplanner.world.domain import Domain
+    from neuroplanner.world.encoding import Encoding
 
     rng = np.random.default_rng(0)
     for cont in (False, True):

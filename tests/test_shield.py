@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.data.npi_traces import CALLS, PICK, PLACE
 from neuroplanner.online.shield import gripper, hand_penalty, on_a_cube
 from neuroplanner.world.domain import Domain, State, pick, place
+from neuroplanner.world.encoding import Encoding
 
 
 @pytest.mark.parametrize("held", [None, 0, 1])

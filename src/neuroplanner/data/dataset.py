@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.data.simulate import padded, simulate_swap
 from neuroplanner.data.spec import TASKS, TaskSpec
 from neuroplanner.errors import NeuroplannerError
@@ -32,6 +31,7 @@ from neuroplanner.io import (
     tmp_name,
 )
 from neuroplanner.world.domain import Domain, FailureModel, random_swap_task, swap_task
+from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import Episode, run_expert
 
 FORMAT_VERSION = 2  # 2: meta.json carries a checksum of itself ("meta_sha256")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from neuroplanner.data.encoding import Encoding, Head
+from neuroplanner.world.encoding import Encoding, Head
 
 PROGRAMS = ("SWAP", "MOVE")
 CALLS = ("END", "MOVE", "PICK", "PLACE")

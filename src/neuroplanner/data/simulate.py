@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from neuroplanner.data.encoding import NULL, Encoding
 from neuroplanner.world.domain import Domain
+from neuroplanner.world.encoding import NULL, Encoding
 
 
 def _sample_positions(domain: Domain, rng: np.random.Generator, n: int) -> np.ndarray:

@@ -18,9 +18,9 @@ from functools import cached_property
 from typing import Any
 
 from neuroplanner.data import npi_traces
-from neuroplanner.data.encoding import Encoding, Head
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import Domain
+from neuroplanner.world.encoding import Encoding, Head
 
 SWAP = "swap"
 ECHO_TASKS = ("echo", "echo-single", "echo-discrete", "echo-variable")

@@ -20,10 +20,10 @@ from neuroplanner.io import check_out_file
 from neuroplanner.world.domain import FailureModel, parse_script
 
 if TYPE_CHECKING:
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.policies import Policy
     from neuroplanner.evaluation.rearrange_run import RearrangeReport
     from neuroplanner.evaluation.rollout import EpisodeRecord
+    from neuroplanner.world.encoding import Encoding
 
 BASELINES = ("expert", "pyperplan")
 SWEEP_BUDGETS = (30, 100)
@@ -153,10 +153,10 @@ def conditions(cfg: RolloutConfig) -> list[Condition]:
 def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[Policy, int]], Encoding]:
     """The planner of ``run`` (or, for ``run == "expert"``, the expert alone) and the baselines,
     each with its number of episodes; and the encoding they share."""
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.policies import BatchPolicy, NetworkPolicy, expert_policy
     from neuroplanner.online.planner import load_planner
     from neuroplanner.world.domain import Domain
+    from neuroplanner.world.encoding import Encoding
 
     out: list[tuple[Policy, int]] = []
     if run == "expert":

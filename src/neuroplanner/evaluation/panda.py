@@ -77,10 +77,10 @@ def rearrange_swap_policy(run: str, domain: Domain) -> Any:
     policy API: each episode's swap task (start cells, swapped goals, temp cell = buffer) is
     read off its first observation, as the expert's is, and every decision is the planner's
     stateless ``act_batch`` on (task, state)."""
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.policies import BatchPolicy
     from neuroplanner.online.rearrange import load_rearrange_planner
     from neuroplanner.world.domain import swap_task
+    from neuroplanner.world.encoding import Encoding
 
     planner = load_rearrange_planner(run, grid=domain.grid)
     tasks: dict[int, Any] = {}
@@ -446,9 +446,9 @@ def outcome_stats(
     """The expert drives ``episodes`` Panda episodes at ``p``; per primitive and perturbation
     kind, the rate of each outcome perception saw; and where dropped cubes landed, against
     the abstract failure model's uniformly random free cell."""
-    from neuroplanner.data.encoding import Encoding
     from neuroplanner.evaluation.policies import expert_policy
     from neuroplanner.evaluation.rollout import run_episodes
+    from neuroplanner.world.encoding import Encoding
 
     made: list[gym.Env] = []
     enc = Encoding(Domain())

@@ -12,10 +12,10 @@ from typing import Protocol
 
 import numpy as np
 
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.online.planner import Planner
 from neuroplanner.world.domain import Action, Pos, State, swap_task
+from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import Expert
 
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING
 
-from neuroplanner.data.encoding import Head
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.world.encoding import Head
 
 if TYPE_CHECKING:
     from neuroplanner.data.spec import TaskSpec

@@ -12,9 +12,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from neuroplanner.data.encoding import Head
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.config import CORES, ModelConfig
+from neuroplanner.world.encoding import Head
 
 State = tuple[torch.Tensor, ...]
 

@@ -21,9 +21,9 @@ from typing import Protocol
 
 import numpy as np
 
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.data.npi_traces import CALLS, END, MOVE, NO_ARGS, PICK, PLACE, features
 from neuroplanner.online.shield import gripper, hand_penalty, place_cells
+from neuroplanner.world.encoding import Encoding
 
 
 class Core(Protocol):

@@ -1,6 +1,6 @@
 """What the planner accepts as an observation: only what some world state can produce.
 
-A CubeSwap observation (the compact row of :mod:`neuroplanner.data.encoding`) is, per cube, its
+A CubeSwap observation (the compact row of :mod:`neuroplanner.world.encoding`) is, per cube, its
 cell or the "held" marker, then the gripper bit, then the temp cell (shown at t = 0 only). Any
 row that no state of the world can produce is refused with a :class:`NeuroplannerError` that
 names the rule it breaks, never planned: a network would answer it with a confident action.
@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from neuroplanner.data.encoding import NULL, Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import CUBE_NAMES, Pos, State
+from neuroplanner.world.encoding import NULL, Encoding
 
 Observation = np.ndarray | Sequence[float] | Mapping[str, Any]
 

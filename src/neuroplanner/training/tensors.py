@@ -9,10 +9,10 @@ import torch
 
 from neuroplanner.data import npi_traces
 from neuroplanner.data.dataset import Dataset
-from neuroplanner.data.encoding import Head
 from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import ModelConfig, PlannerNet, head_loss, predict
+from neuroplanner.world.encoding import Head
 
 
 @dataclass

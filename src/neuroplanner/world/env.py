@@ -13,7 +13,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from neuroplanner.data.encoding import Encoding
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import (
     Action,
@@ -24,6 +23,7 @@ from neuroplanner.world.domain import (
     Task,
     random_swap_task,
 )
+from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.render import board, frame
 
 
