@@ -182,3 +182,20 @@ def test_without_a_compiler_the_torch_path_is_used(tmp_path: Path) -> None:
     probe = "from neuroplanner.training import native; print(native.available())"
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_the_c_recurrence_refuses_shapes_it_would_read_past() -> None:
+    if not native.available():
+        pytest.skip("no C compiler here: the torch path is the one in use")
+    zx, w_t = torch.zeros(2, 3, 4, 20), torch.zeros(2, 5, 20)
+    ok = torch.full((2, 4), 3, dtype=torch.int32)
+    native.lstm_forward(zx, w_t, ok)  # (K, T, B, 4U) = (2, 3, 4, 20), U = 5
+    for bad_args in (
+        (zx, w_t, ok.long()),  # lengths not int32
+        (zx, w_t, ok[:, :3]),  # lengths of another batch
+        (zx, torch.zeros(2, 4, 20), ok),  # weights of another width
+        (zx.double(), w_t, ok),  # not float32
+        (torch.zeros(2, 3, 4, 40)[..., ::2], w_t, ok),  # not contiguous
+    ):
+        with pytest.raises(ValueError, match="native LSTM"):
+            native.lstm_forward(*bad_args)
