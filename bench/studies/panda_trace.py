@@ -7,8 +7,8 @@ Episode ``k`` of ``python -m neuroplanner.evaluation.panda rearrange`` is seed `
 with the same world and p, so this replays one row's episode (how the seeds that fail for
 every planner were diagnosed, docs/panda-rearrange.md).
 
-Run: python examples/panda_trace.py SEED [model|model+feedback|expert] [WORLD] [N] [P]
-     e.g. python examples/panda_trace.py 30016 model+feedback panda 8 0.45
+Run: python bench/studies/panda_trace.py SEED [model|model+feedback|expert] [WORLD] [N] [P]
+     e.g. python bench/studies/panda_trace.py 30016 model+feedback panda 8 0.45
 """
 
 import sys

@@ -1,6 +1,6 @@
 """Batch-1 decision time of the learned planner in wall and in CPU (process) seconds.
 
-    PYTHONPATH=src OMP_NUM_THREADS=1 python bench/rearrange_cpu_latency.py
+    PYTHONPATH=src OMP_NUM_THREADS=1 python bench/studies/rearrange_cpu_latency.py
 
 On a shared machine the wall time of one decision grows with the load; the process time
 much less. Along expert trajectories with failures (evaluation.rearrange.trajectory_states),

@@ -15,7 +15,8 @@ leaves alone at the same epoch and by as much as the batched one, the drift is n
 batched training but the run's own amplification of rounding: any change of kernel, BLAS or
 CPU does the same. ``--experiment NAME`` takes another registry experiment's data, network and
 training settings instead (e.g. ``echo-variable``).
-Run: python bench/batched_drift.py [--epochs 12] [--seeds 5] [--experiment discrete-p0.2-3x50]
+Run: python bench/studies/batched_drift.py [--epochs 12] [--seeds 5]
+     [--experiment discrete-p0.2-3x50]
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 A sanity reference for the evaluation harness: the expert must finish every episode within the
 step budget 20 N + 100 at p = 0.45 and q = 0.05, on the grid and in the continuous domain.
-Run: python bench/expert_rearrange.py [--episodes 100]
+Run: python bench/studies/expert_rearrange.py [--episodes 100]
 """
 
 from __future__ import annotations

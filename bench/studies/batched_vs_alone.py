@@ -3,7 +3,7 @@
 K seeds of the §4.2.5 setup (3x50 LSTM, 3000 episodes, p 0.2) trained as one batched model for
 a few epochs, then each alone with ``train()``; prints each seed's largest weight difference.
 ``--torch-path`` runs the batched model on the torch recurrence (as where no C compiler is found).
-Run: python bench/batched_vs_alone.py [--batch 16] [--epochs 2] [--seeds 11,12,13,14,15]
+Run: python bench/studies/batched_vs_alone.py [--batch 16] [--epochs 2] [--seeds 11,12,13,14,15]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Harness speed: the learned planner's closed loop through its signature table vs decide_cells.
 
-    PYTHONPATH=src OMP_NUM_THREADS=1 python bench/rearrange_harness_speed.py [--runs 5]
+    PYTHONPATH=src OMP_NUM_THREADS=1 python bench/studies/rearrange_harness_speed.py [--runs 5]
 
 For each condition, ``--runs`` alternating runs of ``run_condition`` with
 ``PlannerPolicy(planner, table=True)`` and ``table=False`` (the planner's own ``decide_cells``,

@@ -1,6 +1,6 @@
 """How often online.crowded decides on the crowded tables, and the outcome there (1,000 episodes).
 
-    PYTHONPATH=src OMP_NUM_THREADS=1 python bench/rearrange_crowded.py
+    PYTHONPATH=src OMP_NUM_THREADS=1 python bench/studies/rearrange_crowded.py
 
 Per condition: decisions taken, how many online.crowded made (spill: a free non-goal cell
 outside the buffer block; rule: a free goal other than the chain head's), success and optimal

@@ -8,7 +8,7 @@ Averaged over ``--epochs``. Then one recurrent step's matrix product three ways 
 of 5 runs of 2,000 each): the stacked ``bmm`` used here, the same against the transposed view
 of the weights, and one block-diagonal product of a single wide LSTM (hidden K x 50), which
 does K times the arithmetic in one kernel.
-Run: python bench/batched_phases.py [--seeds 5] [--epochs 2]
+Run: python bench/studies/batched_phases.py [--seeds 5] [--epochs 2]
 """
 
 from __future__ import annotations

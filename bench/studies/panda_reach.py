@@ -2,7 +2,7 @@
 (the motion planner's IK, both yaws, every approach height it tries), on a few bearings, beside
 the distances of the grid's and the tray's far corners (docs/panda-rearrange.md, seed 30016).
 
-Run: python examples/panda_reach.py
+Run: python bench/studies/panda_reach.py
 """
 
 import math
