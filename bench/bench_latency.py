@@ -1,6 +1,6 @@
 """Per-decision latency at batch 1 on the CPU, side by side, and batched throughput.
 
-Planners: our network through the stepping API (Planner.act, shield on, everything a caller
+Planners: the network through the stepping API (Planner.act, shield on, everything a caller
 pays), the bare torch step, the ONNX export under onnxruntime, pyperplan replanning from the
 current state on the full 10x10 grid, and the expert. Each of ``--runs`` runs times every
 planner once (median over its decisions); the figures are the median and min-max of those

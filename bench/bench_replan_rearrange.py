@@ -8,7 +8,7 @@ failures (p = 0.2), so they are the states a replanner really meets.
 
 Run: python bench/bench_replan_rearrange.py [--out DIR]  ->  DIR/replan_rearrange.json, .png
 From Python: ``measure(...)`` returns the rows; ``plot(rows, path, extra=...)`` draws them
-(REVAL adds the learned planner's latency as ``extra``).
+(bench_rearrange.py adds the learned planner's latency as ``extra``).
 """
 
 from __future__ import annotations

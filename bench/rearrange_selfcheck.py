@@ -5,7 +5,7 @@ training sizes, with failures and disturbances; and a scan for Done on unsolved 
         --json models/rearrange/metrics.json
 
 Per (N, G, p, q): success rate with its Wilson 95 % lower bound, and (where the expert is run
-on the same failure draws, N <= --expert-max) the ratio of our primitives to the expert's.
+on the same failure draws, N <= --expert-max) the ratio of the model's primitives to the expert's.
 This is the model author's check, not the evaluation harness (that is ``evaluation/``).
 """
 

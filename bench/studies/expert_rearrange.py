@@ -1,4 +1,4 @@
-"""The optimal expert's closed-loop success and steps over the issue's sizes (scalar loop).
+"""The optimal expert's closed-loop success and steps over the target sizes (scalar loop).
 
 A sanity reference for the evaluation harness: the expert must finish every episode within the
 step budget 20 N + 100 at p = 0.45 and q = 0.05, on the grid and in the continuous domain.
