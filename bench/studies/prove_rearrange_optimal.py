@@ -2,7 +2,7 @@
 
 The test suite runs the same check on 201 tasks with pyperplan (A* + LM-cut) and 5 with Fast
 Downward; this runs as many as you like with either and writes the counts as JSON.
-Run: python bench/prove_rearrange_optimal.py --planner fd --tasks 200 [--out DIR]
+Run: python bench/studies/prove_rearrange_optimal.py --planner fd --tasks 200 [--out DIR]
 """
 
 from __future__ import annotations
