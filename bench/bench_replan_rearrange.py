@@ -26,9 +26,10 @@ import numpy as np
 
 from neuroplanner.baselines.rearrange_replan import RearrangeReplanner
 from neuroplanner.io import atomic_path
+from neuroplanner.online.loop import run_episode
 from neuroplanner.world.domain import Domain, State, Task
 from neuroplanner.world.rearrange import random_task
-from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 NS = (2, 4, 8, 16, 32)
 PLANNERS = ("pyperplan", "fd")

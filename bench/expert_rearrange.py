@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+from neuroplanner.online.loop import run_episode
+from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 GRID = ((2, 10), (4, 10), (8, 10), (16, 10), (32, 16), (64, 16), (64, 32), (128, 32))
 CONTINUOUS = ((2, 10), (8, 10), (16, 10))

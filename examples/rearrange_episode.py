@@ -12,7 +12,8 @@ import numpy as np
 from PIL import Image
 
 import neuroplanner  # noqa: F401 - registers the environments
-from neuroplanner.world.rearrange_env import ExpertPolicy, run_episode
+from neuroplanner.online.loop import run_episode
+from neuroplanner.world.rearrange_env import ExpertPolicy
 from neuroplanner.world.render import episode_frames, listing, write_gif
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/examples")

@@ -133,7 +133,7 @@ def test_generate_decisions_then_train_on_them(
 ) -> None:
     import numpy as np
 
-    from neuroplanner.training.rearrange import TrainConfig, initial_data, load_decisions
+    from neuroplanner.training.rearrange import RearrangeConfig, initial_data, load_decisions
     from neuroplanner.world.domain import Domain
 
     d = tmp_path / "d"
@@ -142,7 +142,7 @@ def test_generate_decisions_then_train_on_them(
     rc, out, _ = run(capsys, *gen, "--out", d, *small)
     assert rc == 0 and "cubes 1,2,3, grid 6" in out
     got, meta = load_decisions(d)
-    cfg = TrainConfig(seed=2, cubes=(1, 2, 3), grid=6, random_states=60, expert_episodes=6)
+    cfg = RearrangeConfig(seed=2, cubes=(1, 2, 3), grid=6, random_states=60, expert_episodes=6)
     want = initial_data(cfg, Domain(6), np.random.default_rng(2))
     assert meta["decisions"] == len(want) == len(got) > 60
     for g, w in zip(got, want, strict=True):  # states and optimal-action labels round-trip

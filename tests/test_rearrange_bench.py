@@ -95,7 +95,7 @@ def test_shipped_planner_is_optimal_in_every_crowded_state(n, g):
     tasks, st = _states(n, g, 2000, 100 + n)
     occ = R.occupancy(st.pos, g * g)
     for pol in (R.PlannerPolicy(pl, "t"), R.PlannerPolicy(pl, "d", table=False)):
-        pol.reset(tasks)
+        pol.reset_batch(tasks)
         acts = pol.act_batch(st, np.arange(tasks.episodes))
         assert R.optimal_mask(tasks, st, acts, occ).all()
 

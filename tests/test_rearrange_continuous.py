@@ -23,15 +23,16 @@ from neuroplanner.data.rearrange_continuous import (
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation import rearrange_continuous as C
 from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNet, NumpyContinuous
+from neuroplanner.online.loop import run_episode
 from neuroplanner.online.rearrange import load_rearrange_planner
-from neuroplanner.training.rearrange import TrainConfig, load, train
+from neuroplanner.training.rearrange import RearrangeConfig, load, train
 from neuroplanner.world.domain import Domain, State
 from neuroplanner.world.rearrange import check_state, check_task, is_optimal, random_task
-from neuroplanner.world.rearrange_env import RearrangeEnv, run_episode
+from neuroplanner.world.rearrange_env import RearrangeEnv
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "rearrange-continuous"
 D = Domain(10, continuous=True)
-TINY = TrainConfig(
+TINY = RearrangeConfig(
     design="continuous",
     random_states=200,
     expert_episodes=10,

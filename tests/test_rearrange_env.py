@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import neuroplanner  # noqa: F401 - registers the environments
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.loop import run_episode
 from neuroplanner.world import rearrange as R
 from neuroplanner.world.domain import DONE, Domain, FailureModel, State, Task, pick, place
 from neuroplanner.world.rearrange_env import (
@@ -16,7 +17,6 @@ from neuroplanner.world.rearrange_env import (
     ExpertPolicy,
     RearrangeEnv,
     observation,
-    run_episode,
     state_of,
     task_of,
 )

@@ -17,6 +17,7 @@ from neuroplanner.world.rearrange import (
     optimal_cost,
     structure,
 )
+from neuroplanner.world.rearrange_env import ExpertPolicy
 
 
 def _random_cases(count: int, seed: int) -> list[tuple[int, object, State]]:
@@ -105,7 +106,7 @@ def test_the_expert_always_succeeds_in_exactly_the_optimal_steps(
 def test_scalar_expert_through_the_row_adapter_meets_the_same_draws() -> None:
     cond = R.Condition(5, 6, 0.45, 0.1, episodes=25)
     vec = R.run_condition(R.ExpertPolicy(), cond)
-    row = R.run_condition(R.RowPolicy("scalar-expert", R.ScalarExpert), cond)
+    row = R.run_condition(R.RowPolicy("scalar-expert", ExpertPolicy), cond)
     for f in ("success", "steps", "failures", "disturbances", "optimal_ref"):
         assert (getattr(vec, f) == getattr(row, f)).all(), f
     rec = R.summarize(row, vec)
@@ -117,7 +118,7 @@ class _Detour:
 
     name = "detour"
 
-    def reset(self, tasks: R.TaskBatch) -> None:
+    def reset_batch(self, tasks: R.TaskBatch) -> None:
         self.tasks, self.spent = tasks, np.zeros(tasks.episodes, bool)
 
     def act_batch(self, states: R.StateBatch, rows: np.ndarray) -> R.ActionBatch:
@@ -173,7 +174,7 @@ class _Stuck:
 
     name = "stuck"
 
-    def reset(self, tasks: R.TaskBatch) -> None:
+    def reset_batch(self, tasks: R.TaskBatch) -> None:
         pass
 
     def act_batch(self, states: R.StateBatch, rows: np.ndarray) -> R.ActionBatch:
@@ -305,10 +306,10 @@ def test_table_marks_sizes_a_fixed_input_planner_cannot_take() -> None:
 
 
 def test_latency_sweep_records_median_and_range_over_runs() -> None:
-    lat = R.latency_sweep("expert", R.ScalarExpert, sizes=(2, 4), decisions=10, runs=5)
+    lat = R.latency_sweep("expert", ExpertPolicy, sizes=(2, 4), decisions=10, runs=5)
     assert [r["n_cubes"] for r in lat] == [2, 4]
     assert all(r["runs"] == 5 and r["min_s"] <= r["median_s"] <= r["max_s"] for r in lat)
-    stop = R.latency_sweep("x", R.ScalarExpert, sizes=(2, 4), decisions=5, stop_above_s=0.0)
+    stop = R.latency_sweep("x", ExpertPolicy, sizes=(2, 4), decisions=5, stop_above_s=0.0)
     assert len(stop) == 1
 
 

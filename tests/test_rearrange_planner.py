@@ -25,7 +25,7 @@ from neuroplanner.networks.relational import (
 )
 from neuroplanner.online.rearrange import RearrangePlanner, load_rearrange_planner
 from neuroplanner.training.rearrange import (
-    TrainConfig,
+    RearrangeConfig,
     decide,
     load,
     policy_of,
@@ -37,7 +37,7 @@ from neuroplanner.world.domain import DONE, Domain, Primitive, State
 from neuroplanner.world.rearrange import is_optimal, optimal_actions, optimal_cost, random_task
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "rearrange"
-TINY = TrainConfig(
+TINY = RearrangeConfig(
     random_states=300, expert_episodes=20, dagger_rounds=1, dagger_episodes=10, steps=20
 )
 
@@ -172,7 +172,7 @@ def test_planner_takes_dicts_and_says_what_is_wrong():
 
 
 def test_flat_baseline_takes_only_its_cube_count():
-    cfg = TrainConfig(design="flat", cubes=(4,), **_tiny_fields())
+    cfg = RearrangeConfig(design="flat", cubes=(4,), **_tiny_fields())
     net, rec = train(cfg, log=lambda _: None)
     pl = RearrangePlanner(net, {"model": net.cfg.to_dict(), "train": {"grid": 10}})
     rng = np.random.default_rng(4)

@@ -10,8 +10,9 @@ import pytest
 
 from neuroplanner.baselines.rearrange_replan import fd_replanner, pyperplan_replanner
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.loop import run_episode
 from neuroplanner.world.domain import DONE, Domain, State
-from neuroplanner.world.rearrange_env import RearrangeEnv, run_episode
+from neuroplanner.world.rearrange_env import RearrangeEnv
 
 
 def test_pyperplan_replanner_finishes_under_failures_and_disturbances() -> None:

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.loop import run_episode
 from neuroplanner.world import rearrange as R
 from neuroplanner.world.domain import (
     DONE,
@@ -20,7 +21,7 @@ from neuroplanner.world.domain import (
     pick,
     place,
 )
-from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 seeds = st.integers(0, 2**32 - 1)
 

@@ -115,8 +115,9 @@ def proof_cases(
     reached three ways in turn: the task's start, a uniformly random legal state (a cube held,
     cubes on the buffer or on other goals), and a state midway through an expert episode with
     failures (p = 0.45) and disturbances (q = 0.2)."""
+    from neuroplanner.online.loop import run_episode
     from neuroplanner.world.rearrange import random_state, random_task
-    from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+    from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
     rng = np.random.default_rng(seed)
     out: list[Case] = []

@@ -17,10 +17,11 @@ from typing import TYPE_CHECKING, Any
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import check_out_file
+from neuroplanner.online.policy import interventions
 from neuroplanner.world.domain import FailureModel, parse_script
 
 if TYPE_CHECKING:
-    from neuroplanner.evaluation.policies import Policy
+    from neuroplanner.evaluation.policies import SwapPolicy
     from neuroplanner.evaluation.rearrange_run import RearrangeReport
     from neuroplanner.evaluation.rollout import EpisodeRecord
     from neuroplanner.world.encoding import Encoding
@@ -150,15 +151,15 @@ def conditions(cfg: RolloutConfig) -> list[Condition]:
     return [Condition(name, cfg.p, FailureModel(cfg.p, script=script))]
 
 
-def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[Policy, int]], Encoding]:
+def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[SwapPolicy, int]], Encoding]:
     """The planner of ``run`` (or, for ``run == "expert"``, the expert alone) and the baselines,
     each with its number of episodes; and the encoding they share."""
-    from neuroplanner.evaluation.policies import BatchPolicy, NetworkPolicy, expert_policy
+    from neuroplanner.evaluation.policies import NetworkPolicy, PerRow, expert_policy
     from neuroplanner.online.planner import load_planner
     from neuroplanner.world.domain import Domain
     from neuroplanner.world.encoding import Encoding
 
-    out: list[tuple[Policy, int]] = []
+    out: list[tuple[SwapPolicy, int]] = []
     if run == "expert":
         enc = Encoding(Domain())
     else:
@@ -173,7 +174,7 @@ def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[Policy, int]], En
         from neuroplanner.baselines.replan import ReplanPolicy
 
         rp = ReplanPolicy(enc.domain)
-        out.append((BatchPolicy(rp.name, rp.decide, rp.reset, enc), cfg.baseline_episodes))
+        out.append((PerRow(rp.name, rp.decide, rp.reset, enc), cfg.baseline_episodes))
     return out, enc
 
 
@@ -221,7 +222,7 @@ def closed_loop(
                 progress=progress,
                 make_env=make_env,
             )
-            s = summarize_rollouts(recs, pol.interventions, report.budgets, cfg.traces)
+            s = summarize_rollouts(recs, interventions(pol), report.budgets, cfg.traces)
             name = cond.name if cfg.world == "grid" else f"{cond.name} {cfg.world}"
             report.rows.append({"planner": pol.name, "condition": name, "p": cond.p, **s})
             if gif is not None and ci == 0 and pi == 0 and make_env is not None:

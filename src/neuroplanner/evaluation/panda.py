@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.policy import interventions
 from neuroplanner.world.domain import Domain, FailureModel, State
 
 WORLDS: dict[str, dict[str, Any]] = {
@@ -77,7 +78,7 @@ def rearrange_swap_policy(run: str, domain: Domain) -> Any:
     policy API: each episode's swap task (start cells, swapped goals, temp cell = buffer) is
     read off its first observation, as the expert's is, and every decision is the planner's
     stateless ``act_batch`` on (task, state)."""
-    from neuroplanner.evaluation.policies import BatchPolicy
+    from neuroplanner.evaluation.policies import PerRow
     from neuroplanner.online.rearrange import load_rearrange_planner
     from neuroplanner.world.domain import swap_task
     from neuroplanner.world.encoding import Encoding
@@ -94,7 +95,7 @@ def rearrange_swap_policy(run: str, domain: Domain) -> Any:
         return planner.act_batch([tasks[row]], [state])[0]
 
     name = run.rstrip("/").split("/")[-1]
-    return BatchPolicy(name, decide, tasks.clear, Encoding(domain))
+    return PerRow(name, decide, tasks.clear, Encoding(domain))
 
 
 def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = False) -> dict:
@@ -130,7 +131,7 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
                     make_env=world_factory(world, made),
                 )
                 wall = time.perf_counter() - t0
-                s = summarize_rollouts(recs, pol.interventions, (), 1)
+                s = summarize_rollouts(recs, interventions(pol), (), 1)
                 envs = [e.unwrapped for e in made]
                 rows.append(
                     {

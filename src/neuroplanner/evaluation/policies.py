@@ -1,47 +1,28 @@
-"""What the rollout harness drives: the :class:`Policy` protocol and the planners behind it.
-
-A policy decides for a batch of episodes at once: ``act(obs, rows)`` gets the observations of
-the live episodes ``rows`` and returns one action each. The network, the expert oracle and the
-classical replanner all meet it, so they run through the same harness on the same seeds.
+"""The swap world's batched policies (the :class:`~neuroplanner.online.policy.BatchPolicy`
+face of the one contract): the trained planner, the expert oracle and any per-row decision
+function (the pyperplan replanner) batched across episodes, so they run through the same
+harness on the same seeds.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Protocol
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.online.planner import Planner
-from neuroplanner.world.domain import Action, Pos, State, swap_task
+from neuroplanner.online.policy import BatchPolicy
+from neuroplanner.world.domain import Action, Pos, State, Task, swap_task
 from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import Expert
 
-
-class Policy(Protocol):
-    """Anything :func:`neuroplanner.evaluation.rollout.run_episodes` can drive."""
-
-    @property
-    def name(self) -> str:
-        """The planner's name in tables."""
-        ...
-
-    @property
-    def interventions(self) -> int:
-        """How often a safety shield changed the policy's choice since :meth:`reset`."""
-        ...
-
-    def reset(self) -> None:
-        """Start new episodes (every row)."""
-        ...
-
-    def act(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
-        """One action for each observation ``obs[i]`` of episode ``rows[i]``."""
-        ...
+SwapPolicy = BatchPolicy[Sequence[Task | None], np.ndarray, list[Action]]
+"""What :func:`neuroplanner.evaluation.rollout.run_episodes` drives: the tasks of the batch
+(None where a world does not say), then the compact observations of the live rows."""
 
 
-class BatchPolicy:
+class PerRow:
     """Adapts a per-row decision function (expert, replanner) to the batched harness."""
 
     def __init__(
@@ -52,12 +33,11 @@ class BatchPolicy:
         encoding: Encoding,
     ) -> None:
         self.name, self._decide, self._reset, self.encoding = name, decide, reset, encoding
-        self.interventions = 0  # nothing shields these planners
 
-    def reset(self) -> None:
+    def reset_batch(self, tasks: Sequence[Task | None]) -> None:
         self._reset()
 
-    def act(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
+    def act_batch(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
         out: list[Action] = []
         for r, o in zip(rows, obs, strict=True):
             state, temp = self.encoding.state_of(o)
@@ -71,19 +51,21 @@ class NetworkPolicy:
     def __init__(self, planner: Planner, name: str = "network") -> None:
         self.planner, self.name = planner, name
 
-    def reset(self) -> None:
+    def reset_batch(self, tasks: Sequence[Task | None]) -> None:
         self.planner.reset()
 
     @property
     def interventions(self) -> int:
+        """How often the planner's shield changed its choice since the reset."""
         return self.planner.interventions
 
-    def act(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
+    def act_batch(self, obs: np.ndarray, rows: np.ndarray) -> list[Action]:
         return [d.action for d in self.planner.act_batch(obs, rows)]
 
 
-def expert_policy(encoding: Encoding) -> BatchPolicy:
-    """The oracle: the expert, its task read off each episode's first observation."""
+def expert_policy(encoding: Encoding) -> PerRow:
+    """The oracle: the expert, its task read off each episode's first observation (what the
+    world shows its planner; the Panda's perceived cells included)."""
     experts: dict[int, Expert] = {}
 
     def decide(row: int, state: State, temp: Pos | None) -> Action:
@@ -95,4 +77,4 @@ def expert_policy(encoding: Encoding) -> BatchPolicy:
             experts[row].reset(swap_task(a0, b0, temp))
         return experts[row].act(state)
 
-    return BatchPolicy("expert", decide, experts.clear, encoding)
+    return PerRow("expert", decide, experts.clear, encoding)

@@ -23,12 +23,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.rollout import wilson
+from neuroplanner.online.policy import BatchPolicy, Policy
 from neuroplanner.world.domain import (
     DONE,
     Action,
@@ -42,6 +43,7 @@ from neuroplanner.world.domain import (
     random_swap_task,
 )
 from neuroplanner.world.rearrange import random_task, step_budget
+from neuroplanner.world.rearrange_env import ExpertPolicy as ExpertStep
 
 PICK, PLACE, STOP = int(Primitive.PICK), int(Primitive.PLACE), int(Primitive.DONE)
 EVAL_SEED = 7_000_000  # episode e of a condition is seeded EVAL_SEED + e: far from training seeds
@@ -372,19 +374,13 @@ def optimal_mask(
 
 
 # --- policies --------------------------------------------------------------------------------
-class RearrangePolicy(Protocol):
-    """What the harness drives: the task specification at reset only, then states.
-
-    ``reset(tasks)`` starts one episode per row of ``tasks``; ``act_batch(states, rows)`` gets
-    the current states of episodes ``rows`` (indices into the reset batch) and returns their
-    actions. Nothing that the world derives from the goal is passed after reset.
-    """
-
-    name: str
-
-    def reset(self, tasks: TaskBatch) -> None: ...
-
-    def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch: ...
+RearrangePolicy = BatchPolicy[TaskBatch, StateBatch, ActionBatch]
+"""What the harness drives (the batched face of :mod:`neuroplanner.online.policy`): the task
+specifications at ``reset_batch`` only, then ``act_batch(states, rows)`` with the current states
+of episodes ``rows`` (indices into the reset batch). Nothing that the world derives from the
+goal is passed after reset."""
+StepPolicy = Policy[Task, State, Action]
+"""A per-episode planner (the scalar face of the contract): ``reset(task)``, ``act(state)``."""
 
 
 class ExpertPolicy:
@@ -392,19 +388,11 @@ class ExpertPolicy:
 
     name = "expert"
 
-    def reset(self, tasks: TaskBatch) -> None:
+    def reset_batch(self, tasks: TaskBatch) -> None:
         self.tasks = tasks
 
     def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch:
         return expert_batch(self.tasks.take(rows), states)
-
-
-class StepPolicy(Protocol):
-    """A per-episode planner as the issue's Python API has it: ``reset(task)``, ``act(state)``."""
-
-    def reset(self, task: Task) -> None: ...
-
-    def act(self, observation: State) -> Action: ...
 
 
 class RowPolicy:
@@ -415,7 +403,7 @@ class RowPolicy:
         self.name, self._make = name, make
         self._rows: list[StepPolicy] = []
 
-    def reset(self, tasks: TaskBatch) -> None:
+    def reset_batch(self, tasks: TaskBatch) -> None:
         self.tasks = tasks
         self._rows = []
         for e in range(tasks.episodes):
@@ -429,28 +417,13 @@ class RowPolicy:
         return ActionBatch.of(acts, g)
 
 
-class ScalarExpert:
-    """world.rearrange.expert_action behind the per-episode API (for RowPolicy and tests)."""
-
-    def __init__(self, domain: Domain) -> None:
-        self.domain = domain
-
-    def reset(self, task: Task) -> None:
-        self.task = task
-
-    def act(self, observation: State) -> Action:
-        from neuroplanner.world.rearrange import expert_action
-
-        return expert_action(self.domain, self.task, observation)
-
-
 class GreedyPolicy:
     """A deliberately weak planner that never parks: it moves a cube whose goal is free and
     says Done when none is (so it gives up on every cycle). A yardstick for the harness."""
 
     name = "greedy-no-park"
 
-    def reset(self, tasks: TaskBatch) -> None:
+    def reset_batch(self, tasks: TaskBatch) -> None:
         self.tasks = tasks
 
     def act_batch(self, states: StateBatch, rows: np.ndarray) -> ActionBatch:
@@ -485,7 +458,7 @@ class PlannerPolicy:
         self._table: Any = None
         self._table_of: Any = None
 
-    def reset(self, tasks: TaskBatch) -> None:
+    def reset_batch(self, tasks: TaskBatch) -> None:
         self.tasks = tasks
         self.planner.domain = tasks.domain
         self.cells = getattr(self.planner, "fast", None) is not None and hasattr(
@@ -538,8 +511,11 @@ def _table_decide(table: Any, t: TaskBatch, states: StateBatch, owner: np.ndarra
 
 
 class _Bound:
+    """A planner's batch-1 API with its domain set at every reset."""
+
     def __init__(self, planner: Any, domain: Domain) -> None:
         self.planner, self.domain = planner, domain
+        self.name = str(getattr(planner, "name", "planner"))
 
     def reset(self, task: Task) -> None:
         self.planner.reset(task, self.domain)
@@ -682,7 +658,7 @@ def run_tasks(
     log = _Log(e, budget)
     live = np.ones(e, bool)
     t0 = time.perf_counter()
-    policy.reset(tasks)
+    policy.reset_batch(tasks)
     world = _World(tasks, pos, held, occ)
     while live.any():
         rows = np.flatnonzero(live)
@@ -1083,7 +1059,7 @@ def done_scan(
         tasks = random_tasks(n_cubes, grid, c, rng)
         near, held = rng.random(c) < 0.5, rng.random(c) < 0.5
         st = random_states(tasks, rng, near, held)
-        policy.reset(tasks)
+        policy.reset_batch(tasks)
         acts = policy.act_batch(st.take(np.arange(c)), np.arange(c))
         occ = occupancy(st.pos, grid * grid)
         solved = (st.held < 0) & (st.pos == tasks.goal).all(1)
@@ -1335,7 +1311,7 @@ def sweep_cubes(
         {"planner": run, **rollout(run, Condition(n, g, p, q, episodes)), "task": "rearrange"}
         for n, g in sizes
     ]
-    make = ScalarExpert if planner is None else pol.bound  # type: ignore[attr-defined]
+    make = ExpertStep if planner is None else pol.bound  # type: ignore[attr-defined]
     latency = [*latency_sweep(run, make, latency_sizes), *replan]
     sweep_plot(rows, latency, path, p, q, sizes)
     return {"rows": rows, "latency": latency}

@@ -26,15 +26,11 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.rearrange import check_condition
 from neuroplanner.evaluation.rollout import wilson
+from neuroplanner.online.loop import Episode, run_episode
+from neuroplanner.online.policy import Policy
 from neuroplanner.world.domain import Action, Primitive, State, Task
 from neuroplanner.world.rearrange import is_optimal, step_budget
-from neuroplanner.world.rearrange_env import (
-    Episode,
-    ExpertPolicy,
-    Policy,
-    RearrangeEnv,
-    run_episode,
-)
+from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 EVAL_SEED = 8_000_000  # episode e of a condition is seeded EVAL_SEED + e (training seeds < 2**63
 # are drawn from generators, never small consecutive integers like these)
@@ -95,7 +91,7 @@ class CEpisodes:
 BLOCK_ONLY = ":block-only"  # run suffix: the planner without the lattice (the buffer's block)
 
 
-def make_policy(run: str, grid: int, any_design: bool = False) -> Policy:
+def make_policy(run: str, grid: int, any_design: bool = False) -> Policy[Task, State, Action]:
     """``"expert"`` or a continuous model directory (a bare name: the shipped model). For the
     comparison table, ``any_design`` also takes a grid model (its one "same place" test at a
     cell width, candidates at the buffer's block), and ``PATH:block-only`` is the continuous
@@ -121,6 +117,7 @@ class _BlockOnly:
     """A continuous planner whose parking candidates are the buffer's block only."""
 
     planner: Any
+    name: str = "block-only"
 
     def reset(self, task: Task) -> None:
         from neuroplanner.data.rearrange_continuous import cspec_of
@@ -133,7 +130,7 @@ class _BlockOnly:
 
 
 def run_condition(
-    policy: Policy, cond: CCondition, check: bool = True, traces: int = 3
+    policy: Policy[Task, State, Action], cond: CCondition, check: bool = True, traces: int = 3
 ) -> CEpisodes:
     """Every episode of ``cond`` through the environment (episode e seeded ``cond.seed + e``);
     ``check`` counts the decisions the expert's rule does not accept."""

@@ -168,7 +168,8 @@ def write_episode_gif(run: str, cond: Condition, path: Path) -> int:
     """Episode 0 of ``cond`` (seeded ``cond.seed``) in the gymnasium world, drawn with every
     cube labelled, goals outlined, the buffer and a caption per step; the frame count."""
     from neuroplanner.evaluation.rearrange import load_policy
-    from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+    from neuroplanner.online.loop import run_episode
+    from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
     from neuroplanner.world.render import episode_gif
 
     env = RearrangeEnv(

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from neuroplanner.evaluation.policies import BatchPolicy, NetworkPolicy, Policy, expert_policy
+from neuroplanner.evaluation.policies import NetworkPolicy, PerRow, SwapPolicy, expert_policy
 from neuroplanner.online.planner import Planner
 from neuroplanner.world.domain import Action, FailureModel, Primitive
 from neuroplanner.world.env import CubeSwap
@@ -61,7 +61,7 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def run_episodes(
-    policy: Policy,
+    policy: SwapPolicy,
     n: int,
     failures: FailureModel,
     budget: int,
@@ -80,13 +80,13 @@ def run_episodes(
     obs = np.stack(
         [e.reset(seed=seed + i, options={"failures": failures})[0] for i, e in enumerate(envs)]
     )
-    policy.reset()
+    policy.reset_batch([getattr(e.unwrapped, "task", None) for e in envs])
     recs = [EpisodeRecord(False, 0, 0, 0, 0) for _ in range(n)]
     live = np.ones(n, dtype=bool)
     bar = tqdm(total=n, desc=policy.name, disable=not progress, unit="ep")
     while live.any():
         rows = np.flatnonzero(live)
-        for r, act in zip(rows, policy.act(obs[rows], rows), strict=True):
+        for r, act in zip(rows, policy.act_batch(obs[rows], rows), strict=True):
             o, _, term, trunc, info = envs[r].step(act)
             obs[r] = o
             rec = recs[r]
@@ -205,10 +205,10 @@ def stress_suite(run: Path | str, episodes: int = 100, seed: int = 50_000) -> di
 __all__ = [
     "STRESS",
     "SWEEP_P",
-    "BatchPolicy",
     "EpisodeRecord",
     "NetworkPolicy",
-    "Policy",
+    "PerRow",
+    "SwapPolicy",
     "expert_policy",
     "run_episodes",
     "stepwise_accuracy",

@@ -21,7 +21,7 @@ from neuroplanner.online.npi import NPIExecutor
 from neuroplanner.online.observation import Observation
 from neuroplanner.online.shield import gripper, hand_penalty, on_a_cube, place_cells
 from neuroplanner.training.checkpoint import load_model
-from neuroplanner.world.domain import Action
+from neuroplanner.world.domain import Action, Task
 
 NO_TEMP = (
     "the first observation of an episode must show the temp cell (pass what env.reset() "
@@ -61,8 +61,15 @@ class Planner:
         self.reset()
 
     # --- single-episode API ------------------------------------------------------------------
-    def reset(self) -> None:
-        """Start a new episode (all rows)."""
+    @property
+    def name(self) -> str:
+        """The planner's name in tables."""
+        return "network"
+
+    def reset(self, task: Task | None = None) -> None:
+        """Start a new episode (all rows). ``task`` is accepted for the one policy contract
+        (:mod:`neuroplanner.online.policy`) and not needed: a swap episode's first observation
+        shows the whole task (both cubes and the temp cell)."""
         self.state = self.net.initial_state(self.batch)
         if self.npi is not None:
             self.npi.reset()

@@ -61,6 +61,11 @@ class RearrangePlanner:
         self.task: Task | None = None
         self.spec: Spec | None = None
 
+    @property
+    def name(self) -> str:
+        """The planner's name in tables: its design."""
+        return self.design
+
     def _spec(self, task: Task) -> Spec:
         """The task's spec arrays as this design reads them."""
         return cspec_of(self.domain, task) if self.cfast is not None else spec_of(self.domain, task)

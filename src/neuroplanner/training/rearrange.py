@@ -57,13 +57,14 @@ from neuroplanner.world.rearrange import (
 
 WEIGHTS, CONFIG = "weights.safetensors", "config.json"
 Net = RearrangeNet | FlatNet | ContinuousNet
-TrainConfig = RearrangeConfig  # the name this module has always used
-Policy = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
-"""A batched decision rule: rows of (task, spec, state) -> one action each."""
+Rule = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
+"""A batched decision rule of the DAgger recipe: rows of (task, spec, state) -> one action
+each. Not a policy of the one contract (:mod:`neuroplanner.online.policy`): it sees the task
+with every row, as a labeller does."""
 E = TypeVar("E")  # a labelled decision of either domain (Example, CExample)
 
 
-def make_net(cfg: TrainConfig) -> Net:
+def make_net(cfg: RearrangeConfig) -> Net:
     if cfg.design == "continuous":
         return ContinuousNet(ContConfig(hidden=cfg.hidden))
     if cfg.design == "flat":
@@ -108,13 +109,13 @@ def _decide_flat(net: FlatNet, specs: Sequence[Spec], states: Sequence[State]) -
     return out
 
 
-def policy_of(net: Net) -> Policy:
+def policy_of(net: Net) -> Rule:
     """The network's greedy decisions (it needs the task only through the spec)."""
     return lambda tasks, specs, states: decide(net, specs, states)
 
 
-def expert_policy(domain: Domain) -> Policy:
-    """The optimal expert as a :data:`Policy`."""
+def expert_policy(domain: Domain) -> Rule:
+    """The optimal expert as a :data:`Rule`."""
 
     def run(tasks: Sequence[Task], specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
         return [expert_action(domain, t, s) for t, s in zip(tasks, states, strict=True)]
@@ -136,7 +137,7 @@ class Episode:
 
 def rollout(
     domain: Domain,
-    policy: Policy,
+    policy: Rule,
     tasks: Sequence[Task],
     p: float | Sequence[float],
     rngs: Sequence[np.random.Generator],
@@ -177,13 +178,13 @@ def rollout(
 
 
 # --- data --------------------------------------------------------------------------------------
-def _tasks(cfg: TrainConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
+def _tasks(cfg: RearrangeConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
     """Half uniform random tasks, half with goals on other cubes' starts (cycles from the start)."""
     make = (random_task, cyclic_task)
     return [make[i % 2](domain, int(rng.choice(cfg.cubes)), rng) for i in range(k)]
 
 
-def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> list[Example]:
+def initial_data(cfg: RearrangeConfig, domain: Domain, rng: np.random.Generator) -> list[Example]:
     """Random legal states (half uniform, half built from chains and cycles) plus every state
     of expert episodes with failures p <= p_max."""
     data = []
@@ -196,14 +197,14 @@ def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> 
 
 
 def _visited(
-    cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
+    cfg: RearrangeConfig, domain: Domain, policy: Rule, tasks: list[Task], rng: np.random.Generator
 ) -> list[Example]:
     """Every state ``policy`` visits on ``tasks`` with failures p ~ U[0, p_max], labelled."""
     return [example(domain, t, s) for t, s in visited(cfg, domain, policy, tasks, rng)]
 
 
 def visited(
-    cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
+    cfg: RearrangeConfig, domain: Domain, policy: Rule, tasks: list[Task], rng: np.random.Generator
 ) -> list[tuple[Task, State]]:
     """Every (task, state) ``policy`` visits on ``tasks`` with failures p ~ U[0, p_max], in
     order: both domains' DAgger data, each labelling the states its own way afterwards."""
@@ -213,7 +214,7 @@ def visited(
     return [(ep.task, s) for ep in eps for s in ep.states]
 
 
-def tensors_of(cfg: TrainConfig, domain: Domain, data: Sequence[Example]) -> dict:
+def tensors_of(cfg: RearrangeConfig, domain: Domain, data: Sequence[Example]) -> dict:
     """The whole dataset as torch tensors in the layout the design trains on."""
     if cfg.design != "flat":
         return {k: torch.from_numpy(v) for k, v in collate(domain, data).items()}
@@ -241,7 +242,7 @@ def tensors_of(cfg: TrainConfig, domain: Domain, data: Sequence[Example]) -> dic
 def fit(
     net: Net,
     data: dict,
-    cfg: TrainConfig,
+    cfg: RearrangeConfig,
     steps: int,
     gen: torch.Generator,
     opt: torch.optim.Optimizer,
@@ -264,7 +265,7 @@ def fit(
 
 
 def train(
-    cfg: TrainConfig,
+    cfg: RearrangeConfig,
     log: Callable[[str], None] = print,
     data: Sequence[Example] | None = None,
 ) -> tuple[Net, dict]:
@@ -287,7 +288,7 @@ def train(
 
 
 def dagger(
-    cfg: TrainConfig,
+    cfg: RearrangeConfig,
     log: Callable[[str], None],
     initial: Callable[[np.random.Generator], list[E]],
     dagger_round: Callable[[Net, np.random.Generator], list[E]],
@@ -326,7 +327,7 @@ def dagger(
 
 
 # --- checkpoints -------------------------------------------------------------------------------
-def save(out: Path, net: Net, cfg: TrainConfig, record: dict) -> None:
+def save(out: Path, net: Net, cfg: RearrangeConfig, record: dict) -> None:
     """``weights.safetensors`` and ``config.json`` (model, training config with the seed)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -372,7 +373,7 @@ def load(path: Path | str) -> tuple[Net, dict]:
 
 def train_to(
     out: Path | str,
-    cfg: TrainConfig,
+    cfg: RearrangeConfig,
     log: Callable[[str], None] = print,
     data: Path | str | None = None,
 ) -> dict:
@@ -400,7 +401,7 @@ def train_to(
 DATA, DATA_META, DATA_FORMAT = "decisions.safetensors", "meta.json", "neuroplanner-decisions-1"
 
 
-def generate_to(out: Path | str, cfg: TrainConfig) -> int:
+def generate_to(out: Path | str, cfg: RearrangeConfig) -> int:
     """``neuroplanner generate --task rearrange``: :func:`initial_data` of ``cfg`` written to
     the new directory ``out`` (``decisions.safetensors``, then ``meta.json`` with the config:
     a directory without ``meta.json`` is no dataset); the number of decisions."""
@@ -502,7 +503,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
     ap.add_argument("--hidden", type=int, default=32, help="width (flat: units per layer)")
     args = ap.parse_args(argv)
-    cfg = TrainConfig(
+    cfg = RearrangeConfig(
         design=args.design,
         seed=args.seed,
         cubes=tuple(int(c) for c in args.cubes.split(",")),

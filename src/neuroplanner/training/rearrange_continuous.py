@@ -33,8 +33,8 @@ from neuroplanner.networks.relational import first_best
 from neuroplanner.networks.relational_continuous import ContinuousNet
 from neuroplanner.training.rearrange import (
     Net,
-    Policy,
-    TrainConfig,
+    RearrangeConfig,
+    Rule,
     dagger,
     expert_policy,
     train_to,
@@ -45,7 +45,7 @@ from neuroplanner.world.domain import Action, Domain, State, Task
 CHUNK = 128  # rows per torch call when deciding
 
 
-def domain_of(cfg: TrainConfig) -> Domain:
+def domain_of(cfg: RearrangeConfig) -> Domain:
     return Domain(cfg.grid, continuous=True)
 
 
@@ -65,7 +65,7 @@ def decide(net: ContinuousNet, specs: Sequence[Spec], states: Sequence[State]) -
     return out
 
 
-def policy_of(net: ContinuousNet, domain: Domain) -> Policy:
+def policy_of(net: ContinuousNet, domain: Domain) -> Rule:
     """The network's greedy decisions (its own continuous spec of each task)."""
 
     def run(tasks: Sequence[Task], specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
@@ -74,17 +74,17 @@ def policy_of(net: ContinuousNet, domain: Domain) -> Policy:
     return run
 
 
-def _tasks(cfg: TrainConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
+def _tasks(cfg: RearrangeConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
     return [train_task(domain, int(rng.choice(cfg.cubes)), rng) for _ in range(k)]
 
 
 def _visited(
-    cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
+    cfg: RearrangeConfig, domain: Domain, policy: Rule, tasks: list[Task], rng: np.random.Generator
 ) -> list[CExample]:
     return [cexample(domain, t, s, rng) for t, s in visited(cfg, domain, policy, tasks, rng)]
 
 
-def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> list[CExample]:
+def initial_data(cfg: RearrangeConfig, domain: Domain, rng: np.random.Generator) -> list[CExample]:
     """Random legal continuous states plus every state of expert episodes with failures."""
     data = [
         cexample(domain, t, random_cstate(domain, t, rng), rng)
@@ -99,7 +99,7 @@ def tensors_of(data: Sequence[CExample]) -> dict:
 
 
 def train(
-    cfg: TrainConfig, log: Callable[[str], None] = print, data: Sequence[object] | None = None
+    cfg: RearrangeConfig, log: Callable[[str], None] = print, data: Sequence[object] | None = None
 ) -> tuple[Net, dict]:
     """Train the continuous design from scratch; the net and a record of what was done."""
     if data is not None:
@@ -133,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--dagger-episodes", type=int, default=1_000)
     ap.add_argument("--steps", type=int, default=1_500)
     args = ap.parse_args(argv)
-    cfg = TrainConfig(
+    cfg = RearrangeConfig(
         design="continuous",
         seed=args.seed,
         cubes=tuple(int(c) for c in args.cubes.split(",")),

@@ -1,5 +1,6 @@
-"""``Rearrange``: N-cube tabletop rearrangement as a Gymnasium environment, and the scalar
-reference loop that runs any policy through it under failures and disturbances.
+"""``Rearrange``: N-cube tabletop rearrangement as a Gymnasium environment, and its expert as
+a policy (:func:`neuroplanner.online.loop.run_episode` runs any policy through it under
+failures and disturbances).
 
 The task specification (every cube's goal and the buffer) is observed at reset only, as the
 thesis's temporary cell is; later observations carry only the state (each cube's position or
@@ -14,9 +15,8 @@ and a policy's choice of place target never shifts the next failure draw.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -40,7 +40,6 @@ from neuroplanner.world.rearrange import (
     check_state,
     check_task,
     expert_action,
-    optimal_cost,
     random_task,
     solved,
     step_budget,
@@ -259,15 +258,7 @@ def to_action(action: Any, continuous: bool = False) -> Action:
     raise NeuroplannerError(f"primitive class {kind} out of range 0..2")
 
 
-# --- policies and the reference episode loop --------------------------------------------------
-class Policy(Protocol):
-    """What the episode loop drives: the task once, then one state per decision."""
-
-    def reset(self, task: Task) -> None: ...
-
-    def act(self, state: State) -> Action: ...
-
-
+# --- the expert as a policy (the scalar loop is neuroplanner.online.loop.run_episode) ------
 @dataclass
 class ExpertPolicy:
     """The optimal expert as a policy (it reads the task at reset, like every policy)."""
@@ -282,57 +273,3 @@ class ExpertPolicy:
     def act(self, state: State) -> Action:
         assert self.task is not None, "call reset(task) first"
         return expert_action(self.domain, self.task, state)
-
-
-@dataclass
-class Episode:
-    """One episode's record: the states seen (``states[t]`` before ``actions[t]``), the actions,
-    failure and disturbance flags, and the outcome."""
-
-    task: Task
-    states: list[State] = field(default_factory=list)
-    actions: list[Action] = field(default_factory=list)
-    failed: list[bool] = field(default_factory=list)
-    disturbed: list[int | None] = field(default_factory=list)
-    inapplicable: int = 0
-    success: bool = False
-    expert_cost: int = 0  # optimal primitives from the start state without failures
-
-    @property
-    def steps(self) -> int:
-        return len(self.actions)
-
-    @property
-    def failures(self) -> int:
-        return sum(self.failed)
-
-
-def run_episode(
-    policy: Policy,
-    env: RearrangeEnv,
-    seed: int,
-    task: Task | None = None,
-    on_step: Callable[[Episode], None] | None = None,
-) -> Episode:
-    """Run ``policy`` in ``env`` (seeded ``seed``) until ``Done`` or the step budget.
-
-    This is the scalar reference loop: a batched harness must reproduce its records exactly.
-    """
-    env.reset(seed=seed, options={"task": task} if task is not None else None)
-    assert env.task is not None
-    ep = Episode(env.task, expert_cost=optimal_cost(env.domain, env.task, env.state))
-    policy.reset(env.task)
-    while True:
-        ep.states.append(env.state)
-        act = policy.act(env.state)
-        _, _, term, trunc, info = env.step(act)
-        ep.actions.append(act)
-        ep.failed.append(bool(info["failed"]))
-        ep.disturbed.append(info["disturbed"])
-        ep.inapplicable += info["inapplicable"] is not None
-        if on_step is not None:
-            on_step(ep)
-        if term or trunc:
-            ep.success = bool(term and info["solved"])
-            ep.states.append(env.state)
-            return ep
