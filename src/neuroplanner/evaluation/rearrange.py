@@ -1260,7 +1260,7 @@ def sweep_plot(
 
 
 # --- entry points for the CLI ------------------------------------------------------------------
-def load_policy(run: str) -> tuple[RearrangePolicy, Any]:
+def harness_policy(run: str) -> tuple[RearrangePolicy, Any]:
     """``"expert"`` or a learned planner's model directory, as a harness policy (and the
     planner object, None for the expert)."""
     if run == "expert":
@@ -1278,7 +1278,7 @@ def load_policy(run: str) -> tuple[RearrangePolicy, Any]:
 def rollout(run: str, cond: Condition, traces: int = 3) -> dict:
     """``neuroplanner rollout RUN --cubes N --grid G --p P --disturb Q``: the record of one
     condition, with the expert on the same episodes for ``steps_over_expert``."""
-    pol, _ = load_policy(run)
+    pol, _ = harness_policy(run)
     ex = run_condition(ExpertPolicy(), cond, traces=0)
     ep = ex if run == "expert" else run_condition(pol, cond, traces)
     return {
@@ -1306,7 +1306,7 @@ def sweep_cubes(
 ) -> dict:
     """``--sweep-cubes``: success against N at (p, q) and batch-1 latency against N, beside
     the replanners' rows ``replan`` (bench/bench_replan_rearrange.py's ``measure``), as a PNG."""
-    pol, planner = load_policy(run)
+    pol, planner = harness_policy(run)
     rows = [
         {"planner": run, **rollout(run, Condition(n, g, p, q, episodes)), "task": "rearrange"}
         for n, g in sizes

@@ -282,14 +282,17 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
 # --- the rollout verb ------------------------------------------------------------------------
 def is_continuous_model(run: str) -> bool:
     """Whether ``run`` names a continuous-design rearrangement model directory."""
-    import json
-
     from neuroplanner.evaluation.rearrange_run import model_dir
+    from neuroplanner.training.checkpoint import read_header
 
     path = model_dir(run)
     if path is None:
         return False
-    meta = json.loads((path / "config.json").read_text())
+    meta = read_header(path / "weights.safetensors")
+    if meta is None:  # format 1: the design is in config.json
+        import json
+
+        meta = json.loads((path / "config.json").read_text())
     return bool(meta.get("model", {}).get("design") == "continuous")
 
 

@@ -1,7 +1,7 @@
 """``neuroplanner rollout`` for rearrangement planners: one call from the verb's flags.
 
 :func:`~neuroplanner.evaluation.closed_loop.rollout_report` comes here when the run is a
-rearrangement model (recognised by its ``config.json`` format; a bare name such as
+rearrangement model (recognised by its checkpoint header; a bare name such as
 ``rearrange`` means the shipped model) or when ``expert`` is asked for cubes (``--cubes`` or
 ``--sweep-cubes``). The work is :func:`neuroplanner.evaluation.rearrange.rollout` (one
 condition, with the expert on the same episodes) or :func:`~neuroplanner.evaluation.rearrange.
@@ -23,28 +23,17 @@ if TYPE_CHECKING:
     from neuroplanner.evaluation.closed_loop import RolloutConfig
     from neuroplanner.evaluation.rearrange import Condition
 
-FORMAT = "neuroplanner-rearrange-1"
 DEFAULT_CUBES = 4  # a model run without --cubes: the largest N it was trained on
 DEFAULT_SEED = 10_000  # RolloutConfig.seed's default: then the harness's own EVAL_SEED is used
 
 
 def model_dir(run: str | Path) -> Path | None:
     """The rearrangement model directory ``run`` names, or None when it names none (a swap
-    run, a checkpoint, a missing path). A bare name resolves to the shipped model, as
-    ``load_planner`` names do."""
-    from neuroplanner.training.checkpoint import shipped
+    run, a checkpoint, a missing path); a bare name is the shipped model."""
+    from neuroplanner.training.checkpoint import family, locate
 
-    path = Path(run)
-    if not path.exists() and len(path.parts) == 1:
-        path = shipped(path.name)
-    cfg = path / "config.json"
-    if not cfg.is_file():
-        return None
-    try:
-        meta = json.loads(cfg.read_text())
-    except (OSError, ValueError):
-        return None
-    return path if isinstance(meta, dict) and meta.get("format") == FORMAT else None
+    path = locate(run)
+    return path if path.is_dir() and family(path) == "rearrange" else None
 
 
 def wants_rearrange(run: str, cfg: RolloutConfig) -> bool:
@@ -167,7 +156,7 @@ def rearrange_closed_loop(
 def write_episode_gif(run: str, cond: Condition, path: Path) -> int:
     """Episode 0 of ``cond`` (seeded ``cond.seed``) in the gymnasium world, drawn with every
     cube labelled, goals outlined, the buffer and a caption per step; the frame count."""
-    from neuroplanner.evaluation.rearrange import load_policy
+    from neuroplanner.evaluation.rearrange import harness_policy
     from neuroplanner.online.loop import run_episode
     from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
     from neuroplanner.world.render import episode_gif
@@ -175,7 +164,7 @@ def write_episode_gif(run: str, cond: Condition, path: Path) -> int:
     env = RearrangeEnv(
         cubes=cond.n_cubes, grid=cond.grid, p=cond.p, q=cond.q, max_steps=cond.budget
     )
-    pol, planner = load_policy(run)
+    pol, planner = harness_policy(run)
     step = ExpertPolicy(env.domain) if planner is None else pol.bound(env.domain)  # type: ignore[attr-defined]
     ep = run_episode(step, env, seed=cond.seed)
     episode_gif(path, env.domain, ep.task, ep.states, ep.actions, ep.failed, ep.disturbed)

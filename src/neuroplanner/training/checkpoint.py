@@ -11,6 +11,7 @@ finite values. Saving refuses non-finite weights, so a diverged run never leaves
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
 
@@ -59,21 +60,130 @@ def shipped(name: str) -> Path:
     return Path(str(files("neuroplanner") / "models" / name))
 
 
-def _is_rearrange_model(path: Path) -> bool:
+def locate(path: Path | str) -> Path:
+    """The one place a model name is resolved: a path that exists is itself; a bare name that
+    is no path here (``swap-memory``, ``rearrange``) is the model shipped inside the package,
+    so that it loads from a wheel as from the repository."""
+    path = Path(path)
+    if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
+        return shipped(path.name)
+    return path
+
+
+# --- the one checkpoint format: a safetensors file with a JSON header ---------------------------
+HEADER = "neuroplanner"  # the safetensors metadata key that holds the header JSON
+FAMILIES = {  # a header's format -> the model family that reads it (online.loader.MODELS)
+    FORMAT: "swap",
+    "neuroplanner-rearrange-1": "rearrange",  # weights without a header, config.json beside
+    "neuroplanner-rearrange-2": "rearrange",
+}
+MAX_HEADER = 1 << 20  # bytes of header JSON: a header is a config, not a dataset
+
+
+def read_header(path: Path) -> dict | None:
+    """The JSON header of the safetensors file ``path`` (None where it has none); a file that
+    is no safetensors file (a pickle under that name) or a header that is no JSON object is
+    refused in one line. Nothing is unpickled and no tensor is read."""
     try:
-        meta = json.loads((path / "config.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(meta, dict) and meta.get("format") == "neuroplanner-rearrange-1"
+        with safe_open(str(path), framework="pt") as f:
+            raw = (f.metadata() or {}).get(HEADER)
+    except (SafetensorError, OSError, ValueError) as e:
+        raise NeuroplannerError(f"{path} is not a readable safetensors file: {e}") from None
+    if raw is None:
+        return None
+    if len(raw) > MAX_HEADER:
+        raise NeuroplannerError(f"{path}: the checkpoint header is over {MAX_HEADER} bytes")
+    try:
+        meta = json.loads(raw)
+    except (ValueError, RecursionError) as e:
+        raise NeuroplannerError(f"{path}: the checkpoint header is not JSON: {e}") from None
+    if not isinstance(meta, dict):
+        raise NeuroplannerError(f"{path}: the checkpoint header is not a JSON object")
+    return meta
+
+
+def family(path: Path | str) -> str | None:
+    """The model family of the checkpoint or model directory ``path`` (a bare name: the
+    shipped model), read off its header (``"family"``, else its format); None for anything
+    that is no model."""
+    path = locate(path)
+    if path.is_dir():
+        for name in (BEST, "weights.safetensors"):
+            if (path / name).is_file():
+                found = family(path / name)
+                if found is not None:
+                    return found
+        try:  # a rearrangement model of format 1: its config.json names it
+            meta = json.loads((path / "config.json").read_text())
+        except (OSError, ValueError, RecursionError):
+            return None
+        got = meta.get("format") if isinstance(meta, dict) else None
+        return FAMILIES.get(got) if isinstance(got, str) and got.endswith("rearrange-1") else None
+    if not path.is_file():
+        return None
+    meta = read_header(path)
+    if meta is None:
+        return None
+    found = meta.get("family", FAMILIES.get(str(meta.get("format"))))
+    return found if isinstance(found, str) else None
+
+
+def checked_weights(
+    path: Path, want: Mapping[str, torch.Tensor], prefix: str = ""
+) -> dict[str, torch.Tensor]:
+    """The tensors of ``path`` that a model's ``state_dict`` ``want`` (built on the meta
+    device: nothing allocated) names, each checked before any use: the file holds exactly
+    those names (under ``prefix``), each with the shape the header's config gives (read off
+    the file's header, before any weight is loaded), and each finite in the dtype the model
+    runs in (a float64 weight of 1e300 is finite in float64 and infinite in float32). Every
+    failure is one line."""
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            have = {
+                k: tuple(f.get_slice(k).get_shape())
+                for k in f.keys()  # noqa: SIM118 - safe_open
+                if k.startswith(prefix)
+            }
+    except (SafetensorError, OSError, ValueError) as e:
+        raise NeuroplannerError(f"{path} is not a readable safetensors file: {e}") from None
+    names = {prefix + k: v for k, v in want.items()}
+    missing, extra = sorted(set(names) - set(have)), sorted(set(have) - set(names))
+    if missing or extra:
+        raise NeuroplannerError(
+            f"{path} does not fit its model config: missing tensors {missing[:3]}, "
+            f"unexpected {extra[:3]}"
+        )
+    for k, v in names.items():
+        if have[k] != tuple(v.shape):
+            raise NeuroplannerError(
+                f"{path} does not fit its model config: {k} is {list(have[k])}, "
+                f"the config gives {list(v.shape)}"
+            )
+    try:
+        tensors = load_file(str(path))
+    except (SafetensorError, OSError, ValueError, RuntimeError) as e:
+        raise NeuroplannerError(f"{path} is corrupt: {e}") from None
+    out: dict[str, torch.Tensor] = {}
+    for k, v in names.items():
+        t = tensors[k]
+        if t.is_floating_point() != v.is_floating_point() or t.is_complex():
+            raise NeuroplannerError(f"{path}: tensor {k} is {t.dtype}, the model needs {v.dtype}")
+        run = t.to(v.dtype)
+        if run.is_floating_point() and not bool(torch.isfinite(run).all()):
+            raise NeuroplannerError(
+                f"{path}: tensor {k} holds NaN or inf values in {v.dtype} (the dtype the model "
+                "runs in): the run diverged or the file was damaged; retrain it"
+            )
+        out[k[len(prefix) :]] = run
+    return out
 
 
 def resolve(path: Path | str) -> Path:
-    """A run directory means its best checkpoint; a bare name that is no path here (such as
-    ``swap-memory``) means the model shipped inside the package, so it loads from a wheel."""
-    path = given = Path(path)
-    if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
-        path = shipped(path.name)
-    if path.is_dir() and not (path / BEST).exists() and _is_rearrange_model(path):
+    """A run directory means its best checkpoint; a bare name means the shipped model
+    (:func:`locate`)."""
+    given = Path(path)
+    path = locate(path)
+    if path.is_dir() and not (path / BEST).exists() and family(path) == "rearrange":
         raise NeuroplannerError(
             f"{given} is a rearrangement model: `neuroplanner rollout {given} --cubes N` runs it "
             "(this verb takes a swap run)"
@@ -88,17 +198,9 @@ def resolve(path: Path | str) -> Path:
 def read_meta(path: Path) -> dict:
     """The header, checked: exactly the known keys, a model config that can be built."""
     path = resolve(path)
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            raw = (f.metadata() or {}).get("neuroplanner")
-    except (SafetensorError, OSError, ValueError) as e:
-        raise NeuroplannerError(f"{path} is not a readable safetensors file: {e}") from None
-    if raw is None:
+    meta = read_header(path)
+    if meta is None:
         raise NeuroplannerError(f"{path} is not a neuroplanner checkpoint (no metadata)")
-    try:
-        meta = json.loads(raw)
-    except ValueError as e:
-        raise NeuroplannerError(f"{path}: the checkpoint header is not JSON: {e}") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         got = meta.get("format") if isinstance(meta, dict) else None
         raise NeuroplannerError(f"{path}: checkpoint format {got!r}, want {FORMAT}")
@@ -109,6 +211,11 @@ def read_meta(path: Path) -> dict:
             f"{path}: the checkpoint header has missing keys {missing} and unknown keys "
             f"{extra}: it was not written by this neuroplanner"
         )
+    for key in ("model", "encoding", "train", "data"):
+        if not isinstance(meta[key], dict):
+            raise NeuroplannerError(
+                f"{path}: the checkpoint header's {key!r} is {meta[key]!r}, not a JSON object"
+            )
     model_config(path, meta)
     return meta
 
@@ -121,6 +228,14 @@ def model_config(path: Path, meta: dict) -> ModelConfig:
         got = sorted(d) if isinstance(d, dict) else d
         raise NeuroplannerError(
             f"{path}: the model config {got} must have n_input, heads and only {sorted(names)}"
+        )
+    pointer = d.get("pointer", [])
+    pair = lambda c: (  # noqa: E731
+        isinstance(c, list) and len(c) == 2 and all(type(v) is int and v >= 0 for v in c)
+    )
+    if not isinstance(pointer, list) or not all(pair(c) for c in pointer):
+        raise NeuroplannerError(
+            f"{path}: the model's pointer {pointer!r} is not a list of [x, y] input columns"
         )
     try:
         cfg = ModelConfig.from_dict(d)
@@ -209,18 +324,10 @@ def load_model(path: Path) -> tuple[PlannerNet, dict]:
     meta = read_meta(path)
     cfg = model_config(resolve(path), meta)
     check_encoding(resolve(path), meta, cfg)
-    check_shapes(path, cfg)
+    with torch.device("meta"):
+        want = PlannerNet(cfg).state_dict()
+    tensors = checked_weights(resolve(path), want, prefix="model.")
     model = PlannerNet(cfg)
-    tensors = {
-        k[len("model.") :]: v for k, v in load_tensors(path).items() if k.startswith("model.")
-    }
-    try:
-        model.load_state_dict(tensors, strict=True)
-    except RuntimeError as e:
-        first = str(e).strip().splitlines()
-        detail = first[1].strip() if len(first) > 1 else first[0]
-        raise NeuroplannerError(
-            f"{resolve(path)} does not fit its model config: {detail}"
-        ) from None
+    model.load_state_dict(tensors, strict=True)
     model.eval()
     return model, meta

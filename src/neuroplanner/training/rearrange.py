@@ -15,7 +15,7 @@ import argparse
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TypeVar
 
@@ -44,7 +44,7 @@ from neuroplanner.io import atomic_path, check_out_dir, output_lock, write_json
 from neuroplanner.networks.flat import FlatConfig, FlatNet
 from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
 from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNet
-from neuroplanner.training.checkpoint import shipped
+from neuroplanner.training.checkpoint import HEADER, checked_weights, locate, read_header
 from neuroplanner.training.rearrange_config import RearrangeConfig
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
 from neuroplanner.world.rearrange import (
@@ -64,12 +64,39 @@ with every row, as a labeller does."""
 E = TypeVar("E")  # a labelled decision of either domain (Example, CExample)
 
 
+NETS: dict[str, tuple[type, Callable[..., Net]]] = {
+    "relational": (RelConfig, RearrangeNet),
+    "deepset": (RelConfig, RearrangeNet),
+    "flat": (FlatConfig, FlatNet),
+    "continuous": (ContConfig, ContinuousNet),
+}
+"""The rearrangement designs: name -> (its config class, its network class). A design is one
+line here (its config takes ``design`` unless it is the flat one)."""
+
+
+def net_of(model: dict) -> Net:
+    """The network a checkpoint header's ``model`` dict describes (its config checked)."""
+    m = dict(model)
+    design = m.pop("design", None)
+    if design not in NETS:
+        raise NeuroplannerError(f"unknown rearrangement design {design!r}: use one of {list(NETS)}")
+    config, net = NETS[design]
+    names = {f.name for f in fields(config)} - {"design"}
+    bad = [k for k, v in m.items() if k not in names or type(v) is not int or not 1 <= v <= 4096]
+    if bad:
+        raise NeuroplannerError(
+            f"the {design} model config {model} is malformed at {bad}: its sizes are integers "
+            f"1..4096 named {sorted(names)}"
+        )
+    return net(config(**m) if design == "flat" else config(design, **m))
+
+
 def make_net(cfg: RearrangeConfig) -> Net:
-    if cfg.design == "continuous":
-        return ContinuousNet(ContConfig(hidden=cfg.hidden))
     if cfg.design == "flat":
-        return FlatNet(FlatConfig(n_cubes=cfg.cubes[0], grid=cfg.grid, units=cfg.hidden))
-    return RearrangeNet(RelConfig(design=cfg.design, hidden=cfg.hidden))
+        return net_of(
+            {"design": "flat", "n_cubes": cfg.cubes[0], "grid": cfg.grid, "units": cfg.hidden}
+        )
+    return net_of({"design": cfg.design, "hidden": cfg.hidden})
 
 
 # --- deciding ----------------------------------------------------------------------------------
@@ -327,48 +354,99 @@ def dagger(
 
 
 # --- checkpoints -------------------------------------------------------------------------------
-def save(out: Path, net: Net, cfg: RearrangeConfig, record: dict) -> None:
-    """``weights.safetensors`` and ``config.json`` (model, training config with the seed)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
-    with atomic_path(out / WEIGHTS) as tmp:
-        save_file(tensors, str(tmp))
-    meta = {
-        "format": "neuroplanner-rearrange-1",
+FORMAT = "neuroplanner-rearrange-2"
+
+
+def header(net: Net, cfg: RearrangeConfig, data: str | None = None) -> dict:
+    """The checkpoint header (the one format: a JSON object in the safetensors file): the
+    family, the design, the model and training configs (the seed among them) and where it came
+    from. Nothing in it depends on the clock, so the same seed writes the same bytes."""
+    return {
+        "format": FORMAT,
+        "family": "rearrange",
+        "design": net.cfg.to_dict()["design"],
         "model": net.cfg.to_dict(),
         "train": {**asdict(cfg), "cubes": list(cfg.cubes)},
-        "record": record,
+        "provenance": {"data": data, "recipe": "neuroplanner.training.rearrange"},
     }
-    write_json(out / CONFIG, meta)
+
+
+def save(out: Path, net: Net, cfg: RearrangeConfig, record: dict) -> None:
+    """``weights.safetensors`` with its header, then ``config.json`` (the header again, for a
+    reader, and the training record with its timings)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    head = header(net, cfg, record.get("data"))
+    tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
+    with atomic_path(out / WEIGHTS) as tmp:
+        save_file(tensors, str(tmp), metadata={HEADER: json.dumps(head)})
+    write_json(out / CONFIG, {**head, "record": record})
 
 
 def load(path: Path | str) -> tuple[Net, dict]:
-    """A saved planner network and its config; a clear error for anything else. A bare name
-    that is no path here (``rearrange``) means the model shipped inside the package."""
-    path = Path(path)
-    if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
-        path = shipped(path.name)
-    if not (path / WEIGHTS).exists() or not (path / CONFIG).exists():
+    """A saved planner network and its header; one line for anything else. A bare name means
+    the model shipped inside the package. The header inside ``weights.safetensors`` is the
+    truth (``config.json`` beside it is a copy for a reader); a model of format 1 (no header,
+    ``config.json`` only) is read from its ``config.json``. Every tensor is checked against
+    the header's shapes and for finiteness in float32 before the network sees it."""
+    path = given = Path(path)
+    path = locate(path)
+    if path.is_file() and path.name == WEIGHTS:
+        path = path.parent
+    if not (path / WEIGHTS).is_file():
         raise NeuroplannerError(
-            f"{path} holds no rearrangement model ({WEIGHTS} + {CONFIG}): train one with "
-            "`python -m neuroplanner.training.rearrange --out DIR`"
+            f"{given} holds no rearrangement model ({WEIGHTS}): train one with "
+            "`neuroplanner train --task rearrange --out DIR`"
         )
-    meta = json.loads((path / CONFIG).read_text())
-    if meta.get("format") != "neuroplanner-rearrange-1":
-        raise NeuroplannerError(f"{path / CONFIG} is not a rearrangement model config")
-    m = dict(meta["model"])
-    design = m.pop("design")
-    net: Net
-    if design == "continuous":
-        net = ContinuousNet(ContConfig(design, **m))
-    elif design == "flat":
-        net = FlatNet(FlatConfig(**m))
-    else:
-        net = RearrangeNet(RelConfig(design, **m))
-    net.load_state_dict(load_file(str(path / WEIGHTS)), strict=True)
+    meta = read_header(path / WEIGHTS)
+    if meta is None:
+        meta = _format1(path)
+    if meta.get("format") != FORMAT or not isinstance(meta.get("model"), dict):
+        raise NeuroplannerError(
+            f"{path / WEIGHTS}: header format {meta.get('format')!r}, want {FORMAT}"
+        )
+    train = meta.get("train")
+    grid = train.get("grid") if isinstance(train, dict) else None
+    if type(grid) is not int or not 2 <= grid <= 4096:
+        raise NeuroplannerError(f"{path / WEIGHTS}: the header's training grid is {grid!r}")
+    with torch.device("meta"):
+        want = net_of(meta["model"]).state_dict()
+    net = net_of(meta["model"])
+    net.load_state_dict(checked_weights(path / WEIGHTS, want), strict=True)
     net.eval()
     return net, meta
+
+
+def _format1(path: Path) -> dict:
+    """The header of a format-1 model (weights without one): its ``config.json``, checked."""
+    try:
+        meta = json.loads((path / CONFIG).read_text())
+    except (OSError, ValueError, RecursionError) as e:
+        raise NeuroplannerError(f"{path / CONFIG} is no readable model config: {e}") from None
+    if not isinstance(meta, dict) or meta.get("format") != "neuroplanner-rearrange-1":
+        raise NeuroplannerError(f"{path / CONFIG} is not a rearrangement model config")
+    model = meta.get("model")
+    design = model.get("design") if isinstance(model, dict) else None
+    return {**meta, "format": FORMAT, "family": "rearrange", "design": design}
+
+
+def convert(path: Path | str) -> None:
+    """Rewrite the format-1 model directory ``path`` in the one format: the same tensors,
+    byte for byte, now with the header inside ``weights.safetensors``; ``config.json`` keeps
+    its training record. (How the shipped models of ``models/`` were converted.)"""
+    path = Path(path)
+    net, meta = load(path)
+    record = meta.get("record", {})
+    head = {k: meta[k] for k in ("format", "family", "design", "model", "train")}
+    head["provenance"] = {
+        "data": record.get("data"),
+        "recipe": "neuroplanner.training.rearrange",
+        "converted_from": "neuroplanner-rearrange-1",
+    }
+    tensors = load_file(str(path / WEIGHTS))
+    with atomic_path(path / WEIGHTS) as tmp:
+        save_file(tensors, str(tmp), metadata={HEADER: json.dumps(head)})
+    write_json(path / CONFIG, {**head, "record": record})
 
 
 def train_to(
