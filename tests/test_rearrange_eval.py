@@ -321,3 +321,24 @@ def test_rollout_record_and_sweep_for_the_expert(tmp_path) -> None:
     )
     assert (tmp_path / "s.png").exists() and len(out["rows"]) == 2
     assert [r["n_cubes"] for r in out["latency"]] == [2, 8]
+
+
+def test_batched_applicability_is_the_domains() -> None:
+    """The harness's one batched applicability (evaluation.rearrange.expert.applicable) says
+    what Domain.preconditions says, on random legal states and random actions, cells and cube
+    indices off the grid and out of range included."""
+    rng = np.random.default_rng(11)
+    cases = _random_cases(300, 12)
+    for g, _task, state in cases:
+        n = len(state.positions)
+        st = R.StateBatch(
+            np.array([[-1 if p is None else R.pos_cell(p, g) for p in state.positions]]),
+            np.array([-1 if state.held is None else state.held]),
+        )
+        occ = R.occupancy(st.pos, g * g)
+        kinds = rng.integers(0, 3, 8)
+        acts = R.ActionBatch(kinds, rng.integers(-2, n + 2, 8), rng.integers(-3, g * g + 3, 8))
+        got = R.applicable(np.repeat(st.held, 8), np.repeat(occ, 8, 0), acts, n)
+        for i in range(8):
+            a = acts.action(i, g)
+            assert got[i] == Domain(g).applicable(state, a), (state, a)
