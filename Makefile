@@ -37,7 +37,7 @@ demo: install
 	$(NP) rollout $(OUT)/reproduce/runs/$$($(PY) -c "from neuroplanner.experiments.registry import EXPERIMENTS as E; print(E['discrete-p0.2-3x50'].run_key)") --no-shield --episodes 2000 --p 0.2 --traces 1
 	$(NP) rollout models/swap-memory --no-shield --episodes 2000 --p 0.45 --baseline expert --gif $(OUT)/demo-episode.gif --traces 1
 	$(NP) rollout models/rearrange --cubes 16 --grid 10 --p 0.2 --disturb 0.05 --episodes 200 \
-		--no-shield --gif $(OUT)/demo-rearrange.gif
+		--gif $(OUT)/demo-rearrange.gif
 	$(PY) -m neuroplanner.evaluation.panda demo --out $(OUT)/demo-panda.gif
 
 bench: install

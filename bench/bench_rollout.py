@@ -1,6 +1,6 @@
 """Closed-loop rollout speed: wall time of ``neuroplanner rollout`` for the network alone.
 
-Times :func:`neuroplanner.evaluation.closed_loop.rollout_report` (what ``neuroplanner rollout
+Times :func:`neuroplanner.evaluation.closed_loop.closed_loop` (what ``neuroplanner rollout
 RUN --episodes N --p P`` runs, after the interpreter has started: loading the planner, all N
 episodes batched, the summary) ``--runs`` times, one torch thread, and prints the median and
 min-max with the machine and its load before and after (``neuroplanner.timing``).
@@ -15,7 +15,7 @@ import time
 
 import torch
 
-from neuroplanner.evaluation.closed_loop import RolloutConfig, rollout_report
+from neuroplanner.evaluation.closed_loop import RolloutConfig, closed_loop
 from neuroplanner.timing import Timing, describe, machine
 
 
@@ -32,7 +32,7 @@ def main() -> None:
     seconds, success = [], set()
     for _ in range(args.runs):
         t = time.perf_counter()
-        report = rollout_report(args.run, cfg)
+        report = closed_loop(args.run, cfg)
         seconds.append(time.perf_counter() - t)
         success.add(report.rows[0]["success"] if report.rows else None)
     after = machine()

@@ -565,9 +565,9 @@ CASES: list[Case] = [
     Case(
         "E61",
         "+",
-        "`--budget` on a rearrangement rollout (its budget is 20·N + 100)",
-        ("rollout", "rearrange", "--cubes", "4", "--budget", "50"),
-        match="budget is 20·N + 100",
+        "`--no-shield` on a rearrangement rollout (the rearrangement world has no shield)",
+        ("rollout", "rearrange", "--cubes", "4", "--no-shield"),
+        match="--no-shield does not apply to the rearrange world",
     ),
     Case(
         "E62",

@@ -35,7 +35,7 @@ def test_rollout_json_is_the_library_record(capsys: pytest.CaptureFixture) -> No
     rc, out, _ = run(
         capsys,
         *("rollout", "models/rearrange", "--cubes", "16", "--grid", "8", "--p", "0.45"),
-        *("--disturb", "0.05", "--episodes", "6", "--no-shield", "--json"),
+        *("--disturb", "0.05", "--episodes", "6", "--json"),
     )
     assert rc == 0
     rec = json.loads(out)
@@ -43,6 +43,30 @@ def test_rollout_json_is_the_library_record(capsys: pytest.CaptureFixture) -> No
     for k in ("success", "ci_low", "steps_over_expert", "failures_total", "disturbances_total"):
         assert rec[k] == want[k]
     assert rec["n_cubes"] == 16 and rec["grid"] == 8 and rec["q"] == 0.05
+
+
+def test_a_rearrangement_rollout_takes_any_seed_and_budget(capsys: pytest.CaptureFixture) -> None:
+    """Seed 10,000 is seed 10,000 (no value of a flag stands for "the default"), and a budget
+    of 5 steps truncates every episode of 4 misplaced cubes."""
+    argv = ("rollout", "--world", "rearrange", "expert", "--cubes", "4", "--episodes", "3")
+    rc, out, _ = run(capsys, *argv, "--seed", "10000", "--json")
+    rec = json.loads(out)
+    assert rc == 0 and rec["seed"] == 10_000
+    assert rec["success"] == rollout("expert", Condition(4, 10, 0.2, 0.0, 3, 10_000))["success"]
+    rc, out, _ = run(capsys, *argv, "--json")
+    assert rc == 0 and json.loads(out)["seed"] == 7_000_000  # the harness's own EVAL_SEED
+    rc, out, _ = run(capsys, *argv, "--budget", "5", "--p", "0", "--json")
+    rec = json.loads(out)
+    assert rc == 0 and rec["budget"] == 5 and rec["success"] == 0.0
+
+
+def test_the_world_configs_seed_where_their_harnesses_do() -> None:
+    from neuroplanner.evaluation import rearrange_continuous
+    from neuroplanner.evaluation.rearrange import EVAL_SEED
+    from neuroplanner.evaluation.worlds import ContinuousRollout, RearrangeRollout
+
+    assert RearrangeRollout().seed == EVAL_SEED
+    assert ContinuousRollout().seed == rearrange_continuous.EVAL_SEED
 
 
 def test_bare_name_resolves_to_the_shipped_model(capsys: pytest.CaptureFixture) -> None:
@@ -76,12 +100,17 @@ def test_sweep_cubes_writes_the_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
 @pytest.mark.parametrize(
     ("argv", "says"),
     [
-        (("rollout", "swap-memory", "--cubes", "4"), "--cubes needs a rearrangement model"),
+        (("rollout", "swap-memory", "--cubes", "4"), "--cubes does not apply to the swap world"),
+        (("rollout", "rearrange", "--no-shield"), "--no-shield does not apply to the rearrange"),
+        (("rollout", "rearrange", "--world", "rearrange", "--stress", "all"), "--stress does"),
+        (("rollout", "rearrange-continuous", "--budget", "50"), "--budget does not apply"),
+        (("rollout", "swap-memory", "--world", "rearrange"), "holds no rearrangement model"),
+        (("rollout", "expert", "--cubes", "4", "--budget", "0"), "--budget must be in"),
         (("rollout", "expert", "--cubes", "4", "--disturb", "1.0"), "must lie in [0, 1)"),
         (("rollout", "expert", "--cubes", "4", "--disturb", "-0.1"), "must lie in [0, 1)"),
         (("rollout", "expert", "--cubes", "0"), "at least one cube"),
         (("rollout", "expert", "--cubes", "16", "--grid", "4"), "do not fit a 4x4 grid"),
-        (("rollout", "rearrange", "--sweep"), "--sweep is for the swap task"),
+        (("rollout", "rearrange", "--sweep"), "--sweep does not apply to the rearrange world"),
         (("rollout", "expert", "--sweep-cubes"), "give --plot"),
         (("export", "rearrange", "--onnx", "x"), "rearrange is a rearrangement model"),
         (("generate", "--task", "rearrange", "--random-states", "-1", "--out", "x"), "at least 0"),

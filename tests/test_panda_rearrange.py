@@ -209,9 +209,7 @@ def test_cli_rollout_rearrangement_on_the_panda(capsys) -> None:
     rc = main([*argv, "--grid", "16", "--episodes", "1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert (
-        rc == 2
-        and len(err) == 1
-        and "--grid is not available for a rearrangement on the Panda" in err[0]
+        rc == 2 and len(err) == 1 and "--grid does not apply to the panda-rearrange world" in err[0]
     )
 
 

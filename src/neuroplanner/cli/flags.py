@@ -198,3 +198,59 @@ def build(cls: type[T], args: argparse.Namespace, *, exclude: Iterable[str] = ()
         if f.init and f.name not in skip
     }
     return cls(**kwargs)
+
+
+def add_union_flags(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    configs: dict[str, type],
+    *,
+    exclude: Iterable[str] = (),
+) -> None:
+    """The flags of several configs (one per world), each once: a flag not given stays out of
+    the parsed namespace (:func:`given`), so that the chosen config is built from what the
+    user typed and its own defaults, and a flag the chosen config lacks can be refused. The
+    help names each config's default where they differ."""
+    seen: set[str] = set(exclude)
+    for cls in configs.values():
+        names = [f.name for f in dataclasses.fields(cls) if f.name not in seen]
+        if not names:
+            continue
+        sub = argparse.ArgumentParser(add_help=False)
+        add_flags(sub, cls, exclude=[f.name for f in dataclasses.fields(cls) if f.name in seen])
+        for action in sub._actions:
+            defaults = [
+                f"{k} {_default_text(f.default)}"
+                for k, c in configs.items()
+                for f in dataclasses.fields(c)
+                if f.name == action.dest
+            ]
+            texts = {d.split(" ", 1)[1] for d in defaults}
+            where = ", ".join(defaults) if len(texts) > 1 else texts.pop()
+            only = [k for k, c in configs.items() if action.dest in _names(c)]
+            scope = "" if len(only) == len(configs) else f"; {', '.join(only)} only"
+            base = (action.help or "").split(" (default: ")[0]
+            if isinstance(action, argparse._StoreTrueAction | argparse._StoreFalseAction):
+                base = (action.help or "").split(" (default: on)")[0]
+                kwargs: dict[str, Any] = {"action": type(action)}
+            else:
+                kwargs = {"type": action.type, "choices": action.choices, "metavar": action.metavar}
+            parser.add_argument(
+                *action.option_strings,
+                dest=action.dest,
+                default=argparse.SUPPRESS,
+                help=f"{base} (default: {where}{scope})",
+                **kwargs,
+            )
+        seen.update(names)
+
+
+def _names(cls: type) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)}
+
+
+def given(
+    args: argparse.Namespace, configs: dict[str, type], *, exclude: Iterable[str] = ()
+) -> dict[str, Any]:
+    """The config fields the user gave on the command line (see :func:`add_union_flags`)."""
+    names = {f.name for cls in configs.values() for f in dataclasses.fields(cls)} - set(exclude)
+    return {k: v for k, v in vars(args).items() if k in names}

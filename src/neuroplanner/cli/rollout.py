@@ -1,5 +1,5 @@
-"""``neuroplanner rollout``: closed-loop task success under failures, every option a
-:class:`~neuroplanner.evaluation.closed_loop.RolloutConfig` field."""
+"""``neuroplanner rollout``: closed-loop task success under failures, in any world; every
+option a field of that world's config (:mod:`neuroplanner.evaluation.worlds`)."""
 
 from __future__ import annotations
 
@@ -7,15 +7,23 @@ import argparse
 import sys
 from pathlib import Path
 
-from neuroplanner.cli.flags import add_flags, build
-from neuroplanner.evaluation.closed_loop import RolloutConfig
+from neuroplanner.cli.flags import add_union_flags, given
+from neuroplanner.evaluation.worlds import WORLD_NAMES, WORLDS
 
 HELP = "closed-loop task success under failures"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run", help="run directory, models/NAME or checkpoint; or 'expert'")
-    add_flags(p, RolloutConfig)
+    p.add_argument("run", help="run directory, a shipped model's name or a checkpoint; or 'expert'")
+    p.add_argument(
+        "--world",
+        choices=WORLD_NAMES,
+        default=None,
+        help="the world: grid (the swap), rearrange, rearrange-continuous, or a simulated Panda "
+        "world (a swap or, with a rearrangement model, a rearrangement; needs pybullet); "
+        "default: the model's own",
+    )
+    add_union_flags(p, WORLDS, exclude=("world",))
     p.add_argument(
         "--plot",
         type=Path,
@@ -27,21 +35,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--continuous",
         action="store_true",
-        help="rearrangement in the continuous domain [0,1]^2 (models/rearrange-continuous, "
-        "chosen by itself for that model; --grid G sets the cell width 1/G)",
+        help="the same as --world rearrange-continuous",
     )
 
 
 def run(a: argparse.Namespace) -> int:
-    from neuroplanner.evaluation.closed_loop import rollout_report
-    from neuroplanner.evaluation.rearrange_continuous import closed_loop, is_continuous_model
+    from neuroplanner.errors import NeuroplannerError
+    from neuroplanner.evaluation.worlds import rollout
 
-    if a.continuous or is_continuous_model(a.run):
-        report = closed_loop(a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot)
-    else:
-        report = rollout_report(
-            a.run, build(RolloutConfig, a), gif=a.gif, plot=a.plot, progress=sys.stderr.isatty()
-        )
+    world = a.world
+    if a.continuous:
+        if world not in (None, "rearrange-continuous"):
+            raise NeuroplannerError(f"--continuous is --world rearrange-continuous, not {world}")
+        world = "rearrange-continuous"
+    report = rollout(
+        a.run,
+        world,
+        given(a, WORLDS, exclude=("world",)),
+        gif=a.gif,
+        plot=a.plot,
+        progress=sys.stderr.isatty(),
+    )
     print(report.to_json() if a.json else report.text(), flush=True)
     for line in report.written:  # after the table, so that a terminal shows them in this order
         print(line, file=sys.stderr)

@@ -22,7 +22,6 @@ from neuroplanner.world.domain import FailureModel, parse_script
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.policies import SwapPolicy
-    from neuroplanner.evaluation.rearrange_run import RearrangeReport
     from neuroplanner.evaluation.rollout import EpisodeRecord
     from neuroplanner.world.encoding import Encoding
 
@@ -32,7 +31,9 @@ SWEEP_BUDGETS = (30, 100)
 
 @dataclass(frozen=True)
 class RolloutConfig:
-    """Which closed-loop rollouts to run; every field is a ``neuroplanner rollout`` flag."""
+    """The swap world's closed-loop rollouts (the abstract grid or a Panda swap world); every
+    field is a ``neuroplanner rollout`` flag (the other worlds' configs:
+    :mod:`neuroplanner.evaluation.worlds`)."""
 
     episodes: int = 1000
     """episodes per condition"""
@@ -59,16 +60,6 @@ class RolloutConfig:
     world: str = "grid"
     """grid (the abstract table) or panda, panda-obstacles, ... (a simulated Franka Panda;
     needs pybullet: pip install 'neuroplanner[sim]'), see evaluation/panda.py"""
-    cubes: int | None = None
-    """rearrangement: N cubes (a rearrangement model such as models/rearrange, or 'expert';
-    a model's default is 4)"""
-    grid: int = 10
-    """rearrangement: the G x G grid"""
-    disturb: float = 0.0
-    """rearrangement: probability q per step that a cube on the table is moved elsewhere"""
-    sweep_cubes: bool = False
-    """rearrangement: success at --p/--disturb for N = 2 .. 128 and batch-1 latency against N,
-    as the PNG --plot"""
 
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
@@ -187,8 +178,8 @@ def closed_loop(
     progress: bool = False,
 ) -> ClosedLoopReport:
     """Run every condition of ``cfg`` for every policy (see the module docstring). The swap
-    task only: ``neuroplanner rollout`` calls :func:`rollout_report`, which sends a
-    rearrangement run to :mod:`neuroplanner.evaluation.rearrange_run`.
+    task only (:func:`neuroplanner.evaluation.worlds.rollout` sends every other world to its
+    own runner).
 
     ``gif``: episode 0 of the first policy and condition as an animated GIF; ``plot`` (with a
     sweep): success against p.
@@ -241,25 +232,6 @@ def closed_loop(
         success_vs_p(report.rows, plot)
         report.written.append(f"wrote {plot}")
     return report
-
-
-def rollout_report(
-    run: str,
-    cfg: RolloutConfig,
-    *,
-    gif: Path | None = None,
-    plot: Path | None = None,
-    progress: bool = False,
-) -> ClosedLoopReport | RearrangeReport:
-    """``neuroplanner rollout``: a rearrangement model (or ``expert`` with ``--cubes`` or
-    ``--sweep-cubes``) through :func:`~neuroplanner.evaluation.rearrange_run.
-    rearrange_closed_loop`, anything else through :func:`closed_loop`."""
-    from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop, wants_rearrange
-
-    cfg.validate()
-    if wants_rearrange(run, cfg):
-        return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
-    return closed_loop(run, cfg, gif=gif, plot=plot, progress=progress)
 
 
 def format_table(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> str:

@@ -12,7 +12,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -20,6 +20,9 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.online.policy import interventions
 from neuroplanner.world.domain import Domain, FailureModel, State
+
+if TYPE_CHECKING:
+    from neuroplanner.evaluation.worlds import PandaRearrangeRollout
 
 WORLDS: dict[str, dict[str, Any]] = {
     "grid": {},  # the abstract world (CubeSwap)
@@ -245,32 +248,19 @@ def rearrange_table(
     return {"rows": rows, "markdown": rearrange_markdown(rows)}
 
 
-def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
+def panda_rearrange_rollout(run: str, cfg: PandaRearrangeRollout) -> dict:
     """``neuroplanner rollout models/rearrange --world panda[-notidy|-obstacles] --cubes N
     --p P --episodes E [--baseline expert,pyperplan]``: the rearrangement planner on the
     Panda with the motion planner's feedback as its input (``model+feedback``; ``expert``
     alone for ``run == "expert"``), and the baselines on the same seeds. Returns the record
     (``rows`` as :func:`rearrange_table`'s, with the rollout report's keys)."""
-    from neuroplanner.evaluation.rearrange_run import DEFAULT_CUBES, model_dir
+    from neuroplanner.evaluation.rearrange_run import model_dir
 
     if cfg.world not in REARRANGE_WORLDS:
         raise NeuroplannerError(
             f"--world {cfg.world} is a swap world; a rearrangement runs on "
             f"{', '.join(REARRANGE_WORLDS)}"
         )
-    for on, flag in (
-        (cfg.stress is not None, "--stress"),
-        (cfg.script is not None, "--script"),
-        (cfg.sweep or cfg.sweep_cubes, "--sweep/--sweep-cubes"),
-        (cfg.disturb != 0.0, "--disturb"),
-        (cfg.grid != 10, "--grid"),
-        (cfg.budget != type(cfg).budget, "--budget"),  # a rearrangement's is 20 N + 100
-    ):
-        if on:
-            raise NeuroplannerError(
-                f"{flag} is not available for a rearrangement on the Panda (10 x 10 cells, "
-                "step budget 20·N + 100)"
-            )
     path = "models/rearrange" if run == "expert" else run
     if run != "expert":
         found = model_dir(run)
@@ -278,10 +268,9 @@ def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
             raise NeuroplannerError(f"{run} is not a rearrangement model")
         path = str(found)
     planners = ("expert",) if run == "expert" else ("model+feedback", *cfg.baseline)
-    n = DEFAULT_CUBES if cfg.cubes is None else cfg.cubes
     rc = PandaRearrangeConfig(
         run=path,
-        cubes=(n,),
+        cubes=(cfg.cubes,),
         ps=(cfg.p,),
         episodes=cfg.episodes,
         worlds=(cfg.world,),

@@ -19,7 +19,8 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +32,10 @@ from neuroplanner.online.policy import Policy
 from neuroplanner.world.domain import Action, Primitive, State, Task
 from neuroplanner.world.rearrange import is_optimal, step_budget
 from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
+
+if TYPE_CHECKING:
+    from neuroplanner.evaluation.rearrange_run import RearrangeReport
+    from neuroplanner.evaluation.worlds import ContinuousRollout
 
 EVAL_SEED = 8_000_000  # episode e of a condition is seeded EVAL_SEED + e (training seeds < 2**63
 # are drawn from generators, never small consecutive integers like these)
@@ -297,36 +302,29 @@ def is_continuous_model(run: str) -> bool:
 
 
 def closed_loop(
-    run: str, cfg: Any, *, gif: Any = None, plot: Any = None
-) -> Any:  # (str, RolloutConfig, Path | None, Path | None) -> RearrangeReport
+    run: str, cfg: ContinuousRollout, *, gif: Path | None = None, plot: Path | None = None
+) -> RearrangeReport:
     """``neuroplanner rollout RUN --continuous``: one continuous condition from the verb's
     flags (``--cubes``, ``--grid`` for the cell width, ``--p``, ``--disturb``, ``--episodes``,
     ``--seed``), with the expert on the same episodes; ``--gif`` writes episode 0."""
-    from neuroplanner.evaluation.rearrange_run import (
-        DEFAULT_CUBES,
-        DEFAULT_SEED,
-        RearrangeReport,
-        _check,
-    )
+    from neuroplanner.evaluation.rearrange_run import RearrangeReport
     from neuroplanner.io import check_out_file
 
-    _check(cfg)  # the swap-only flags and --budget, as for a grid rearrangement
-    for on, flag in ((cfg.sweep_cubes, "--sweep-cubes"), (plot is not None, "--plot")):
-        if on:
-            raise NeuroplannerError(
-                f"{flag} is not for the continuous domain; a continuous rollout takes --cubes, "
-                "--grid, --p, --disturb, --episodes, --seed and --gif"
-            )
+    if plot is not None:
+        raise NeuroplannerError(
+            "--plot is not for the continuous domain; a continuous rollout takes --cubes, "
+            "--grid, --p, --disturb, --episodes, --seed and --gif"
+        )
+    if cfg.traces < 0:
+        raise NeuroplannerError(f"--traces must be at least 0, got {cfg.traces}")
     if run != "expert" and not is_continuous_model(run):
         raise NeuroplannerError(
-            f"--continuous needs a continuous model (models/rearrange-continuous) or 'expert', "
-            f"not {run}"
+            "--world rearrange-continuous needs a continuous model "
+            f"(models/rearrange-continuous) or 'expert', not {run}"
         )
     if gif is not None:
         check_out_file(gif, "--gif")
-    seed = EVAL_SEED if cfg.seed == DEFAULT_SEED else cfg.seed
-    n = DEFAULT_CUBES if cfg.cubes is None else cfg.cubes
-    cond = CCondition(n, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, seed)
+    cond = CCondition(cfg.cubes, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, cfg.seed)
     report = RearrangeReport(rollout(run, cond, traces=cfg.traces))
     if gif is not None:
         from neuroplanner.world.render import episode_gif

@@ -1,11 +1,11 @@
 """``neuroplanner rollout`` for rearrangement planners: one call from the verb's flags.
 
-:func:`~neuroplanner.evaluation.closed_loop.rollout_report` comes here when the run is a
-rearrangement model (recognised by its checkpoint header; a bare name such as
-``rearrange`` means the shipped model) or when ``expert`` is asked for cubes (``--cubes`` or
-``--sweep-cubes``). The work is :func:`neuroplanner.evaluation.rearrange.rollout` (one
-condition, with the expert on the same episodes) or :func:`~neuroplanner.evaluation.rearrange.
-sweep_cubes` (the success-and-latency-against-N plot); ``--gif`` writes episode 0 with
+:func:`~neuroplanner.evaluation.worlds.rollout` comes here for the ``rearrange`` world (a
+rearrangement model, recognised by its checkpoint header, or ``expert`` asked for cubes),
+with a :class:`~neuroplanner.evaluation.worlds.RearrangeRollout`. The work is
+:func:`neuroplanner.evaluation.rearrange.rollout` (one condition, with the expert on the
+same episodes) or :func:`~neuroplanner.evaluation.rearrange.sweep_cubes` (the
+success-and-latency-against-N plot); ``--gif`` writes episode 0 with
 :func:`neuroplanner.world.render.episode_gif`.
 """
 
@@ -20,11 +20,8 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import check_out_file
 
 if TYPE_CHECKING:
-    from neuroplanner.evaluation.closed_loop import RolloutConfig
     from neuroplanner.evaluation.rearrange import Condition
-
-DEFAULT_CUBES = 4  # a model run without --cubes: the largest N it was trained on
-DEFAULT_SEED = 10_000  # RolloutConfig.seed's default: then the harness's own EVAL_SEED is used
+    from neuroplanner.evaluation.worlds import RearrangeRollout
 
 
 def model_dir(run: str | Path) -> Path | None:
@@ -34,26 +31,6 @@ def model_dir(run: str | Path) -> Path | None:
 
     path = locate(run)
     return path if path.is_dir() and family(path) == "rearrange" else None
-
-
-def wants_rearrange(run: str, cfg: RolloutConfig) -> bool:
-    """Whether ``run`` with ``cfg`` is a rearrangement rollout; a rearrangement flag on a swap
-    run is a user error."""
-    if run == "expert":
-        return cfg.cubes is not None or cfg.sweep_cubes
-    if model_dir(run) is not None:
-        return True
-    for on, flag in (
-        (cfg.cubes is not None, "--cubes"),
-        (cfg.sweep_cubes, "--sweep-cubes"),
-        (cfg.disturb != 0.0, "--disturb"),
-    ):
-        if on:
-            raise NeuroplannerError(
-                f"{flag} needs a rearrangement model (such as models/rearrange) or 'expert'; "
-                f"{run} is a swap planner"
-            )
-    return False
 
 
 @dataclass
@@ -87,49 +64,25 @@ class RearrangeReport:
         return "\n".join(lines)
 
 
-def _check(cfg: RolloutConfig) -> None:
-    from neuroplanner.evaluation.closed_loop import RolloutConfig
+def condition(cfg: RearrangeRollout) -> Condition:
+    """The harness condition of ``cfg`` (its checks give the user errors: p, q, N, G, the
+    budget)."""
+    from neuroplanner.evaluation.rearrange import Condition
 
-    if cfg.budget != RolloutConfig.budget:  # the harness's budget is the issue's, per N
-        raise NeuroplannerError(
-            f"--budget {cfg.budget} is for the swap task; a rearrangement episode's step "
-            "budget is 20·N + 100"
-        )
-    for on, flag in (
-        (cfg.stress is not None, "--stress"),
-        (cfg.script is not None, "--script"),
-        (cfg.sweep, "--sweep"),
-        (bool(cfg.baseline), "--baseline"),
-        (cfg.world != "grid", "--world"),
-    ):
-        if on:
-            raise NeuroplannerError(
-                f"{flag} is for the swap task; a rearrangement rollout takes --cubes, --grid, "
-                "--p, --disturb, --episodes and --sweep-cubes"
-            )
-
-
-def condition(cfg: RolloutConfig) -> Condition:
-    """The harness condition of ``cfg`` (its checks give the user errors: p, q, N, G)."""
-    from neuroplanner.evaluation.rearrange import EVAL_SEED, Condition
-
-    seed = EVAL_SEED if cfg.seed == DEFAULT_SEED else cfg.seed
-    n = DEFAULT_CUBES if cfg.cubes is None else cfg.cubes
-    return Condition(n, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, seed)
+    return Condition(
+        cfg.cubes, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, cfg.seed, max_steps=cfg.budget
+    )
 
 
 def rearrange_closed_loop(
-    run: str, cfg: RolloutConfig, *, gif: Path | None = None, plot: Path | None = None
+    run: str, cfg: RearrangeRollout, *, gif: Path | None = None, plot: Path | None = None
 ) -> RearrangeReport:
     """One condition through :func:`~neuroplanner.evaluation.rearrange.rollout`, or the sweep
     over N; optionally episode 0 as a GIF."""
     from neuroplanner.evaluation import rearrange as R
 
-    if cfg.world != "grid":  # the simulated Panda: evaluation/panda.py runs it
-        from neuroplanner.evaluation.panda import panda_rearrange_rollout
-
-        return RearrangeReport(panda_rearrange_rollout(run, cfg))
-    _check(cfg)
+    if cfg.traces < 0:
+        raise NeuroplannerError(f"--traces must be at least 0, got {cfg.traces}")
     cond = condition(cfg)
     if plot is not None and not cfg.sweep_cubes:
         raise NeuroplannerError("--plot goes with --sweep-cubes (success and latency against N)")

@@ -98,9 +98,17 @@ class Condition:
     episodes: int = 1000
     seed: int = EVAL_SEED
     task: str = "rearrange"
+    max_steps: int | None = None  # the step budget; None: 20 N + 100
 
     def __post_init__(self) -> None:
         check_condition(self.n_cubes, self.p, self.q, self.episodes)
+        if self.max_steps is not None and not 1 <= self.max_steps <= 1_000_000:
+            raise NeuroplannerError(f"--budget must be in 1..1000000, got {self.max_steps}")
+        if not 0 <= self.seed <= 2**63 - 1 - self.episodes:
+            raise NeuroplannerError(
+                f"--seed must be in 0..{2**63 - 1 - self.episodes} (episode i is seeded "
+                f"seed + i), got {self.seed}"
+            )
         if self.n_cubes > self.grid**2 - 1:
             raise NeuroplannerError(
                 f"{self.n_cubes} cubes do not fit a {self.grid}x{self.grid} grid with a buffer"
@@ -108,7 +116,8 @@ class Condition:
 
     @property
     def budget(self) -> int:
-        return step_budget(self.n_cubes)
+        """The step budget per episode: ``max_steps``, by default 20 N + 100."""
+        return step_budget(self.n_cubes) if self.max_steps is None else self.max_steps
 
     @property
     def name(self) -> str:

@@ -1,0 +1,189 @@
+"""One rollout config per world, and the one call ``neuroplanner rollout`` makes.
+
+Each world has its own frozen config whose fields are exactly the flags that apply to it, with
+its own defaults (the rearrangement harness seeds episode 0 at its ``EVAL_SEED``, the swap at
+10,000), so no default stands for another value and no flag is silently ignored:
+
+- ``swap`` (``--world grid``, or a Panda swap world):
+  :class:`~neuroplanner.evaluation.closed_loop.RolloutConfig`, run by ``closed_loop``;
+- ``rearrange``: :class:`RearrangeRollout`, run by ``rearrange_run.rearrange_closed_loop``;
+- ``rearrange-continuous``: :class:`ContinuousRollout`, run by
+  ``rearrange_continuous.closed_loop``;
+- ``panda-rearrange`` (a Panda world with a rearrangement model):
+  :class:`PandaRearrangeRollout`, run by ``panda.panda_rearrange_rollout``.
+
+:func:`rollout` picks the world from ``--world`` and the model's family, builds its config by
+keyword from the flags the user gave, and refuses, in one line, a flag the world does not take.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.closed_loop import RolloutConfig
+
+SWAP_WORLDS = ("grid", "panda", "panda-notidy", "panda-obstacles", "panda-obstacles-nofeedback")
+PANDA_REARRANGE: tuple[str, ...] = ("panda", "panda-notidy", "panda-notidy-between")
+PANDA_REARRANGE += ("panda-obstacles", "panda-obstacles-cycle")
+WORLD_NAMES = tuple(
+    dict.fromkeys((*SWAP_WORLDS, *PANDA_REARRANGE, "rearrange", "rearrange-continuous"))
+)
+
+
+@dataclass(frozen=True)
+class RearrangeRollout:
+    """A grid rearrangement rollout (``--world rearrange``); every field is a flag."""
+
+    episodes: int = 1000
+    """episodes per condition"""
+    p: float = 0.2
+    """failure probability per primitive attempt"""
+    disturb: float = 0.0
+    """probability q per step that a cube on the table is moved elsewhere"""
+    cubes: int = 4
+    """N cubes"""
+    grid: int = 10
+    """the G x G grid"""
+    budget: int | None = None
+    """step budget per episode (none: 20 N + 100)"""
+    seed: int = 7_000_000  # the harness's EVAL_SEED (tests/test_cli_rearrange.py holds it)
+    """seed of episode 0 (episode i is seeded seed + i)"""
+    traces: int = 2
+    """print this many failing traces"""
+    sweep_cubes: bool = False
+    """success at --p/--disturb for N = 2 .. 128 and batch-1 latency against N, as the PNG --plot"""
+
+
+@dataclass(frozen=True)
+class ContinuousRollout:
+    """A rearrangement rollout in the continuous domain [0,1]^2 (``--world
+    rearrange-continuous``); every field is a flag."""
+
+    episodes: int = 1000
+    """episodes per condition"""
+    p: float = 0.2
+    """failure probability per primitive attempt"""
+    disturb: float = 0.0
+    """probability q per step that a cube on the table is moved elsewhere"""
+    cubes: int = 4
+    """N cubes"""
+    grid: int = 10
+    """the cell width 1/G"""
+    seed: int = 8_000_000  # rearrange_continuous.EVAL_SEED (tests/test_cli_rearrange.py)
+    """seed of episode 0 (episode i is seeded seed + i)"""
+    traces: int = 2
+    """print this many failing traces"""
+
+
+@dataclass(frozen=True)
+class PandaRearrangeRollout:
+    """A rearrangement on the simulated Panda (``--world panda...`` with a rearrangement
+    model; needs pybullet); every field is a flag."""
+
+    episodes: int = 1000
+    """episodes per condition"""
+    p: float = 0.2
+    """failure probability per primitive attempt"""
+    cubes: int = 4
+    """N cubes"""
+    seed: int = 10_000
+    """seed of episode 0 (episode i is seeded seed + i)"""
+    baseline: tuple[str, ...] = ()
+    """comma list of baselines to run beside it: expert, pyperplan"""
+    baseline_episodes: int = 20
+    """episodes for the slow pyperplan baseline"""
+    world: str = field(default="panda", metadata={"choices": PANDA_REARRANGE})
+    """which Panda world"""
+
+
+WORLDS: dict[str, type] = {
+    "swap": RolloutConfig,
+    "rearrange": RearrangeRollout,
+    "rearrange-continuous": ContinuousRollout,
+    "panda-rearrange": PandaRearrangeRollout,
+}
+"""World -> its rollout config (a new world is one line here and its runner in :func:`run`)."""
+
+
+def world_of(run: str, world: str | None, given: set[str]) -> str:
+    """The world a rollout of ``run`` runs in: ``--world`` if given, else the model's own (a
+    rearrangement model's, or ``expert`` asked for cubes, is a rearrangement)."""
+    from neuroplanner.training.checkpoint import family
+
+    fam = "expert" if run == "expert" else family(run)
+    rearranges = fam == "rearrange" or (fam == "expert" and bool({"cubes", "sweep_cubes"} & given))
+    if world in ("rearrange", "rearrange-continuous"):
+        return world
+    if world is not None and world != "grid":
+        return "panda-rearrange" if rearranges else "swap"
+    if fam == "rearrange":
+        from neuroplanner.evaluation.rearrange_continuous import is_continuous_model
+
+        return "rearrange-continuous" if is_continuous_model(run) else "rearrange"
+    return "rearrange" if rearranges else "swap"
+
+
+def rollout(
+    run: str,
+    world: str | None,
+    options: dict[str, Any],
+    *,
+    gif: Path | None = None,
+    plot: Path | None = None,
+    progress: bool = False,
+) -> Any:
+    """``neuroplanner rollout RUN [--world W] ...``: the report of ``run`` in its world, the
+    config built by keyword from ``options`` (the flags the user gave, by field name)."""
+    kind = world_of(run, world, set(options))
+    cls = WORLDS[kind]
+    names = {f.name for f in dataclasses.fields(cls)}
+    opts = dict(options)
+    if world is not None and "world" in names:
+        opts["world"] = world
+    wrong = [k for k in opts if k not in names]
+    if wrong:
+        flags = ", ".join(_flag(n) for n in sorted(names - {"world"}))
+        raise NeuroplannerError(
+            f"{_flag(wrong[0])} does not apply to the {kind} world ({run}); its flags: {flags}"
+        )
+    cfg = cls(**opts)
+    return run_world(kind, run, cfg, gif=gif, plot=plot, progress=progress)
+
+
+def run_world(
+    kind: str, run: str, cfg: Any, *, gif: Path | None, plot: Path | None, progress: bool
+) -> Any:
+    """The runner of world ``kind`` on its config."""
+    if kind == "swap":
+        from neuroplanner.evaluation.closed_loop import closed_loop
+
+        cfg.validate()
+        return closed_loop(run, cfg, gif=gif, plot=plot, progress=progress)
+    if kind == "rearrange":
+        from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop
+
+        return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
+    if kind == "rearrange-continuous":
+        from neuroplanner.evaluation.rearrange_continuous import closed_loop as continuous
+
+        return continuous(run, cfg, gif=gif, plot=plot)
+    from neuroplanner.evaluation.panda import panda_rearrange_rollout
+    from neuroplanner.evaluation.rearrange_run import RearrangeReport
+
+    for path, flag in ((gif, "--gif"), (plot, "--plot")):
+        if path is not None:
+            raise NeuroplannerError(f"{flag} is not available for a rearrangement on the Panda")
+    return RearrangeReport(panda_rearrange_rollout(run, cfg))
+
+
+def _flag(name: str) -> str:
+    """The flag of field ``name`` as the user types it (``--no-shield`` for a default-on bool)."""
+    for cls in WORLDS.values():
+        for f in dataclasses.fields(cls):
+            if f.name == name and f.default is True:
+                return "--no-" + name.replace("_", "-")
+    return "--" + name.replace("_", "-")
