@@ -38,7 +38,7 @@ demo: install
 	$(NP) rollout models/swap-memory --no-shield --episodes 2000 --p 0.45 --baseline expert --gif $(OUT)/demo-episode.gif --traces 1
 	$(NP) rollout models/rearrange --cubes 16 --grid 10 --p 0.2 --disturb 0.05 --episodes 200 \
 		--gif $(OUT)/demo-rearrange.gif
-	$(PY) -m neuroplanner.evaluation.panda demo --out $(OUT)/demo-panda.gif
+	$(NP) panda demo --out $(OUT)/demo-panda.gif
 
 bench: install
 	$(PY) bench/bench_generate.py
@@ -69,12 +69,13 @@ model: install
 
 # Rebuild the shipped rearrangement planner (trained on N <= 4, G = 10) and its self-check.
 model-rearrange: install
-	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.rearrange --out $(OUT)/rearrange
+	OMP_NUM_THREADS=1 $(NP) train --task rearrange --seed 0 --out $(OUT)/rearrange
 	$(PY) bench/rearrange_selfcheck.py $(OUT)/rearrange --episodes 100 --big-episodes 100 \
 		--swap-episodes 10000 --scan 100000 --json $(OUT)/rearrange/metrics.json
 
 model-rearrange-continuous: install
-	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.rearrange_continuous --out $(OUT)/rearrange-continuous-model
+	OMP_NUM_THREADS=1 $(NP) train --task rearrange --design continuous --seed 0 \
+		--out $(OUT)/rearrange-continuous-model
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache

@@ -206,12 +206,10 @@ def test_cli_rollout_on_the_panda(capsys) -> None:
     assert rows[0]["condition"].endswith(" panda")  # the table names the world it ran in
 
 
-def test_panda_script_refuses_a_mistake_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    from neuroplanner.evaluation.panda import main
+def test_panda_verb_refuses_a_mistake_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from neuroplanner.cli import main
 
     for argv in (["outcomes", "--episodes", "0"], ["table", "--worlds", "mars", "--episodes", "1"]):
-        with pytest.raises(SystemExit) as e:
-            main(argv)
-        assert e.value.code == 2
+        assert main(["panda", *argv]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "error:" in err

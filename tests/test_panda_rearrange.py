@@ -183,16 +183,15 @@ def test_feedback_errors_are_one_line() -> None:
 
 
 def test_rearrange_table_and_cli(capsys) -> None:
-    from neuroplanner.evaluation.panda import PandaRearrangeConfig, main, rearrange_table
+    from neuroplanner.cli import main
+    from neuroplanner.evaluation.panda import PandaRearrangeConfig, rearrange_table
 
     res = rearrange_table(
         PandaRearrangeConfig(cubes=(2,), ps=(0.0,), episodes=1, planners=("model", "expert"))
     )
     assert [r["success"] for r in res["rows"]] == [100.0, 100.0]
     assert "| model | panda | 2 | 0.0 | 1 | 100.0 |" in res["markdown"]
-    with pytest.raises(SystemExit) as e:
-        main(["rearrange", "--worlds", "nowhere", "--episodes", "1"])
-    assert e.value.code == 2
+    assert main(["panda", "rearrange", "--worlds", "nowhere", "--episodes", "1"]) == 2
     assert "unknown world 'nowhere'" in capsys.readouterr().err
 
 

@@ -64,16 +64,25 @@ class PandaTableConfig:
     """The Panda success table: which planners, worlds, failure probabilities, episodes."""
 
     run: str = "models/swap-memory"
+    """the swap model (or 'expert')"""
     ps: tuple[float, ...] = (0.2, 0.45)
+    """comma list of failure probabilities"""
     episodes: int = 200
+    """episodes per planner and condition"""
     worlds: tuple[str, ...] = ("panda",)
+    """comma list of Panda swap worlds (panda, panda-notidy, panda-obstacles, ...)"""
     baselines: tuple[str, ...] = ("expert", "pyperplan")
-    baseline_episodes: int = 200  # for pyperplan (the expert always runs ``episodes``)
+    """comma list of baselines beside the model"""
+    baseline_episodes: int = 200
+    """pyperplan's episodes (the expert always runs --episodes)"""
     budget: int = 1000
+    """step budget per episode"""
     seed: int = 10_000
+    """seed of episode 0"""
     shield: bool = False
+    """the model's safety shield"""
     rearrange: str | None = "models/rearrange"
-    """the rearrangement planner on the same swap episodes (its N = 2 case), or None"""
+    """the rearrangement planner on the same swap episodes (its N = 2 case); '' leaves it out"""
 
 
 def rearrange_swap_policy(run: str, domain: Domain) -> Any:
@@ -185,14 +194,23 @@ class PandaRearrangeConfig:
     """The rearrangement table on the Panda: planners x worlds x N x p, the same seeds."""
 
     run: str = "models/rearrange"
+    """the rearrangement model"""
     cubes: tuple[int, ...] = (4, 8)
+    """comma list of N"""
     ps: tuple[float, ...] = (0.2, 0.45)
+    """comma list of failure probabilities"""
     episodes: int = 50
+    """episodes per planner and condition"""
     worlds: tuple[str, ...] = ("panda",)
+    """comma list of Panda rearrangement worlds (panda, panda-notidy, panda-obstacles, ...)"""
     planners: tuple[str, ...] = REARRANGE_PLANNERS
-    baseline_episodes: int = 50  # for pyperplan, which plans afresh at every decision
+    """comma list of planners"""
+    baseline_episodes: int = 50
+    """pyperplan's episodes (it plans afresh at every decision)"""
     seed: int = 30_000
-    budget: int | None = None  # default 20 N + 100, as for the abstract world
+    """seed of episode 0"""
+    budget: int | None = None
+    """step budget per episode (none: 20 N + 100, as for the abstract world)"""
 
 
 def _rearrange_policy(name: str, run: str, domain: Domain) -> Any:
@@ -528,99 +546,3 @@ def panda_demo(
         f"wrote {path} ({frames} frames): {pol[0][0].name} on the Panda, {rec.steps} steps, "
         f"{rec.failures} failed primitives, {'solved' if rec.success else 'NOT solved'}"
     )
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m neuroplanner.evaluation.panda table|rearrange|outcomes|demo ...`` (--help)."""
-    import argparse
-
-    ap = argparse.ArgumentParser(
-        prog="python -m neuroplanner.evaluation.panda", description=__doc__.splitlines()[0]
-    )
-    sub = ap.add_subparsers(dest="verb", required=True)
-    t = sub.add_parser("table", help="success of the model, expert, replanner on the Panda")
-    t.add_argument("--run", default="models/swap-memory")
-    t.add_argument("--ps", default="0.2,0.45", help="comma list of failure probabilities")
-    t.add_argument("--episodes", type=int, default=200)
-    t.add_argument("--worlds", default="panda", help=f"comma list of: {', '.join(WORLDS)}")
-    t.add_argument("--baselines", default="expert,pyperplan")
-    t.add_argument("--baseline-episodes", type=int, default=200, help="pyperplan's episodes")
-    t.add_argument("--budget", type=int, default=1000, help="step budget per episode")
-    t.add_argument("--json", action="store_true")
-    t.add_argument("--rearrange", default="models/rearrange", help="'' to leave it out")
-    r = sub.add_parser("rearrange", help="the rearrangement task on the Panda (PandaRearrange-v0)")
-    r.add_argument("--run", default="models/rearrange")
-    r.add_argument("--cubes", default="4,8", help="comma list of N")
-    r.add_argument("--ps", default="0.2,0.45")
-    r.add_argument("--episodes", type=int, default=50)
-    r.add_argument(
-        "--worlds", default="panda", help=f"comma list of: {', '.join(REARRANGE_WORLDS)}"
-    )
-    r.add_argument("--planners", default=",".join(REARRANGE_PLANNERS))
-    r.add_argument("--baseline-episodes", type=int, default=50, help="pyperplan's episodes")
-    r.add_argument("--seed", type=int, default=30_000)
-    r.add_argument("--budget", type=int, default=None, help="step budget (default 20 N + 100)")
-    r.add_argument("--json", action="store_true")
-    oc = sub.add_parser("offcell", help="the rearrangement planner given a cube on no cell")
-    oc.add_argument("--run", default="models/rearrange")
-    oc.add_argument("--cubes", default="2,4,8")
-    oc.add_argument("--states", type=int, default=2000)
-    o = sub.add_parser("outcomes", help="outcome rates per primitive; where dropped cubes land")
-    o.add_argument("--p", type=float, default=0.45)
-    o.add_argument("--episodes", type=int, default=200)
-    d = sub.add_parser("demo", help="one captioned GIF from the simulator's camera")
-    d.add_argument("--run", default="models/swap-memory")
-    d.add_argument("--out", default="panda.gif")
-    d.add_argument("--p", type=float, default=0.2)
-    d.add_argument("--seed", type=int, default=10_000)
-    a = ap.parse_args(argv)
-    try:
-        return _run_verb(a)
-    except NeuroplannerError as e:  # a user's mistake: one line, exit 2, as the CLI does
-        ap.exit(2, f"{ap.prog}: error: {e}\n")
-
-
-def _run_verb(a: Any) -> int:
-    import json
-
-    if a.verb not in ("demo", "offcell") and a.episodes < 1:
-        raise NeuroplannerError(f"--episodes must be at least 1, got {a.episodes}")
-    if a.verb == "table":
-        cfg = PandaTableConfig(
-            run=a.run,
-            ps=tuple(float(x) for x in a.ps.split(",")),
-            episodes=a.episodes,
-            worlds=tuple(a.worlds.split(",")),
-            baselines=tuple(b for b in a.baselines.split(",") if b),
-            baseline_episodes=a.baseline_episodes,
-            budget=a.budget,
-            rearrange=a.rearrange or None,
-        )
-        res = panda_table(cfg)
-        print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
-    elif a.verb == "rearrange":
-        rc = PandaRearrangeConfig(
-            run=a.run,
-            cubes=tuple(int(x) for x in a.cubes.split(",")),
-            ps=tuple(float(x) for x in a.ps.split(",")),
-            episodes=a.episodes,
-            worlds=tuple(a.worlds.split(",")),
-            planners=tuple(x for x in a.planners.split(",") if x),
-            baseline_episodes=a.baseline_episodes,
-            seed=a.seed,
-            budget=a.budget,
-        )
-        res = rearrange_table(rc, progress=True)
-        print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
-    elif a.verb == "offcell":
-        cubes = tuple(int(x) for x in a.cubes.split(","))
-        print(json.dumps(off_cell_check(a.run, cubes, a.states), indent=2))
-    elif a.verb == "outcomes":
-        print(json.dumps(outcome_stats(a.p, a.episodes), indent=2))
-    else:
-        print(panda_demo(a.run, a.out, a.p, a.seed))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

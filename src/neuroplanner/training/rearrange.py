@@ -6,12 +6,12 @@ failures, then DAgger: the learner's own greedy rollouts with failures, each vis
 labelled with the set of optimal actions. Same seed, same weights: every draw flows from the
 seed, torch runs on one thread, and batches are drawn from a seeded generator.
 
-``python -m neuroplanner.training.rearrange --out models/rearrange`` rebuilds the shipped model.
+``neuroplanner train --task rearrange --seed 0 --out DIR`` (``make model-rearrange``) rebuilds the
+shipped model.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -569,27 +569,3 @@ def load_decisions(path: Path | str) -> tuple[list[Example], dict]:
     if len(out) != meta.get("decisions"):
         raise NeuroplannerError(f"{path} holds {len(out)} decisions, meta.json says otherwise")
     return out, meta
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description="Train a rearrangement planner (N <= 4, G = 10).")
-    ap.add_argument("--out", type=Path, required=True, help="directory for weights + config")
-    ap.add_argument(
-        "--design", default="relational", help="relational | deepset | flat | continuous"
-    )
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
-    ap.add_argument("--hidden", type=int, default=32, help="width (flat: units per layer)")
-    args = ap.parse_args(argv)
-    cfg = RearrangeConfig(
-        design=args.design,
-        seed=args.seed,
-        cubes=tuple(int(c) for c in args.cubes.split(",")),
-        hidden=args.hidden,
-    )
-    record = train_to(args.out, cfg)
-    print(f"saved {args.out} ({record['train_seconds']} s wall, {record['cpu_seconds']} s CPU)")
-
-
-if __name__ == "__main__":
-    main()

@@ -6,15 +6,13 @@ packed goals), every state of continuous-expert episodes with failures, then DAg
 the learner's own greedy episodes with failures, each state labelled with the set of optimal
 outputs (:func:`~neuroplanner.data.rearrange_continuous.clabel_mask`). Same seed, same weights.
 
-``python -m neuroplanner.training.rearrange_continuous --out models/rearrange-continuous``
+``neuroplanner train --task rearrange --design continuous --seed 0 --out DIR``
 rebuilds the shipped model.
 """
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -37,7 +35,6 @@ from neuroplanner.training.rearrange import (
     Rule,
     dagger,
     expert_policy,
-    train_to,
     visited,
 )
 from neuroplanner.world.domain import Action, Domain, State, Task
@@ -117,36 +114,3 @@ def train(
         return _visited(cfg, domain, policy_of(net, domain), tasks, rng)
 
     return dagger(cfg, log, initial, dagger_round, tensors_of, {"domain": "continuous"})
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(
-        description="Train the continuous-domain rearrangement planner (N <= 4, G = 10)."
-    )
-    ap.add_argument("--out", type=Path, required=True, help="directory for weights + config")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
-    ap.add_argument("--hidden", type=int, default=32)
-    ap.add_argument("--random-states", type=int, default=40_000)
-    ap.add_argument("--expert-episodes", type=int, default=2_000)
-    ap.add_argument("--dagger-rounds", type=int, default=2)
-    ap.add_argument("--dagger-episodes", type=int, default=1_000)
-    ap.add_argument("--steps", type=int, default=1_500)
-    args = ap.parse_args(argv)
-    cfg = RearrangeConfig(
-        design="continuous",
-        seed=args.seed,
-        cubes=tuple(int(c) for c in args.cubes.split(",")),
-        hidden=args.hidden,
-        random_states=args.random_states,
-        expert_episodes=args.expert_episodes,
-        dagger_rounds=args.dagger_rounds,
-        dagger_episodes=args.dagger_episodes,
-        steps=args.steps,
-    )
-    record = train_to(args.out, cfg)
-    print(f"saved {args.out} ({record['train_seconds']} s wall, {record['cpu_seconds']} s CPU)")
-
-
-if __name__ == "__main__":
-    main()
