@@ -607,14 +607,14 @@ def prepare(t: Path, case: Case) -> list[subprocess.Popen]:
 def _cut_run(t: Path) -> None:
     """A 2-epoch run killed after epoch 2's checkpoint, before its history was written."""
     from neuroplanner.data.dataset import load
+    from neuroplanner.data.spec import TaskSpec
     from neuroplanner.networks.config import ModelConfig
     from neuroplanner.training.config import TrainConfig
-    from neuroplanner.training.tensors import task_spec
     from neuroplanner.training.train import train
 
     ds = load(t / "d")
-    spec = task_spec(ds.meta)
-    mc = ModelConfig(spec["n_input"], spec["heads"], layers=1, units=8)
+    spec = TaskSpec.of_dataset(ds.meta)
+    mc = ModelConfig(spec.n_input, spec.heads, layers=1, units=8)
     train(ds, t / "cut", mc, TrainConfig(batch_size=8, epochs=2), stop_after=2)
     hist = json.loads((t / "cut" / "metrics.json").read_text())
     (t / "cut" / "metrics.json").write_text(json.dumps(hist[:1]))

@@ -194,7 +194,7 @@ def closed_loop(
         if run == "expert":
             raise NeuroplannerError("--stress suite scores a trained planner, not the expert")
         return ClosedLoopReport(suite=stress_suite(run, episodes=cfg.episodes))
-    from neuroplanner.evaluation.panda import world_factory
+    from neuroplanner.evaluation.panda_worlds import world_factory
 
     make_env = world_factory(cfg.world)
     conds = conditions(cfg)

@@ -35,7 +35,7 @@ from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.rearrange_run import RearrangeReport
-    from neuroplanner.evaluation.worlds import ContinuousRollout
+    from neuroplanner.evaluation.rollout_configs import ContinuousRollout
 
 EVAL_SEED = 8_000_000  # episode e of a condition is seeded EVAL_SEED + e (training seeds < 2**63
 # are drawn from generators, never small consecutive integers like these)

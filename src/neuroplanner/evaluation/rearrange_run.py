@@ -21,7 +21,7 @@ from neuroplanner.io import check_out_file
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.rearrange import Condition
-    from neuroplanner.evaluation.worlds import RearrangeRollout
+    from neuroplanner.evaluation.rollout_configs import RearrangeRollout
 
 
 def model_dir(run: str | Path) -> Path | None:

@@ -19,86 +19,19 @@ keyword from the flags the user gave, and refuses, in one line, a flag the world
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.closed_loop import RolloutConfig
-
-SWAP_WORLDS = ("grid", "panda", "panda-notidy", "panda-obstacles", "panda-obstacles-nofeedback")
-PANDA_REARRANGE: tuple[str, ...] = ("panda", "panda-notidy", "panda-notidy-between")
-PANDA_REARRANGE += ("panda-obstacles", "panda-obstacles-cycle")
-WORLD_NAMES = tuple(
-    dict.fromkeys((*SWAP_WORLDS, *PANDA_REARRANGE, "rearrange", "rearrange-continuous"))
+from neuroplanner.evaluation.rollout_configs import (
+    PANDA_REARRANGE,
+    SWAP_WORLDS,
+    WORLD_NAMES,
+    ContinuousRollout,
+    PandaRearrangeRollout,
+    RearrangeRollout,
 )
-
-
-@dataclass(frozen=True)
-class RearrangeRollout:
-    """A grid rearrangement rollout (``--world rearrange``); every field is a flag."""
-
-    episodes: int = 1000
-    """episodes per condition"""
-    p: float = 0.2
-    """failure probability per primitive attempt"""
-    disturb: float = 0.0
-    """probability q per step that a cube on the table is moved elsewhere"""
-    cubes: int = 4
-    """N cubes"""
-    grid: int = 10
-    """the G x G grid"""
-    budget: int | None = None
-    """step budget per episode (none: 20 N + 100)"""
-    seed: int = 7_000_000  # the harness's EVAL_SEED (tests/test_cli_rearrange.py holds it)
-    """seed of episode 0 (episode i is seeded seed + i)"""
-    traces: int = 2
-    """print this many failing traces"""
-    sweep_cubes: bool = False
-    """success at --p/--disturb for N = 2 .. 128 and batch-1 latency against N, as the PNG --plot"""
-
-
-@dataclass(frozen=True)
-class ContinuousRollout:
-    """A rearrangement rollout in the continuous domain [0,1]^2 (``--world
-    rearrange-continuous``); every field is a flag."""
-
-    episodes: int = 1000
-    """episodes per condition"""
-    p: float = 0.2
-    """failure probability per primitive attempt"""
-    disturb: float = 0.0
-    """probability q per step that a cube on the table is moved elsewhere"""
-    cubes: int = 4
-    """N cubes"""
-    grid: int = 10
-    """the cell width 1/G"""
-    seed: int = 8_000_000  # rearrange_continuous.EVAL_SEED (tests/test_cli_rearrange.py)
-    """seed of episode 0 (episode i is seeded seed + i)"""
-    traces: int = 2
-    """print this many failing traces"""
-
-
-@dataclass(frozen=True)
-class PandaRearrangeRollout:
-    """A rearrangement on the simulated Panda (``--world panda...`` with a rearrangement
-    model; needs pybullet); every field is a flag."""
-
-    episodes: int = 1000
-    """episodes per condition"""
-    p: float = 0.2
-    """failure probability per primitive attempt"""
-    cubes: int = 4
-    """N cubes"""
-    seed: int = 10_000
-    """seed of episode 0 (episode i is seeded seed + i)"""
-    baseline: tuple[str, ...] = ()
-    """comma list of baselines to run beside it: expert, pyperplan"""
-    baseline_episodes: int = 20
-    """episodes for the slow pyperplan baseline"""
-    world: str = field(default="panda", metadata={"choices": PANDA_REARRANGE})
-    """which Panda world"""
-
 
 WORLDS: dict[str, type] = {
     "swap": RolloutConfig,
@@ -187,3 +120,17 @@ def _flag(name: str) -> str:
             if f.name == name and f.default is True:
                 return "--no-" + name.replace("_", "-")
     return "--" + name.replace("_", "-")
+
+
+__all__ = [
+    "PANDA_REARRANGE",
+    "SWAP_WORLDS",
+    "WORLDS",
+    "WORLD_NAMES",
+    "ContinuousRollout",
+    "PandaRearrangeRollout",
+    "RearrangeRollout",
+    "rollout",
+    "run_world",
+    "world_of",
+]

@@ -132,11 +132,6 @@ def _cell(enc: Encoding, p: object, what: str) -> Pos:
     return (x, y)
 
 
-def shows_temp(enc: Encoding, row: np.ndarray) -> bool:
-    """Whether the row shows the temp cell: the first observation of an episode."""
-    return bool(row[-2] != NULL or row[-1] != NULL)
-
-
 # --- the rules, one row ---------------------------------------------------------------------------
 def check_row(enc: Encoding, row: np.ndarray) -> None:
     """Raise :class:`NeuroplannerError` unless some world state produces ``row``."""

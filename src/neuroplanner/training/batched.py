@@ -211,7 +211,13 @@ class _Stack:
     """The active members' parameters stacked on a leading axis, and one Adam over them."""
 
     def __init__(self, mc: ModelConfig, members: list[_Member]) -> None:
-        self.mc, self.members = mc, members
+        self.mc = mc
+        self._stack(members)
+
+    def _stack(self, members: list[_Member]) -> None:
+        """Stack ``members``' parameters and Adam moments (at the start, and after some stop)."""
+        mc = self.mc
+        self.members = members
         self.names = [n for n, _ in members[0].net.named_parameters()]
         self.params = {
             n: torch.nn.Parameter(torch.stack([dict(m.net.named_parameters())[n] for m in members]))
@@ -406,7 +412,7 @@ class _Stack:
         if not members:
             self.members = []
             return
-        self.__init__(self.mc, members)  # type: ignore[misc]
+        self._stack(members)
 
 
 def _metric_order(heads: tuple, key: str) -> tuple[int, int]:

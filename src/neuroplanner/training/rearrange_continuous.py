@@ -17,19 +17,17 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
-from neuroplanner.data.rearrange import Spec, action_of, output_index
+from neuroplanner.data.rearrange import Spec
 from neuroplanner.data.rearrange_continuous import (
     CExample,
     ccollate,
     cexample,
-    cpack,
     cspec_of,
     random_cstate,
     train_task,
 )
-from neuroplanner.networks.relational import first_best
 from neuroplanner.networks.relational_continuous import ContinuousNet
-from neuroplanner.training.rearrange import (
+from neuroplanner.training.recipe import (
     Net,
     RearrangeConfig,
     Rule,
@@ -37,29 +35,12 @@ from neuroplanner.training.rearrange import (
     expert_policy,
     visited,
 )
+from neuroplanner.training.recipe import decide_continuous as decide
 from neuroplanner.world.domain import Action, Domain, State, Task
-
-CHUNK = 128  # rows per torch call when deciding
 
 
 def domain_of(cfg: RearrangeConfig) -> Domain:
     return Domain(cfg.grid, continuous=True)
-
-
-def decide(net: ContinuousNet, specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
-    """Greedy actions for a batch of continuous (spec, state) rows of any cube counts."""
-    out: list[Action] = []
-    for a in range(0, len(specs), CHUNK):  # bounded memory: every row scores ~430 candidates
-        part, sts = specs[a : a + CHUNK], states[a : a + CHUNK]
-        n = max(s.n_cubes for s in part)
-        with torch.no_grad():
-            x = {k: torch.from_numpy(v) for k, v in cpack(part, sts, n).items()}
-            logits, _ = net(x)
-        best = first_best(logits.numpy()).tolist()
-        out += [
-            action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(part, best, strict=True)
-        ]
-    return out
 
 
 def policy_of(net: ContinuousNet, domain: Domain) -> Rule:

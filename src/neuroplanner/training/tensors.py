@@ -43,13 +43,6 @@ class Batch:
         )
 
 
-def task_spec(meta: dict, view: str = "flat") -> dict:
-    """The dataset's :class:`TaskSpec` as the dict older callers read (``n_input``, ``heads``,
-    ``encoding``); new code uses ``TaskSpec.of_dataset`` directly."""
-    spec = TaskSpec.of_dataset(meta, view)
-    return {"n_input": spec.n_input, "heads": spec.heads, "encoding": spec.describe()}
-
-
 def pointer_slots(meta: dict, memory: bool) -> tuple[tuple[int, int], ...]:
     """The cells a pointer head may copy from, for a discrete swap dataset."""
     return TaskSpec.of_dataset(meta).pointer_slots(memory)
