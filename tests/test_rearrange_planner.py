@@ -21,8 +21,8 @@ from neuroplanner.networks.relational import (
     NumpyRelational,
     RearrangeNet,
     RelConfig,
-    certify,
 )
+from neuroplanner.networks.relational_certificate import certify
 from neuroplanner.online.rearrange import RearrangePlanner, load_rearrange_planner
 from neuroplanner.training.rearrange import (
     RearrangeConfig,

@@ -7,7 +7,8 @@ max-pooled, so only which codes occur matters, not how often). On the grid a tok
 at most three cubes (the cube on its goal / standing on it, the cube whose goal it stands on /
 it is, the held cube), so the whole network is a table over ``16 x 2^8`` cube signatures and
 ``4 x 2^8`` cell signatures, filled once from :class:`~neuroplanner.networks.relational.
-NumpyRelational` — the same enumeration the certificate (``relational.certify``) reasons over.
+NumpyRelational` — the same enumeration the certificate
+(``relational_certificate.certify``) reasons over.
 
 :meth:`SignatureTable.grid_logits` returns the logits of ``NumpyRelational.grid_logits`` (equal
 up to float rounding of the MLPs, far below :data:`~neuroplanner.networks.relational.TIE`)

@@ -1,7 +1,8 @@
 """Where the held cube goes on a crowded table, when no candidate cell can take it well.
 
 The relational planner parks a held cube (its goal taken) on a candidate cell: the buffer or
-one of the 24 cells around it, which the certificate (``networks.relational.certify``) shows
+one of the 24 cells around it, which the certificate
+(``networks.relational_certificate.certify``) shows
 it always prefers when one of them is free and nobody's goal. On a crowded table none may be:
 
 1. **A free non-goal cell exists, but outside the buffer's 5x5 block** (possible from G = 4 up).
