@@ -105,6 +105,7 @@ def test_sweep_cubes_writes_the_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
         (("rollout", "rearrange", "--world", "rearrange", "--stress", "all"), "--stress does"),
         (("rollout", "rearrange-continuous", "--budget", "50"), "--budget does not apply"),
         (("rollout", "swap-memory", "--world", "rearrange"), "holds no rearrangement model"),
+        (("rollout", "/nonexistent/models/rearrange", "--cubes", "2"), "no such path"),
         (("rollout", "expert", "--cubes", "4", "--budget", "0"), "--budget must be in"),
         (("rollout", "expert", "--cubes", "4", "--disturb", "1.0"), "must lie in [0, 1)"),
         (("rollout", "expert", "--cubes", "4", "--disturb", "-0.1"), "must lie in [0, 1)"),
