@@ -10,6 +10,23 @@ from neuroplanner.errors import NeuroplannerError
 DESIGNS = ("relational", "deepset", "flat", "continuous")
 
 
+def parse_cubes(text: str) -> tuple[int, ...]:
+    """``1-4`` or ``1,2,4``: the cube counts of a dataset or a training run."""
+    import argparse
+
+    try:
+        if "-" in text:
+            lo, hi = (int(v) for v in text.split("-"))
+            out = tuple(range(lo, hi + 1))
+        else:
+            out = tuple(int(v) for v in text.split(",") if v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} must look like 1-4 or 1,2,4") from None
+    if not out or min(out) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} names no cube count of at least 1")
+    return out
+
+
 @dataclass(frozen=True)
 class RearrangeConfig:
     """One training run; saved in ``config.json`` beside the weights."""
@@ -18,8 +35,10 @@ class RearrangeConfig:
     """relational (shipped) | deepset (no pairwise relations) | flat (thesis-style, N = 4) |
     continuous (the relational design for [0,1]^2, see training/rearrange_continuous.py)"""
     seed: int = 0
-    cubes: tuple[int, ...] = (1, 2, 3, 4)
-    """cube counts trained on (flat: exactly one)"""
+    cubes: tuple[int, ...] = field(
+        default=(1, 2, 3, 4), metadata={"parse": parse_cubes, "metavar": "1-4|1,2,4"}
+    )
+    """cube counts trained on, 1-4 or 1,2,4 (flat: exactly one)"""
     grid: int = 10
     p_max: float = 0.2
     """failure probability of the expert and DAgger episodes, drawn uniformly in [0, p_max]"""
@@ -52,30 +71,13 @@ class RearrangeConfig:
             )
 
 
-def parse_cubes(text: str) -> tuple[int, ...]:
-    """``1-4`` or ``1,2,4``: the cube counts of a dataset or a training run."""
-    import argparse
-
-    try:
-        if "-" in text:
-            lo, hi = (int(v) for v in text.split("-"))
-            out = tuple(range(lo, hi + 1))
-        else:
-            out = tuple(int(v) for v in text.split(",") if v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} must look like 1-4 or 1,2,4") from None
-    if not out or min(out) < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} names no cube count of at least 1")
-    return out
-
-
 @dataclass(frozen=True)
 class DecisionDataConfig:
     """The decision dataset ``generate --task rearrange`` writes: random legal states plus
     every state of expert episodes with failures, each with its optimal-action labels."""
 
     cubes: tuple[int, ...] = field(
-        default=(1, 2, 3, 4), metadata={"parse": parse_cubes, "metavar": "LO-HI"}
+        default=(1, 2, 3, 4), metadata={"parse": parse_cubes, "metavar": "1-4|1,2,4"}
     )
     """rearrangement: cube counts, 1-4 or 1,2,4"""
     random_states: int = 40_000
