@@ -149,10 +149,9 @@ def evaluate_run(
     (default: the dataset it was trained on, found where the run recorded it and checked by its
     fingerprint) and on the long set."""
     from neuroplanner.data.dataset import load
-    from neuroplanner.training.checkpoint import load_model, shipped
+    from neuroplanner.training.checkpoint import load_model, locate
 
-    bare_shipped = len(Path(run).parts) == 1 and shipped(Path(run).name).is_dir()
-    if not Path(run).exists() and not bare_shipped:  # a bare name: the shipped model
+    if not locate(run).exists():  # a bare name is the shipped model
         raise NeuroplannerError(f"no run at {run}")
     model, meta = load_model(run)
     ds = load(data) if data is not None else training_dataset(meta)
