@@ -10,49 +10,20 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.panda_worlds import world_factory
+from neuroplanner.online.policy import interventions
 from neuroplanner.world.domain import Domain, FailureModel, State
 
-WORLDS: dict[str, dict[str, Any]] = {
-    "grid": {},  # the abstract world (CubeSwap)
-    "panda": {"panda": {}},
-    "panda-notidy": {"panda": {"tidy": False}},
-    "panda-obstacles": {"panda": {"obstacles": 2, "obstacle_on_temp": True}, "feedback": True},
-    "panda-obstacles-nofeedback": {"panda": {"obstacles": 2, "obstacle_on_temp": True}},
-}
-"""World name -> how to build it: ``panda`` holds :class:`PandaSwap` keyword arguments,
-``feedback`` wraps it in :class:`FeedbackTemp` (the motion planner re-chooses the buffer)."""
-
-
-def world_factory(name: str, made: list[gym.Env] | None = None) -> Callable[[int], gym.Env] | None:
-    """``make_env(budget)`` for :func:`~neuroplanner.evaluation.rollout.run_episodes`, or
-    ``None`` for the abstract grid; every env it builds is appended to ``made``."""
-    if name not in WORLDS:
-        raise NeuroplannerError(f"unknown world {name!r}: use one of {', '.join(WORLDS)}")
-    spec = WORLDS[name]
-    if "panda" not in spec:
-        return None
-    from neuroplanner.world.panda import require_pybullet
-
-    require_pybullet()
-    from neuroplanner.world.panda.env import FeedbackTemp, PandaSwap
-
-    def make(budget: int) -> gym.Env:
-        env: gym.Env = PandaSwap(max_steps=budget, **spec["panda"])
-        if spec.get("feedback"):
-            env = FeedbackTemp(env)  # type: ignore[arg-type]
-        if made is not None:
-            made.append(env)
-        return env
-
-    return make
+if TYPE_CHECKING:
+    from neuroplanner.evaluation.rollout_configs import PandaRearrangeRollout
 
 
 @dataclass(frozen=True)
@@ -60,16 +31,25 @@ class PandaTableConfig:
     """The Panda success table: which planners, worlds, failure probabilities, episodes."""
 
     run: str = "models/swap-memory"
+    """the swap model (or 'expert')"""
     ps: tuple[float, ...] = (0.2, 0.45)
+    """comma list of failure probabilities"""
     episodes: int = 200
+    """episodes per planner and condition"""
     worlds: tuple[str, ...] = ("panda",)
+    """comma list of Panda swap worlds (panda, panda-notidy, panda-obstacles, ...)"""
     baselines: tuple[str, ...] = ("expert", "pyperplan")
-    baseline_episodes: int = 200  # for pyperplan (the expert always runs ``episodes``)
+    """comma list of baselines beside the model"""
+    baseline_episodes: int = 200
+    """pyperplan's episodes (the expert always runs --episodes)"""
     budget: int = 1000
+    """step budget per episode"""
     seed: int = 10_000
+    """seed of episode 0"""
     shield: bool = False
+    """the model's safety shield"""
     rearrange: str | None = "models/rearrange"
-    """the rearrangement planner on the same swap episodes (its N = 2 case), or None"""
+    """the rearrangement planner on the same swap episodes (its N = 2 case); '' leaves it out"""
 
 
 def rearrange_swap_policy(run: str, domain: Domain) -> Any:
@@ -77,7 +57,7 @@ def rearrange_swap_policy(run: str, domain: Domain) -> Any:
     policy API: each episode's swap task (start cells, swapped goals, temp cell = buffer) is
     read off its first observation, as the expert's is, and every decision is the planner's
     stateless ``act_batch`` on (task, state)."""
-    from neuroplanner.evaluation.policies import BatchPolicy
+    from neuroplanner.evaluation.policies import PerRow
     from neuroplanner.online.rearrange import load_rearrange_planner
     from neuroplanner.world.domain import swap_task
     from neuroplanner.world.encoding import Encoding
@@ -94,7 +74,7 @@ def rearrange_swap_policy(run: str, domain: Domain) -> Any:
         return planner.act_batch([tasks[row]], [state])[0]
 
     name = run.rstrip("/").split("/")[-1]
-    return BatchPolicy(name, decide, tasks.clear, Encoding(domain))
+    return PerRow(name, decide, tasks.clear, Encoding(domain))
 
 
 def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = False) -> dict:
@@ -130,7 +110,7 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
                     make_env=world_factory(world, made),
                 )
                 wall = time.perf_counter() - t0
-                s = summarize_rollouts(recs, pol.interventions, (), 1)
+                s = summarize_rollouts(recs, interventions(pol), (), 1)
                 envs = [e.unwrapped for e in made]
                 rows.append(
                     {
@@ -181,14 +161,23 @@ class PandaRearrangeConfig:
     """The rearrangement table on the Panda: planners x worlds x N x p, the same seeds."""
 
     run: str = "models/rearrange"
+    """the rearrangement model"""
     cubes: tuple[int, ...] = (4, 8)
+    """comma list of N"""
     ps: tuple[float, ...] = (0.2, 0.45)
+    """comma list of failure probabilities"""
     episodes: int = 50
+    """episodes per planner and condition"""
     worlds: tuple[str, ...] = ("panda",)
+    """comma list of Panda rearrangement worlds (panda, panda-notidy, panda-obstacles, ...)"""
     planners: tuple[str, ...] = REARRANGE_PLANNERS
-    baseline_episodes: int = 50  # for pyperplan, which plans afresh at every decision
+    """comma list of planners"""
+    baseline_episodes: int = 50
+    """pyperplan's episodes (it plans afresh at every decision)"""
     seed: int = 30_000
-    budget: int | None = None  # default 20 N + 100, as for the abstract world
+    """seed of episode 0"""
+    budget: int | None = None
+    """step budget per episode (none: 20 N + 100, as for the abstract world)"""
 
 
 def _rearrange_policy(name: str, run: str, domain: Domain) -> Any:
@@ -244,32 +233,19 @@ def rearrange_table(
     return {"rows": rows, "markdown": rearrange_markdown(rows)}
 
 
-def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
+def panda_rearrange_rollout(run: str, cfg: PandaRearrangeRollout) -> dict:
     """``neuroplanner rollout models/rearrange --world panda[-notidy|-obstacles] --cubes N
     --p P --episodes E [--baseline expert,pyperplan]``: the rearrangement planner on the
     Panda with the motion planner's feedback as its input (``model+feedback``; ``expert``
     alone for ``run == "expert"``), and the baselines on the same seeds. Returns the record
     (``rows`` as :func:`rearrange_table`'s, with the rollout report's keys)."""
-    from neuroplanner.evaluation.rearrange_run import DEFAULT_CUBES, model_dir
+    from neuroplanner.evaluation.rearrange_run import model_dir
 
     if cfg.world not in REARRANGE_WORLDS:
         raise NeuroplannerError(
             f"--world {cfg.world} is a swap world; a rearrangement runs on "
             f"{', '.join(REARRANGE_WORLDS)}"
         )
-    for on, flag in (
-        (cfg.stress is not None, "--stress"),
-        (cfg.script is not None, "--script"),
-        (cfg.sweep or cfg.sweep_cubes, "--sweep/--sweep-cubes"),
-        (cfg.disturb != 0.0, "--disturb"),
-        (cfg.grid != 10, "--grid"),
-        (cfg.budget != type(cfg).budget, "--budget"),  # a rearrangement's is 20 N + 100
-    ):
-        if on:
-            raise NeuroplannerError(
-                f"{flag} is not available for a rearrangement on the Panda (10 x 10 cells, "
-                "step budget 20·N + 100)"
-            )
     path = "models/rearrange" if run == "expert" else run
     if run != "expert":
         found = model_dir(run)
@@ -277,10 +253,9 @@ def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
             raise NeuroplannerError(f"{run} is not a rearrangement model")
         path = str(found)
     planners = ("expert",) if run == "expert" else ("model+feedback", *cfg.baseline)
-    n = DEFAULT_CUBES if cfg.cubes is None else cfg.cubes
     rc = PandaRearrangeConfig(
         run=path,
-        cubes=(n,),
+        cubes=(cfg.cubes,),
         ps=(cfg.p,),
         episodes=cfg.episodes,
         worlds=(cfg.world,),
@@ -538,99 +513,3 @@ def panda_demo(
         f"wrote {path} ({frames} frames): {pol[0][0].name} on the Panda, {rec.steps} steps, "
         f"{rec.failures} failed primitives, {'solved' if rec.success else 'NOT solved'}"
     )
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m neuroplanner.evaluation.panda table|rearrange|outcomes|demo ...`` (--help)."""
-    import argparse
-
-    ap = argparse.ArgumentParser(
-        prog="python -m neuroplanner.evaluation.panda", description=__doc__.splitlines()[0]
-    )
-    sub = ap.add_subparsers(dest="verb", required=True)
-    t = sub.add_parser("table", help="success of the model, expert, replanner on the Panda")
-    t.add_argument("--run", default="models/swap-memory")
-    t.add_argument("--ps", default="0.2,0.45", help="comma list of failure probabilities")
-    t.add_argument("--episodes", type=int, default=200)
-    t.add_argument("--worlds", default="panda", help=f"comma list of: {', '.join(WORLDS)}")
-    t.add_argument("--baselines", default="expert,pyperplan")
-    t.add_argument("--baseline-episodes", type=int, default=200, help="pyperplan's episodes")
-    t.add_argument("--budget", type=int, default=1000, help="step budget per episode")
-    t.add_argument("--json", action="store_true")
-    t.add_argument("--rearrange", default="models/rearrange", help="'' to leave it out")
-    r = sub.add_parser("rearrange", help="the rearrangement task on the Panda (PandaRearrange-v0)")
-    r.add_argument("--run", default="models/rearrange")
-    r.add_argument("--cubes", default="4,8", help="comma list of N")
-    r.add_argument("--ps", default="0.2,0.45")
-    r.add_argument("--episodes", type=int, default=50)
-    r.add_argument(
-        "--worlds", default="panda", help=f"comma list of: {', '.join(REARRANGE_WORLDS)}"
-    )
-    r.add_argument("--planners", default=",".join(REARRANGE_PLANNERS))
-    r.add_argument("--baseline-episodes", type=int, default=50, help="pyperplan's episodes")
-    r.add_argument("--seed", type=int, default=30_000)
-    r.add_argument("--budget", type=int, default=None, help="step budget (default 20 N + 100)")
-    r.add_argument("--json", action="store_true")
-    oc = sub.add_parser("offcell", help="the rearrangement planner given a cube on no cell")
-    oc.add_argument("--run", default="models/rearrange")
-    oc.add_argument("--cubes", default="2,4,8")
-    oc.add_argument("--states", type=int, default=2000)
-    o = sub.add_parser("outcomes", help="outcome rates per primitive; where dropped cubes land")
-    o.add_argument("--p", type=float, default=0.45)
-    o.add_argument("--episodes", type=int, default=200)
-    d = sub.add_parser("demo", help="one captioned GIF from the simulator's camera")
-    d.add_argument("--run", default="models/swap-memory")
-    d.add_argument("--out", default="panda.gif")
-    d.add_argument("--p", type=float, default=0.2)
-    d.add_argument("--seed", type=int, default=10_000)
-    a = ap.parse_args(argv)
-    try:
-        return _run_verb(a)
-    except NeuroplannerError as e:  # a user's mistake: one line, exit 2, as the CLI does
-        ap.exit(2, f"{ap.prog}: error: {e}\n")
-
-
-def _run_verb(a: Any) -> int:
-    import json
-
-    if a.verb not in ("demo", "offcell") and a.episodes < 1:
-        raise NeuroplannerError(f"--episodes must be at least 1, got {a.episodes}")
-    if a.verb == "table":
-        cfg = PandaTableConfig(
-            run=a.run,
-            ps=tuple(float(x) for x in a.ps.split(",")),
-            episodes=a.episodes,
-            worlds=tuple(a.worlds.split(",")),
-            baselines=tuple(b for b in a.baselines.split(",") if b),
-            baseline_episodes=a.baseline_episodes,
-            budget=a.budget,
-            rearrange=a.rearrange or None,
-        )
-        res = panda_table(cfg)
-        print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
-    elif a.verb == "rearrange":
-        rc = PandaRearrangeConfig(
-            run=a.run,
-            cubes=tuple(int(x) for x in a.cubes.split(",")),
-            ps=tuple(float(x) for x in a.ps.split(",")),
-            episodes=a.episodes,
-            worlds=tuple(a.worlds.split(",")),
-            planners=tuple(x for x in a.planners.split(",") if x),
-            baseline_episodes=a.baseline_episodes,
-            seed=a.seed,
-            budget=a.budget,
-        )
-        res = rearrange_table(rc, progress=True)
-        print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
-    elif a.verb == "offcell":
-        cubes = tuple(int(x) for x in a.cubes.split(","))
-        print(json.dumps(off_cell_check(a.run, cubes, a.states), indent=2))
-    elif a.verb == "outcomes":
-        print(json.dumps(outcome_stats(a.p, a.episodes), indent=2))
-    else:
-        print(panda_demo(a.run, a.out, a.p, a.seed))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

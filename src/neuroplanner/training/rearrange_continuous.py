@@ -6,66 +6,44 @@ packed goals), every state of continuous-expert episodes with failures, then DAg
 the learner's own greedy episodes with failures, each state labelled with the set of optimal
 outputs (:func:`~neuroplanner.data.rearrange_continuous.clabel_mask`). Same seed, same weights.
 
-``python -m neuroplanner.training.rearrange_continuous --out models/rearrange-continuous``
+``neuroplanner train --task rearrange --design continuous --seed 0 --out DIR``
 rebuilds the shipped model.
 """
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from neuroplanner.data.rearrange import Spec, action_of, output_index
+from neuroplanner.data.rearrange import Spec
 from neuroplanner.data.rearrange_continuous import (
     CExample,
     ccollate,
     cexample,
-    cpack,
     cspec_of,
     random_cstate,
     train_task,
 )
-from neuroplanner.networks.relational import first_best
 from neuroplanner.networks.relational_continuous import ContinuousNet
-from neuroplanner.training.rearrange import (
+from neuroplanner.training.recipe import (
     Net,
-    Policy,
-    TrainConfig,
+    RearrangeConfig,
+    Rule,
     dagger,
     expert_policy,
-    train_to,
     visited,
 )
+from neuroplanner.training.recipe import decide_continuous as decide
 from neuroplanner.world.domain import Action, Domain, State, Task
 
-CHUNK = 128  # rows per torch call when deciding
 
-
-def domain_of(cfg: TrainConfig) -> Domain:
+def domain_of(cfg: RearrangeConfig) -> Domain:
     return Domain(cfg.grid, continuous=True)
 
 
-def decide(net: ContinuousNet, specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
-    """Greedy actions for a batch of continuous (spec, state) rows of any cube counts."""
-    out: list[Action] = []
-    for a in range(0, len(specs), CHUNK):  # bounded memory: every row scores ~430 candidates
-        part, sts = specs[a : a + CHUNK], states[a : a + CHUNK]
-        n = max(s.n_cubes for s in part)
-        with torch.no_grad():
-            x = {k: torch.from_numpy(v) for k, v in cpack(part, sts, n).items()}
-            logits, _ = net(x)
-        best = first_best(logits.numpy()).tolist()
-        out += [
-            action_of(s, output_index(n, s.n_cubes, b)) for s, b in zip(part, best, strict=True)
-        ]
-    return out
-
-
-def policy_of(net: ContinuousNet, domain: Domain) -> Policy:
+def policy_of(net: ContinuousNet, domain: Domain) -> Rule:
     """The network's greedy decisions (its own continuous spec of each task)."""
 
     def run(tasks: Sequence[Task], specs: Sequence[Spec], states: Sequence[State]) -> list[Action]:
@@ -74,17 +52,17 @@ def policy_of(net: ContinuousNet, domain: Domain) -> Policy:
     return run
 
 
-def _tasks(cfg: TrainConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
+def _tasks(cfg: RearrangeConfig, domain: Domain, rng: np.random.Generator, k: int) -> list[Task]:
     return [train_task(domain, int(rng.choice(cfg.cubes)), rng) for _ in range(k)]
 
 
 def _visited(
-    cfg: TrainConfig, domain: Domain, policy: Policy, tasks: list[Task], rng: np.random.Generator
+    cfg: RearrangeConfig, domain: Domain, policy: Rule, tasks: list[Task], rng: np.random.Generator
 ) -> list[CExample]:
     return [cexample(domain, t, s, rng) for t, s in visited(cfg, domain, policy, tasks, rng)]
 
 
-def initial_data(cfg: TrainConfig, domain: Domain, rng: np.random.Generator) -> list[CExample]:
+def initial_data(cfg: RearrangeConfig, domain: Domain, rng: np.random.Generator) -> list[CExample]:
     """Random legal continuous states plus every state of expert episodes with failures."""
     data = [
         cexample(domain, t, random_cstate(domain, t, rng), rng)
@@ -99,7 +77,7 @@ def tensors_of(data: Sequence[CExample]) -> dict:
 
 
 def train(
-    cfg: TrainConfig, log: Callable[[str], None] = print, data: Sequence[object] | None = None
+    cfg: RearrangeConfig, log: Callable[[str], None] = print, data: Sequence[object] | None = None
 ) -> tuple[Net, dict]:
     """Train the continuous design from scratch; the net and a record of what was done."""
     if data is not None:
@@ -117,36 +95,3 @@ def train(
         return _visited(cfg, domain, policy_of(net, domain), tasks, rng)
 
     return dagger(cfg, log, initial, dagger_round, tensors_of, {"domain": "continuous"})
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(
-        description="Train the continuous-domain rearrangement planner (N <= 4, G = 10)."
-    )
-    ap.add_argument("--out", type=Path, required=True, help="directory for weights + config")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--cubes", default="1,2,3,4", help="cube counts, comma separated")
-    ap.add_argument("--hidden", type=int, default=32)
-    ap.add_argument("--random-states", type=int, default=40_000)
-    ap.add_argument("--expert-episodes", type=int, default=2_000)
-    ap.add_argument("--dagger-rounds", type=int, default=2)
-    ap.add_argument("--dagger-episodes", type=int, default=1_000)
-    ap.add_argument("--steps", type=int, default=1_500)
-    args = ap.parse_args(argv)
-    cfg = TrainConfig(
-        design="continuous",
-        seed=args.seed,
-        cubes=tuple(int(c) for c in args.cubes.split(",")),
-        hidden=args.hidden,
-        random_states=args.random_states,
-        expert_episodes=args.expert_episodes,
-        dagger_rounds=args.dagger_rounds,
-        dagger_episodes=args.dagger_episodes,
-        steps=args.steps,
-    )
-    record = train_to(args.out, cfg)
-    print(f"saved {args.out} ({record['train_seconds']} s wall, {record['cpu_seconds']} s CPU)")
-
-
-if __name__ == "__main__":
-    main()
