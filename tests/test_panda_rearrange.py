@@ -12,6 +12,7 @@ from neuroplanner.online.rearrange import load_rearrange_planner
 from neuroplanner.world.domain import Domain, Primitive, State, Task, pick
 from neuroplanner.world.feedback import Feedback
 from neuroplanner.world.panda.rearrange_env import (
+    LIVELOCK,
     PandaRearrange,
     feedback_of,
     run_panda_episode,
@@ -83,9 +84,10 @@ def test_feedback_parks_off_obstacles(planner) -> None:
     """A swap with obstacles on the buffer and on the cell beside it where the planner parks
     when nothing is in the way (1, 8): with feedback no command is refused and the swap is
     solved; without, the planner sends Place(1,8), the arm refuses, and the planner (its input
-    unchanged) sends it again until the budget ends. The expert, which parks on the buffer,
-    does the same there."""
-    env = PandaRearrange(cubes=2, p=0.0, max_steps=12)
+    unchanged) sends it again: the env ends the episode at the sixth identical command from
+    the same state, with a report, rather than run out the budget. The expert, which parks
+    on the buffer, does the same there."""
+    env = PandaRearrange(cubes=2, p=0.0, max_steps=40)
     free = run_panda_episode(planner, env, 0, False, options={"task": SWAP, "obstacles": []})
     assert free["actions"][1] == "Place(1,8)" and free["success"]
     opts = {"task": SWAP, "obstacles": [(2, 8), (1, 8)]}
@@ -96,8 +98,9 @@ def test_feedback_parks_off_obstacles(planner) -> None:
     env.with_feedback = False
     for pol, cell in ((planner, "Place(1,8)"), (ExpertPolicy(env.domain), "Place(2,8)")):
         rec = run_panda_episode(pol, env, 0, False, options=opts)
-        assert not rec["success"] and rec["infeasible"] == 11
-        assert rec["actions"][1:] == [cell] * 11
+        assert not rec["success"] and rec["infeasible"] == LIVELOCK - 1
+        assert rec["actions"][1:] == [cell] * LIVELOCK
+        assert rec["livelock"] == f"no progress: {cell} sent {LIVELOCK} times from the same state"
 
 
 def test_env_feedback_reports_taken_cells_and_refused_commands() -> None:
@@ -178,8 +181,10 @@ def test_off_cell_cube_planned_like_a_cube_on_a_neutral_cell(planner) -> None:
 def test_feedback_errors_are_one_line() -> None:
     with pytest.raises(NeuroplannerError, match="off the 10x10 grid"):
         Feedback.of(cells=[(10, 0)]).cell_ids(10)
-    with pytest.raises(NeuroplannerError, match="no disturbances"):
-        PandaRearrange(cubes=2, q=0.1)
+    with pytest.raises(NeuroplannerError, match=r"disturbance probability 1.5 is out of range"):
+        PandaRearrange(cubes=2, q=1.5)
+    with pytest.raises(NeuroplannerError, match="no spaced task for 49 cubes on a 10 x 10 grid"):
+        PandaRearrange(cubes=49).reset(seed=0)
 
 
 def test_rearrange_table_and_cli(capsys) -> None:

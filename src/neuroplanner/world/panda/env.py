@@ -98,6 +98,7 @@ class PandaExecutive:
     infeasible_commands: int
     lost: bool
     _snap: Snapshot | None
+    restores: int
     _placed: tuple[float, float] | None
     log: list[dict[str, Any]]
     render_mode: str | None
@@ -139,6 +140,8 @@ class PandaExecutive:
         self.grip = self.motion.open_width
         s = self.scene
         s.layout(start, self.obstacles)
+        s.owner = self
+        self.restores = 0  # times another env's use of the client made this one restore
         Arm(s, self.motion).hold()
         s.step(5)
         self.reports = perceive(s)
@@ -319,9 +322,19 @@ class PandaExecutive:
         self._snap = self.scene.save()
 
     def _restore(self) -> None:
+        """Make this env's world the client's physics state. Nothing to do while this env
+        owns the client (the physics state *is* its world, never rebuilt between
+        primitives); only if another env used the client since is the state this env left
+        put back from its snapshot (taken as the other env took the client over)."""
         if self._snap is None:
             raise NeuroplannerError(f"{type(self).__name__}: call reset() before step()")
-        self.scene.restore(self._snap)
+        if self.scene.owner is not self:
+            prev = self.scene.owner
+            if isinstance(prev, PandaExecutive) and prev.scene is self.scene:
+                prev._save()  # the other env's world as it is now, pushes and all
+            self.scene.restore(self._snap)
+            self.scene.owner = self
+            self.restores += 1
 
     def place_feasible(self, cell: Pos) -> Infeasible | None:
         """Whether a cube could be set down on ``cell`` now (the motion planner's check for a

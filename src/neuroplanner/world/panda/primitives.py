@@ -37,6 +37,14 @@ class MotionConfig:
     grip_force: float = 40.0  # N per finger
     control_every: int = 2  # simulator steps per new joint target
     position_gain: float = 0.3
+    # N: a descent stops where the hand (or the cube it holds) presses on anything harder
+    # than this (the open fingers clear a cube they straddle by 7 mm, so a centred grasp
+    # or a clean release touches nothing on the way down); 0 turns the guard off
+    contact_limit: float = 2.0
+    # N: closing fingers stop where a cube presses on the table (or anything but the hand)
+    # harder than this (a cube resting flat presses with its weight, 0.5 N)
+    squeeze_limit: float = 3.0
+    backoff_steps: int = 4  # control periods a stopped descent goes back up before the grip
 
 
 @dataclass(frozen=True)
@@ -98,9 +106,18 @@ class Arm:
             physicsClientId=s.cid,
         )
 
-    def move(self, q_goal: np.ndarray, duration: float, open_at: float | None = None) -> None:
+    def move(
+        self,
+        q_goal: np.ndarray,
+        duration: float,
+        open_at: float | None = None,
+        guard: int | None | bool = False,
+    ) -> bool:
         """Follow the joint-space line to ``q_goal`` in ``duration`` s; with ``open_at`` the
-        hand opens when that fraction of the motion is done (a transport drop)."""
+        hand opens when that fraction of the motion is done (a transport drop). With
+        ``guard`` (the cube in the hand, or ``None`` for none; ``False``: no guard) the
+        motion stops, and the arm holds where it is, as soon as the hand or that cube
+        presses on something harder than ``contact_limit``. Returns whether it stopped."""
         m, dt = self.motion, self.scene.cfg.timestep
         q0 = self.scene.arm_q()
         n = max(1, round(duration / dt / m.control_every))
@@ -110,12 +127,35 @@ class Arm:
                 self._fingers(m.open_width)
                 open_at = None
             self._command(q0 + (q_goal - q0) * (3 * s * s - 2 * s * s * s))
-            self.scene.step(m.control_every)
+            if guard is False or m.contact_limit <= 0:
+                self.scene.step(m.control_every)
+                continue
+            for _ in range(m.control_every):  # the guard looks at every simulator step
+                self.scene.step()
+                if pressing(self.scene, guard) > m.contact_limit:
+                    back = max(0.0, (k - m.backoff_steps) / n)
+                    self._command(q0 + (q_goal - q0) * (3 * back * back - 2 * back**3))
+                    self.scene.step(m.backoff_steps * m.control_every)
+                    return True
+        return False
 
-    def grip(self, width: float, duration: float) -> None:
+    def grip(self, width: float, duration: float, guard: bool = False) -> None:
+        """Drive the fingers to ``width`` for ``duration`` s; with ``guard`` they stop
+        closing (and hold their width) once a cube presses on the table or another body
+        harder than ``squeeze_limit`` (fingers closing on a cube's top edge would push it
+        into the table)."""
         self._fingers(width)
         n = max(1, round(duration / self.scene.cfg.timestep))
-        self.scene.step(n)
+        for _ in range(n):
+            self.scene.step()
+            if (
+                guard
+                and self.motion.squeeze_limit > 0
+                and squeezed(self.scene) > (self.motion.squeeze_limit)
+            ):
+                self._fingers(self.scene.finger_q())
+                self.scene.step(n // 4)
+                return
 
     def ee(self) -> np.ndarray:
         st = self.pb.getLinkState(self.scene.robot, EE_LINK, physicsClientId=self.scene.cid)
@@ -124,6 +164,41 @@ class Arm:
     def hand_yaw(self) -> float:
         st = self.pb.getLinkState(self.scene.robot, EE_LINK, physicsClientId=self.scene.cid)
         return float(self.pb.getEulerFromQuaternion(st[5])[2])
+
+
+def gripped(scene: Scene, cube: int) -> bool:
+    """Both fingers touch the cube."""
+    pb, c = scene.pb, scene.cid
+    return all(
+        pb.getContactPoints(scene.robot, scene.cubes[cube], linkIndexA=f, physicsClientId=c)
+        for f in FINGERS
+    )
+
+
+def squeezed(scene: Scene) -> float:
+    """The largest normal force (N) on a cube from anything but the hand."""
+    pb, c, robot = scene.pb, scene.cid, scene.robot
+    force = 0.0
+    for body in scene.cubes:
+        for pt in pb.getContactPoints(bodyA=body, physicsClientId=c):
+            if pt[2] != robot:
+                force = max(force, pt[9])
+    return force
+
+
+def pressing(scene: Scene, held: int | None) -> float:
+    """The largest normal force (N) of a contact of the hand with anything but the cube
+    ``held`` between its fingers, or of that cube with anything but the hand."""
+    pb, c, robot = scene.pb, scene.cid, scene.robot
+    force = 0.0
+    for pt in pb.getContactPoints(bodyA=robot, physicsClientId=c):
+        if held is None or pt[2] != scene.cubes[held]:
+            force = max(force, pt[9])
+    if held is not None:
+        for pt in pb.getContactPoints(bodyA=scene.cubes[held], physicsClientId=c):
+            if pt[2] != robot:
+                force = max(force, pt[9])
+    return force
 
 
 @dataclass(frozen=True)
@@ -144,8 +219,8 @@ def execute_pick(arm: Arm, plan: Plan) -> None:
     m = arm.motion
     arm.grip(m.open_width, 0.0)
     arm.move(plan.above, m.move_s)
-    arm.move(plan.down, m.descend_s)
-    arm.grip(0.0, m.grip_s)
+    arm.move(plan.down, m.descend_s, guard=None)
+    arm.grip(0.0, m.grip_s, guard=True)
     arm.move(plan.above, m.lift_s)
 
 
@@ -153,10 +228,14 @@ def execute_place(arm: Arm, plan: Plan, drop_at: float | None = None) -> None:
     """Move above the cell, descend, open, retreat. With ``drop_at`` the hand opens during
     the transport move, at that fraction of it, and the cube falls where it falls (the
     descent is then made with an open hand). A release too high is a plan whose ``down``
-    waypoint is high."""
+    waypoint is high. The descent stops on contact (of the hand with anything but the cube
+    it holds, or of that cube with anything; after a drop the hand holds nothing)."""
     m = arm.motion
+    held = next((i for i in range(arm.scene.n_cubes) if gripped(arm.scene, i)), None)
+    if drop_at is not None:
+        held = None
     arm.move(plan.above, m.move_s, open_at=drop_at)
-    arm.move(plan.down, m.descend_s)
+    arm.move(plan.down, m.descend_s, guard=held)
     arm.grip(m.open_width, m.grip_s / 2)
     arm.move(plan.above, m.lift_s)
     arm.scene.step(max(1, round(m.settle_s / arm.scene.cfg.timestep)))

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task
 from neuroplanner.world.feedback import Feedback
@@ -30,11 +32,15 @@ from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import Status
 from neuroplanner.world.panda.primitives import Arm, MotionConfig
 from neuroplanner.world.panda.scene import SceneConfig
-from neuroplanner.world.rearrange import check_task, random_task
+from neuroplanner.world.rearrange import Disturbance, check_task, random_task
 from neuroplanner.world.rearrange_env import RearrangeEnv
 
 ENV_ID = "neuroplanner/PandaRearrange-v0"
+PUSH_SPEED = (0.6, 1.3)  # m/s, a disturbance's shove (a cube slides about 2-9 cm on the table)
+PUSH_SETTLE_S = 0.6  # simulated seconds after a shove, for the table to come to rest
 MAX_DRAWS = 100_000  # task redraws (spaced layouts, a buffer obstacle clear of the cubes)
+REJECT_DRAWS = 2_000  # random draws before a spaced task is built cell by cell instead
+LIVELOCK = 6  # the same command from the same perceived state this often: no progress
 
 
 class PandaRearrange(PandaExecutive, RearrangeEnv):
@@ -70,12 +76,11 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         spaced: bool = True,
         cycle: bool = False,
         between_is_off_cell: bool = False,
+        livelock: int = LIVELOCK,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
-        if q:
-            raise NeuroplannerError("the Panda world has no disturbances: use q=0")
-        super().__init__(cubes, grid, p, 0.0, False, max_steps, None)
+        super().__init__(cubes, grid, p, q, False, max_steps, None)
         self.render_mode = render_mode
         self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
         self.with_feedback = feedback
@@ -85,6 +90,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             grid, cubes, scene, motion, perturb, obstacles + obstacle_on_buffer, tidy, tidy_rounds
         )
         self.refused: set[tuple[str, Any]] = set()
+        self.livelock = livelock
 
     # --- gymnasium API -------------------------------------------------------------------------
     def reset(
@@ -105,6 +111,13 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.failures = options.get("failures") or FailureModel(
             options.get("p", self.default_failures.p)
         )
+        self.disturbance = options.get("disturbance") or Disturbance(
+            options.get("q", self.default_disturbance.q)
+        )
+        # the pushes' own stream, so that q leaves the perturbation draws as they were
+        self.disturb_rng = np.random.default_rng(
+            [int(seed), 1] if seed is not None else self.np_random.integers(2**63)
+        )
         obstacles = options.get("obstacles")
         self.obstacles = tuple(
             (int(x), int(y)) for x, y in (obstacles or self._random_obstacles(task))
@@ -113,6 +126,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.t = 0
         self.primitive_failures = 0
         self.refused = set()
+        self.visits: dict[tuple[Any, str], int] = {}
         self._lay_out(options.get("start_xy") or task.start)
         info: dict[str, Any] = {
             "solved": self.solved(),
@@ -135,8 +149,19 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             "perturbation": None,
             "outcome": None,
             "tidied": [],
+            "livelock": None,
         }
         terminated = act.kind is Primitive.DONE
+        if not terminated:
+            key = (self.state, str(act))
+            self.visits[key] = self.visits.get(key, 0) + 1
+            if self.visits[key] >= self.livelock:
+                # the same command from the same state again and again, and nothing changes:
+                # end the episode now and say so, rather than run out the step budget
+                info["livelock"] = (
+                    f"no progress: {act} sent {self.visits[key]} times from the same state"
+                )
+                terminated = True
         if not terminated:
             if (why := self.domain.inapplicable(self.state, act)) is not None:
                 info["inapplicable"] = why
@@ -151,6 +176,9 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
                 else:
                     assert act.target is not None
                     self.refused.add(("cell", (int(act.target[0]), int(act.target[1]))))
+            if not terminated and self.disturbance.q > 0:
+                self._disturb(info)
+                terminated = self.lost
         self.t += 1
         info["solved"] = self.solved()
         info["lost"] = self.lost
@@ -159,6 +187,40 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         reward = 1.0 if act.kind is Primitive.DONE and info["solved"] else 0.0
         truncated = not terminated and self.t >= self.max_steps
         return self._obs(first=False), reward, terminated, truncated, info
+
+    # --- disturbances ---------------------------------------------------------------------------
+    def _disturb(self, info: dict[str, Any]) -> None:
+        """With probability ``q``, someone else pushes a table cube: a horizontal shove
+        (``push_speed`` m/s, a random direction) through the simulator, which then runs until
+        the table comes to rest; perception reads the result, and the tidy reflex acts on it
+        as after a primitive. ``info["disturbed"]`` is the cube (or ``None``)."""
+        rng = self.disturb_rng
+        if rng.random() >= self.disturbance.q:
+            return
+        table = [r.cube for r in self.reports if r.status is not Status.HELD]
+        if not table:
+            return
+        self._restore()
+        cube = int(rng.choice(table))
+        ang, speed = rng.uniform(0.0, 2 * np.pi), rng.uniform(*PUSH_SPEED)
+        s = self.scene
+        s.pb.resetBaseVelocity(
+            s.cubes[cube],
+            (speed * np.cos(ang), speed * np.sin(ang), 0.0),
+            (0, 0, 0),
+            physicsClientId=s.cid,
+        )
+        arm = Arm(s, self.motion)
+        arm.finger_target = self.grip
+        arm.hold()
+        s.step(round(PUSH_SETTLE_S / self.cfg.timestep))
+        self._perceive()
+        info["disturbed"] = cube
+        self.refused = set()
+        if self.tidy:
+            info["tidied"] = [*info.get("tidied", []), *self._tidy(arm)]
+            self.grip = arm.finger_target
+        self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
 
     # --- feedback --------------------------------------------------------------------------------
     def off_cell(self) -> frozenset[int]:
@@ -224,8 +286,12 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         set down between neighbours on both axes would meet the open fingers whichever way the
         hand turns, so an adjacent layout can be infeasible in some orders); with an obstacle
         on the buffer, the buffer more than one cell from every start and goal."""
-        for _ in range(MAX_DRAWS):
-            task = random_task(self.domain, self.n_cubes, self.np_random)
+        for draw in range(MAX_DRAWS):
+            if self.spaced and draw >= (REJECT_DRAWS if self.n_cubes <= 8 else 0):
+                # past N = 8 rejection is hopeless: build one cell by cell
+                task = spaced_task(self.domain, self.n_cubes, self.np_random)
+            else:
+                task = random_task(self.domain, self.n_cubes, self.np_random)
             if self.cycle:  # one cycle through the start cells: the buffer must be used
                 task = Task(task.start, task.start[1:] + task.start[:1], task.temp)
             b = task.temp
@@ -255,6 +321,50 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         return cells
 
 
+def spaced_task(domain: Any, n: int, rng: np.random.Generator, tries: int = 100) -> Task:
+    """A spaced task built cell by cell: the buffer, then each start, then each goal drawn
+    uniformly from the cells that keep every distinct cell clear of its four neighbours (a
+    goal may be another cube's start). Not uniform over spaced tasks as rejection is, but it
+    finds one where rejection cannot (1 spaced task in ~160 random ones at N = 8, none in
+    100,000 at N = 12). Raises a one-line error when the grid has no room for one."""
+    g = domain.grid
+    for _ in range(tries):
+        blocked = np.zeros((g, g), bool)  # beside a chosen cell
+        taken = np.zeros((g, g), bool)
+        buf = divmod(int(rng.integers(g * g)), g)
+        chosen: list[list[tuple[int, int]]] = [[], []]
+
+        def take(
+            c: tuple[int, int], taken: np.ndarray = taken, blocked: np.ndarray = blocked
+        ) -> None:
+            x, y = c
+            taken[x, y] = True
+            for u, v in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
+                if 0 <= u < g and 0 <= v < g:
+                    blocked[u, v] = True
+
+        take(buf)
+        for k, may_reuse in ((0, False), (1, True)):
+            used = np.zeros((g, g), bool)
+            for _ in range(n):
+                ok = ~blocked & ~used if may_reuse else ~blocked & ~taken
+                ok[buf] = False
+                cells = np.flatnonzero(ok)
+                if len(cells) == 0:
+                    break
+                c = divmod(int(cells[int(rng.integers(len(cells)))]), g)
+                used[c] = True
+                chosen[k].append(c)
+                take(c)
+        if all(len(c) == n for c in chosen):
+            start, goal = (tuple((float(x), float(y)) for x, y in c) for c in chosen)
+            return Task(start, goal, (float(buf[0]), float(buf[1])))
+    raise NeuroplannerError(
+        f"no spaced task for {n} cubes on a {g} x {g} grid in {tries} constructions: "
+        "use fewer cubes or spaced=False"
+    )
+
+
 def spaced(task: Task) -> bool:
     """No two distinct cells among the task's starts, goals and buffer are side by side."""
     cells = {(int(x), int(y)) for x, y in (*task.start, *task.goal, task.temp)}
@@ -281,7 +391,8 @@ def run_panda_episode(
     (primitives that perception judged failed), ``infeasible`` (commands the motion planner
     refused), ``inapplicable``, ``lost``, ``tidied`` (cubes the reflex set back), ``off_cell``
     (decisions taken with a cube not flat on one cell), ``sim_steps``, ``wall_s``, ``cpu_s``
-    (the env and the policy together) and the ``actions``.
+    (the env and the policy together), ``livelock`` (the env's report if it ended the episode
+    for want of progress, else ``None``), ``disturbed`` (pushes) and the ``actions``.
     """
     import time
 
@@ -293,6 +404,7 @@ def run_panda_episode(
     policy.reset(env.task)
     rec: dict[str, Any] = {"seed": seed, "actions": [], "inapplicable": 0, "tidied": 0}
     rec["off_cell"] = 0
+    disturbed = 0
     while True:
         state = state_of(obs)
         rec["off_cell"] += bool(env.off_cell())
@@ -302,10 +414,13 @@ def run_panda_episode(
         rec["actions"].append(str(act))
         rec["inapplicable"] += info["inapplicable"] is not None
         rec["tidied"] += len(info.get("tidied") or [])
+        disturbed += info.get("disturbed") is not None
         if term or trunc:
+            rec["livelock"] = info.get("livelock")
+            rec["disturbed"] = disturbed
             break
     rec.update(
-        success=bool(term and info["solved"] and not env.lost),
+        success=bool(term and info["solved"] and not env.lost and not rec["livelock"]),
         steps=len(rec["actions"]),
         failures=env.primitive_failures,
         infeasible=env.infeasible_commands,

@@ -6,10 +6,14 @@ from the base, inside the Panda's 0.855 m reach). Cell ``(i, j)`` lies at world
 ``x = cx + (i - (G-1)/2) * cell``, ``y = cy + (j - (G-1)/2) * cell``, so the abstract world's
 coordinates map one-to-one onto cells on the table.
 
-One physics client serves every environment of a process: an environment keeps its world as
-a :class:`Snapshot` (poses, velocities, joint states) and restores it before each primitive
-from a contact-free blank state, so episodes do not depend on each other or on their order,
-and hundreds of them fit in the memory of one Panda (a client with a Panda costs ~60 MB).
+One physics client serves every environment of a process (a client with a Panda costs about
+90 MB, so hundreds of envs stepped in lockstep could not each have one). The physics state is
+the world: an env alone on its client (a rearrangement run, a demo, episodes one after
+another) never has it rebuilt, so whatever happens in the simulation between or during
+primitives (a push, a cube still sliding) is what the next primitive meets. Only when another
+env has used the client since is an env's last state (a :class:`Snapshot`: poses, velocities,
+joint states) put back, from a contact-free blank state; every episode starts from that blank
+state too, so an episode does not depend on what ran before it.
 """
 
 from __future__ import annotations
@@ -62,6 +66,8 @@ class SceneConfig:
     timestep: float = 1.0 / 240.0  # the simulator's rate
     arm_collisions: bool = True  # the arm links (not only hand, fingers) in contact detection
     solver_iterations: int = 20
+    substeps: int = 2  # solver substeps per simulator step
+    contact_erp: float = 0.5  # share of a contact's penetration the solver removes per step
     friction: float = 1.0
 
     @property
@@ -89,6 +95,8 @@ class Scene:
         pb.setTimeStep(cfg.timestep, physicsClientId=c)
         pb.setPhysicsEngineParameter(
             numSolverIterations=cfg.solver_iterations,
+            numSubSteps=cfg.substeps,
+            contactERP=cfg.contact_erp,
             deterministicOverlappingPairs=1,
             warmStartingFactor=0.0,
             physicsClientId=c,
@@ -133,6 +141,12 @@ class Scene:
         ]
         self.obstacle_cells: tuple[tuple[int, int], ...] = ()
         self.steps = 0  # simulator steps taken, for the speed benchmark
+        # the env whose world the client's physics state is now (see ``PandaExecutive``)
+        self.owner: object | None = None
+        # with ``probe`` on, every step measures how deep any cube sinks into the table, the
+        # rim, an obstacle or another cube (``deepest``: metres, and where; see ``penetration``)
+        self.probe = False
+        self.deepest: tuple[float, str] = (0.0, "")
         self.recorder: Callable[[Scene], None] | None = None  # e.g. a GIF's frame grabber
         self.record_every = 24
         # a state with no contacts and no solver history: every layout starts from it, so an
@@ -235,8 +249,28 @@ class Scene:
         for _ in range(n):
             self.pb.stepSimulation(physicsClientId=self.cid)
             self.steps += 1
+            if self.probe:
+                depth, where = self.penetration()
+                if depth > self.deepest[0]:
+                    self.deepest = (depth, f"{where} at step {self.steps}")
             if self.recorder is not None and self.steps % self.record_every == 0:
                 self.recorder(self)
+
+    def penetration(self) -> tuple[float, str]:
+        """The deepest interpenetration (m, >= 0) of a cube with the table, the rim, an
+        obstacle or another cube in the current contact set, and which pair it is."""
+        pb, c = self.pb, self.cid
+        names = {self.table: "the table", **{b: "the rim" for b in self.rims}}
+        names.update({b: f"obstacle {k}" for k, b in enumerate(self.obstacles)})
+        names.update({b: f"cube {k}" for k, b in enumerate(self.cubes)})
+        deepest, where = 0.0, ""
+        for k, body in enumerate(self.cubes):
+            for pt in pb.getContactPoints(bodyA=body, physicsClientId=c):
+                other = pt[2]
+                if other == self.robot or other not in names or -pt[8] <= deepest:
+                    continue
+                deepest, where = -pt[8], f"cube {k} into {names[other]}"
+        return deepest, where
 
     def save(self) -> Snapshot:
         """The bodies' poses and velocities and the arm's joint states, as plain data.

@@ -1,0 +1,105 @@
+"""The Panda world's physics is the world: it persists between primitives, disturbances are
+pushes through the simulator, no cube sinks into another body by more than 3 mm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from neuroplanner.world.domain import FailureModel, Task, pick, place
+from neuroplanner.world.panda.perception import Status
+from neuroplanner.world.panda.rearrange_env import (
+    PandaRearrange,
+    run_panda_episode,
+    spaced,
+    spaced_task,
+)
+from neuroplanner.world.rearrange import check_task
+from neuroplanner.world.rearrange_env import ExpertPolicy, state_of
+
+TWO = Task(start=((2.0, 2.0), (6.0, 6.0)), goal=((2.0, 6.0), (6.0, 2.0)), temp=(8.0, 8.0))
+
+
+def test_a_push_between_steps_stays_in_the_world() -> None:
+    """A cube shoved through the simulator between two steps is where the shove left it
+    when the next primitive has run: the scene is not rebuilt from a snapshot."""
+    env = PandaRearrange(cubes=2, p=0.0, feedback=False, tidy=False)
+    env.reset(seed=0, options={"task": TWO})
+    s = env.scene
+    s.pb.resetBaseVelocity(s.cubes[1], (0.0, 0.9, 0.0), (0, 0, 0), physicsClientId=s.cid)
+    obs, *_, info = env.step(pick(0))
+    assert env.restores == 0
+    pushed = info["reports"][1]
+    assert pushed.xyz[1] > s.cell_xy((6, 6))[1] + 0.02  # slid at least 2 cm along +y
+    assert state_of(obs).positions[1] != (6.0, 6.0)
+
+
+def test_a_disturbance_is_a_push_the_planner_sees() -> None:
+    env = PandaRearrange(cubes=2, p=0.0, q=0.99, feedback=False, tidy=False)
+    env.reset(seed=3, options={"task": TWO})
+    obs, *_, info = env.step(pick(0))
+    assert info["disturbed"] == 1  # the only cube on the table
+    r = info["reports"][1]
+    assert r.status is not Status.HELD
+    assert np.hypot(*np.subtract(r.xyz[:2], env.scene.cell_xy((6, 6)))) > 0.01
+    assert state_of(obs).positions[1] == (float(r.cell[0]), float(r.cell[1]))
+
+
+def test_no_cube_sinks_into_anything_by_more_than_3_mm() -> None:
+    """Every simulator step of a short episode whose picks and places are all perturbed
+    (offset grasps, drops in transport, releases too high) is probed."""
+    env = PandaRearrange(cubes=3, p=0.0, max_steps=8, feedback=False)
+    s = env.scene
+    s.probe, s.deepest = True, (0.0, "")
+    try:
+        rec = run_panda_episode(
+            ExpertPolicy(env.domain), env, 5, options={"failures": FailureModel(0.99)}
+        )
+    finally:
+        s.probe = False
+    kinds = {e["perturbation"] for e in env.log}
+    assert {"offset", "drop"} <= kinds or {"offset", "high"} <= kinds, kinds
+    assert rec["steps"] >= 4
+    assert s.deepest[0] <= 0.003, s.deepest
+
+
+def test_the_probe_sees_a_cube_sunk_into_the_table() -> None:
+    env = PandaRearrange(cubes=2, p=0.0, feedback=False)
+    env.reset(seed=0, options={"task": TWO})
+    s = env.scene
+    x, y = s.cell_xy((2, 2))
+    s.pb.resetBasePositionAndOrientation(
+        s.cubes[0], (x, y, s.cfg.cube / 2 - 0.006), (0, 0, 0, 1), physicsClientId=s.cid
+    )
+    s.pb.performCollisionDetection(physicsClientId=s.cid)
+    depth, where = s.penetration()
+    assert depth == pytest.approx(0.006, abs=0.0015) and where == "cube 0 into the table"
+
+
+def test_a_spaced_task_for_twelve_cubes_is_built_fast() -> None:
+    env = PandaRearrange(cubes=12, p=0.0, feedback=False)
+    env.reset(seed=41002)
+    assert env.task is not None and spaced(env.task)
+    check_task(env.domain, env.task)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        t = spaced_task(env.domain, 12, rng)
+        assert spaced(t)
+        check_task(env.domain, t)
+
+
+def test_place_after_push_plan_uses_current_pose() -> None:
+    """The planner's next command meets the pushed world: a place on the cell the cube was
+    pushed onto is refused as taken."""
+    env = PandaRearrange(cubes=2, p=0.0, tidy=False)
+    env.reset(seed=0, options={"task": TWO})
+    s = env.scene
+    env.step(pick(0))
+    x, y = s.cell_xy((2, 6))
+    s.pb.resetBasePositionAndOrientation(
+        s.cubes[1], (x, y, s.cfg.cube / 2), (0, 0, 0, 1), physicsClientId=s.cid
+    )
+    *_, info = env.step(place(2, 6))
+    assert info["infeasible"] is not None and "cube B" in info["infeasible"]
