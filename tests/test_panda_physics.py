@@ -103,3 +103,43 @@ def test_place_after_push_plan_uses_current_pose() -> None:
     )
     *_, info = env.step(place(2, 6))
     assert info["infeasible"] is not None and "cube B" in info["infeasible"]
+
+
+def _pillar_episode(path_cfg):
+    from neuroplanner.world.panda.paths import PathChecker, PathConfig
+    from neuroplanner.world.panda.scene import SceneConfig
+
+    env = PandaRearrange(
+        cubes=1, p=0.0, scene=SceneConfig(obstacle_height=0.25), feedback=False, tidy=False
+    )
+    env.paths = PathChecker(env.planner, PathConfig(**path_cfg))
+    task = Task(start=((5.0, 0.0),), goal=((5.0, 9.0),), temp=(1.0, 1.0))
+    env.reset(seed=0, options={"task": task, "obstacles": [(5, 5)]})
+    s, touched = env.scene, []
+    step = s.step
+
+    def probed(n: int = 1) -> None:
+        for _ in range(n):
+            step()
+            touched.extend(s.pb.getContactPoints(s.robot, s.obstacles[0], physicsClientId=s.cid))
+
+    s.step = probed  # type: ignore[method-assign]
+    try:
+        infos = [env.step(a)[-1] for a in (pick(0), place(5, 9))]
+    finally:
+        del s.step
+    return env, infos, touched
+
+
+def test_a_transport_that_would_hit_a_pillar_is_planned_around_it() -> None:
+    """A 25 cm pillar between a cube and its goal: the straight joint-space transport would
+    sweep the hand through it; RRT-Connect (OMPL) finds a way around, checked along the whole
+    path, and the arm never touches the pillar. Without the planner the command is refused
+    with the reason, as feedback."""
+    pytest.importorskip("ompl")
+    env, infos, touched = _pillar_episode({})
+    assert [i["infeasible"] for i in infos] == [None, None]
+    assert env.paths.rrt_calls == env.paths.rrt_found == 1
+    assert infos[1]["outcome"] == "on target" and not touched
+    env, infos, _ = _pillar_episode({"rrt": False})
+    assert infos[1]["infeasible"] == "collision: on the way the arm would touch obstacle 0"

@@ -16,7 +16,7 @@ table ends the episode (``terminated``, not solved): nothing can pick it up agai
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -33,6 +33,7 @@ from neuroplanner.world.domain import (
 )
 from neuroplanner.world.env import CubeSwap
 from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
+from neuroplanner.world.panda.paths import PathChecker
 from neuroplanner.world.panda.perception import (
     CubeReport,
     Status,
@@ -49,7 +50,7 @@ from neuroplanner.world.panda.primitives import (
     execute_pick,
     execute_place,
 )
-from neuroplanner.world.panda.scene import Scene, SceneConfig, Snapshot, shared_scene
+from neuroplanner.world.panda.scene import EE_LINK, Scene, SceneConfig, Snapshot, shared_scene
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,7 @@ class PandaExecutive:
     np_random: np.random.Generator
     scene: Scene
     planner: Any
+    paths: PathChecker
     cfg: SceneConfig
     motion: MotionConfig
     perturb: PerturbConfig
@@ -127,6 +129,7 @@ class PandaExecutive:
         self.tidy, self.tidy_rounds = tidy, tidy_rounds
         self.scene = shared_scene(cfg, cubes)
         self.planner = motion_planner(cfg, cubes, self.motion)
+        self.paths = PathChecker(self.planner)
         self._snap = None
 
     def _lay_out(self, start: Any) -> None:
@@ -189,6 +192,8 @@ class PandaExecutive:
         arm.finger_target = self.grip
         arm.hold()
         plan = self._plan(act, arm, pert)
+        if isinstance(plan, Plan):
+            plan = self._path(plan, act.cube if act.kind is Primitive.PICK else before.held, arm)
         if isinstance(plan, Infeasible):
             info["infeasible"] = str(plan)
             self.infeasible_commands += 1
@@ -217,6 +222,35 @@ class PandaExecutive:
         info["failed"], info["outcome"] = fail, outcome
         info["tidied"] = self._tidy(arm) if self.tidy else []
         self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
+
+    def _path(self, plan: Plan, cube: int | None, arm: Arm) -> Plan | Infeasible:
+        """Check the primitive's whole motion, not only its waypoints (``paths.py``): the
+        transport to above the cell (with the held cube carried, if any), the descent and the
+        way back up; a transport that would collide gets an RRT-Connect path (``via``)."""
+        s, mp = self.scene, self.planner
+        held = self.state.held
+        pc = self.paths
+        q = s.arm_q()
+        carried = None
+        if held is not None:
+            st = s.pb.getLinkState(s.robot, EE_LINK, physicsClientId=s.cid)
+            carried = pc.carried(s, held, st[4], st[5])
+        w = self.motion.open_width
+        mp.sync(s)
+        restore = lambda: mp.sync(s)  # noqa: E731  (a carried cube moves in the mirror)
+        way = pc.path(q, plan.above, w, set(), carried, restore)
+        if isinstance(way, str):
+            return Infeasible(way)
+        if held is None:  # a pick: down open around the cube, up with it (ignored)
+            legs = [(plan.above, plan.down, {cube}, None), (plan.down, plan.above, {cube}, None)]
+        else:  # a place: down with the cube carried, up with the hand open
+            legs = [(plan.above, plan.down, set(), carried), (plan.down, plan.above, {held}, None)]
+        for a, b, ignore, c in legs:
+            hit = pc.segment(a, b, w, ignore, c)
+            restore()
+            if hit:
+                return Infeasible(f"collision: on the way the arm would touch {hit}")
+        return replace(plan, via=tuple(way)) if len(way) > 1 else plan
 
     def _tidy(self, arm: Arm) -> list[tuple[int, str, str]]:
         """The executive's reflex below the task planner: a cube that perception finds not

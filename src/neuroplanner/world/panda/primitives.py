@@ -211,6 +211,25 @@ class Plan:
     xy: tuple[float, float]
     yaw: float
     down_z: float
+    via: tuple[np.ndarray, ...] = ()  # joint waypoints on the way to ``above`` (a planned path)
+
+
+def transport(arm: Arm, plan: Plan, open_at: float | None = None) -> None:
+    """To ``plan.above``: the straight joint-space line, or through ``plan.via`` (each leg
+    timed by its share of the joint motion; a drop opens the hand on the last leg)."""
+    m = arm.motion
+    legs = [*plan.via[:-1], plan.above] if plan.via else [plan.above]
+    if len(legs) == 1:
+        arm.move(plan.above, m.move_s, open_at=open_at)
+        return
+    q, span = arm.scene.arm_q(), []
+    for w in legs:
+        span.append(float(np.abs(w - q).max()))
+        q = w
+    total = max(sum(span), 1e-9)
+    for k, w in enumerate(legs):
+        last = k == len(legs) - 1
+        arm.move(w, max(0.25, 1.5 * m.move_s * span[k] / total), open_at if last else None)
 
 
 def execute_pick(arm: Arm, plan: Plan) -> None:
@@ -218,7 +237,7 @@ def execute_pick(arm: Arm, plan: Plan) -> None:
     for a shifted grasp point, see ``feasibility.py``)."""
     m = arm.motion
     arm.grip(m.open_width, 0.0)
-    arm.move(plan.above, m.move_s)
+    transport(arm, plan)
     arm.move(plan.down, m.descend_s, guard=None)
     arm.grip(0.0, m.grip_s, guard=True)
     arm.move(plan.above, m.lift_s)
@@ -234,7 +253,7 @@ def execute_place(arm: Arm, plan: Plan, drop_at: float | None = None) -> None:
     held = next((i for i in range(arm.scene.n_cubes) if gripped(arm.scene, i)), None)
     if drop_at is not None:
         held = None
-    arm.move(plan.above, m.move_s, open_at=drop_at)
+    transport(arm, plan, open_at=drop_at)
     arm.move(plan.down, m.descend_s, guard=held)
     arm.grip(m.open_width, m.grip_s / 2)
     arm.move(plan.above, m.lift_s)
