@@ -33,7 +33,7 @@ from neuroplanner.world.domain import (
 )
 from neuroplanner.world.env import CubeSwap
 from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
-from neuroplanner.world.panda.paths import PathChecker
+from neuroplanner.world.panda.paths import Carried, PathChecker
 from neuroplanner.world.panda.perception import (
     CubeReport,
     Status,
@@ -241,7 +241,9 @@ class PandaExecutive:
         way = pc.path(q, plan.above, w, set(), carried, restore)
         if isinstance(way, str):
             return Infeasible(way)
+        legs: list[tuple[np.ndarray, np.ndarray, set[int], Carried | None]]
         if held is None:  # a pick: down open around the cube, up with it (ignored)
+            assert cube is not None
             legs = [(plan.above, plan.down, {cube}, None), (plan.down, plan.above, {cube}, None)]
         else:  # a place: down with the cube carried, up with the hand open
             legs = [(plan.above, plan.down, set(), carried), (plan.down, plan.above, {held}, None)]

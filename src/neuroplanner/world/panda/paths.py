@@ -63,7 +63,7 @@ class PathChecker:
         pos, orn = scene.cube_pose(cube)
         inv = pb.invertTransform(hand_pos, hand_orn)
         rel = pb.multiplyTransforms(inv[0], inv[1], tuple(pos), tuple(orn))
-        return Carried(cube, tuple(rel[0]), tuple(rel[1]))  # type: ignore[arg-type]
+        return Carried(cube, tuple(rel[0]), tuple(rel[1]))
 
     def hits(self, q: np.ndarray, fingers: float, ignore: set[int], held: Carried | None) -> str:
         """What the arm (and the cube it carries) would touch at ``q`` ('' if nothing)."""
