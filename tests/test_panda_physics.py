@@ -143,3 +143,35 @@ def test_a_transport_that_would_hit_a_pillar_is_planned_around_it() -> None:
     assert infos[1]["outcome"] == "on target" and not touched
     env, infos, _ = _pillar_episode({"rrt": False})
     assert infos[1]["infeasible"] == "collision: on the way the arm would touch obstacle 0"
+
+
+def test_the_camera_sees_the_cells_and_a_hidden_cube_keeps_its_last_estimate() -> None:
+    env = PandaRearrange(cubes=4, p=0.0, feedback=False, perception="camera")
+    env.reset(seed=3)
+    assert [r.cell for r in env.reports] == [r.cell for r in env.truth]
+    assert all(r.status is Status.ON_CELL and not r.occluded for r in env.reports)
+    for a, b in zip(env.reports, env.truth, strict=True):
+        assert np.abs(np.subtract(a.xyz, b.xyz)).max() < 0.005  # depth noise 1 mm
+    s = env.scene
+    s.pb.resetBasePositionAndOrientation(
+        s.cubes[0], (5.0, 5.0, -1.0), (0, 0, 0, 1), physicsClientId=s.cid
+    )
+    env._perceive()
+    assert env.reports[0].occluded and env.truth[0].status is Status.OFF_TABLE
+    assert env.percept_wrong == 1  # the camera still has it where it was
+
+
+def test_domain_randomization_draws_per_episode_and_is_applied() -> None:
+    env = PandaRearrange(cubes=2, p=0.0, feedback=False, randomize=True, perception="camera")
+    env.reset(seed=1, options={"task": TWO})
+    first, cam = env.dynamics, env.camera.cam  # type: ignore[union-attr]
+    s = env.scene
+    info = s.pb.getDynamicsInfo(s.cubes[0], -1, physicsClientId=s.cid)
+    assert info[0] == pytest.approx(first[1]) and info[1] == pytest.approx(first[0])
+    env.reset(seed=2, options={"task": TWO})
+    assert env.dynamics != first and env.camera.cam != cam  # type: ignore[union-attr]
+    env.reset(seed=1, options={"task": TWO})
+    assert env.dynamics == first and env.camera.cam == cam  # type: ignore[union-attr]
+    plain = PandaRearrange(cubes=2, p=0.0, feedback=False)
+    plain.reset(seed=1, options={"task": TWO})
+    assert s.pb.getDynamicsInfo(s.cubes[0], -1, physicsClientId=s.cid)[0] == pytest.approx(0.05)

@@ -171,6 +171,11 @@ REARRANGE_WORLDS: dict[str, dict[str, Any]] = {
     "panda-notidy-between": {"tidy": False, "between_is_off_cell": True},
     "panda-obstacles": {"obstacles": 2, "obstacle_on_buffer": True},
     "panda-obstacles-cycle": {"obstacles": 2, "obstacle_on_buffer": True, "cycle": True},
+    "panda-unspaced": {"spaced": False},  # tasks as random_task draws them, neighbours too
+    "panda-camera": {"perception": "camera"},  # cells from rendered depth + segmentation
+    "panda-pushed": {"q": 0.05},  # a cube shoved through the simulator with q 0.05 per step
+    "panda-random": {"randomize": True},  # friction, mass, cube size, camera drawn per episode
+    "panda-camera-random": {"perception": "camera", "randomize": True},
 }
 """World name -> :class:`~neuroplanner.world.panda.rearrange_env.PandaRearrange` keywords."""
 REARRANGE_PLANNERS = ("model", "model+feedback", "expert", "pyperplan")
@@ -189,6 +194,7 @@ class PandaRearrangeConfig:
     baseline_episodes: int = 50  # for pyperplan, which plans afresh at every decision
     seed: int = 30_000
     budget: int | None = None  # default 20 N + 100, as for the abstract world
+    q: float | None = None  # disturbances per step (None: the world's own, 0 but panda-pushed)
 
 
 def _rearrange_policy(name: str, run: str, domain: Domain) -> Any:
@@ -231,7 +237,10 @@ def rearrange_table(
     for world in cfg.worlds:
         for n in cfg.cubes:
             for p in cfg.ps:
-                env = PandaRearrange(cubes=n, p=p, max_steps=cfg.budget, **REARRANGE_WORLDS[world])
+                kw = dict(REARRANGE_WORLDS[world])
+                if cfg.q is not None:
+                    kw["q"] = cfg.q
+                env = PandaRearrange(cubes=n, p=p, max_steps=cfg.budget, **kw)
                 for name in cfg.planners:
                     pol = _rearrange_policy(name, cfg.run, env.domain)
                     fb = name.endswith("+feedback")
@@ -261,7 +270,6 @@ def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
         (cfg.stress is not None, "--stress"),
         (cfg.script is not None, "--script"),
         (cfg.sweep or cfg.sweep_cubes, "--sweep/--sweep-cubes"),
-        (cfg.disturb != 0.0, "--disturb"),
         (cfg.grid != 10, "--grid"),
         (cfg.budget != type(cfg).budget, "--budget"),  # a rearrangement's is 20 N + 100
     ):
@@ -287,6 +295,7 @@ def panda_rearrange_rollout(run: str, cfg: Any) -> dict:
         planners=tuple(dict.fromkeys(planners)),
         baseline_episodes=cfg.baseline_episodes,
         seed=cfg.seed,
+        q=cfg.disturb or None,
     )
     rows = rearrange_table(rc)["rows"]
     for r in rows:
@@ -327,6 +336,10 @@ def rearrange_row(planner: str, world: str, n: int, p: float, recs: list[dict]) 
         "wall_s_median": round(float(np.median(wall)), 3),
         "cpu_s_per_episode": round(float(np.mean(cpu)), 3),
         "sim_steps_per_episode": round(float(np.mean([r["sim_steps"] for r in recs]))),
+        "livelocks": int(sum(bool(r.get("livelock")) for r in recs)),
+        "disturbances": int(sum(r.get("disturbed", 0) for r in recs)),
+        "percepts": int(sum(r.get("percepts", 0) for r in recs)),
+        "percept_wrong": int(sum(r.get("percept_wrong", 0) for r in recs)),
         "failed_seeds": [r["seed"] for r in recs if not r["success"]][:10],
     }
 
@@ -335,16 +348,27 @@ def rearrange_markdown(rows: Sequence[dict]) -> str:
     cols = (
         "| planner | world | N | p | episodes | success % | 95% CI | mean steps | failed prim. "
         "/ ep | infeasible commands (episodes) | inapplicable | cube lost | tidied | off-cell "
-        "decisions | wall s / ep (median) | CPU s / ep |\n" + "|---" * 16 + "|\n"
+        "decisions | livelocks | pushes | perception wrong | wall s / ep (median) | CPU s / ep "
+        "|\n" + "|---" * 19 + "|\n"
     )
     return cols + "".join(
         f"| {r['planner']} | {r['world']} | {r['cubes']} | {r['p']} | {r['episodes']} | "
         f"{r['success']} | {r['ci_low']:.2f}-{r['ci_high']:.2f} | {r['mean_steps']} | "
         f"{r['failed_primitives_per_episode']} | {r['infeasible_commands']} "
         f"({r['episodes_with_infeasible']}) | {r['inapplicable']} | {r['lost']} | "
-        f"{r['tidied']} | {r['off_cell_decisions']} | {r['wall_s_per_episode']} "
+        f"{r['tidied']} | {r['off_cell_decisions']} | {r['livelocks']} | {r['disturbances']} | "
+        f"{_wrong(r)} | {r['wall_s_per_episode']} "
         f"({r['wall_s_median']}) | {r['cpu_s_per_episode']} |\n"
         for r in rows
+    )
+
+
+def _wrong(r: dict) -> str:
+    """Cube reports the camera got wrong, of all it made ('-' with the true poses)."""
+    if not r["percept_wrong"] and r["world"].find("camera") < 0:
+        return "-"
+    return (
+        f"{r['percept_wrong']} / {r['percepts']} ({100 * r['percept_wrong'] / r['percepts']:.2f} %)"
     )
 
 

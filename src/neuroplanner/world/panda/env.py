@@ -50,7 +50,15 @@ from neuroplanner.world.panda.primitives import (
     execute_pick,
     execute_place,
 )
-from neuroplanner.world.panda.scene import EE_LINK, Scene, SceneConfig, Snapshot, shared_scene
+from neuroplanner.world.panda.scene import (
+    EE_LINK,
+    FINGERS,
+    Scene,
+    SceneConfig,
+    Snapshot,
+    shared_scene,
+)
+from neuroplanner.world.panda.vision import Camera, CameraConfig
 
 
 @dataclass(frozen=True)
@@ -62,6 +70,16 @@ class PerturbConfig:
     offset: tuple[float, float] = (0.01, 0.03)  # m, grasp offset magnitude (random direction)
     drop_at: tuple[float, float] = (0.15, 0.95)  # fraction of the transport move
     release_height: tuple[float, float] = (0.04, 0.14)  # m above a normal release
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Ranges of the per-episode domain randomization (uniform draws; ``randomize=True``)."""
+
+    friction: tuple[float, float] = (0.6, 1.2)  # cubes, fingers and table (default 1.0)
+    cube_mass: tuple[float, float] = (0.03, 0.08)  # kg (default 0.05)
+    camera_eye: float = 0.03  # m, each axis of the perception camera's position
+    camera_target: float = 0.02  # m, each axis of the point it looks at
 
 
 FULL_OPEN = 0.04  # m per finger, the Panda hand's limit
@@ -95,6 +113,13 @@ class PandaExecutive:
     tidy_rounds: int
     grip: float
     reports: list[CubeReport]
+    truth: list[CubeReport]
+    camera: Camera | None
+    camera_base: CameraConfig
+    dynamics: tuple[float, float]
+    percept_rng: np.random.Generator
+    percepts: int
+    percept_wrong: int
     obstacles: tuple[tuple[int, int], ...]
     primitive_failures: int
     infeasible_commands: int
@@ -115,6 +140,8 @@ class PandaExecutive:
         obstacles: int,
         tidy: bool,
         tidy_rounds: int,
+        perception: str = "truth",
+        camera: CameraConfig | None = None,
     ) -> None:
         """Check and keep the scene, motion, perturbation and tidy settings of a host env
         (``obstacles``: how many the task asks for, a fixed one included), and build the
@@ -130,6 +157,11 @@ class PandaExecutive:
         self.scene = shared_scene(cfg, cubes)
         self.planner = motion_planner(cfg, cubes, self.motion)
         self.paths = PathChecker(self.planner)
+        if perception not in ("truth", "camera"):
+            raise NeuroplannerError(f"unknown perception {perception!r}: use truth or camera")
+        self.camera_base = camera or CameraConfig()
+        self.camera = Camera(self.camera_base) if perception == "camera" else None
+        self.percept_rng = np.random.default_rng(0)
         self._snap = None
 
     def _lay_out(self, start: Any) -> None:
@@ -144,11 +176,14 @@ class PandaExecutive:
         s = self.scene
         s.layout(start, self.obstacles)
         s.owner = self
+        self._apply_dynamics()
         self.restores = 0  # times another env's use of the client made this one restore
         Arm(s, self.motion).hold()
         s.step(5)
-        self.reports = perceive(s)
-        self.state = to_state(self.reports)
+        if self.camera is not None:
+            self.camera.reset()
+        self.percepts, self.percept_wrong = 0, 0
+        self._perceive_now()
         self._save()
 
     def _log_entry(self, act: Any, info: dict[str, Any]) -> dict[str, Any]:
@@ -167,7 +202,7 @@ class PandaExecutive:
     def solved(self) -> bool:
         """Every cube rests flat on its goal cell and the hand is empty."""
         assert self.task is not None
-        return all(settled_on(r, g) for r, g in zip(self.reports, self.task.goal, strict=True))
+        return all(settled_on(r, g) for r, g in zip(self.truth, self.task.goal, strict=True))
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -214,14 +249,14 @@ class PandaExecutive:
         self._perceive()
         self._placed = None
         if act.kind is Primitive.PLACE and before.held is not None:
-            x, y, _ = self.reports[before.held].xyz
+            x, y, _ = self.truth[before.held].xyz
             self._placed = self.scene.cell_coords(x, y)
         fail, outcome = self._judge(act, before)
         self.tracker.record(att, fail)
         self.primitive_failures += fail
         info["failed"], info["outcome"] = fail, outcome
         info["tidied"] = self._tidy(arm) if self.tidy else []
-        self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
+        self.lost = any(r.status is Status.OFF_TABLE for r in self.truth)
 
     def _path(self, plan: Plan, cube: int | None, arm: Arm) -> Plan | Infeasible:
         """Check the primitive's whole motion, not only its waypoints (``paths.py``): the
@@ -299,9 +334,23 @@ class PandaExecutive:
         self._perceive()
 
     def _perceive(self) -> None:
-        self.reports = perceive(self.scene)
-        self.state = to_state(self.reports)
+        self._perceive_now()
         self._save()
+
+    def _perceive_now(self) -> None:
+        """The true poses (``truth``: the referee's, for success, lost cubes, the statistics)
+        and what the planner is shown (``reports``, ``state``): the same, or with
+        ``perception="camera"`` the camera's estimate (``vision.py``), counting the cubes it
+        gets wrong (another cell, held or not, on a cell or not)."""
+        self.truth = perceive(self.scene)
+        if self.camera is None:
+            self.reports = self.truth
+        else:
+            self.reports = self.camera.perceive(self.scene, self.percept_rng)
+            for a, b in zip(self.reports, self.truth, strict=True):
+                self.percepts += 1
+                self.percept_wrong += _percept_key(a) != _percept_key(b)
+        self.state = to_state(self.reports)
 
     def _plan(self, act: Any, arm: Arm, pert: Perturbation | None) -> Plan | Infeasible:
         s, mp, q = self.scene, self.planner, self.scene.arm_q()
@@ -326,14 +375,14 @@ class PandaExecutive:
     def _judge(self, act: Any, before: State) -> tuple[bool, str]:
         """Did the primitive do what was asked? And what did perception see after it?"""
         if act.kind is Primitive.PICK:
-            r = self.reports[act.cube]
+            r = self.truth[act.cube]
             if r.status is Status.HELD:
                 return False, "held"
             p = before.positions[act.cube]
             same = p is not None and r.cell == (int(p[0]), int(p[1]))
             return True, "missed" if same and r.status is Status.ON_CELL else f"moved, {r.status}"
         assert before.held is not None
-        r = self.reports[before.held]
+        r = self.truth[before.held]
         assert act.target is not None
         if settled_on(r, act.target):
             return False, "on target" if r.status is Status.ON_CELL else "on target, off-centre"
@@ -370,7 +419,34 @@ class PandaExecutive:
                 prev._save()  # the other env's world as it is now, pushes and all
             self.scene.restore(self._snap)
             self.scene.owner = self
+            self._apply_dynamics()
             self.restores += 1
+
+    def draw_dynamics(self, rng: np.random.Generator | None, rand: Randomization) -> None:
+        """This episode's friction and cube mass (the scene's defaults with ``rng`` None),
+        and with a camera its pose, jittered; applied now and whenever this env takes the
+        client back (another env's episode may have other values)."""
+        cfg = self.cfg
+        if rng is None:
+            self.dynamics = (cfg.friction, cfg.cube_mass)
+            if self.camera is not None:
+                self.camera.cam = self.camera_base
+            return
+        self.dynamics = (float(rng.uniform(*rand.friction)), float(rng.uniform(*rand.cube_mass)))
+        if self.camera is not None:
+            c = self.camera_base
+            eye = tuple(float(v) for v in np.add(c.eye, rng.uniform(-1, 1, 3) * rand.camera_eye))
+            tgt = np.add(c.target, rng.uniform(-1, 1, 3) * rand.camera_target)
+            self.camera.cam = replace(c, eye=eye, target=tuple(float(v) for v in tgt))  # type: ignore[arg-type]
+
+    def _apply_dynamics(self) -> None:
+        pb, s = self.scene.pb, self.scene
+        friction, mass = getattr(self, "dynamics", (self.cfg.friction, self.cfg.cube_mass))
+        for b in s.cubes:
+            pb.changeDynamics(b, -1, mass=mass, lateralFriction=friction, physicsClientId=s.cid)
+        pb.changeDynamics(s.table, -1, lateralFriction=friction, physicsClientId=s.cid)
+        for j in FINGERS:
+            pb.changeDynamics(s.robot, j, lateralFriction=friction, physicsClientId=s.cid)
 
     def place_feasible(self, cell: Pos) -> Infeasible | None:
         """Whether a cube could be set down on ``cell`` now (the motion planner's check for a
@@ -507,6 +583,10 @@ class PandaSwap(PandaExecutive, CubeSwap):
         for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
             cells.append(free[int(k)])
         return cells
+
+
+def _percept_key(r: CubeReport) -> tuple[tuple[int, int], bool, bool]:
+    return (r.cell, r.status is Status.HELD, r.status in TIDY or r.status is Status.OFF_TABLE)
 
 
 def _cell_hits(env: PandaExecutive, cell: Pos) -> list[str]:

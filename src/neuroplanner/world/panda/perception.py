@@ -43,6 +43,7 @@ class CubeReport:
     offset: float  # m, centre from the nearest cell's centre (largest axis)
     tilt: float  # degrees from the nearest flat orientation
     xyz: tuple[float, float, float]
+    occluded: bool = False  # the camera did not see it: its last estimate (``vision.py``)
 
 
 def tilt_deg(orn: np.ndarray, pb) -> float:

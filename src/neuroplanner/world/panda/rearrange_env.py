@@ -27,11 +27,12 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task
 from neuroplanner.world.feedback import Feedback
-from neuroplanner.world.panda.env import TIDY, PandaExecutive, PerturbConfig
+from neuroplanner.world.panda.env import TIDY, PandaExecutive, PerturbConfig, Randomization
 from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import Status
 from neuroplanner.world.panda.primitives import Arm, MotionConfig
 from neuroplanner.world.panda.scene import SceneConfig
+from neuroplanner.world.panda.vision import CameraConfig
 from neuroplanner.world.rearrange import Disturbance, check_task, random_task
 from neuroplanner.world.rearrange_env import RearrangeEnv
 
@@ -77,6 +78,9 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         cycle: bool = False,
         between_is_off_cell: bool = False,
         livelock: int = LIVELOCK,
+        perception: str = "truth",
+        camera: CameraConfig | None = None,
+        randomize: bool | Randomization = False,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -87,10 +91,22 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.spaced, self.cycle = spaced, cycle
         self.between_is_off_cell = between_is_off_cell
         self._configure(
-            grid, cubes, scene, motion, perturb, obstacles + obstacle_on_buffer, tidy, tidy_rounds
+            grid,
+            cubes,
+            scene,
+            motion,
+            perturb,
+            obstacles + obstacle_on_buffer,
+            tidy,
+            tidy_rounds,
+            perception,
+            camera,
         )
         self.refused: set[tuple[str, Any]] = set()
         self.livelock = livelock
+        self.randomize: Randomization | None = (
+            Randomization() if randomize is True else randomize or None
+        )
 
     # --- gymnasium API -------------------------------------------------------------------------
     def reset(
@@ -117,6 +133,18 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         # the pushes' own stream, so that q leaves the perturbation draws as they were
         self.disturb_rng = np.random.default_rng(
             [int(seed), 1] if seed is not None else self.np_random.integers(2**63)
+        )
+        self.percept_rng = np.random.default_rng(
+            [int(seed), 2] if seed is not None else self.np_random.integers(2**63)
+        )
+        rand = self.randomize
+        self.draw_dynamics(
+            None
+            if rand is None
+            else np.random.default_rng(
+                [int(seed), 3] if seed is not None else self.np_random.integers(2**63)
+            ),
+            rand or Randomization(),
         )
         obstacles = options.get("obstacles")
         self.obstacles = tuple(
@@ -197,7 +225,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         rng = self.disturb_rng
         if rng.random() >= self.disturbance.q:
             return
-        table = [r.cube for r in self.reports if r.status is not Status.HELD]
+        table = [r.cube for r in self.truth if r.status is not Status.HELD]
         if not table:
             return
         self._restore()
@@ -220,7 +248,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         if self.tidy:
             info["tidied"] = [*info.get("tidied", []), *self._tidy(arm)]
             self.grip = arm.finger_target
-        self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
+        self.lost = any(r.status is Status.OFF_TABLE for r in self.truth)
 
     # --- feedback --------------------------------------------------------------------------------
     def off_cell(self) -> frozenset[int]:
@@ -426,6 +454,8 @@ def run_panda_episode(
         infeasible=env.infeasible_commands,
         lost=env.lost,
         sim_steps=env.scene.steps - s0,
+        percepts=env.percepts,
+        percept_wrong=env.percept_wrong,
         wall_s=time.perf_counter() - t0,
         cpu_s=time.process_time() - c0,
     )
