@@ -29,6 +29,7 @@ from neuroplanner.world.domain import (
     Primitive,
     State,
     Task,
+    cube_name,
     random_swap_task,
 )
 from neuroplanner.world.env import CubeSwap
@@ -120,6 +121,7 @@ class PandaExecutive:
     percept_rng: np.random.Generator
     percepts: int
     percept_wrong: int
+    phase: str
     obstacles: tuple[tuple[int, int], ...]
     primitive_failures: int
     infeasible_commands: int
@@ -171,6 +173,7 @@ class PandaExecutive:
         primitive, and the scene is saved for the feasibility queries."""
         self.infeasible_commands = 0
         self.lost = False
+        self.phase = ""  # what the executive is doing beyond the commanded primitive
         self.log = []  # per executed or refused primitive, for statistics
         self.grip = self.motion.open_width
         s = self.scene
@@ -243,7 +246,9 @@ class PandaExecutive:
             if held is not None and held_by_hand(self.scene, held):
                 # a cube wedged askew between the pads stays in the hand when they part
                 # by the usual width: open fully (here, above the cell), once
+                self.phase = "recovery: opening the hand fully (the cube stuck)"
                 arm.grip(FULL_OPEN, self.motion.grip_s)
+                self.phase = ""
                 self.scene.step(round(self.motion.settle_s / self.cfg.timestep))
         self.grip = arm.finger_target
         self._perceive()
@@ -305,10 +310,14 @@ class PandaExecutive:
             if isinstance(plan, Infeasible):
                 done.append((r.cube, str(r.status), f"not tidied: {plan}"))
                 break
+            name = cube_name(r.cube)
+            self.phase = f"tidy reflex: picking {name} up ({r.status})"
             execute_pick(arm, plan)
             self._perceive()
             if self.state.held == r.cube:
+                self.phase = f"tidy reflex: setting {name} on the nearest free cell"
                 self._tidy_place(arm, r)
+            self.phase = ""
             self.grip = arm.finger_target
             done.append((r.cube, str(r.status), str(self.reports[r.cube].status)))
         return done

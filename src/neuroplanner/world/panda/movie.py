@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from neuroplanner.world.domain import Action, FailureModel
-from neuroplanner.world.panda.camera import caption, snapshot
+from neuroplanner.world.panda.camera import Overlay, caption, snapshot
 
 
 def episode_frames(
@@ -25,8 +25,13 @@ def episode_frames(
     frames: list[np.ndarray] = []
     label = ["step 0: start", ""]
 
+    task = getattr(base, "task", None)
+    overlay = Overlay(goals=tuple(task.goal), buffer=task.temp) if task is not None else None
+
     def grab(s: object) -> None:
-        frames.append(caption(snapshot(scene), label))
+        phase = getattr(base, "phase", "")
+        lines = [label[0], phase] if phase else label
+        frames.append(caption(snapshot(scene, overlay=overlay), lines))
 
     grab(scene)
     scene.record_every = max(1, round(1.0 / fps / scene.cfg.timestep))

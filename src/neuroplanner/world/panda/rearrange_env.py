@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task
+from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task, cube_name
 from neuroplanner.world.feedback import Feedback
 from neuroplanner.world.panda.env import TIDY, PandaExecutive, PerturbConfig, Randomization
 from neuroplanner.world.panda.feasibility import Infeasible
@@ -241,7 +241,9 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         arm = Arm(s, self.motion)
         arm.finger_target = self.grip
         arm.hold()
+        self.phase = f"disturbance: someone pushes cube {cube_name(cube)}"
         s.step(round(PUSH_SETTLE_S / self.cfg.timestep))
+        self.phase = ""
         self._perceive()
         info["disturbed"] = cube
         self.refused = set()

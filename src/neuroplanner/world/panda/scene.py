@@ -35,6 +35,27 @@ ARM_FORCE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # the Panda's joint torq
 PARK = (5.0, 5.0, -1.0)  # where unused bodies wait, far below and away (0.5 m apart)
 
 
+PALETTE = (
+    (220, 60, 50),
+    (50, 110, 220),
+    (40, 170, 80),
+    (240, 180, 30),
+    (160, 70, 200),
+    (30, 190, 200),
+    (240, 120, 180),
+    (140, 90, 40),
+    (120, 200, 40),
+    (250, 130, 40),
+    (90, 90, 160),
+    (200, 200, 200),
+)
+
+
+def colour_of(i: int) -> tuple[int, int, int]:
+    """Cube ``i``'s colour, the same in the simulation and on the frames."""
+    return PALETTE[i % len(PALETTE)]
+
+
 def park(k: int) -> tuple[float, float, float]:
     return (PARK[0] + 0.5 * k, PARK[1], PARK[2])
 
@@ -127,10 +148,10 @@ class Scene:
                 pb.setCollisionFilterGroupMask(self.robot, link, 0, 0, physicsClientId=c)
         self.gear: int | None = None
         self._gear()
-        colours = [(0.86, 0.24, 0.2, 1), (0.2, 0.43, 0.86, 1), (0.16, 0.67, 0.31, 1)]
         h = cfg.cube / 2
         self.cubes = [
-            self._box((h, h, h), park(i), cfg.cube_mass, colours[i % 3]) for i in range(n_cubes)
+            self._box((h, h, h), park(i), cfg.cube_mass, (*np.divide(colour_of(i), 255), 1))
+            for i in range(n_cubes)
         ]
         ho = cfg.obstacle / 2
         self.obstacles = [
