@@ -175,3 +175,29 @@ def test_domain_randomization_draws_per_episode_and_is_applied() -> None:
     plain = PandaRearrange(cubes=2, p=0.0, feedback=False)
     plain.reset(seed=1, options={"task": TWO})
     assert s.pb.getDynamicsInfo(s.cubes[0], -1, physicsClientId=s.cid)[0] == pytest.approx(0.05)
+
+
+def test_the_camera_sees_which_cube_rests_on_which() -> None:
+    from neuroplanner.world.panda.vision import on_relations
+
+    env = PandaRearrange(cubes=3, p=0.0, feedback=False, perception="camera")
+    env.reset(
+        seed=0,
+        options={
+            "task": Task(
+                ((2.0, 2.0), (6.0, 6.0), (4.0, 8.0)),
+                ((2.0, 6.0), (6.0, 2.0), (8.0, 8.0)),
+                (0.0, 9.0),
+            )
+        },
+    )
+    s = env.scene
+    x, y = s.cell_xy((6, 6))
+    s.pb.resetBasePositionAndOrientation(
+        s.cubes[0], (x, y, 1.5 * s.cfg.cube + 0.001), (0, 0, 0, 1), physicsClientId=s.cid
+    )
+    s.step(60)
+    env._perceive()
+    seen = on_relations(env.reports, s.cfg.cube)
+    assert seen == on_relations(env.truth, s.cfg.cube) == {0: 1, 1: None, 2: None}
+    assert env.reports[0].status is Status.STACKED

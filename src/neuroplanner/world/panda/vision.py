@@ -153,3 +153,24 @@ def _report(
         else:
             status = Status.ON_CELL
     return CubeReport(cube, status, cell, off, tilt, (x, y, z))
+
+
+def on_relations(reports: list[CubeReport], edge: float) -> dict[int, int | None]:
+    """What each table cube rests on, from (estimated or true) poses: the cube whose centre
+    lies about one ``edge`` below it and less than an edge sideways (the camera sees only the
+    sides of a cube under another, so its estimate leans toward the camera), or ``None`` (the
+    table, an obstacle, or no cube found). Held cubes are left out."""
+    out: dict[int, int | None] = {}
+    for r in reports:
+        if r.status is Status.HELD:
+            continue
+        below = None
+        for o in reports:
+            if o.cube == r.cube or o.status is Status.HELD:
+                continue
+            dz = r.xyz[2] - o.xyz[2]
+            side = max(abs(r.xyz[0] - o.xyz[0]), abs(r.xyz[1] - o.xyz[1]))
+            if abs(dz - edge) < edge / 3 and side < edge:
+                below = o.cube
+        out[r.cube] = below
+    return out
