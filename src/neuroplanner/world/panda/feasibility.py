@@ -246,6 +246,11 @@ class MotionPlanner:
             return Infeasible("unreachable: the cube is off the table")
         base = grid_yaw(orn, self.pb)
         yaws = [base, base + (math.pi / 2 if base <= 0 else -math.pi / 2)]
+        # a tilted cube is held by the pair of faces that stay upright: the fingers close
+        # along its most nearly horizontal axis (for a cube flat on the table both pairs are
+        # upright and the order stays as it was)
+        axes = np.asarray(self.pb.getMatrixFromQuaternion(orn)).reshape(3, 3).T
+        yaws.sort(key=lambda w: round(_closing_tilt(axes, w), 3))
         if shift != (0.0, 0.0):
             yaws = yaws[:1]
             c, s = math.cos(base), math.sin(base)
@@ -346,6 +351,14 @@ class MotionPlanner:
     def pick_feasible(self, scene: Scene, cube: int) -> Infeasible | None:
         plan = self.plan_pick(scene, cube, np.asarray(HOME))
         return plan if isinstance(plan, Infeasible) else None
+
+
+def _closing_tilt(axes: np.ndarray, yaw: float) -> float:
+    """How far from horizontal (|z|) the cube axis lies that the fingers would close along
+    at hand ``yaw`` (``axes``: the cube's three axes, one a row)."""
+    closing = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    k = int(np.argmax(np.abs(axes @ closing)))
+    return float(abs(axes[k, 2]))
 
 
 _PLANNERS: dict[tuple, MotionPlanner] = {}
