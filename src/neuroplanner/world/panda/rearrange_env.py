@@ -182,13 +182,11 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         terminated = act.kind is Primitive.DONE
         if not terminated:
             key = (self.state, str(act))
-            self.visits[key] = self.visits.get(key, 0) + 1
-            if self.visits[key] >= self.livelock:
+            sent = self.visits.get(key, 0) + 1
+            if sent >= self.livelock:
                 # the same command from the same state again and again, and nothing changes:
                 # end the episode now and say so, rather than run out the step budget
-                info["livelock"] = (
-                    f"no progress: {act} sent {self.visits[key]} times from the same state"
-                )
+                info["livelock"] = f"no progress: {act} sent {sent} times from the same state"
                 terminated = True
         if not terminated:
             if (why := self.domain.inapplicable(self.state, act)) is not None:
@@ -207,6 +205,12 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             if not terminated and self.disturbance.q > 0:
                 self._disturb(info)
                 terminated = self.lost
+            # a retry after a perturbed attempt (the failure model's doing) or a push is not a
+            # loop of the planner's: only unperturbed or refused sends count toward a livelock
+            if info["infeasible"] is not None or (
+                info["perturbation"] is None and info["disturbed"] is None
+            ):
+                self.visits[key] = sent
         self.t += 1
         info["solved"] = self.solved()
         info["lost"] = self.lost
