@@ -27,7 +27,7 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task, cube_name
 from neuroplanner.world.feedback import Feedback
-from neuroplanner.world.panda.env import TIDY, PandaExecutive, PerturbConfig, Randomization
+from neuroplanner.world.panda.executive import TIDY, PandaExecutive, PerturbConfig, Randomization
 from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import Status
 from neuroplanner.world.panda.primitives import Arm, MotionConfig
