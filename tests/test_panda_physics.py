@@ -201,3 +201,17 @@ def test_the_camera_sees_which_cube_rests_on_which() -> None:
     seen = on_relations(env.reports, s.cfg.cube)
     assert seen == on_relations(env.truth, s.cfg.cube) == {0: 1, 1: None, 2: None}
     assert env.reports[0].status is Status.STACKED
+
+
+def test_retrying_a_pick_that_perturbations_keep_missing_is_no_livelock() -> None:
+    """Every attempt perturbed by a 6 cm grasp offset (the hand closes on the table beside
+    the cube): the state never changes, yet retries are the failure model's doing and the
+    env does not call them a livelock (refused or unperturbed sends would be)."""
+    from neuroplanner.world.panda.executive import PerturbConfig
+
+    env = PandaRearrange(cubes=2, p=0.0, feedback=False, perturb=PerturbConfig(offset=(0.06, 0.06)))
+    env.reset(seed=0, options={"task": TWO, "failures": FailureModel(0.99)})
+    for _ in range(8):
+        *_, term, _, info = env.step(pick(0))
+        assert info["perturbation"] == "offset" and info["outcome"] == "missed"
+        assert info["livelock"] is None and not term
