@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 
 SWAP_WORLDS = ("grid", "panda", "panda-notidy", "panda-obstacles", "panda-obstacles-nofeedback")
 PANDA_REARRANGE: tuple[str, ...] = ("panda", "panda-notidy", "panda-notidy-between")
-PANDA_REARRANGE += ("panda-obstacles", "panda-obstacles-cycle")
+PANDA_REARRANGE += ("panda-obstacles", "panda-obstacles-cycle", "panda-unspaced", "panda-camera")
+PANDA_REARRANGE += ("panda-pushed", "panda-random", "panda-camera-random")
 WORLD_NAMES = tuple(
     dict.fromkeys((*SWAP_WORLDS, *PANDA_REARRANGE, "rearrange", "rearrange-continuous"))
 )
@@ -69,6 +70,8 @@ class PandaRearrangeRollout:
     """episodes per condition"""
     p: float = 0.2
     """failure probability per primitive attempt"""
+    disturb: float = 0.0
+    """probability q per step that a cube is shoved through the simulator (0: the world's own)"""
     cubes: int = 4
     """N cubes"""
     seed: int = 10_000

@@ -16,344 +16,35 @@ table ends the episode (``terminated``, not solved): nothing can pick it up agai
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import (
-    AttemptTracker,
-    Pos,
-    Primitive,
-    State,
-    Task,
-    random_swap_task,
-)
+from neuroplanner.world.domain import Primitive, Task, random_swap_task
 from neuroplanner.world.env import CubeSwap
-from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
-from neuroplanner.world.panda.perception import (
-    CubeReport,
-    Status,
-    held_by_hand,
-    perceive,
-    settled_on,
-    to_state,
+from neuroplanner.world.panda.executive import (
+    FULL_OPEN,
+    TIDY,
+    PandaExecutive,
+    PerturbConfig,
+    Randomization,
 )
-from neuroplanner.world.panda.primitives import (
-    Arm,
-    MotionConfig,
-    Perturbation,
-    Plan,
-    execute_pick,
-    execute_place,
-)
-from neuroplanner.world.panda.scene import Scene, SceneConfig, Snapshot, shared_scene
+from neuroplanner.world.panda.perception import CubeReport
+from neuroplanner.world.panda.primitives import MotionConfig
+from neuroplanner.world.panda.scene import SceneConfig
 
-
-@dataclass(frozen=True)
-class PerturbConfig:
-    """What a perturbed primitive does (one kind drawn uniformly per perturbed attempt)."""
-
-    pick_kinds: tuple[str, ...] = ("offset",)
-    place_kinds: tuple[str, ...] = ("drop", "high")
-    offset: tuple[float, float] = (0.01, 0.03)  # m, grasp offset magnitude (random direction)
-    drop_at: tuple[float, float] = (0.15, 0.95)  # fraction of the transport move
-    release_height: tuple[float, float] = (0.04, 0.14)  # m above a normal release
-
-
-FULL_OPEN = 0.04  # m per finger, the Panda hand's limit
-TIDY = {Status.TILTED, Status.STACKED, Status.BETWEEN, Status.OFF_GRID}
-
-
-class PandaExecutive:
-    """The layer below the task planner, shared by the Panda envs (swap and rearrangement):
-    execute a primitive as arm motions, judge it by perception, tidy what perception finds
-    not flat on a cell, save and restore the scene, answer feasibility queries.
-
-    A host env provides ``domain``, ``task``, ``state``, ``failures``, ``tracker``, ``t``,
-    ``np_random``, ``scene``, ``planner``, ``cfg``, ``motion``, ``perturb``, ``tidy``,
-    ``tidy_rounds``, ``grip``, ``reports``, ``obstacles``, ``primitive_failures``,
-    ``infeasible_commands``, ``lost`` and ``_snap`` (see :class:`PandaSwap`)."""
-
-    domain: Any
-    task: Any
-    state: State
-    failures: Any
-    tracker: AttemptTracker
-    t: int
-    np_random: np.random.Generator
-    scene: Scene
-    planner: Any
-    cfg: SceneConfig
-    motion: MotionConfig
-    perturb: PerturbConfig
-    tidy: bool
-    tidy_rounds: int
-    grip: float
-    reports: list[CubeReport]
-    obstacles: tuple[tuple[int, int], ...]
-    primitive_failures: int
-    infeasible_commands: int
-    lost: bool
-    _snap: Snapshot | None
-    _placed: tuple[float, float] | None
-    log: list[dict[str, Any]]
-    render_mode: str | None
-
-    def _configure(
-        self,
-        grid: int,
-        cubes: int,
-        scene: SceneConfig | None,
-        motion: MotionConfig | None,
-        perturb: PerturbConfig | None,
-        obstacles: int,
-        tidy: bool,
-        tidy_rounds: int,
-    ) -> None:
-        """Check and keep the scene, motion, perturbation and tidy settings of a host env
-        (``obstacles``: how many the task asks for, a fixed one included), and build the
-        scene and its motion planner for ``cubes`` cubes."""
-        cfg = scene or SceneConfig(grid=grid)
-        if cfg.grid != grid:
-            raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
-        if obstacles > cfg.max_obstacles:
-            raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
-        self.cfg, self.motion = cfg, motion or MotionConfig()
-        self.perturb = perturb or PerturbConfig()
-        self.tidy, self.tidy_rounds = tidy, tidy_rounds
-        self.scene = shared_scene(cfg, cubes)
-        self.planner = motion_planner(cfg, cubes, self.motion)
-        self._snap = None
-
-    def _lay_out(self, start: Any) -> None:
-        """Start an episode's scene (the task and obstacles already drawn): the cubes at
-        ``start``, the obstacles, the arm holding above the table with the hand open, the
-        per-episode counters at zero; the state is what perception then sees, as after every
-        primitive, and the scene is saved for the feasibility queries."""
-        self.infeasible_commands = 0
-        self.lost = False
-        self.log = []  # per executed or refused primitive, for statistics
-        self.grip = self.motion.open_width
-        s = self.scene
-        s.layout(start, self.obstacles)
-        Arm(s, self.motion).hold()
-        s.step(5)
-        self.reports = perceive(s)
-        self.state = to_state(self.reports)
-        self._save()
-
-    def _log_entry(self, act: Any, info: dict[str, Any]) -> dict[str, Any]:
-        """One primitive for the statistics: its perturbation, outcome, refusal, and for a
-        place where the cube came to rest (in cells) and how far from the target."""
-        e = {k: info.get(k) for k in ("perturbation", "outcome", "infeasible", "failed", "tidied")}
-        e["primitive"] = act.kind.name
-        e["landing"], e["landing_dist"], e["landing_off_grid"] = None, None, None
-        if act.kind is Primitive.PLACE and self._placed is not None:
-            (x, y), (tx, ty), g = self._placed, act.target, self.domain.grid
-            e["landing"] = (round(x, 3), round(y, 3))
-            e["landing_dist"] = float(np.hypot(x - tx, y - ty))
-            e["landing_off_grid"] = not (-0.5 <= x < g - 0.5 and -0.5 <= y < g - 0.5)
-        return e
-
-    def solved(self) -> bool:
-        """Every cube rests flat on its goal cell and the hand is empty."""
-        assert self.task is not None
-        return all(settled_on(r, g) for r, g in zip(self.reports, self.task.goal, strict=True))
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        from neuroplanner.world.panda.camera import snapshot
-
-        self._restore()
-        return snapshot(self.scene)
-
-    def close(self) -> None:
-        self._snap = None
-
-    def _execute(self, act: Any, info: dict[str, Any]) -> None:
-        self._placed = None
-        att = self.tracker.next(self.t, act)
-        perturbed = self.failures.fails(att, self.np_random)
-        pert = self._draw(act.kind) if perturbed else None
-        info["perturbation"] = pert.kind if pert else None
-        before = self.state
-        self._restore()
-        arm = Arm(self.scene, self.motion)
-        arm.finger_target = self.grip
-        arm.hold()
-        plan = self._plan(act, arm, pert)
-        if isinstance(plan, Infeasible):
-            info["infeasible"] = str(plan)
-            self.infeasible_commands += 1
-            self.tracker.record(att, True)
-            return
-        if act.kind is Primitive.PICK:
-            execute_pick(arm, plan)
-        else:
-            drop = pert.drop_at if pert is not None and pert.kind == "drop" else None
-            execute_place(arm, plan, drop_at=drop)
-            held = before.held
-            if held is not None and held_by_hand(self.scene, held):
-                # a cube wedged askew between the pads stays in the hand when they part
-                # by the usual width: open fully (here, above the cell), once
-                arm.grip(FULL_OPEN, self.motion.grip_s)
-                self.scene.step(round(self.motion.settle_s / self.cfg.timestep))
-        self.grip = arm.finger_target
-        self._perceive()
-        self._placed = None
-        if act.kind is Primitive.PLACE and before.held is not None:
-            x, y, _ = self.reports[before.held].xyz
-            self._placed = self.scene.cell_coords(x, y)
-        fail, outcome = self._judge(act, before)
-        self.tracker.record(att, fail)
-        self.primitive_failures += fail
-        info["failed"], info["outcome"] = fail, outcome
-        info["tidied"] = self._tidy(arm) if self.tidy else []
-        self.lost = any(r.status is Status.OFF_TABLE for r in self.reports)
-
-    def _tidy(self, arm: Arm) -> list[tuple[int, str, str]]:
-        """The executive's reflex below the task planner: a cube that perception finds not
-        flat on one cell (tilted, stacked, between cells, off the grid) is picked up and set
-        on the nearest free cell by the same motions, unperturbed, at most ``tidy_rounds``
-        times, so the planner's observation (cells only) stays true. Returns what it did:
-        (cube, status before, status after)."""
-        done: list[tuple[int, str, str]] = []
-        for _ in range(self.tidy_rounds):
-            messy = [r for r in self.reports if r.status in TIDY]
-            if not messy or self.state.held is not None:
-                break
-            r = messy[0]
-            plan = self.planner.plan_pick(self.scene, r.cube, self.scene.arm_q())
-            if isinstance(plan, Infeasible):
-                done.append((r.cube, str(r.status), f"not tidied: {plan}"))
-                break
-            execute_pick(arm, plan)
-            self._perceive()
-            if self.state.held == r.cube:
-                self._tidy_place(arm, r)
-            self.grip = arm.finger_target
-            done.append((r.cube, str(r.status), str(self.reports[r.cube].status)))
-        return done
-
-    def _tidy_place(self, arm: Arm, r: CubeReport) -> None:
-        """Set the held cube on the free, feasible cell nearest to where it lay."""
-        g = self.domain.grid
-        x, y = r.xyz[0], r.xyz[1]
-        cells = sorted(
-            ((i, j) for i in range(g) for j in range(g)),
-            key=lambda c: (np.hypot(*np.subtract(self.scene.cell_xy(c), (x, y))), c),
-        )
-        for c in cells[:12]:
-            cell = (float(c[0]), float(c[1]))
-            if not self.domain.is_free(self.state, cell) or c in self.obstacles:
-                continue
-            plan = self.planner.plan_place(
-                self.scene, r.cube, cell, arm.ee(), arm.hand_yaw(), self.scene.arm_q()
-            )
-            if isinstance(plan, Plan):
-                execute_place(arm, plan)
-                break
-        self._perceive()
-
-    def _perceive(self) -> None:
-        self.reports = perceive(self.scene)
-        self.state = to_state(self.reports)
-        self._save()
-
-    def _plan(self, act: Any, arm: Arm, pert: Perturbation | None) -> Plan | Infeasible:
-        s, mp, q = self.scene, self.planner, self.scene.arm_q()
-        if act.kind is Primitive.PICK:
-            shift = pert.offset if pert is not None and pert.kind == "offset" else (0.0, 0.0)
-            plan = mp.plan_pick(s, act.cube, q)
-            if isinstance(plan, Plan) and shift != (0.0, 0.0):
-                # feasible as commanded; the perturbed motion aims beside the cube
-                off = mp.plan_pick(s, act.cube, q, shift=shift)
-                plan = off if isinstance(off, Plan) else plan
-            return plan
-        held = self.state.held
-        assert held is not None and act.target is not None
-        plan = mp.plan_place(s, held, act.target, arm.ee(), arm.hand_yaw(), q)
-        if isinstance(plan, Plan) and pert is not None and pert.kind == "high":
-            high = mp.plan_place(
-                s, held, act.target, arm.ee(), arm.hand_yaw(), q, height=pert.release_height
-            )
-            plan = high if isinstance(high, Plan) else plan
-        return plan
-
-    def _judge(self, act: Any, before: State) -> tuple[bool, str]:
-        """Did the primitive do what was asked? And what did perception see after it?"""
-        if act.kind is Primitive.PICK:
-            r = self.reports[act.cube]
-            if r.status is Status.HELD:
-                return False, "held"
-            p = before.positions[act.cube]
-            same = p is not None and r.cell == (int(p[0]), int(p[1]))
-            return True, "missed" if same and r.status is Status.ON_CELL else f"moved, {r.status}"
-        assert before.held is not None
-        r = self.reports[before.held]
-        assert act.target is not None
-        if settled_on(r, act.target):
-            return False, "on target" if r.status is Status.ON_CELL else "on target, off-centre"
-        if r.status is Status.HELD:
-            return True, "still held"
-        where = "other cell" if r.status is Status.ON_CELL else str(r.status)
-        return True, f"dropped, {where}"
-
-    def _draw(self, kind: Primitive) -> Perturbation:
-        rng, pc = self.np_random, self.perturb
-        kinds = pc.pick_kinds if kind is Primitive.PICK else pc.place_kinds
-        k = kinds[int(rng.integers(len(kinds)))]
-        if k == "offset":
-            ang = rng.uniform(0, 2 * np.pi)
-            mag = rng.uniform(*pc.offset)
-            return Perturbation("offset", offset=(mag * np.cos(ang), mag * np.sin(ang)))
-        if k == "drop":
-            return Perturbation("drop", drop_at=float(rng.uniform(*pc.drop_at)))
-        return Perturbation("high", release_height=float(rng.uniform(*pc.release_height)))
-
-    def _save(self) -> None:
-        self._snap = self.scene.save()
-
-    def _restore(self) -> None:
-        if self._snap is None:
-            raise NeuroplannerError(f"{type(self).__name__}: call reset() before step()")
-        self.scene.restore(self._snap)
-
-    def place_feasible(self, cell: Pos) -> Infeasible | None:
-        """Whether a cube could be set down on ``cell`` now (the motion planner's check for a
-        cube held as a fresh grasp would hold it): ``None`` if so, else the reason."""
-        self._restore()
-        s, mp = self.scene, self.planner
-        g = self.domain.grid
-        if not (0 <= cell[0] < g and 0 <= cell[1] < g):
-            return Infeasible(f"unreachable: cell {cell} is not on the grid")
-        hits = _cell_hits(self, cell)
-        if hits:
-            return Infeasible(f"collision: the cell is taken by {hits[0]}")
-        x, y = s.cell_xy(cell)
-        plan = mp._plan(
-            (x, y),
-            self.cfg.cube / 2 + self.motion.release_gap,
-            [0.0, np.pi / 2],
-            s.arm_q(),
-            ignore=None,
-        )
-        return plan if isinstance(plan, Infeasible) else None
-
-    def infeasible_cells(self) -> np.ndarray:
-        """(G, G) bool: cells where no cube can be placed now (obstacle, cube, unreachable,
-        or the hand would collide). Slow (a plan per cell): for feedback at reset."""
-        g = self.domain.grid
-        return np.array(
-            [
-                [self.place_feasible((float(i), float(j))) is not None for j in range(g)]
-                for i in range(g)
-            ]
-        )
+__all__ = [
+    "FULL_OPEN",
+    "TIDY",
+    "FeedbackTemp",
+    "PandaExecutive",
+    "PandaSwap",
+    "PerturbConfig",
+    "Randomization",
+    "reports_summary",
+]
 
 
 class PandaSwap(PandaExecutive, CubeSwap):
@@ -458,11 +149,6 @@ class PandaSwap(PandaExecutive, CubeSwap):
         for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
             cells.append(free[int(k)])
         return cells
-
-
-def _cell_hits(env: PandaExecutive, cell: Pos) -> list[str]:
-    env.planner.sync(env.scene)
-    return env.planner.free_cell(env.scene.cell_xy(cell), ignore=None)
 
 
 def reports_summary(reports: list[CubeReport]) -> str:
