@@ -6,7 +6,7 @@ import neuroplanner
 from neuroplanner.world.render import listing
 
 env = gym.make(neuroplanner.ENV_ID, p=0.45)  # every primitive fails with probability 0.45
-planner = neuroplanner.load_planner("models/swap-memory")
+planner = neuroplanner.load_planner("swap-memory")  # the shipped model, from any directory
 
 obs, info = env.reset(seed=3)
 planner.reset()

@@ -9,6 +9,12 @@ the second one stops with a :class:`NeuroplannerError`. Temp files left by a kil
 recognised by their names and removed by :func:`clean_temps` under that lock; nothing else is
 ever removed (temp names of older versions, ``.NAME.XXXXXXXX``, are left alone: a user's file
 could look the same).
+
+Paths are taken as the user means them: a symlinked output is locked, replaced and cleaned up
+at the place it points to (:func:`real_path`), so two spellings of one directory share one
+lock; an output file is written through its link, never over it. Files this program reads are
+opened only when they are regular files (:func:`read_bytes`, :func:`read_json`): a FIFO or a
+device where ``meta.json`` should be is refused instead of waited on.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ import fcntl
 import json
 import os
 import secrets
+import shutil
+import stat
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -31,6 +39,25 @@ NAME_MAX = 255
 _SUFFIX = 1 + len(TMP_TAG) + 8
 
 
+MARK = "neuroplanner"
+"""What marks a PNG or GIF this program wrote (its ``Software`` text, its GIF comment), so a
+later command may replace it (and a file it did not write is refused)."""
+PNG_METADATA = {"Software": MARK}
+"""``savefig(..., metadata=PNG_METADATA)``: every PNG this program writes."""
+GIF_COMMENT = MARK.encode()
+"""``Image.save(..., comment=GIF_COMMENT)``: every GIF this program writes."""
+MAX_JSON_BYTES = 64 << 20  # a meta.json or config.json of this program is a few KB
+MAX_JSON_DEPTH = 64  # ours nest 4 deep; json.loads recurses once per level
+
+
+def real_path(path: Path | str) -> Path:
+    """``path`` with its symlinks resolved, or ``path`` itself (as typed) when it has none, so
+    that messages keep the user's spelling of an ordinary path."""
+    path = Path(path)
+    real = Path(os.path.realpath(path))
+    return path if real == Path(os.path.abspath(path)) else real
+
+
 def tmp_name(name: str) -> str:
     """A fresh temp name for ``name`` in the same directory."""
     return f".{name}{TMP_TAG}{secrets.token_hex(4)}"
@@ -39,11 +66,18 @@ def tmp_name(name: str) -> str:
 @contextmanager
 def atomic_path(path: Path | str) -> Iterator[Path]:
     """Yield a temp path in the same directory; on success it is fsynced and replaces ``path``."""
-    path = Path(path)
+    path = real_path(path)  # through a link to the file it names, never over the link
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(tmp_name(path.name))
     try:
-        yield tmp
+        try:
+            yield tmp
+        except Exception as e:  # safetensors reports a full disk as its own error type
+            if type(e).__name__ == "SafetensorError" and "I/O error" in str(e):
+                raise NeuroplannerError(
+                    f"cannot write {path}: {e}: free some space or choose another path"
+                ) from None
+            raise
         fsync_file(tmp)
         os.chmod(tmp, 0o666 & ~_umask())  # the usual permissions, whatever wrote the file
         os.replace(tmp, path)
@@ -51,6 +85,27 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
     finally:
         if os.path.lexists(tmp):
             os.unlink(tmp)
+
+
+@contextmanager
+def atomic_dir(out: Path | str) -> Iterator[Path]:
+    """Yield a new temp directory beside ``out`` (call it under ``out``'s lock); on success
+    every file in it is fsynced and it is renamed to ``out`` (new, or an empty directory), so
+    ``out`` appears whole or not at all, and a command that fails halfway leaves no folder."""
+    out = real_path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(tmp_name(out.name))
+    tmp.mkdir()
+    try:
+        yield tmp
+        for entry in os.listdir(tmp):
+            fsync_file(tmp / entry)
+        fsync_dir(tmp)
+        os.replace(tmp, out)
+        fsync_dir(out.parent)
+    finally:
+        if os.path.lexists(tmp):
+            shutil.rmtree(tmp)
 
 
 def fsync_file(path: Path) -> None:
@@ -96,8 +151,10 @@ _HELD: dict[str, int] = {}  # lock file -> depth, so a command may re-enter its 
 
 
 def lock_file(out: Path) -> Path:
-    out = Path(out)
-    return out.absolute().parent / f".{out.name}.lock"
+    """``.NAME.lock`` beside the directory ``out`` names, symlinks resolved: every spelling of
+    one output takes the one lock."""
+    out = Path(os.path.realpath(out))
+    return out.parent / f".{out.name}.lock"
 
 
 @contextmanager
@@ -198,8 +255,10 @@ def check_out_dir(out: Path | str, flag: str = "--out") -> Path:
     return out
 
 
-def check_out_file(path: Path | str, flag: str) -> Path:
-    """Refuse an output file that cannot be written (a directory, a read-only place), up front."""
+def check_out_file(path: Path | str, flag: str, overwrite: bool = False) -> Path:
+    """Refuse an output file that cannot be written (a directory, a read-only place, something
+    that is not a regular file) or that holds a file this program did not write (unless
+    ``overwrite``), up front. A PNG or GIF of this program's (:data:`MARK`) is replaced."""
     path = Path(path)
     if path.name in ("", ".", ".."):
         raise NeuroplannerError(f"{flag} {str(path)!r} names no file: give a path such as out.png")
@@ -207,9 +266,31 @@ def check_out_file(path: Path | str, flag: str) -> Path:
     if path.is_dir():
         raise NeuroplannerError(f"{flag} {path} is a directory: give a file path")
     _check_writable_parent(path, flag)
-    if path.exists() and not os.access(path, os.W_OK):
-        raise NeuroplannerError(f"{flag} {path} is not writable: choose another path")
+    if path.exists():
+        if not path.is_file():
+            raise NeuroplannerError(f"{flag} {path} is not a regular file: give a file path")
+        if not os.access(path, os.W_OK):
+            raise NeuroplannerError(f"{flag} {path} is not writable: choose another path")
+        if not overwrite and not written_here(path):
+            raise NeuroplannerError(
+                f"{flag} {path} exists and was not written by neuroplanner: "
+                "remove it or choose another path"
+            )
     return path
+
+
+def written_here(path: Path | str) -> bool:
+    """Whether ``path`` is a PNG or GIF this program wrote (it carries :data:`MARK`)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    if head.startswith(b"\x89PNG\r\n\x1a\n"):
+        return b"tEXtSoftware\x00" + MARK.encode() in head
+    if head[:6] in (b"GIF87a", b"GIF89a"):
+        return b"\x21\xfe" + bytes([len(GIF_COMMENT)]) + GIF_COMMENT in head
+    return False
 
 
 def _check_name_length(path: Path, flag: str) -> None:
@@ -244,3 +325,96 @@ def _can_create_in(directory: Path) -> bool:
     os.close(fd)
     os.unlink(probe)
     return True
+
+
+# --- names of models ----------------------------------------------------------------------------
+def no_such_model(run: str | Path) -> NeuroplannerError:
+    """The error for a model path that does not exist here: it says where it was looked for
+    and that a shipped model is named bare (``swap-memory``, not ``models/swap-memory``, which
+    exists only inside the repository)."""
+    from importlib.resources import files
+
+    root = Path(str(files("neuroplanner") / "models"))
+    names = sorted(p.name for p in root.iterdir() if p.is_dir()) if root.is_dir() else []
+    name = Path(run).name
+    if name in names:
+        hint = f"the shipped model of that name is `{name}` (a bare name works anywhere)"
+    else:
+        hint = f"give a run directory, a checkpoint, or a shipped model: {', '.join(names)}"
+    return NeuroplannerError(f"no such file or directory: {run} (from {Path.cwd()}): {hint}")
+
+
+# --- reading: regular files only ----------------------------------------------------------------
+def check_regular(path: Path | str, what: str = "file") -> Path:
+    """Refuse ``path`` unless it is a regular file (a FIFO would block the reader forever, a
+    device would stream without end)."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise NeuroplannerError(f"{path} is missing: the {what} is incomplete") from None
+    except OSError as e:
+        raise NeuroplannerError(f"cannot read {path}: {e.strerror}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise NeuroplannerError(
+            f"{path} is not a regular file (a FIFO, a device or a socket): the {what} is damaged"
+        )
+    return path
+
+
+def read_bytes(path: Path | str, what: str = "file", limit: int = MAX_JSON_BYTES) -> bytes:
+    """The bytes of the regular file ``path`` (at most ``limit``), opened without blocking:
+    a FIFO swapped in after a check is still refused, not waited on."""
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise NeuroplannerError(f"{path} is missing: the {what} is incomplete") from None
+    except OSError as e:
+        raise NeuroplannerError(f"cannot read {path}: {e.strerror}") from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            raise NeuroplannerError(
+                f"{path} is not a regular file (a FIFO, a device or a socket): "
+                f"the {what} is damaged"
+            )
+        if st.st_size > limit:
+            raise NeuroplannerError(
+                f"{path} is {st.st_size:,} bytes, more than any {what} of this program "
+                f"({limit:,}): it is not one"
+            )
+        return f.read(limit + 1)
+
+
+def read_json(path: Path | str, what: str = "file") -> object:
+    """The JSON value in the regular file ``path``; a :class:`NeuroplannerError` naming the
+    file for anything unreadable, not JSON, or nested deeper than :data:`MAX_JSON_DEPTH`."""
+    return parse_json(read_bytes(path, what), f"{path}", what)
+
+
+def parse_json(raw: bytes | str, where: str, what: str = "file") -> object:
+    """``json.loads`` that refuses with one line (never a ``RecursionError`` traceback)."""
+    if _depth(raw) > MAX_JSON_DEPTH:
+        raise NeuroplannerError(
+            f"{where} nests deeper than {MAX_JSON_DEPTH} levels: it is not a {what} of this "
+            "program (corrupt)"
+        )
+    try:
+        return json.loads(raw)
+    except (ValueError, RecursionError) as e:  # UnicodeDecodeError is a ValueError
+        raise NeuroplannerError(f"{where} is corrupt: {e}") from None
+
+
+def _depth(raw: bytes | str) -> int:
+    """An upper bound on the nesting of the JSON text ``raw`` (brackets inside strings count
+    too, which only makes the bound safer)."""
+    data = raw.encode() if isinstance(raw, str) else raw
+    depth = deepest = 0
+    for b in data.translate(None, _NOT_BRACKETS):
+        depth += 1 if b in b"[{" else -1
+        deepest = max(deepest, depth)
+    return deepest
+
+
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")

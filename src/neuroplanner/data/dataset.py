@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import re
 import shutil
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -25,11 +27,15 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import (
     TMP_TAG,
     check_out_dir,
+    check_regular,
     fsync_dir,
     fsync_file,
     output_lock,
+    read_json,
+    real_path,
     tmp_name,
 )
+from neuroplanner.limits import MAX_BYTES
 from neuroplanner.world.domain import Domain, FailureModel, random_swap_task, swap_task
 from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import Episode, run_expert
@@ -38,7 +44,6 @@ FORMAT_VERSION = 2  # 2: meta.json carries a checksum of itself ("meta_sha256")
 SWAP_ARRAYS = ("obs", "action", "args", "mask", "failed", "move", "length")
 OVERLONG = ("resample", "truncate")
 PLAN_STEPS = 7  # six primitives and Done
-MAX_BYTES = 4 << 30  # refuse a dataset whose arrays would need more memory than this
 RESAMPLE_DRAWS = 20  # resample gives up after this many draws per wanted episode (+ 10,000)
 ECHO_ARRAYS = ("inputs", "target", "mask")
 META_KEYS = frozenset(
@@ -100,7 +105,11 @@ class GenConfig:
             )
         if self.task != "swap" and not 1 <= self.delay < self.maxlen:
             raise NeuroplannerError(f"delay must be in 1..maxlen-1, got {self.delay}")
-        if len(self.split) != 3 or min(self.split) < 0 or abs(sum(self.split) - 1) > 1e-6:
+        if (
+            len(self.split) != 3
+            or not all(math.isfinite(f) and f >= 0 for f in self.split)
+            or abs(sum(self.split) - 1) > 1e-6
+        ):
             raise NeuroplannerError(f"split {self.split} must be three fractions summing to 1")
         if not 0.0 <= self.augment <= 1.0:
             raise NeuroplannerError(f"augment {self.augment} must be a fraction in [0, 1]")
@@ -363,8 +372,8 @@ def is_dataset(path: Path) -> bool:
 def format_version(path: Path) -> int | None:
     """The format version of the dataset at ``path``, or None if it is not one."""
     try:
-        meta = json.loads((Path(path) / "meta.json").read_text())
-    except (OSError, ValueError):
+        meta = read_json(Path(path) / "meta.json", "dataset")
+    except NeuroplannerError:
         return None
     return meta.get("format_version") if isinstance(meta, dict) else None
 
@@ -373,8 +382,8 @@ def _dataset_files(path: Path) -> set[str] | None:
     """The file names a dataset of this program holds, read off its meta.json; None when
     ``path`` holds no meta.json this program could have written."""
     try:
-        meta = json.loads((path / "meta.json").read_text())
-    except (OSError, ValueError):
+        meta = read_json(path / "meta.json", "dataset")
+    except NeuroplannerError:
         return None
     if not (
         isinstance(meta, dict)
@@ -407,8 +416,18 @@ def check_replaceable(out: Path, overwrite: bool) -> None:
     if not out.is_dir():
         raise NeuroplannerError(f"{out} is a file, not a dataset directory: choose another --out")
     entries = sorted(os.listdir(out))
-    if not entries:
-        return
+    if entries:
+        _check_dataset_only(out, entries, overwrite)
+    real = real_path(out)
+    old = real.with_name(f".{real.name}.old")
+    if os.path.lexists(old):  # recover() has put back or removed its own: this one is not
+        raise NeuroplannerError(
+            f"{old.name} beside {out} is in the way (replacing {out} moves the old dataset "
+            "there) and was not left by this program: move it away or choose another --out"
+        )
+
+
+def _check_dataset_only(out: Path, entries: list[str], overwrite: bool) -> None:
     ours = _dataset_files(out)
     if ours is None:
         raise NeuroplannerError(
@@ -476,6 +495,7 @@ def generate_to(
     out = check_out_dir(out)
     cfg.validate()
     with output_lock(out, "--out"):
+        out = real_path(out)  # a symlinked --out: the dataset it points to is replaced
         recover(out)
         check_replaceable(out, overwrite)
         ds = generate(cfg, progress=progress)
@@ -488,8 +508,8 @@ def save(ds: Dataset, out: Path, overwrite: bool = False) -> None:
 
     Holds ``out``'s lock, recovers from a killed earlier save, and replaces only a dataset.
     """
-    out = Path(out)
     with output_lock(out, "--out"):
+        out = real_path(out)  # a symlinked --out: the dataset it points to is replaced
         recover(out)
         check_replaceable(out, overwrite)
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -522,20 +542,18 @@ def load(path: Path, verify: bool = True) -> Dataset:
     a corrupt array."""
     path = Path(path)
     meta_file = path / "meta.json"
-    if not meta_file.exists():
+    if not os.path.lexists(meta_file):
         if (path.parent / f".{path.name}.old").is_dir():
             raise NeuroplannerError(
                 f"a save into {path} was killed: run the same `generate` again to restore it"
             )
         raise NeuroplannerError(f"{path} is not a dataset (no meta.json): run `generate` first")
-    try:
-        meta = json.loads(meta_file.read_text())
-    except (ValueError, OSError) as e:
-        raise NeuroplannerError(f"{meta_file} is corrupt: {e}") from None
+    meta: Any = read_json(meta_file, "dataset")
     _check_meta(path, meta)
     arrays = {}
     for name, spec in meta["arrays"].items():
         try:
+            check_regular(path / f"{name}.npy", "dataset")
             arr = np.load(path / f"{name}.npy", mmap_mode="r", allow_pickle=False)
         except (OSError, ValueError) as e:
             raise NeuroplannerError(f"{path}/{name}.npy is missing or corrupt: {e}") from None

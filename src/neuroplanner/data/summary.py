@@ -127,7 +127,7 @@ def plot_lengths(s: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from neuroplanner.io import atomic_path
+    from neuroplanner.io import PNG_METADATA, atomic_path
 
     hist = s["length"]["histogram"]
     fig, ax = plt.subplots(figsize=(6, 3.2))
@@ -137,7 +137,7 @@ def plot_lengths(s: dict, path: Path) -> None:
     ax.set_title(f"lengths, p = {s['config']['p']}, maxlen {s['config']['maxlen']}")
     fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+        fig.savefig(tmp, format="png", dpi=110, metadata=PNG_METADATA)
     plt.close(fig)
 
 

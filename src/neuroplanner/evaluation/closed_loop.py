@@ -72,6 +72,11 @@ class RolloutConfig:
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
             raise NeuroplannerError("episodes and budget must be at least 1")
+        from neuroplanner.limits import check_episodes
+
+        check_episodes(self.episodes)  # before the seed range, which depends on it
+        if self.baseline:
+            check_episodes(self.baseline_episodes, "--baseline-episodes")
         if self.traces < 0:
             raise NeuroplannerError(f"--traces must be at least 0, got {self.traces}")
         if not 0 <= self.seed <= 2**32 - 1 - self.episodes:

@@ -12,12 +12,13 @@ sweep_cubes` (the success-and-latency-against-N plot); ``--gif`` writes episode 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import check_out_file
+from neuroplanner.io import check_out_file, no_such_model
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.closed_loop import RolloutConfig
@@ -59,6 +60,8 @@ def wants_rearrange(run: str, cfg: RolloutConfig) -> bool:
         (cfg.sweep_cubes, "--sweep-cubes"),
         (cfg.disturb != 0.0, "--disturb"),
     ):
+        if on and not os.path.lexists(run):
+            raise no_such_model(run)
         if on:
             raise NeuroplannerError(
                 f"{flag} needs a rearrangement model (such as models/rearrange) or 'expert'; "

@@ -27,6 +27,7 @@ from neuroplanner.data.dataset import (
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.experiments.backends import Backend
 from neuroplanner.io import check_out_dir, write_json, write_text
+from neuroplanner.limits import check_seeds
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -473,9 +474,9 @@ def reproduce(
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise NeuroplannerError(f"unknown experiment {unknown[0]!r}: use {list(EXPERIMENTS)}")
-    if seeds < 1:
-        raise NeuroplannerError(f"--seeds must be at least 1, got {seeds}")
+    check_seeds(seeds)  # before any job is listed: 1e9 seeds filled 10 GB in 35 s
     backend = backend or Backend("local", workers=jobs)
+    backend.check()  # an unreachable cluster is refused before any dataset is generated
     chosen = [EXPERIMENTS[n] for n in (names or GROUPS[group or "thesis"])]
     seed_lists = {e.name: tuple(range(e.gen.seed, e.gen.seed + seeds)) for e in chosen}
     out = check_out_dir(out)

@@ -11,6 +11,7 @@ finite values. Saving refuses non-finite weights, so a diverged run never leaves
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import fields
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path
+from neuroplanner.io import atomic_path, no_such_model
 from neuroplanner.networks.config import MAX_LAYERS, MAX_UNITS
 from neuroplanner.networks.model import ModelConfig, PlannerNet
 
@@ -78,6 +79,8 @@ def resolve(path: Path | str) -> Path:
             f"{given} is a rearrangement model: `neuroplanner rollout {given} --cubes N` runs it "
             "(this verb takes a swap run)"
         )
+    if not os.path.lexists(path):
+        raise no_such_model(given)
     if path.is_dir():
         path = path / BEST
     if not path.exists():

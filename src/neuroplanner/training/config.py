@@ -51,8 +51,17 @@ class TrainConfig:
             raise NeuroplannerError(f"learning rate must be positive and finite, got {self.lr}")
         if self.threads < 1:
             raise NeuroplannerError(f"threads must be at least 1, got {self.threads}")
+        from neuroplanner.limits import check_threads
+
+        check_threads(self.threads)
         if not 0 <= self.seed < 2**63:
             raise NeuroplannerError(f"seed must be an integer in 0..2**63-1, got {self.seed}")
+        names = [name for name, _ in self.weights]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise NeuroplannerError(
+                f"loss weight for head {twice[0]!r} given more than once: give each head once"
+            )
         for name, w in self.weights:
             if not (math.isfinite(w) and w >= 0):
                 raise NeuroplannerError(

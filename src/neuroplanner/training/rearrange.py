@@ -17,10 +17,11 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from neuroplanner.data.rearrange import (
@@ -40,7 +41,16 @@ from neuroplanner.data.rearrange import (
     structured_state,
 )
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path, check_out_dir, output_lock, write_json
+from neuroplanner.io import (
+    atomic_dir,
+    atomic_path,
+    check_out_dir,
+    check_regular,
+    output_lock,
+    read_json,
+    write_json,
+)
+from neuroplanner.limits import check_params
 from neuroplanner.networks.flat import FlatConfig, FlatNet
 from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
 from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNet
@@ -387,6 +397,7 @@ def train_to(
         examples, meta = load_decisions(data)
         g = meta["config"]
         cfg = replace(cfg, cubes=tuple(g["cubes"]), grid=g["grid"], p_max=g["p_max"])
+    check_params(lambda: make_net(cfg), "--hidden")
     with output_lock(out, "--out"):
         _refuse_files(out)
         net, record = train(cfg, log, examples)
@@ -407,18 +418,18 @@ def generate_to(out: Path | str, cfg: TrainConfig) -> int:
     out = check_out_dir(out)
     with output_lock(out, "--out"):
         _refuse_files(out)
-        out.mkdir(parents=True, exist_ok=True)
         rng = np.random.default_rng(cfg.seed)
         domain = Domain(cfg.grid)
         examples = initial_data(cfg, domain, rng)
         arrays = _decision_arrays(examples)
-        with atomic_path(out / DATA) as tmp:
-            save_file(arrays, str(tmp))
-        gen = {k: v for k, v in asdict(cfg).items() if k in _DATA_KEYS}
-        write_json(
-            out / DATA_META,
-            {"format": DATA_FORMAT, "decisions": len(examples), "config": gen},
-        )
+        with atomic_dir(out) as tmp:  # whole or nothing: no half dataset, no empty folder
+            with atomic_path(tmp / DATA) as part:
+                save_file(arrays, str(part))
+            gen = {k: v for k, v in asdict(cfg).items() if k in _DATA_KEYS}
+            write_json(
+                tmp / DATA_META,
+                {"format": DATA_FORMAT, "decisions": len(examples), "config": gen},
+            )
     return len(examples)
 
 
@@ -471,10 +482,25 @@ def load_decisions(path: Path | str) -> tuple[list[Example], dict]:
             f"{path} holds no decision dataset ({DATA} + {DATA_META}): write one with "
             "`neuroplanner generate --task rearrange --out DIR`"
         )
-    meta = json.loads((path / DATA_META).read_text())
-    if meta.get("format") != DATA_FORMAT:
+    meta = read_json(path / DATA_META, "decision dataset")
+    if not isinstance(meta, dict) or meta.get("format") != DATA_FORMAT:
         raise NeuroplannerError(f"{path / DATA_META} is not a rearrangement decision dataset")
-    a = {k: v.numpy() for k, v in load_file(str(path / DATA)).items()}
+    g = meta.get("config")
+    if not (isinstance(g, dict) and set(_DATA_KEYS) <= set(g)):
+        raise NeuroplannerError(f"{path / DATA_META} lacks its config: corrupt")
+    try:
+        kw: dict[str, Any] = {k: tuple(v) if k == "cubes" else v for k, v in g.items()}
+        RearrangeConfig(**kw)
+    except (TypeError, ValueError) as e:
+        raise NeuroplannerError(f"{path / DATA_META} holds a broken config: {e}") from None
+    try:
+        a = {k: v.numpy() for k, v in load_file(str(check_regular(path / DATA))).items()}
+        return _decisions(a, meta), meta
+    except (SafetensorError, KeyError, IndexError, ValueError, TypeError) as e:
+        raise NeuroplannerError(f"{path / DATA} is corrupt: {e}") from None
+
+
+def _decisions(a: dict[str, np.ndarray], meta: dict) -> list[Example]:
     out = []
     for i in range(len(a["cubes"])):
         k = int(a["cubes"][i])
@@ -488,8 +514,8 @@ def load_decisions(path: Path | str) -> tuple[list[Example], dict]:
         state = State(positions, None if h < 0 else h)
         out.append(Example(task, state, a["label"][i, : 2 * k + 1 + N_EXTRA].copy()))
     if len(out) != meta.get("decisions"):
-        raise NeuroplannerError(f"{path} holds {len(out)} decisions, meta.json says otherwise")
-    return out, meta
+        raise ValueError(f"it holds {len(out)} decisions, meta.json says otherwise")
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> None:

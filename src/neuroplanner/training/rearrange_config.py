@@ -50,6 +50,36 @@ class RearrangeConfig:
             raise NeuroplannerError(
                 f"--batch and --hidden must be at least 1, got {self.batch}, {self.hidden}"
             )
+        self._check_world()
+        if self.random_states + self.expert_episodes < 1:
+            raise NeuroplannerError(
+                "--random-states and --expert-episodes are both 0: there would be no decision "
+                "to learn from"
+            )
+        from neuroplanner.limits import check_decisions
+
+        check_decisions(
+            self.random_states,
+            self.expert_episodes + self.dagger_rounds * self.dagger_episodes,
+            max(self.cubes),
+        )
+
+    def _check_world(self) -> None:
+        """The grid, the cube counts on it and the failure probability, before any work."""
+        from neuroplanner.world.domain import Domain
+
+        if not (isinstance(self.p_max, int | float) and 0.0 <= self.p_max < 1.0):
+            raise NeuroplannerError(
+                f"failure probability {self.p_max} is out of range: use [0, 1) (--p, --p-max)"
+            )
+        if not self.cubes or min(self.cubes) < 1:
+            raise NeuroplannerError(f"--cubes {self.cubes} must name counts of at least 1")
+        domain = Domain(self.grid, self.design == "continuous")  # checks the grid's range
+        if not domain.continuous and max(self.cubes) > self.grid**2 - 1:
+            raise NeuroplannerError(
+                f"{max(self.cubes)} cubes do not fit a {self.grid}x{self.grid} grid with a free "
+                f"buffer: use at most {self.grid**2 - 1}"
+            )
 
 
 def parse_cubes(text: str) -> tuple[int, ...]:

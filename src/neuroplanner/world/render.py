@@ -216,13 +216,19 @@ def write_gif(frames: Sequence[np.ndarray], path: Path, ms_per_frame: int = 600)
     """Write ``frames`` as a looping GIF, atomically; the last frame lingers."""
     from PIL import Image
 
-    from neuroplanner.io import atomic_path
+    from neuroplanner.io import GIF_COMMENT, atomic_path
 
     imgs = [Image.fromarray(f) for f in frames]
     durations = [ms_per_frame] * (len(imgs) - 1) + [ms_per_frame * 4]
     with atomic_path(Path(path)) as tmp:
         imgs[0].save(
-            tmp, format="GIF", save_all=True, append_images=imgs[1:], duration=durations, loop=0
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=imgs[1:],
+            duration=durations,
+            loop=0,
+            comment=GIF_COMMENT,
         )
     return Path(path)
 

@@ -7,6 +7,9 @@ Optional: needs ``pybullet`` (``pip install 'neuroplanner[sim]'``); nothing here
 
 from __future__ import annotations
 
+import os
+import sys
+
 from neuroplanner.errors import NeuroplannerError
 
 INSTALL_HINT = "the Panda world needs pybullet: pip install 'neuroplanner[sim]'"
@@ -15,7 +18,23 @@ INSTALL_HINT = "the Panda world needs pybullet: pip install 'neuroplanner[sim]'"
 def require_pybullet() -> None:
     """Raise a one-line :class:`NeuroplannerError` saying how to install pybullet if missing."""
     try:
-        import pybullet  # noqa: F401
+        _import_quietly()
         import pybullet_data  # noqa: F401
     except ImportError:
         raise NeuroplannerError(INSTALL_HINT) from None
+
+
+def _import_quietly() -> None:
+    """Import pybullet with file descriptor 2 on /dev/null: its C code prints a build-time
+    banner there, a second line beside the CLI's one-line errors (issue 22)."""
+    if "pybullet" in sys.modules:
+        return
+    sys.stderr.flush()
+    saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 2)
+        import pybullet  # noqa: F401
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)

@@ -59,7 +59,7 @@ def write_gif(frames: Sequence[np.ndarray], path: Path | str, fps: float = 5.0) 
     """Write frames atomically as a looping GIF; returns the number of frames."""
     from PIL import Image
 
-    from neuroplanner.io import atomic_path
+    from neuroplanner.io import GIF_COMMENT, atomic_path
 
     imgs = [Image.fromarray(f) for f in frames]
     with atomic_path(Path(path)) as tmp:
@@ -70,6 +70,7 @@ def write_gif(frames: Sequence[np.ndarray], path: Path | str, fps: float = 5.0) 
             append_images=imgs[1:],
             duration=round(1000 / fps),
             loop=0,
+            comment=GIF_COMMENT,
         )
     return len(imgs)
 
