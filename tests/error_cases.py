@@ -28,6 +28,7 @@ if SRC not in sys.path:
     sys.path.insert(0, SRC)
 
 RO = "/sys/np" if os.geteuid() == 0 else "ro/np"  # root writes anywhere but a read-only mount
+HANG_S = 30  # an isolated row still running after this long hangs
 OBS = [3, 4, 5, 6, 0, 1, 1]  # a first observation: A (3,4), B (5,6), hand empty, temp (1,1)
 
 
@@ -51,6 +52,15 @@ class Case:
     """fixtures beyond the standard ones, made just before the row runs"""
     touches: tuple[str, ...] = field(default=())
     """for rows with a ``check``: the top-level names it may change (all else must not)"""
+    isolated: bool = False
+    """run the command in a child process (its whole stderr, C code's included; a hang is
+    cut at :data:`HANG_S` seconds and reported as exit "hangs")"""
+    fsize: int | None = None
+    """with ``isolated``: the child may write files of at most this many bytes (a full disk)"""
+    needs_module: str | None = None
+    """the row is skipped where this optional module is not installed"""
+    shown: str = ""
+    """an API row's command as the table shows it (default ``planner.act(...)``)"""
 
 
 # --- fixtures ---------------------------------------------------------------------------------
@@ -83,6 +93,16 @@ def build_fixtures(t: Path) -> None:
     _edit_header(t, "units_32", lambda m: m["model"].update(units=32))
     _edit_header(t, "nan", lambda m: None, nan=True)
     (t / "exists.onnx").write_text("an older export\n")
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        rr = ["generate", "--task", "rearrange", "--out", str(t / "dec"), "--cubes", "1-2"]
+        assert main([*rr, "--random-states", "10", "--expert-episodes", "2"]) == 0
+    _copy(t / "dec", t / "dec_trunc")
+    data = (t / "dec_trunc" / "decisions.safetensors").read_bytes()
+    (t / "dec_trunc" / "decisions.safetensors").write_bytes(data[: len(data) // 2])
+    _copy(t / "dec", t / "dec_badmeta")
+    (t / "dec_badmeta" / "meta.json").write_text('{"format": "neuroplanner-decisions-1", "con')
+    _copy(t / "d", t / "d_nest")
+    (t / "d_nest" / "meta.json").write_text("[" * 100_000 + "]" * 100_000)
 
 
 def _copy(src: Path, dst: Path) -> None:
@@ -177,9 +197,42 @@ def _resumed(t: Path) -> bool:
     return len(json.loads((t / "cut" / "metrics.json").read_text())) == 2
 
 
+def _drive(t: Path) -> object:
+    """``examples/drive.py`` run from a directory outside the repository."""
+    import runpy
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        return runpy.run_path(str(ROOT / "examples" / "drive.py"))
+
+
+def _replaced_through_link(t: Path) -> bool:
+    from neuroplanner.data.dataset import load
+
+    return (
+        (t / "dalias").is_symlink()
+        and load(t / "dreal").meta["seed"] == 2
+        and sorted(e for e in os.listdir(t) if e.startswith((".dalias", ".dreal"))) == []
+    )
+
+
+def _our_png(t: Path) -> bool:
+    from neuroplanner.io import written_here
+
+    return written_here(t / "old.png")
+
+
+def _no_weights(t: Path) -> bool:
+    run = t / "rfull"
+    return not (run / "best.safetensors").exists() and not any(
+        e.startswith(".") for e in os.listdir(run)
+    )
+
+
 GEN = ("generate", "--out")
 TRAIN = ("train", "--data", "d", "--out")
 TINY = ("--layers", "1", "--units", "8", "--batch-size", "8")
+SMALL = ("--random-states", "10", "--expert-episodes", "2")  # a rearrangement run in a second
+QUICK = ("--dagger-rounds", "0", "--steps", "1")
 
 CASES: list[Case] = [
     # 1. overwrite replaces only what this program wrote
@@ -576,16 +629,295 @@ CASES: list[Case] = [
         ("train", "--task", "rearrange", "--out", "rr", "--steps", "0"),
         match="--steps must be at least 1",
     ),
+    # issue 22: paths (symlinks, a user's files, FIFOs), resource limits, the newer worlds
+    Case(
+        "E63",
+        "22.5",
+        "`train --out` a symlink to a run another command is writing",
+        (*TRAIN, "lk_alias", *TINY, "--epochs", "1"),
+        match="another neuroplanner command is writing lk_alias",
+        needs=("dir:lk", "link:lk_alias>lk", "lock:lk"),
+    ),
+    Case(
+        "E64",
+        "22.5",
+        "`generate --out` a symlink to a dataset another command is writing",
+        (*GEN, "lg_alias", "--episodes", "40"),
+        match="another neuroplanner command is writing lg_alias",
+        needs=("dir:lg", "link:lg_alias>lg", "lock:lg"),
+    ),
+    Case(
+        "E65",
+        "22.6",
+        "`generate --overwrite` through a symlink",
+        (*GEN, "dalias", "--overwrite", "--episodes", "40", "--seed", "2"),
+        rc=0,
+        disk="the dataset the link points to is replaced; the link stays a link; no temp left",
+        check=_replaced_through_link,
+        needs=("copy:dreal", "link:dalias>dreal"),
+        touches=("dreal",),
+    ),
+    Case(
+        "E66",
+        "22.7",
+        "`show --plot` onto a file it did not write (the dataset's own meta.json)",
+        ("show", "d", "--plot", "d/meta.json"),
+        match="exists and was not written by neuroplanner",
+    ),
+    Case(
+        "E67",
+        "22.7",
+        "`rollout --gif` onto a user's file",
+        ("rollout", "r", "--episodes", "2", "--gif", "notes/thesis.tex"),
+        match="exists and was not written by neuroplanner",
+    ),
+    Case(
+        "E68",
+        "22.7",
+        "`show --plot` onto a PNG an earlier `show --plot` wrote",
+        ("show", "d", "--plot", "old.png"),
+        rc=0,
+        disk="old.png is replaced by the new plot (marked as neuroplanner's)",
+        check=_our_png,
+        needs=("plot:old.png",),
+        touches=("old.png",),
+    ),
+    Case(
+        "E69",
+        "22.8",
+        "`generate --task rearrange --random-states 1000000000000`",
+        ("generate", "--task", "rearrange", "--out", "x", "--random-states", "1000000000000"),
+        match="GiB (at most 4 GiB)",
+    ),
+    Case(
+        "E70",
+        "22.8",
+        "`generate --task rearrange --expert-episodes 1000000000000`",
+        ("generate", "--task", "rearrange", "--out", "x", "--expert-episodes", "1000000000000"),
+        match="GiB (at most 4 GiB)",
+    ),
+    Case(
+        "E71",
+        "22.8",
+        "`reproduce --seeds 1000000000` (10 GB in 35 s listing jobs)",
+        ("reproduce", "echo", "--seeds", "1000000000", "--out", "x"),
+        match="--seeds must be in 1..100",
+    ),
+    Case(
+        "E72",
+        "22.8",
+        "`train --task rearrange --hidden 1000000` (8e12 parameters)",
+        ("train", "--task", "rearrange", "--out", "rr", "--hidden", "1000000"),
+        match="parameters (at most 100,000,000)",
+    ),
+    Case(
+        "E73",
+        "22.8",
+        "`train --threads 257` (1,000,000 segfaulted torch and spent the machine's threads)",
+        (*TRAIN, "rt", *TINY, "--epochs", "1", "--threads", "257"),
+        match="--threads must be in 1..256",
+    ),
+    Case(
+        "E74",
+        "22.13",
+        "`rollout --episodes 1000000000000` (was a wrong seed message)",
+        ("rollout", "r", "--episodes", "1000000000000"),
+        match="--episodes must be in 1..1,000,000",
+    ),
+    Case(
+        "E75",
+        "22.9",
+        "`generate --task rearrange --p 1.5`",
+        ("generate", "--task", "rearrange", "--out", "x", "--p", "1.5", *SMALL),
+        match="failure probability 1.5 is out of range",
+    ),
+    Case(
+        "E76",
+        "22.9",
+        "`train --task rearrange --p-max 2`",
+        ("train", "--task", "rearrange", "--out", "rr", "--p-max", "2", *SMALL, *QUICK),
+        match="failure probability 2.0 is out of range",
+    ),
+    Case(
+        "E77",
+        "22.9",
+        "`generate --task rearrange --p -0.5`",
+        ("generate", "--task", "rearrange", "--out", "x", "--p", "-0.5", *SMALL),
+        match="failure probability -0.5 is out of range",
+    ),
+    Case(
+        "E78",
+        "22.9",
+        "`generate --task rearrange --p nan`",
+        ("generate", "--task", "rearrange", "--out", "x", "--p", "nan", *SMALL),
+        match="failure probability nan is out of range",
+    ),
+    Case(
+        "E79",
+        "22.10",
+        "`generate --split nan/0.5/0.5`",
+        (*GEN, "x", "--split", "nan/0.5/0.5"),
+        match="must be three fractions summing to 1",
+    ),
+    Case(
+        "E80",
+        "22.10",
+        "`generate --task rearrange --random-states 0 --expert-episodes 0`",
+        (
+            "generate",
+            "--task",
+            "rearrange",
+            "--out",
+            "x",
+            "--random-states",
+            "0",
+            "--expert-episodes",
+            "0",
+        ),
+        match="--random-states and --expert-episodes are both 0",
+    ),
+    Case(
+        "E81",
+        "22.10",
+        "`rollout --baseline pyperplan --baseline-episodes 0`",
+        ("rollout", "r", "--episodes", "2", "--baseline", "pyperplan", "--baseline-episodes", "0"),
+        match="--baseline-episodes must be in 1..",
+    ),
+    Case(
+        "E82",
+        "22.10",
+        "`rollout --baseline pyperplan --baseline-episodes -1`",
+        ("rollout", "r", "--episodes", "2", "--baseline", "pyperplan", "--baseline-episodes", "-1"),
+        match="--baseline-episodes must be in 1..",
+    ),
+    Case(
+        "E83",
+        "22.10",
+        "`train --task rearrange` on a truncated `decisions.safetensors`",
+        ("train", "--task", "rearrange", "--data", "dec_trunc", "--out", "rr", *QUICK),
+        match="decisions.safetensors is corrupt",
+    ),
+    Case(
+        "E84",
+        "22.10",
+        "`train --task rearrange` on a broken `meta.json`",
+        ("train", "--task", "rearrange", "--data", "dec_badmeta", "--out", "rr", *QUICK),
+        match="meta.json is corrupt",
+    ),
+    Case(
+        "E85",
+        "22.10",
+        "`show` of a deeply nested `meta.json` (was a `RecursionError`)",
+        ("show", "d_nest"),
+        match="nests deeper than 64 levels",
+    ),
+    Case(
+        "E86",
+        "22.10",
+        "`train` when the disk fills while saving (a 4 KB file-size limit)",
+        (*TRAIN, "rfull", *TINY, "--epochs", "1"),
+        match="free some space or choose another path",
+        disk="rfull/config.json only: no checkpoint, no temp file",
+        check=_no_weights,
+        touches=("rfull",),
+        isolated=True,
+        fsize=4096,
+    ),
+    Case(
+        "E87",
+        "22.11",
+        "a FIFO in place of `meta.json` (`show` waited forever)",
+        ("show", "d_fifo"),
+        match="is not a regular file",
+        needs=("copy:d_fifo", "fifo:d_fifo/meta.json"),
+        isolated=True,
+    ),
+    Case(
+        "E88",
+        "22.12",
+        "an unreachable Ray address (a closed port; `ray.init` retried for minutes)",
+        ("reproduce", "echo", "--backend", "ray", "--address", "127.0.0.1:1", "--out", "x"),
+        match="cannot reach the Ray cluster at 127.0.0.1:1",
+        isolated=True,
+    ),
+    Case(
+        "E89",
+        "22.16",
+        "`generate --task rearrange --cubes 100000` (left an empty folder)",
+        ("generate", "--task", "rearrange", "--out", "x", "--cubes", "100000"),
+        match="cubes do not fit a 10x10 grid",
+    ),
+    Case(
+        "E90",
+        "22.16",
+        "`generate --task rearrange --grid 1` (left an empty folder)",
+        ("generate", "--task", "rearrange", "--out", "x", "--grid", "1"),
+        match="grid size 1 is out of range",
+    ),
+    Case(
+        "E91",
+        "22.16",
+        "`train --weights action=1,action=2`",
+        (*TRAIN, "rw2", *TINY, "--epochs", "1", "--weights", "action=1,action=2"),
+        match="loss weight for head 'action' given more than once",
+    ),
+    Case(
+        "E92",
+        "22.16",
+        "an error on the Panda world (pybullet printed its banner as a second line)",
+        ("rollout", "r", "--world", "panda", "--episodes", "1", "--p", "2"),
+        match="failure probability 2.0 is out of range",
+        isolated=True,
+        needs_module="pybullet",
+    ),
+    Case(
+        "E93",
+        "22.16",
+        "`generate --overwrite` beside a user's own `.NAME.old` folder",
+        (*GEN, "uold", "--overwrite", "--episodes", "40"),
+        match=".uold.old beside uold is in the way",
+        needs=("copy:uold", "userold:uold"),
+    ),
+    Case(
+        "E94",
+        "22.17",
+        "`rollout models/rearrange --cubes 2` outside the repository (said: a swap planner)",
+        ("rollout", "models/rearrange", "--cubes", "2"),
+        match="no such file or directory: models/rearrange",
+    ),
+    Case(
+        "E95",
+        "22.17",
+        "`rollout /nonexistent/foo`",
+        ("rollout", "/nonexistent/foo"),
+        match="no such file or directory: /nonexistent/foo",
+    ),
+    Case(
+        "E96",
+        "22.17",
+        "`examples/drive.py` run outside the repository",
+        api=_drive,
+        shown="python examples/drive.py",
+        rc="returns",
+        disk="it drives an episode with the shipped model",
+    ),
 ]
 
 
 # --- running a row ---------------------------------------------------------------------------
 def snapshot(t: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(t)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(t.rglob("*"))
-        if p.is_file() and not p.is_symlink()
-    }
+    """Every file's bytes (as a hash), every directory and every link: a refused command
+    leaves no folder behind either (issue 22)."""
+    snap = {}
+    for p in sorted(t.rglob("*")):
+        rel = str(p.relative_to(t))
+        if p.is_symlink():
+            snap[rel] = "-> " + os.readlink(p)
+        elif p.is_dir():
+            snap[rel] = "dir"
+        elif p.is_file():
+            snap[rel] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return snap
 
 
 def prepare(t: Path, case: Case) -> list[subprocess.Popen]:
@@ -601,6 +933,23 @@ def prepare(t: Path, case: Case) -> list[subprocess.Popen]:
             _killed_save(t, name, with_temp=False)
         elif kind == "cut":
             _cut_run(t)
+        elif kind == "dir":
+            (t / name).mkdir()
+        elif kind == "copy":
+            _copy(t / "d", t / name)
+        elif kind == "link":  # link:ALIAS>TARGET
+            alias, _, target = name.partition(">")
+            (t / alias).symlink_to(target)
+        elif kind == "fifo":
+            (t / name).unlink()
+            os.mkfifo(t / name)
+        elif kind == "userold":  # a user's own folder named like a killed save's leftover
+            (t / f".{name}.old").mkdir()
+            (t / f".{name}.old" / "mine.txt").write_text("my own folder\n")
+        elif kind == "plot":  # a PNG an earlier `show --plot` wrote
+            from neuroplanner.data.summary import show
+
+            show(t / "d", plot=t / name)
     return procs
 
 
@@ -634,6 +983,8 @@ def run_case(t: Path, case: Case) -> tuple[object, str]:
             except NeuroplannerError as e:
                 return "raises", f"NeuroplannerError: {e}"
             return "returns", ""
+        if case.isolated:
+            return _run_isolated(t, case)
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             try:
@@ -643,6 +994,34 @@ def run_case(t: Path, case: Case) -> tuple[object, str]:
         return rc, err.getvalue().strip()
     finally:
         os.chdir(cwd)
+
+
+def _run_isolated(t: Path, case: Case) -> tuple[object, str]:
+    """The command in a child process in ``t``; exit "hangs" after :data:`HANG_S` seconds."""
+    import resource
+    import signal
+
+    def limits() -> None:
+        if case.fsize is not None:  # the write past it fails with EFBIG, as a full disk would
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            resource.setrlimit(resource.RLIMIT_FSIZE, (case.fsize, case.fsize))
+
+    code = f"import sys; sys.path.insert(0, {SRC!r}); from neuroplanner.cli import main; "
+    code += "sys.exit(main(sys.argv[1:]))"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    try:
+        p = subprocess.run(
+            [sys.executable, "-c", code, *map(str, case.argv)],
+            cwd=t,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=HANG_S,
+            preexec_fn=limits,
+        )
+    except subprocess.TimeoutExpired:
+        return "hangs", f"still running after {HANG_S} s"
+    return p.returncode, p.stderr.strip()
 
 
 def table(t: Path) -> str:
@@ -662,7 +1041,7 @@ def table(t: Path) -> str:
         cmd = (
             "`neuroplanner " + " ".join(_short(a) for a in case.argv) + "`"
             if case.argv
-            else "`planner.act(...)`"
+            else f"`{case.shown or 'planner.act(...)'}`"
         )
         msg = msg.splitlines()[-1] if msg else ""
         msg = msg.replace("|", "\\|").replace("a" * 60, "aaa…")

@@ -20,6 +20,8 @@ def scratch(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_bad_input_gets_its_exit_code_one_line_and_keeps_the_disk(
     scratch: Path, case: Case
 ) -> None:
+    if case.needs_module is not None:
+        pytest.importorskip(case.needs_module)
     procs = prepare(scratch, case)
     try:
         before = snapshot(scratch)

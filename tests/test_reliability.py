@@ -154,6 +154,56 @@ def test_two_train_processes_into_one_out_never_mix_or_both_succeed(
     assert read_meta(out / LAST)["train"]["seed"] == winner
 
 
+def test_two_train_processes_through_a_symlink_never_mix_or_both_succeed(
+    tiny_data: Path, tmp_path: Path
+) -> None:
+    """Issue 22 row 5: the lock is taken where the link points, so ``--out x`` and ``--out
+    alias`` (a link to x) are one output (before: both exited 0, once with a mixed folder)."""
+    env = {**os.environ, "PYTHONPATH": SRC, "OMP_NUM_THREADS": "1"}
+    (tmp_path / "x").mkdir()
+    (tmp_path / "alias").symlink_to("x")
+    cmds = [
+        [*CLI, "train", "--data", str(tiny_data), "--out", str(tmp_path / name), "--layers", "1"]
+        + ["--units", "8", "--epochs", "3", "--batch-size", "8", "--seed", str(s)]
+        for name, s in (("x", 1), ("alias", 2))
+    ]
+    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
+    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
+    assert sorted(rc for rc, _ in results) == [0, 2], results
+    loser = next(err for rc, err in results if rc == 2)
+    assert len(loser.strip().splitlines()) == 1
+    winner = 1 if results[0][0] == 0 else 2
+    out = tmp_path / "x"
+    assert json.loads((out / "config.json").read_text())["train"]["seed"] == winner
+    assert read_meta(out)["train"]["seed"] == winner
+    assert read_meta(out / LAST)["train"]["seed"] == winner
+    assert sorted(os.listdir(tmp_path)) == ["alias", "x"]  # no lock file, no temp left
+
+
+def test_two_rearrangement_generates_into_one_out_never_both_succeed(tmp_path: Path) -> None:
+    """The rearrangement world's dataset: one winner, its dataset whole, and the loser leaves
+    nothing (not even an empty folder); one of the two writes through a symlink."""
+    from neuroplanner.training.rearrange import load_decisions
+
+    env = {**os.environ, "PYTHONPATH": SRC, "OMP_NUM_THREADS": "1"}
+    (tmp_path / "alias").symlink_to("x")  # dangling until a winner makes x
+    cmds = [
+        [*CLI, "generate", "--task", "rearrange", "--out", str(tmp_path / name), "--cubes"]
+        + ["1-2", "--random-states", "300", "--expert-episodes", "20", "--seed", str(s)]
+        for name, s in (("x", 1), ("alias", 2))
+    ]
+    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
+    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
+    assert sorted(rc for rc, _ in results) == [0, 2], results
+    loser = next(err for rc, err in results if rc == 2)
+    assert len(loser.strip().splitlines()) == 1
+    winner = 1 if results[0][0] == 0 else 2
+    _, meta = load_decisions(tmp_path / "x")
+    assert meta["config"]["seed"] == winner
+    assert sorted(os.listdir(tmp_path)) == ["alias", "x"]
+    assert sorted(os.listdir(tmp_path / "x")) == ["decisions.safetensors", "meta.json"]
+
+
 # --- 3. no hang -----------------------------------------------------------------------------------
 def test_resampling_gives_up_with_the_expected_length_instead_of_hanging() -> None:
     with pytest.raises(NeuroplannerError, match=r"expected episode length is 3434\.3 steps"):

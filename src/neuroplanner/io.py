@@ -238,6 +238,29 @@ def clean_temps(directory: Path, names: Iterable[str] | None = None) -> list[str
     return removed
 
 
+def clean_temp_dirs(out: Path | str, parts: Iterable[str]) -> list[str]:
+    """Remove the temp directories of output ``out`` that a killed :func:`atomic_dir` left
+    (``.NAME.np-tmp-*`` holding nothing but plain files named ``parts`` or their temp names);
+    call it under the output's lock. Returns their names."""
+    out = real_path(out)
+    parts = list(parts)
+    if not out.parent.is_dir():
+        return []
+    removed = []
+    for entry in sorted(os.listdir(out.parent)):
+        p = out.parent / entry
+        if not is_temp_of(entry, [out.name]) or p.is_symlink() or not p.is_dir():
+            continue
+        inside = list(p.iterdir())
+        if all(
+            (e.name in parts or is_temp_of(e.name, parts)) and e.is_file() and not e.is_symlink()
+            for e in inside
+        ):
+            shutil.rmtree(p)
+            removed.append(entry)
+    return removed
+
+
 # --- checks before work starts -----------------------------------------------------------------
 def check_out_dir(out: Path | str, flag: str = "--out") -> Path:
     """Refuse an output directory that cannot be written, before any work is done."""

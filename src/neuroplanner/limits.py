@@ -34,7 +34,7 @@ MAX_SEEDS = 100
 MAX_EPISODES = 1_000_000
 """closed-loop episodes of one ``rollout`` condition"""
 RANDOM_STATE_BYTES = 1_536
-"""one random-state decision record (task, state, labels): 1.3 KB measured with tracemalloc"""
+"""one random-state decision record (task, state, labels): 1.3 KB (bench/decision_bytes.py)"""
 STEP_BYTES = 768
 """one decision record of an expert or DAgger episode: 0.6 KB measured"""
 

@@ -46,6 +46,7 @@ from neuroplanner.io import (
     atomic_path,
     check_out_dir,
     check_regular,
+    clean_temp_dirs,
     output_lock,
     read_json,
     write_json,
@@ -417,6 +418,7 @@ def generate_to(out: Path | str, cfg: TrainConfig) -> int:
     a directory without ``meta.json`` is no dataset); the number of decisions."""
     out = check_out_dir(out)
     with output_lock(out, "--out"):
+        clean_temp_dirs(out, (DATA, DATA_META))  # what a killed generate left
         _refuse_files(out)
         rng = np.random.default_rng(cfg.seed)
         domain = Domain(cfg.grid)
