@@ -901,6 +901,15 @@ CASES: list[Case] = [
         rc="returns",
         disk="it drives an episode with the shipped model",
     ),
+    Case(
+        "E97",
+        "22.10",
+        "`generate` when the disk fills while saving (a 4 KB file-size limit)",
+        (*GEN, "gfull", "--episodes", "40"),
+        match="cannot write the dataset",
+        isolated=True,
+        fsize=4096,
+    ),
 ]
 
 

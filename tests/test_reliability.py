@@ -204,6 +204,30 @@ def test_two_rearrangement_generates_into_one_out_never_both_succeed(tmp_path: P
     assert sorted(os.listdir(tmp_path / "x")) == ["decisions.safetensors", "meta.json"]
 
 
+def test_two_rearrangement_trains_into_one_out_never_mix_or_both_succeed(tmp_path: Path) -> None:
+    """The rearrangement model: one winner whose weights and config agree (they are written
+    together through a temp directory), one through a symlink."""
+    from neuroplanner.training.rearrange import load
+
+    env = {**os.environ, "PYTHONPATH": SRC, "OMP_NUM_THREADS": "1"}
+    (tmp_path / "alias").symlink_to("x")
+    small = ["--cubes", "1,2", "--random-states", "50", "--expert-episodes", "5"]
+    cmds = [
+        [*CLI, "train", "--task", "rearrange", "--out", str(tmp_path / name), *small]
+        + ["--dagger-rounds", "0", "--steps", "2", "--seed", str(s)]
+        for name, s in (("x", 1), ("alias", 2))
+    ]
+    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
+    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
+    assert sorted(rc for rc, _ in results) == [0, 2], results
+    loser = next(err for rc, err in results if rc == 2)
+    assert len(loser.strip().splitlines()) == 1
+    winner = 1 if results[0][0] == 0 else 2
+    _, meta = load(tmp_path / "x")
+    assert meta["train"]["seed"] == winner
+    assert sorted(os.listdir(tmp_path)) == ["alias", "x"]
+
+
 # --- 3. no hang -----------------------------------------------------------------------------------
 def test_resampling_gives_up_with_the_expected_length_instead_of_hanging() -> None:
     with pytest.raises(NeuroplannerError, match=r"expected episode length is 3434\.3 steps"):
@@ -518,8 +542,10 @@ def test_the_shipped_model_loads_by_name_from_anywhere(tmp_path: Path, monkeypat
     monkeypatch.chdir(tmp_path)  # not the repository root: the name resolves inside the package
     planner = load_planner("swap-memory")
     assert str(planner.act({"A": (3, 4), "B": (7, 1), "held": None, "temp": (0, 9)})) == "PickA()"
-    with pytest.raises(NeuroplannerError, match="no checkpoint"):
+    with pytest.raises(NeuroplannerError, match="no such file or directory: no-such-model"):
         load_planner("no-such-model")
+    with pytest.raises(NeuroplannerError, match="shipped model of that name is `swap-memory`"):
+        load_planner("models/swap-memory")  # a repository path, missing here: the bare name
 
 
 def test_evaluate_progress_chunks_give_the_same_predictions(

@@ -516,12 +516,7 @@ def save(ds: Dataset, out: Path, overwrite: bool = False) -> None:
         tmp = out.with_name(tmp_name(out.name))
         tmp.mkdir()
         try:
-            for name, arr in ds.arrays.items():
-                np.save(tmp / f"{name}.npy", arr, allow_pickle=False)
-                fsync_file(tmp / f"{name}.npy")
-            (tmp / "meta.json").write_text(json.dumps(ds.meta, indent=2))
-            fsync_file(tmp / "meta.json")
-            fsync_dir(tmp)
+            _write_parts(ds, tmp)
             if out.exists():
                 old = out.with_name(f".{out.name}.old")
                 os.replace(out, old)
@@ -535,6 +530,22 @@ def save(ds: Dataset, out: Path, overwrite: bool = False) -> None:
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp)
+
+
+def _write_parts(ds: Dataset, tmp: Path) -> None:
+    """Every array and ``meta.json`` into the temp directory ``tmp``, fsynced; a full disk is
+    one line naming the dataset (numpy's own message is "N requested and M written")."""
+    try:
+        for name, arr in ds.arrays.items():
+            np.save(tmp / f"{name}.npy", arr, allow_pickle=False)
+            fsync_file(tmp / f"{name}.npy")
+        (tmp / "meta.json").write_text(json.dumps(ds.meta, indent=2))
+        fsync_file(tmp / "meta.json")
+        fsync_dir(tmp)
+    except OSError as e:
+        raise NeuroplannerError(
+            f"cannot write the dataset ({e.strerror or e}): free some space or choose another --out"
+        ) from None
 
 
 def load(path: Path, verify: bool = True) -> Dataset:

@@ -60,7 +60,7 @@ def wants_rearrange(run: str, cfg: RolloutConfig) -> bool:
         (cfg.sweep_cubes, "--sweep-cubes"),
         (cfg.disturb != 0.0, "--disturb"),
     ):
-        if on and not os.path.lexists(run):
+        if on and not _names_something(run):
             raise no_such_model(run)
         if on:
             raise NeuroplannerError(
@@ -68,6 +68,13 @@ def wants_rearrange(run: str, cfg: RolloutConfig) -> bool:
                 f"{run} is a swap planner"
             )
     return False
+
+
+def _names_something(run: str) -> bool:
+    """Whether ``run`` is a path here or a shipped model's bare name."""
+    from neuroplanner.training.checkpoint import shipped
+
+    return os.path.lexists(run) or (len(Path(run).parts) == 1 and shipped(run).exists())
 
 
 @dataclass

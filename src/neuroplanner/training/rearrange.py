@@ -339,18 +339,17 @@ def dagger(
 # --- checkpoints -------------------------------------------------------------------------------
 def save(out: Path, net: Net, cfg: TrainConfig, record: dict) -> None:
     """``weights.safetensors`` and ``config.json`` (model, training config with the seed)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
-    with atomic_path(out / WEIGHTS) as tmp:
-        save_file(tensors, str(tmp))
     meta = {
         "format": "neuroplanner-rearrange-1",
         "model": net.cfg.to_dict(),
         "train": {**asdict(cfg), "cubes": list(cfg.cubes)},
         "record": record,
     }
-    write_json(out / CONFIG, meta)
+    with atomic_dir(out) as tmp:  # weights and config appear together or not at all
+        with atomic_path(tmp / WEIGHTS) as part:
+            save_file(tensors, str(part))
+        write_json(tmp / CONFIG, meta)
 
 
 def load(path: Path | str) -> tuple[Net, dict]:
@@ -400,6 +399,7 @@ def train_to(
         cfg = replace(cfg, cubes=tuple(g["cubes"]), grid=g["grid"], p_max=g["p_max"])
     check_params(lambda: make_net(cfg), "--hidden")
     with output_lock(out, "--out"):
+        clean_temp_dirs(out, (WEIGHTS, CONFIG))  # what a killed train left
         _refuse_files(out)
         net, record = train(cfg, log, examples)
         if data is not None:
