@@ -883,14 +883,14 @@ CASES: list[Case] = [
         "22.17",
         "`rollout models/rearrange --cubes 2` outside the repository (said: a swap planner)",
         ("rollout", "models/rearrange", "--cubes", "2"),
-        match="no such file or directory: models/rearrange",
+        match="no checkpoint or model at models/rearrange: no such file",
     ),
     Case(
         "E95",
         "22.17",
         "`rollout /nonexistent/foo`",
         ("rollout", "/nonexistent/foo"),
-        match="no such file or directory: /nonexistent/foo",
+        match="no checkpoint or model at /nonexistent/foo: no such file",
     ),
     Case(
         "E96",

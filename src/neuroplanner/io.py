@@ -364,7 +364,9 @@ def no_such_model(run: str | Path) -> NeuroplannerError:
         hint = f"the shipped model of that name is `{name}` (a bare name works anywhere)"
     else:
         hint = f"give a run directory, a checkpoint, or a shipped model: {', '.join(names)}"
-    return NeuroplannerError(f"no such file or directory: {run} (from {Path.cwd()}): {hint}")
+    return NeuroplannerError(
+        f"no checkpoint or model at {run}: no such file or directory in {Path.cwd()}; {hint}"
+    )
 
 
 # --- reading: regular files only ----------------------------------------------------------------
