@@ -542,7 +542,9 @@ def test_the_shipped_model_loads_by_name_from_anywhere(tmp_path: Path, monkeypat
     monkeypatch.chdir(tmp_path)  # not the repository root: the name resolves inside the package
     planner = load_planner("swap-memory")
     assert str(planner.act({"A": (3, 4), "B": (7, 1), "held": None, "temp": (0, 9)})) == "PickA()"
-    with pytest.raises(NeuroplannerError, match="no checkpoint or model at no-such-model: no such file"):
+    with pytest.raises(
+        NeuroplannerError, match="no checkpoint or model at no-such-model: no such file"
+    ):
         load_planner("no-such-model")
     with pytest.raises(NeuroplannerError, match="shipped model of that name is `swap-memory`"):
         load_planner("models/swap-memory")  # a repository path, missing here: the bare name
