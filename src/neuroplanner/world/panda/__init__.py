@@ -27,7 +27,7 @@ def require_pybullet() -> None:
 def _import_quietly() -> None:
     """Import pybullet with file descriptor 2 on /dev/null: its C code prints a build-time
     banner there, a second line beside the CLI's one-line errors (issue 22)."""
-    if "pybullet" in sys.modules:
+    if sys.modules.get("pybullet") is not None:  # imported already (None: blocked, as absent)
         return
     sys.stderr.flush()
     saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
