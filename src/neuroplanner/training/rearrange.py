@@ -30,12 +30,21 @@ from neuroplanner.data.rearrange import (
     spec_of,
     structured_state,
 )
-from neuroplanner.io import atomic_path, check_out_dir, output_lock, write_json
+from neuroplanner.io import (
+    atomic_dir,
+    atomic_path,
+    check_out_dir,
+    clean_temp_dirs,
+    output_lock,
+    write_json,
+)
+from neuroplanner.limits import check_params
 from neuroplanner.training.rearrange_config import RearrangeConfig
 from neuroplanner.training.rearrange_io import (
     CONFIG,
     DATA,
     DATA_FORMAT,
+    DATA_KEYS,
     DATA_META,
     FORMAT,
     WEIGHTS,
@@ -159,7 +168,9 @@ def train_to(
         examples, meta = load_decisions(data)
         g = meta["config"]
         cfg = replace(cfg, cubes=tuple(g["cubes"]), grid=g["grid"], p_max=g["p_max"])
+    check_params(lambda: make_net(cfg), "--hidden")
     with output_lock(out, "--out"):
+        clean_temp_dirs(out, (WEIGHTS, CONFIG))  # what a killed train left
         refuse_files(out)
         net, record = train(cfg, log, examples)
         if data is not None:
@@ -174,23 +185,21 @@ def generate_to(out: Path | str, cfg: RearrangeConfig) -> int:
     a directory without ``meta.json`` is no dataset); the number of decisions."""
     out = check_out_dir(out)
     with output_lock(out, "--out"):
+        clean_temp_dirs(out, (DATA, DATA_META))  # what a killed generate left
         refuse_files(out)
-        out.mkdir(parents=True, exist_ok=True)
         rng = np.random.default_rng(cfg.seed)
         domain = Domain(cfg.grid)
         examples = initial_data(cfg, domain, rng)
         arrays = decision_arrays(examples)
-        with atomic_path(out / DATA) as tmp:
-            save_file(arrays, str(tmp))
-        gen = {k: v for k, v in asdict(cfg).items() if k in _DATA_KEYS}
-        write_json(
-            out / DATA_META,
-            {"format": DATA_FORMAT, "decisions": len(examples), "config": gen},
-        )
+        with atomic_dir(out) as tmp:  # whole or nothing: no half dataset, no empty folder
+            with atomic_path(tmp / DATA) as part:
+                save_file(arrays, str(part))
+            gen = {k: v for k, v in asdict(cfg).items() if k in DATA_KEYS}
+            write_json(
+                tmp / DATA_META,
+                {"format": DATA_FORMAT, "decisions": len(examples), "config": gen},
+            )
     return len(examples)
-
-
-_DATA_KEYS = ("seed", "cubes", "grid", "p_max", "random_states", "expert_episodes")
 
 
 __all__ = [  # the recipe's and the files' names, importable from here as before

@@ -9,9 +9,11 @@ import json
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from neuroplanner.data.rearrange import (
@@ -19,7 +21,7 @@ from neuroplanner.data.rearrange import (
     Example,
 )
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path, write_json
+from neuroplanner.io import atomic_dir, atomic_path, check_regular, read_json, write_json
 from neuroplanner.training.checkpoint import HEADER, checked_weights, locate, read_header
 from neuroplanner.training.rearrange_config import RearrangeConfig
 from neuroplanner.training.recipe import Net, net_of
@@ -27,6 +29,8 @@ from neuroplanner.world.domain import State, Task
 
 WEIGHTS, CONFIG = "weights.safetensors", "config.json"
 DATA, DATA_META, DATA_FORMAT = "decisions.safetensors", "meta.json", "neuroplanner-decisions-1"
+DATA_KEYS = ("seed", "cubes", "grid", "p_max", "random_states", "expert_episodes")
+"""The generating config's fields a decision dataset records."""
 
 
 # --- checkpoints -------------------------------------------------------------------------------
@@ -50,13 +54,12 @@ def header(net: Net, cfg: RearrangeConfig, data: str | None = None) -> dict:
 def save(out: Path, net: Net, cfg: RearrangeConfig, record: dict) -> None:
     """``weights.safetensors`` with its header, then ``config.json`` (the header again, for a
     reader, and the training record with its timings)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     head = header(net, cfg, record.get("data"))
     tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
-    with atomic_path(out / WEIGHTS) as tmp:
-        save_file(tensors, str(tmp), metadata={HEADER: json.dumps(head)})
-    write_json(out / CONFIG, {**head, "record": record})
+    with atomic_dir(Path(out)) as tmp:  # weights and config appear together or not at all
+        with atomic_path(tmp / WEIGHTS) as part:
+            save_file(tensors, str(part), metadata={HEADER: json.dumps(head)})
+        write_json(tmp / CONFIG, {**head, "record": record})
 
 
 def load(path: Path | str) -> tuple[Net, dict]:
@@ -171,10 +174,25 @@ def load_decisions(path: Path | str) -> tuple[list[Example], dict]:
             f"{path} holds no decision dataset ({DATA} + {DATA_META}): write one with "
             "`neuroplanner generate --task rearrange --out DIR`"
         )
-    meta = json.loads((path / DATA_META).read_text())
-    if meta.get("format") != DATA_FORMAT:
+    meta = read_json(path / DATA_META, "decision dataset")
+    if not isinstance(meta, dict) or meta.get("format") != DATA_FORMAT:
         raise NeuroplannerError(f"{path / DATA_META} is not a rearrangement decision dataset")
-    a = {k: v.numpy() for k, v in load_file(str(path / DATA)).items()}
+    g = meta.get("config")
+    if not (isinstance(g, dict) and set(DATA_KEYS) <= set(g)):
+        raise NeuroplannerError(f"{path / DATA_META} lacks its config: corrupt")
+    try:
+        kw: dict[str, Any] = {k: tuple(v) if k == "cubes" else v for k, v in g.items()}
+        RearrangeConfig(**kw)
+    except (TypeError, ValueError) as e:
+        raise NeuroplannerError(f"{path / DATA_META} holds a broken config: {e}") from None
+    try:
+        a = {k: v.numpy() for k, v in load_file(str(check_regular(path / DATA))).items()}
+        return _decisions(a, meta), meta
+    except (SafetensorError, KeyError, IndexError, ValueError, TypeError) as e:
+        raise NeuroplannerError(f"{path / DATA} is corrupt: {e}") from None
+
+
+def _decisions(a: dict[str, np.ndarray], meta: dict) -> list[Example]:
     out = []
     for i in range(len(a["cubes"])):
         k = int(a["cubes"][i])
@@ -188,5 +206,5 @@ def load_decisions(path: Path | str) -> tuple[list[Example], dict]:
         state = State(positions, None if h < 0 else h)
         out.append(Example(task, state, a["label"][i, : 2 * k + 1 + N_EXTRA].copy()))
     if len(out) != meta.get("decisions"):
-        raise NeuroplannerError(f"{path} holds {len(out)} decisions, meta.json says otherwise")
-    return out, meta
+        raise ValueError(f"it holds {len(out)} decisions, meta.json says otherwise")
+    return out
