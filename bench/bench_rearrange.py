@@ -36,10 +36,10 @@ from typing import Any
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation import rearrange as R
+from neuroplanner.experiments.published import CROWDED  # the crowded tables' N/G
 from neuroplanner.io import write_json, write_text
 
 REPLAN_PQ = ((0.2, 0.05), (0.45, 0.05))  # the replanners' conditions (they are slow)
-CROWDED = ((7, 3), (8, 3), (14, 4), (15, 4))  # tables nearly full: every free cell may be a goal
 
 
 @dataclass(frozen=True)

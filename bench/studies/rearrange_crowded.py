@@ -16,6 +16,7 @@ import numpy as np
 
 import neuroplanner.online.crowded as C
 from neuroplanner.evaluation import rearrange as R
+from neuroplanner.experiments.published import CROWDED
 from neuroplanner.online.rearrange import load_rearrange_planner
 
 real = C.crowded_place
@@ -41,7 +42,7 @@ def counting(goal, buffer, pos, held, cand, grid, chosen=None):
 
 C.crowded_place = counting
 pl = load_rearrange_planner("models/rearrange")
-for n, g in ((7, 3), (8, 3), (14, 4), (15, 4)):
+for n, g in CROWDED:
     for p in (0.2, 0.45):
         for q in (0.0, 0.05):
             cnt.update(spill=0, rule=0)

@@ -38,9 +38,13 @@ from neuroplanner.experiments.catalogue import (  # noqa: F401 - the catalogue's
     _acc,
     _swap,
 )
+from neuroplanner.experiments.published import PUBLISHED, NamedExperiment
 from neuroplanner.io import check_out_dir, write_json, write_text
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND + FOLLOW_UPS}
+# The tables of the other worlds: each an experiment of its own with ``run(out, workers, log)``
+# (experiments/published.py); a new world's module adds its own dict here.
+NAMED: dict[str, NamedExperiment] = {**PUBLISHED}
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
 SECTION_425 = _swap(0.2)  # the dataset whose test split every design is scored on
@@ -184,11 +188,25 @@ def reproduce(
     """
     if group is not None and group not in GROUPS:
         raise NeuroplannerError(f"unknown group {group!r}: use one of {list(GROUPS)}")
-    unknown = [n for n in names if n not in EXPERIMENTS]
+    unknown = [n for n in names if n not in EXPERIMENTS and n not in NAMED]
     if unknown:
-        raise NeuroplannerError(f"unknown experiment {unknown[0]!r}: use {list(EXPERIMENTS)}")
+        raise NeuroplannerError(
+            f"unknown experiment {unknown[0]!r}: use one of {', '.join([*EXPERIMENTS, *NAMED])} "
+            "(reproduce --list describes them)"
+        )
     if seeds < 1:
         raise NeuroplannerError(f"--seeds must be at least 1, got {seeds}")
+    named = [n for n in names if n in NAMED]
+    if named:
+        if seeds > 1 or (backend is not None and backend.name != "local"):
+            raise NeuroplannerError(
+                f"--seeds and --backend apply to the swap experiments, not to {named[0]}"
+            )
+        tables = [NAMED[n].run(out, workers=jobs, log=log) for n in named]
+        swap = [n for n in names if n not in NAMED]
+        if swap:
+            tables.append(reproduce(swap, out, jobs, group, log, seeds, backend))
+        return "\n".join(tables)
     backend = backend or Backend("local", workers=jobs)
     chosen = [EXPERIMENTS[n] for n in (names or GROUPS[group or "thesis"])]
     seed_lists = {e.name: tuple(range(e.gen.seed, e.gen.seed + seeds)) for e in chosen}
