@@ -66,6 +66,13 @@ def test_defaults_are_the_published_settings() -> None:
     panda = P.PandaRearrangeTable().config()
     assert (panda.cubes, panda.ps, panda.episodes) == ((4, 8), (0.2, 0.45), 50)
     assert panda.planners == REARRANGE_PLANNERS and panda.seed == 30_000
+    for name, world, cubes in (
+        ("panda-rearrange-obstacles", "panda-obstacles", (4, 8)),
+        ("panda-rearrange-cycle", "panda-obstacles-cycle", (2, 4)),
+    ):
+        cfg = registry.NAMED[name].config()  # type: ignore[attr-defined]
+        assert (cfg.worlds, cfg.cubes, cfg.ps, cfg.episodes) == ((world,), cubes, (0.2,), 50)
+        assert cfg.planners == ("model", "model+feedback", "expert")
 
 
 def test_rearrange_table_tiny(tmp_path: Path) -> None:
@@ -111,12 +118,17 @@ def test_rearrange_continuous_tiny(tmp_path: Path) -> None:
     assert row["episodes"] == 3 and row["n_cubes"] == 2 and "models/rearrange-continuous" in md
 
 
-def test_panda_rearrange_tiny(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "name", ["panda-rearrange", "panda-rearrange-obstacles", "panda-rearrange-cycle"]
+)
+def test_panda_rearrange_tiny(tmp_path: Path, name: str) -> None:
     pytest.importorskip("pybullet")
-    e = replace(P.PandaRearrangeTable(), cubes=(4,), ps=(0.2,), episodes=1, planners=("expert",))
+    full = registry.NAMED[name]
+    e = replace(full, cubes=(2,), ps=(0.2,), episodes=1, planners=("expert",))  # type: ignore[type-var]
     e.run(tmp_path, **QUIET)
-    (row,) = _record(tmp_path, "panda-rearrange")["rows"]
-    assert (row["planner"], row["cubes"], row["episodes"]) == ("expert", 4, 1)
+    (row,) = _record(tmp_path, name)["rows"]
+    assert (row["planner"], row["cubes"], row["episodes"]) == ("expert", 2, 1)
+    assert row["world"] == full.worlds[0]  # type: ignore[attr-defined]
 
 
 def test_panda_swap_tiny(tmp_path: Path) -> None:

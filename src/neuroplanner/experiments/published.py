@@ -273,6 +273,7 @@ class PandaRearrangeTable:
         return _write(self, out, res["rows"], res["markdown"], t0, load0)
 
 
+WITHOUT_PYPERPLAN = ("model", "model+feedback", "expert")
 PUBLISHED: dict[str, NamedExperiment] = {
     e.name: e
     for e in (
@@ -281,5 +282,23 @@ PUBLISHED: dict[str, NamedExperiment] = {
         RearrangeContinuous(),
         PandaSwap(),
         PandaRearrangeTable(),
+        PandaRearrangeTable(
+            name="panda-rearrange-obstacles",
+            description="the Panda rearrangement with 2 obstacles and one on the buffer "
+            "(README, docs/panda-rearrange.md): N 4/8, p 0.2, 50 episodes; needs pybullet",
+            cubes=(4, 8),
+            ps=(0.2,),
+            worlds=("panda-obstacles",),
+            planners=WITHOUT_PYPERPLAN,
+        ),
+        PandaRearrangeTable(
+            name="panda-rearrange-cycle",
+            description="the Panda rearrangement, cycle tasks, an obstacle on the buffer "
+            "(README, docs/panda-rearrange.md): N 2/4, p 0.2, 50 episodes; needs pybullet",
+            cubes=(2, 4),
+            ps=(0.2,),
+            worlds=("panda-obstacles-cycle",),
+            planners=WITHOUT_PYPERPLAN,
+        ),
     )
 }
