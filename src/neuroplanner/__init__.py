@@ -30,6 +30,13 @@ if "neuroplanner/PandaRearrange-v0" not in registry:  # needs pybullet (neuropla
         entry_point="neuroplanner.world.panda.rearrange_env:PandaRearrange",
     )
 
+if "neuroplanner/TwoArms-v0" not in registry:  # cap at the N = 64 budget; each env: 20 N + 100
+    register(
+        id="neuroplanner/TwoArms-v0",
+        entry_point="neuroplanner.world.twoarms.env:TwoArmsEnv",
+        max_episode_steps=1380,
+    )
+
 
 def load_planner(path: str | Path, shield: bool = True, batch: int = 1) -> Planner:
     """Load a trained planner from a run directory or checkpoint (see ``online/planner.py``;
