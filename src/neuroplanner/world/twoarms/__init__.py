@@ -30,6 +30,7 @@ from neuroplanner.world.twoarms.rules import (
     check_state,
     conflict,
     initial_state,
+    random_state,
     solved,
 )
 
@@ -55,6 +56,7 @@ __all__ = [
     "initial_state",
     "makespan_lower_bound",
     "observation",
+    "random_state",
     "run_episode",
     "solved",
     "state_of",

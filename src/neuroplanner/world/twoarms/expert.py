@@ -4,12 +4,12 @@ Each tick it decides both arms at once, empty hands first (so a holding arm know
 the other is emptying), then holding hands, every choice avoiding what the other arm already
 claimed this tick (so it never makes an arm–arm conflict):
 
-- **Empty hand** — pick, best class first, then cubes only this arm can serve, then lowest index:
-  0. a misplaced cube this arm can carry to its goal, the goal free after this tick;
-  1. a handover out: a cube only this arm reaches whose goal only the other reaches, while a
-     band cell is free;
-  2. a cycle member this arm can finish (it is parked, as in the one-arm expert);
-  3. the band is full and a handover waits: clear a band cube off the band.
+- **Empty hand** — pick, best first, then cubes only this arm can serve, then lowest index:
+  a handover out (a cube only this arm reaches whose goal only the other reaches, while a band
+  cell is free: first, because the other arm's work waits on it); a misplaced cube this arm
+  can carry to its goal, the goal free after this tick; a cycle member this arm can finish (it
+  is parked, as in the one-arm expert); and when the band is full and a handover waits, a band
+  cube taken off the band.
 - **Holding** ``h`` — its goal free and in reach: place it there; its goal being emptied by the
   other arm this tick: wait; its goal out of reach: place it on a free band cell (the handover);
   else park it: the buffer, a free cell nobody's goal off the band, ..., never the goal of the
@@ -123,6 +123,9 @@ def _pick_class(t: _Tick, arm: int, c: int) -> int | None:
     return None
 
 
+_RANK = {1: 0, 0: 1, 2: 2}  # handovers out first: the other arm's work waits on them
+
+
 def _exclusive(t: _Tick, arm: int, c: int) -> bool:
     """Whether only ``arm`` can do this pick's move (the other cannot reach the cube or goal)."""
     other = 1 - arm
@@ -136,7 +139,7 @@ def _choose_pick(t: _Tick, arm: int) -> ArmAction:
             continue
         k = _pick_class(t, arm, c)
         if k is not None:
-            key = (k, 0 if _exclusive(t, arm, c) else 1, c)
+            key = (_RANK[k], 0 if _exclusive(t, arm, c) else 1, c)
             best = key if best is None or key < best else best
     if best is not None:
         return arm_pick(best[2])

@@ -269,6 +269,23 @@ def solved(task: Task, state: TwoArmState) -> bool:
     )
 
 
+def random_state(
+    dom: TwoArmDomain, n_cubes: int, rng: np.random.Generator, p_held: float = 0.5
+) -> TwoArmState:
+    """A uniformly random legal state: cubes on distinct cells, each arm holding a (distinct)
+    cube with probability ``p_held``: the states a planner meets after failures."""
+    g = dom.grid
+    cells = rng.choice(g * g, size=n_cubes, replace=False)
+    pos: list[Pos | None] = [(float(c // g), float(c % g)) for c in cells]
+    held: list[int | None] = [None, None]
+    free = list(range(n_cubes))
+    for arm in (LEFT, RIGHT):
+        if free and rng.random() < p_held:
+            h = free.pop(int(rng.integers(len(free))))
+            held[arm], pos[h] = h, None
+    return TwoArmState(tuple(pos), (held[0], held[1]))
+
+
 def check_state(dom: TwoArmDomain, task: Task, state: TwoArmState) -> None:
     """Raise :class:`NeuroplannerError` unless ``state`` is a legal state of ``task``: one
     position per cube, on the table and mutually clear, ``None`` exactly for the held cubes."""
