@@ -1,0 +1,78 @@
+"""``TwoArmNet``: one shared scorer over an arm's options (the two-arm policy, issue 20).
+
+Each option (Wait, Pick a cube, Place on a cell) arrives as a row of relation bits
+(``world/twoarms/features.py``); a small MLP maps each row to one logit and the arm's decision
+is the argmax over however many options it has (ties: the first). Nothing is sized by N, the
+grid or the split. Trained by imitation: the label is the set of options whose bits equal the
+expert's choice, and the loss is ``-log`` of their total probability.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from neuroplanner.world.domain import Task
+from neuroplanner.world.twoarms.features import N_FEATURES, decision_order, options
+from neuroplanner.world.twoarms.rules import (
+    LEFT,
+    RIGHT,
+    ArmAction,
+    JointAction,
+    TwoArmDomain,
+    TwoArmState,
+)
+
+
+@dataclass(frozen=True)
+class TwoArmNetConfig:
+    """The scorer's shape."""
+
+    hidden: int = 64  # width of both hidden layers
+    features: int = N_FEATURES  # bits per option (fixed by the feature set)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class TwoArmNet(nn.Module):
+    def __init__(self, cfg: TwoArmNetConfig | None = None) -> None:
+        super().__init__()
+        self.cfg = cfg or TwoArmNetConfig()
+        h = self.cfg.hidden
+        self.score = nn.Sequential(
+            nn.Linear(self.cfg.features, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU(), nn.Linear(h, 1)
+        )
+
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor, label: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``x`` (B, M, F) option bits, ``mask`` (B, M) real options, ``label`` (B, M) the
+        acceptable ones -> (logits (B, M), loss or None)."""
+        logits = self.score(x).squeeze(-1)  # (B, M)
+        logits = logits.masked_fill(~mask, float("-inf"))
+        if label is None:
+            return logits, None
+        logp = torch.log_softmax(logits, dim=-1)
+        good = torch.logsumexp(logp.masked_fill(~label, float("-inf")), dim=-1)  # (B,)
+        return logits, -good.mean()
+
+
+@torch.no_grad()
+def decide_joint(net: TwoArmNet, dom: TwoArmDomain, task: Task, state: TwoArmState) -> JointAction:
+    """Both arms' decisions, in turn (``decision_order``), the second seeing the first's."""
+    chosen: dict[int, ArmAction] = {}
+    first: ArmAction | None = None
+    for arm in decision_order(state):
+        opts = options(dom, task, state, arm, first)
+        if len(opts.actions) == 1:
+            chosen[arm] = opts.actions[0]
+        else:
+            x = torch.from_numpy(opts.features)[None]
+            mask = torch.ones(x.shape[:2], dtype=torch.bool)
+            logits, _ = net(x, mask)
+            chosen[arm] = opts.actions[int(torch.argmax(logits[0]))]
+        first = chosen[arm]
+    return (chosen[LEFT], chosen[RIGHT])

@@ -1,0 +1,205 @@
+"""Train the two-arm policy by imitation of the expert, with DAgger rounds (issue 20).
+
+Data: episodes of N <= 4 cubes on a 10x10 table, splits 0.5-0.7, failures and disturbances,
+first run by the expert, then (DAgger) by the policy being trained; every tick visited is
+labelled with the expert's joint action, each arm's decision taken in turn with the first
+arm's expert choice given to the second (``world/twoarms/features.py``).
+
+Run: python -m neuroplanner.training.twoarms --out DIR  (weights.safetensors + config.json)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.io import atomic_path, write_json
+from neuroplanner.networks.twoarms import TwoArmNet, TwoArmNetConfig, decide_joint
+from neuroplanner.world.twoarms.env import TwoArmsEnv
+from neuroplanner.world.twoarms.expert import expert_joint
+from neuroplanner.world.twoarms.features import decision_order, equivalent, options
+from neuroplanner.world.twoarms.rules import TwoArmDomain, TwoArmState
+
+WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-twoarms-1"
+TRAIN_SEED_BASE = 10_000_000  # episode seeds of training; evaluations use seeds below this
+
+
+@dataclass(frozen=True)
+class TwoArmTrainConfig:
+    """Imitation of the two-arm expert."""
+
+    episodes: int = 600  # episodes per data round
+    dagger_rounds: int = 2  # rounds run by the policy being trained, labelled by the expert
+    cubes: tuple[int, ...] = (1, 2, 3, 4)  # N drawn uniformly per episode
+    grid: int = 10  # table size
+    splits: tuple[float, ...] = (0.5, 0.6, 0.7)  # reach split drawn per episode
+    failures: tuple[float, ...] = (0.0, 0.2, 0.45)  # p drawn per episode
+    disturb: float = 0.05  # q in every episode
+    epochs: int = 8  # passes over all data after each round
+    batch: int = 256  # decisions per step
+    lr: float = 3e-3  # Adam learning rate
+    hidden: int = 64  # the scorer's width
+    seed: int = 0  # every random draw (episodes, init, order)
+
+
+Decision = tuple[np.ndarray, np.ndarray]  # option bits (M, F), acceptable options (M,)
+
+
+def label_tick(dom: TwoArmDomain, task: object, state: TwoArmState) -> list[Decision]:
+    """Both arms' decisions at ``state`` with the expert's labels (arms with one option
+    only are left out)."""
+    joint = expert_joint(dom, task, state)  # type: ignore[arg-type]
+    out: list[Decision] = []
+    first = None
+    for arm in decision_order(state):
+        opts = options(dom, task, state, arm, first)  # type: ignore[arg-type]
+        if joint[arm] not in opts.actions:
+            raise AssertionError(f"the expert's {joint[arm]} is not among the options")
+        if len(opts.actions) > 1:
+            out.append((opts.features, equivalent(opts, joint[arm])))
+        first = joint[arm]
+    return out
+
+
+def collect(cfg: TwoArmTrainConfig, rnd: int, net: TwoArmNet | None) -> list[Decision]:
+    """One round's decisions: episodes run by the expert (``net`` None) or by ``net``."""
+    rng = np.random.default_rng([cfg.seed, rnd])
+    data: list[Decision] = []
+    for i in range(cfg.episodes):
+        n = int(rng.choice(cfg.cubes))
+        split = float(rng.choice(cfg.splits))
+        p = float(rng.choice(cfg.failures))
+        env = TwoArmsEnv(cubes=n, grid=cfg.grid, split=split, p=p, q=cfg.disturb)
+        env.reset(seed=TRAIN_SEED_BASE + cfg.seed * 100_000 + rnd * 10_000 + i)
+        assert env.task is not None
+        dom, task = env.domain, env.task
+        for _ in range(env.max_steps):
+            data += label_tick(dom, task, env.state)
+            joint = (
+                expert_joint(dom, task, env.state)
+                if net is None
+                else decide_joint(net, dom, task, env.state)
+            )
+            _, _, term, trunc, _ = env.step(joint)
+            if term or trunc:
+                break
+    return data
+
+
+def _batches(
+    data: list[Decision], size: int, rng: np.random.Generator
+) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+    order = rng.permutation(len(data))
+    for s in range(0, len(order), size):
+        rows = [data[j] for j in order[s : s + size]]
+        m = max(len(r[1]) for r in rows)
+        f = rows[0][0].shape[1]
+        x = np.zeros((len(rows), m, f), np.float32)
+        mask = np.zeros((len(rows), m), bool)
+        lab = np.zeros((len(rows), m), bool)
+        for b, (feat, good) in enumerate(rows):
+            x[b, : len(good)] = feat
+            mask[b, : len(good)] = True
+            lab[b, : len(good)] = good
+        yield torch.from_numpy(x), torch.from_numpy(mask), torch.from_numpy(lab)
+
+
+def accuracy(net: TwoArmNet, data: list[Decision]) -> float:
+    """Share of decisions whose argmax is an acceptable option."""
+    ok = 0
+    with torch.no_grad():
+        for x, mask, lab in _batches(data, 1024, np.random.default_rng(0)):
+            logits, _ = net(x, mask)
+            pick = logits.argmax(-1)
+            ok += int(lab[torch.arange(len(pick)), pick].sum())
+    return ok / max(1, len(data))
+
+
+def train(cfg: TwoArmTrainConfig, log: bool = True) -> tuple[TwoArmNet, dict]:
+    """Expert data, then DAgger rounds; returns the net and a training record."""
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    net = TwoArmNet(TwoArmNetConfig(hidden=cfg.hidden))
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    data: list[Decision] = []
+    record: dict = {"rounds": []}
+    t0 = time.perf_counter()
+    for rnd in range(1 + cfg.dagger_rounds):
+        new = collect(cfg, rnd, None if rnd == 0 else net)
+        acc_new = accuracy(net, new) if rnd else None
+        data += new
+        for _ in range(cfg.epochs):
+            for x, mask, lab in _batches(data, cfg.batch, rng):
+                _, loss = net(x, mask, lab)
+                assert loss is not None
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+        row = {
+            "round": rnd,
+            "decisions": len(data),
+            "new_accuracy_before": acc_new,
+            "train_accuracy": round(accuracy(net, data), 5),
+            "wall_s": round(time.perf_counter() - t0, 1),
+        }
+        record["rounds"].append(row)
+        if log:
+            print(json.dumps(row), flush=True)
+    return net, record
+
+
+def save(out: Path, net: TwoArmNet, cfg: TwoArmTrainConfig, record: dict) -> None:
+    """``weights.safetensors`` and ``config.json`` (the model, the full config, the record)."""
+    out.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
+    with atomic_path(out / WEIGHTS) as tmp:
+        save_file(tensors, str(tmp))
+    meta = {"format": FORMAT, "model": net.cfg.to_dict(), "train": asdict(cfg), "record": record}
+    write_json(out / CONFIG, meta)
+
+
+def load(path: Path | str) -> tuple[TwoArmNet, dict]:
+    """A saved two-arm policy network and its config."""
+    path = Path(path)
+    if not (path / WEIGHTS).exists() or not (path / CONFIG).exists():
+        raise NeuroplannerError(
+            f"{path} holds no two-arm model ({WEIGHTS} + {CONFIG}): train one with "
+            "`python -m neuroplanner.training.twoarms --out DIR`"
+        )
+    meta = json.loads((path / CONFIG).read_text())
+    if meta.get("format") != FORMAT:
+        raise NeuroplannerError(f"{path / CONFIG} is not a two-arm model config")
+    net = TwoArmNet(TwoArmNetConfig(**meta["model"]))
+    net.load_state_dict(load_file(str(path / WEIGHTS)))
+    net.eval()
+    return net, meta
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, required=True, help="model folder to write")
+    ap.add_argument("--episodes", type=int, default=TwoArmTrainConfig.episodes)
+    ap.add_argument("--dagger-rounds", type=int, default=TwoArmTrainConfig.dagger_rounds)
+    ap.add_argument("--epochs", type=int, default=TwoArmTrainConfig.epochs)
+    ap.add_argument("--seed", type=int, default=TwoArmTrainConfig.seed)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    cfg = TwoArmTrainConfig(
+        episodes=a.episodes, dagger_rounds=a.dagger_rounds, epochs=a.epochs, seed=a.seed
+    )
+    net, record = train(cfg)
+    save(a.out, net, cfg, record)
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()

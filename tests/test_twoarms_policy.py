@@ -1,0 +1,106 @@
+"""The learned two-arm policy: options as relation bits, imitation training, the contract."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.networks.twoarms import TwoArmNet, decide_joint
+from neuroplanner.online.twoarms import TwoArmsPlanner, load_twoarms_planner
+from neuroplanner.training.twoarms import (
+    CONFIG,
+    WEIGHTS,
+    TwoArmTrainConfig,
+    label_tick,
+    save,
+    train,
+)
+from neuroplanner.world.rearrange import random_task
+from neuroplanner.world.twoarms import (
+    Op,
+    TwoArmDomain,
+    TwoArmsEnv,
+    arm_pick,
+    conflict,
+    random_state,
+    run_episode,
+)
+from neuroplanner.world.twoarms.features import N_FEATURES, options
+
+TINY = TwoArmTrainConfig(episodes=4, dagger_rounds=1, cubes=(1, 2), grid=4, epochs=2, hidden=16)
+
+
+def test_option_bits_are_sized_by_nothing_and_the_expert_choice_is_always_an_option() -> None:
+    rng = np.random.default_rng(0)
+    for grid, split, n in [(4, 0.6, 3), (10, 0.5, 8), (16, 0.7, 40)]:
+        dom = TwoArmDomain(grid, split)
+        for _ in range(10):
+            task = random_task(dom.table, n, rng)
+            state = random_state(dom, n, rng)
+            for feats, good in label_tick(dom, task, state):  # raises if the label is missing
+                assert feats.shape[1] == N_FEATURES and good.any()
+
+
+def test_the_second_arm_gets_no_option_that_conflicts_with_the_first() -> None:
+    dom = TwoArmDomain(10, 0.6)
+    task = random_task(dom.table, 6, np.random.default_rng(1))
+    state = random_state(dom, 6, np.random.default_rng(2), p_held=0.0)
+    band = next(i for i, p in enumerate(state.positions) if p is not None and dom.in_band(p))
+    opts = options(dom, task, state, 1, arm_pick(band))
+    assert arm_pick(band) not in opts.actions
+    assert arm_pick(band) in options(dom, task, state, 1, None).actions
+
+
+def test_tiny_training_is_deterministic_and_the_saved_policy_runs(tmp_path: Path) -> None:
+    torch.set_num_threads(1)
+    net, record = train(TINY, log=False)
+    net2, _ = train(TINY, log=False)  # the same seed: the same weights, DAgger round included
+    for (k, a), (_, b) in zip(net.state_dict().items(), net2.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k
+    assert record["rounds"][-1]["decisions"] > 0
+    save(tmp_path / "m", net, TINY, record)
+    assert (tmp_path / "m" / WEIGHTS).exists() and (tmp_path / "m" / CONFIG).exists()
+    env = TwoArmsEnv(cubes=3, grid=10, p=0.2)
+    pol = load_twoarms_planner(tmp_path / "m", env.domain)
+    for seed in range(3):
+        ep = run_episode(pol, env, seed=seed)
+        assert ep.arm_conflicts == 0 and ep.inapplicable == 0  # even barely trained
+
+
+def test_an_untrained_scorer_never_sends_a_conflict_or_an_inapplicable_primitive() -> None:
+    torch.manual_seed(0)
+    net = TwoArmNet()
+    env = TwoArmsEnv(cubes=5, grid=6, p=0.3, max_steps=40)
+    env.reset(seed=0)
+    assert env.task is not None
+    for _ in range(40):
+        joint = decide_joint(net, env.domain, env.task, env.state)
+        assert conflict(joint) is None
+        _, _, term, trunc, info = env.step(joint)
+        assert info["inapplicable"] == [None, None]
+        if term or trunc:
+            break
+
+
+def test_planner_needs_reset_and_a_matching_observation() -> None:
+    env = TwoArmsEnv(cubes=2, grid=10)
+    obs, _ = env.reset(seed=0)
+    pol = TwoArmsPlanner(TwoArmNet(), env.domain)
+    with pytest.raises(NeuroplannerError, match="reset"):
+        pol.act(obs)
+    assert env.task is not None
+    pol.reset(replace(env.task, start=env.task.start[:1], goal=env.task.goal[:1]))
+    with pytest.raises(NeuroplannerError, match="cubes"):
+        pol.act(obs)
+    pol.reset(env.task)
+    assert all(a.kind in tuple(Op) for a in pol.act(obs))
+
+
+def test_loading_a_folder_without_a_model_says_how_to_train_one(tmp_path: Path) -> None:
+    with pytest.raises(NeuroplannerError, match="training.twoarms"):
+        load_twoarms_planner(tmp_path, TwoArmDomain())
