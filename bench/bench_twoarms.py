@@ -10,7 +10,10 @@ Parts (each can be skipped; every number goes to stdout and to ``--out``/bench.j
 - ``replan``: the CP-SAT replanner beside the expert under failures (small N: it solves a
   0-1 program at every unpredicted state).
 
-Run: python bench/bench_twoarms.py --out out/twoarms [--tasks 10] [--episodes 100]
+With ``--model DIR`` the learned policy (``python -m neuroplanner.training.twoarms``) runs in
+every part beside the others.
+
+Run: python bench/bench_twoarms.py --out out/twoarms [--tasks 10] [--episodes 100] [--model DIR]
 """
 
 from __future__ import annotations
@@ -39,9 +42,24 @@ from neuroplanner.world.twoarms import (
     run_episode,
 )
 
+MODEL: Path | None = None  # --model: the learned policy joins every part
+
+
+def _learned(env: TwoArmsEnv) -> list[TwoArmPolicy]:
+    if MODEL is None:
+        return []
+    from neuroplanner.online.twoarms import load_twoarms_planner
+
+    return [load_twoarms_planner(MODEL, env.domain)]
+
 
 def _policies(env: TwoArmsEnv) -> list[TwoArmPolicy]:
-    return [TwoArmExpert(env.domain), nearest_arm(env.domain), one_arm_at_a_time(env.domain)]
+    base = [TwoArmExpert(env.domain), nearest_arm(env.domain), one_arm_at_a_time(env.domain)]
+    return base + _learned(env)
+
+
+def _finite(v: list[float]) -> list[float]:
+    return [x for x in v if np.isfinite(x)] or [float("nan")]
 
 
 def optimum(
@@ -63,8 +81,8 @@ def optimum(
             lb_gap.append(opt.makespan / max(1, makespan_lower_bound(env.domain, task, start)))
             for pol in _policies(env):
                 ep = run_episode(pol, env, seed=seed + i, task=task)
-                assert ep.success and ep.arm_conflicts == 0
-                ratios.setdefault(pol.name, []).append(ep.makespan / max(1, opt.makespan))
+                ratio = ep.makespan / max(1, opt.makespan) if ep.success else float("inf")
+                ratios.setdefault(pol.name, []).append(ratio)
         row = {
             "n_cubes": n,
             "grid": grid,
@@ -76,9 +94,10 @@ def optimum(
             "optimum_over_lower_bound_mean": round(float(np.mean(lb_gap)), 3),
             **{
                 f"{k}_over_optimum": {
-                    "mean": round(float(np.mean(v)), 3),
-                    "worst": round(float(np.max(v)), 3),
+                    "mean": round(float(np.mean(_finite(v))), 3),
+                    "worst": round(float(np.max(_finite(v))), 3),
                     "optimal_share": round(float(np.mean(np.isclose(v, 1.0))), 3),
+                    "unsolved": int(np.sum(np.isinf(v))),
                 }
                 for k, v in ratios.items()
             },
@@ -128,11 +147,12 @@ def success(episodes: int, sizes: list[tuple[int, int]], seed: int) -> list[dict
     ):
         env = TwoArmsEnv(cubes=n, grid=g, split=split, p=p, q=q)
         t0 = time.perf_counter()
-        row = {"n_cubes": n, "grid": g, "p": p, "q": q, "split": split}
-        row |= _episodes(TwoArmExpert(env.domain), env, episodes, seed)
-        row["wall_s"] = round(time.perf_counter() - t0, 1)
-        print(json.dumps(row), flush=True)
-        rows.append(row)
+        for pol in [TwoArmExpert(env.domain), *_learned(env)]:
+            row = {"n_cubes": n, "grid": g, "p": p, "q": q, "split": split}
+            row |= _episodes(pol, env, episodes, seed)
+            row["wall_s"] = round(time.perf_counter() - t0, 1)
+            print(json.dumps(row), flush=True)
+            rows.append(row)
     return rows
 
 
@@ -170,7 +190,10 @@ def main() -> None:
     ap.add_argument("--replan-sizes", default="2,4", help="N for the replanner")
     ap.add_argument("--limit", type=float, default=60.0, help="CP-SAT seconds per solve")
     ap.add_argument("--seed", type=int, default=50_000, help="episode i is seeded seed + i")
+    ap.add_argument("--model", type=Path, default=None, help="a trained two-arm policy folder")
     a = ap.parse_args()
+    global MODEL
+    MODEL = a.model
     parts = set(a.parts.split(","))
     report: dict[str, Any] = {
         "config": {k: str(v) for k, v in vars(a).items()},
