@@ -140,11 +140,16 @@ def speedup(episodes: int, n: int, grid: int, p: float, seed: int) -> dict:
     return out
 
 
-def success(episodes: int, sizes: list[tuple[int, int]], seed: int) -> list[dict]:
+def success(
+    episodes: int,
+    sizes: list[tuple[int, int]],
+    seed: int,
+    ps: tuple[float, ...] = (0.0, 0.2, 0.45),
+    qs: tuple[float, ...] = (0.0, 0.05),
+    splits: tuple[float, ...] = (0.5, 0.6, 0.7),
+) -> list[dict]:
     rows = []
-    for (n, g), p, q, split in itertools.product(
-        sizes, (0.0, 0.2, 0.45), (0.0, 0.05), (0.5, 0.6, 0.7)
-    ):
+    for (n, g), p, q, split in itertools.product(sizes, ps, qs, splits):
         env = TwoArmsEnv(cubes=n, grid=g, split=split, p=p, q=q)
         t0 = time.perf_counter()
         for pol in [TwoArmExpert(env.domain), *_learned(env)]:
@@ -186,6 +191,9 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100, help="episodes per cell (speed-up)")
     ap.add_argument("--success-episodes", type=int, default=20, help="episodes per success cell")
     ap.add_argument("--success-sizes", default="2x10,8x10,16x10,64x16", help="NxG cells")
+    ap.add_argument("--success-p", default="0,0.2,0.45", help="failure probabilities")
+    ap.add_argument("--success-q", default="0,0.05", help="disturbance probabilities")
+    ap.add_argument("--success-splits", default="0.5,0.6,0.7", help="reach splits")
     ap.add_argument("--replan-episodes", type=int, default=10, help="episodes per replan cell")
     ap.add_argument("--replan-sizes", default="2,4", help="N for the replanner")
     ap.add_argument("--limit", type=float, default=60.0, help="CP-SAT seconds per solve")
@@ -207,7 +215,15 @@ def main() -> None:
         report["speedup"] = speedup(a.episodes, 16, 10, 0.2, a.seed)
     if "success" in parts:
         cells = [tuple(int(v) for v in s.split("x")) for s in a.success_sizes.split(",")]
-        report["success"] = success(a.success_episodes, cells, a.seed)  # type: ignore[arg-type]
+        floats = lambda v: tuple(float(x) for x in v.split(","))  # noqa: E731
+        report["success"] = success(
+            a.success_episodes,
+            cells,  # type: ignore[arg-type]
+            a.seed,
+            floats(a.success_p),
+            floats(a.success_q),
+            floats(a.success_splits),
+        )
     if "replan" in parts:
         sizes = [int(s) for s in a.replan_sizes.split(",")]
         report["replan"] = replan(a.replan_episodes, sizes, 10, 0.2, a.seed, a.limit)

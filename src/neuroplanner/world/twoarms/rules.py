@@ -25,6 +25,7 @@ import enum
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -138,18 +139,22 @@ class TwoArmDomain:
         """The one-arm domain whose rules (effects, failures, clear cells) both arms use."""
         return Domain(self.grid)
 
-    @property
+    @cached_property
     def reach_columns(self) -> int:
         """Columns each arm reaches: ``ceil(split * G)``, at least ``G // 2 + 1``."""
         return max(math.ceil(self.split * self.grid - 1e-9), self.grid // 2 + 1)
 
+    @cached_property
+    def _ranges(self) -> tuple[tuple[int, int], tuple[int, int]]:
+        r = self.reach_columns
+        return ((0, r - 1), (self.grid - r, self.grid - 1))
+
     def column_range(self, arm: int) -> tuple[int, int]:
         """The first and last column ``arm`` reaches (inclusive)."""
-        r = self.reach_columns
-        return (0, r - 1) if arm == LEFT else (self.grid - r, self.grid - 1)
+        return self._ranges[arm]
 
     def reaches(self, arm: int, p: Pos) -> bool:
-        lo, hi = self.column_range(arm)
+        lo, hi = self._ranges[arm]
         return lo <= p[0] <= hi
 
     def in_band(self, p: Pos) -> bool:
@@ -158,13 +163,21 @@ class TwoArmDomain:
     def arms_reaching(self, p: Pos) -> tuple[int, ...]:
         return tuple(a for a in (LEFT, RIGHT) if self.reaches(a, p))
 
+    @cached_property
+    def _cells(self) -> tuple[Pos, ...]:
+        return tuple((float(x), float(y)) for x in range(self.grid) for y in range(self.grid))
+
+    @cached_property
+    def _band(self) -> tuple[Pos, ...]:
+        return tuple(c for c in self._cells if self.in_band(c))
+
     def cells(self) -> Iterator[Pos]:
-        for x in range(self.grid):
-            for y in range(self.grid):
-                yield (float(x), float(y))
+        """Every cell, column by column."""
+        return iter(self._cells)
 
     def band_cells(self) -> Iterator[Pos]:
-        return (c for c in self.cells() if self.in_band(c))
+        """The cells both arms reach."""
+        return iter(self._band)
 
     def nearest_arm(self, p: Pos) -> int:
         """The arm whose side of the table ``p`` is on (left of the middle, ties left)."""
