@@ -22,7 +22,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path, write_json
+from neuroplanner.io import atomic_path, check_out_dir, write_json
 from neuroplanner.networks.twoarms import TwoArmNet, TwoArmNetConfig, decide_joint
 from neuroplanner.world.twoarms.env import TwoArmsEnv
 from neuroplanner.world.twoarms.expert import expert_joint
@@ -192,6 +192,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--epochs", type=int, default=TwoArmTrainConfig.epochs)
     ap.add_argument("--seed", type=int, default=TwoArmTrainConfig.seed)
     a = ap.parse_args(argv)
+    check_out_dir(a.out)  # before the minutes of training, not after
+    meta = a.out / CONFIG
+    if meta.exists() and json.loads(meta.read_text()).get("format") != FORMAT:
+        raise NeuroplannerError(f"{meta} is not a two-arm model's: choose another --out")
     torch.set_num_threads(1)
     cfg = TwoArmTrainConfig(
         episodes=a.episodes, dagger_rounds=a.dagger_rounds, epochs=a.epochs, seed=a.seed
