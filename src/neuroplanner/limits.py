@@ -58,13 +58,12 @@ def check_episodes(episodes: int, flag: str = "--episodes") -> None:
 
 
 def check_decisions(
-    random_states: int, episodes: int, max_cubes: int, what: str = "the decisions"
+    random_states: int, episodes: int, max_cubes: int, budget: int, what: str = "the decisions"
 ) -> None:
     """Refuse a rearrangement run whose decision records would pass :data:`MAX_BYTES`: each
-    random state is one record, each episode at most its step budget ``20 N + 100`` records."""
-    from neuroplanner.world.rearrange import step_budget
-
-    need = random_states * RANDOM_STATE_BYTES + episodes * step_budget(max_cubes) * STEP_BYTES
+    random state is one record, each episode at most ``budget`` records (its step budget, the
+    world's ``step_budget(max_cubes)``: passed in, as this module sits below every stage)."""
+    need = random_states * RANDOM_STATE_BYTES + episodes * budget * STEP_BYTES
     if need > MAX_BYTES:
         raise NeuroplannerError(
             f"{what} of {random_states} random states and {episodes} episodes of up to "

@@ -76,11 +76,13 @@ class RearrangeConfig:
                 "to learn from"
             )
         from neuroplanner.limits import check_decisions
+        from neuroplanner.world.rearrange import step_budget
 
         check_decisions(
             self.random_states,
             self.expert_episodes + self.dagger_rounds * self.dagger_episodes,
             max(self.cubes),
+            step_budget(max(self.cubes)),
         )
 
     def _check_world(self) -> None:
