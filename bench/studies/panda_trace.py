@@ -3,7 +3,7 @@ planner's decision, the perturbation drawn, perception's outcome, the motion pla
 the tidy reflex, the feedback the decision was taken with, and every cube's cell (``*`` on its
 goal, ``[status]`` when not flat on a cell); at the end each cube's pose.
 
-Episode ``k`` of ``python -m neuroplanner.evaluation.panda rearrange`` is seed ``30000 + k``
+Episode ``k`` of ``neuroplanner panda rearrange`` is seed ``30000 + k``
 with the same world and p, so this replays one row's episode (how the seeds that fail for
 every planner were diagnosed, docs/panda-rearrange.md).
 
