@@ -1,0 +1,1 @@
+"""The stacking world (Blocksworld): state, rules, expert, generator, PDDL, Gymnasium env."""
