@@ -29,7 +29,9 @@ moves at least once (2 actions: lift, place), the held one at least once when th
 goal (1 action: place). A set of vertex-disjoint cycles of the precedence graph holds that
 many distinct blocks moved at least twice, each second move costing 2 more actions. So
 ``2 x misplaced-on-the-table-or-towers + [held] + 2 x disjoint cycles`` is a lower bound on
-every plan; the cycles are packed greedily (shortest first), any packing being valid.
+every plan (plus 2 when the held block cannot go to its goal at once: the first action must put
+it somewhere else, so it moves twice; it lies on no cycle as a breaker, so this is disjoint
+from them); the cycles are packed greedily (shortest first), any packing being valid.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from neuroplanner.world.stacking.state import (
     StackAction,
     StackState,
     StackTask,
+    _apply_unchecked,
     is_goal,
 )
 
@@ -121,72 +124,91 @@ class _Work:
                 towers.append(t)
         return tower, height, towers
 
-    def anchors(self, w: int, tower: list[int], height: list[int]) -> list[tuple[int, int]]:
-        out = []
-        if tower[w] >= 0:
-            out.append((tower[w], height[w]))
-        g = self.goal[w]
-        if g is not None and g >= 0 and tower[g] >= 0:
-            out.append((tower[g], height[g]))
-        return out
+    def graph(self) -> _Graph:
+        """The precedence graph of the current state (see the module docstring)."""
+        tower, height, towers = self.index_towers()
+        by_tower: list[list[list[tuple[int, int]]]] = [[[] for _ in t] for t in towers]
+        for w in range(self.n):
+            if self.inpos[w]:
+                continue
+            if tower[w] >= 0:  # blocks above w: their first move precedes w's first move
+                by_tower[tower[w]][height[w]].append((w, _FIRST))
+            g = self.goal[w]
+            if g is not None and g >= 0 and tower[g] >= 0:  # ... above w's goal: w's last move
+                by_tower[tower[g]][height[g]].append((w, _LAST))
+        return _Graph(self, tower, height, by_tower)
 
-    def shortest_cycle(
+
+_START, _FIRST, _LAST = -1, 0, 1
+
+
+class _Graph:
+    """The precedence graph, implicit: an edge enters ``first(w)`` from every block above
+    ``w`` and ``last(w)`` from every block above ``w``'s goal block and from that goal block
+    when misplaced. Moving ``u`` twice splits it into ``first(u) -> last(u)``; a cycle is
+    broken only by splitting a block it enters at ``last`` and leaves from ``first`` (a
+    *breaker*)."""
+
+    def __init__(
         self,
-        v: int,
-        alive: Sequence[bool],
+        work: _Work,
         tower: list[int],
         height: list[int],
-        by_tower: list[list[list[int]]],
-        limit: int,
+        by_tower: list[list[list[tuple[int, int]]]],
+    ) -> None:
+        self.work, self.tower, self.height, self.by_tower = work, tower, height, by_tower
+
+    def breaker_cycle(
+        self, v: int, usable: Sequence[bool], limit: int = 1 << 30
     ) -> list[int] | None:
-        """The blocks of a shortest cycle through ``v`` among ``alive`` blocks (length ≤ limit)."""
-        va = self.anchors(v, tower, height)
-        gv = self.goal[v]
-        gpred = gv if gv is not None and gv >= 0 and not self.inpos[gv] else -1
+        """The breakers of a shortest cycle that ``v`` breaks, using only ``usable`` blocks as
+        breakers (other blocks may lie on it as non-breakers); ``None`` if there is none."""
+        work, tower, height, by_tower = self.work, self.tower, self.height, self.by_tower
+        if tower[v] < 0 or not usable[v]:
+            return None
+        parent: dict[tuple[int, int], tuple[int, int, bool]] = {}
+        done = [0] * len(by_tower)
+        frontier: deque[tuple[int, int, int]] = deque()
+        target = (v, _LAST)
 
-        def is_pred(u: int) -> bool:
-            if u == gpred:
-                return True
-            tu = tower[u]
-            return any(tu == t and height[u] > h for t, h in va)
-
-        parent = {v: -1}
-        done = [0] * len(by_tower)  # heights below this already expanded, per tower
-        frontier = deque([(v, 1)])
-        while frontier:
-            u, d = frontier.popleft()
-            if is_pred(u):
-                cyc = [u]
-                while parent[cyc[-1]] != -1:
-                    cyc.append(parent[cyc[-1]])
-                return cyc
-            if d >= limit:
-                continue
-            nxt: list[int] = []
-            s = self.support[u]
-            if s >= 0 and not self.inpos[u]:
-                nxt.append(s)
+        def expand(u: int, lay: int, d: int) -> tuple[int, int] | None:
+            nxt: list[tuple[tuple[int, int], bool]] = []
             t = tower[u]
-            if t >= 0:
-                h = height[u]
-                for hh in range(done[t], h):
-                    nxt.extend(by_tower[t][hh])
-                done[t] = max(done[t], h)
-            for w in nxt:
-                if alive[w] and w not in parent:
-                    parent[w] = u
-                    frontier.append((w, d + 1))
-        return None
+            if t >= 0 and (lay != _LAST or usable[u]):
+                for hh in range(done[t], height[u]):
+                    nxt.extend((wl, True) for wl in by_tower[t][hh])
+                done[t] = max(done[t], height[u])
+            s = work.support[u]
+            if s >= 0 and not work.inpos[s]:
+                nxt.append(((s, _LAST), False))
+            for wl, via_tower in nxt:
+                if wl != target and (
+                    wl in parent or (wl[1] == _LAST and (wl[0], _FIRST) in parent)
+                ):
+                    continue
+                parent[wl] = (u, lay, via_tower)
+                if wl == target:
+                    return wl
+                frontier.append((wl[0], wl[1], d + 1))
+            return None
 
-    def graph(self) -> tuple[list[bool], list[int], list[int], list[list[list[int]]]]:
-        tower, height, towers = self.index_towers()
-        alive = [not p for p in self.inpos]
-        by_tower: list[list[list[int]]] = [[[] for _ in t] for t in towers]
-        for w in range(self.n):
-            if alive[w]:
-                for t, h in self.anchors(w, tower, height):
-                    by_tower[t][h].append(w)
-        return alive, tower, height, by_tower
+        hit = expand(v, _START, 1)
+        while hit is None and frontier:
+            u, lay, d = frontier.popleft()
+            if d < limit:
+                hit = expand(u, lay, d)
+        if hit is None:
+            return None
+        breakers = []
+        node = hit
+        while True:
+            u, lay, via_tower = parent[node]
+            if lay == _START:
+                breakers.append(v)
+                return breakers
+            if lay == _LAST and via_tower:
+                breakers.append(u)
+            node = (u, lay)
 
 
 _FAR = 10**9
@@ -216,7 +238,9 @@ def _unlock_depth(work: _Work, top: int) -> int:
         x = b
 
 
-def _next_move(work: _Work, dead_free: set[int]) -> tuple[int, int] | None:
+def _next_move(
+    work: _Work, dead_free: set[int], prefer: frozenset[int] = frozenset()
+) -> tuple[int, int] | None:
     """(block, destination) of the expert's next move, or ``None`` in a goal arrangement."""
     if work.held is not None:
         d = work.dest(work.held)
@@ -232,60 +256,79 @@ def _next_move(work: _Work, dead_free: set[int]) -> tuple[int, int] | None:
     if not cands:
         return None
     # no constructive move: break a deadlock, the one that frees a constructive move soonest
-    alive, tower, height, by_tower = work.graph()
-    scored = []
-    for x in cands:
-        dead = x not in dead_free and (
-            work.shortest_cycle(x, alive, tower, height, by_tower, work.n + 1) is not None
-        )
-        if not dead:
-            dead_free.add(x)  # the expert's moves only remove edges: x stays deadlock-free
-        scored.append((0 if dead else 1, _unlock_depth(work, x), x))
-    scored.sort()
-    return (scored[0][2], TABLE)
+    graph = work.graph()
+    every = [True] * work.n
+    ranked = sorted((x not in prefer, _unlock_depth(work, x), x) for x in cands)
+    for _pref, _depth, x in ranked:
+        if x in dead_free:
+            continue
+        if graph.breaker_cycle(x, every) is not None:
+            return (x, TABLE)
+        dead_free.add(x)  # the expert's moves only remove edges: x stays deadlock-free
+    return (ranked[0][2], TABLE)  # unreachable when the theory holds; keep a legal move
 
 
-def expert_plan(task: StackTask, state: StackState) -> list[StackAction]:
-    """The expert's whole plan from ``state`` (no ``DONE``); one pass, each decision O(towers)
-    plus a deadlock check when no constructive move exists."""
-    work = _Work(task, state)
-    plan: list[StackAction] = []
-    dead_free: set[int] = set()
-    while True:
-        mv = _next_move(work, dead_free)
+class StackExpert:
+    """The expert as a stateful policy over one task: it keeps its working arrays between
+    calls, so a step that goes as predicted costs one decision (O(towers)); any other state
+    (a failure, a disturbance) rebuilds them in O(n). With ``table=True`` the blocks to move
+    through the table come from :func:`hitting.table_set` (a hitting set of the deadlocks),
+    else from the GN1 rule alone."""
+
+    def __init__(self, task: StackTask, state: StackState | None = None, table: bool = True):
+        self.task = task
+        start = task.init if state is None else state
+        self.prefer: frozenset[int] = frozenset()
+        if table:
+            from neuroplanner.world.stacking.hitting import table_set
+
+            self.prefer = table_set(task, start).blocks
+        self._sync(start)
+
+    def _sync(self, state: StackState) -> None:
+        self.work = _Work(self.task, state)
+        self.dead_free: set[int] = set()
+
+    def action(self, state: StackState) -> StackAction:
+        """The next action in ``state`` (``DONE`` in a goal state)."""
+        work = self.work
+        if state.below != tuple(work.below):
+            self._sync(state)
+            work = self.work
+        mv = _next_move(work, self.dead_free, self.prefer)
         if mv is None:
-            break
+            return DONE
         x, d = mv
-        if work.held != x:
-            plan.append(work.lift(x))
-        plan.append(work.place(x, d))
-    return plan
+        return work.place(x, d) if work.held == x else work.lift(x)
 
 
-_CACHE: dict[int, tuple[StackTask, StackState, list[StackAction], int]] = {}
+def expert_plan(task: StackTask, state: StackState, table: bool = True) -> list[StackAction]:
+    """The expert's whole plan from ``state`` (no ``DONE``)."""
+    ex = StackExpert(task, state, table)
+    plan: list[StackAction] = []
+    s = state
+    while True:
+        act = ex.action(s)
+        if act.op is Op.DONE:
+            return plan
+        plan.append(act)
+        s = _apply_unchecked(s, act)
+
+
+_CACHE: dict[int, StackExpert] = {}
 
 
 def expert_action(task: StackTask, state: StackState) -> StackAction:
-    """The expert's action in ``state`` (``DONE`` when solved). Follows a cached plan while the
-    states match what it predicted (amortised O(1) per step), replans from scratch otherwise
-    (after a failure or a disturbance)."""
-    from neuroplanner.world.stacking.state import _apply_unchecked
-
+    """The expert's action in ``state`` (``DONE`` when solved), near-optimal from any state.
+    Keeps one :class:`StackExpert` per task (amortised O(towers) per step along its plan)."""
     if is_goal(task, state):
         return DONE
-    key = id(task)
-    hit = _CACHE.get(key)
-    if hit is not None and hit[0] is task and hit[1] == state and hit[3] < len(hit[2]):
-        _t, _s, plan, k = hit
-    else:
-        plan, k = expert_plan(task, state), 0
-        if not plan:  # cannot happen for a non-goal state; keep the contract anyway
-            return DONE
-    act = plan[k]
-    if len(_CACHE) > 64:
-        _CACHE.clear()
-    _CACHE[key] = (task, _apply_unchecked(state, act), plan, k + 1)
-    return act
+    ex = _CACHE.get(id(task))
+    if ex is None or ex.task is not task:
+        if len(_CACHE) > 16:
+            _CACHE.clear()
+        ex = _CACHE[id(task)] = StackExpert(task, state)
+    return ex.action(state)
 
 
 def misplaced(task: StackTask, state: StackState) -> list[int]:
@@ -295,20 +338,20 @@ def misplaced(task: StackTask, state: StackState) -> list[int]:
 
 
 def deadlocks(task: StackTask, state: StackState) -> list[list[int]]:
-    """Vertex-disjoint cycles of the precedence graph, packed greedily shortest first."""
+    """Cycles of the precedence graph with pairwise disjoint sets of breakers (each list is
+    one cycle's breakers), packed greedily shortest first."""
     work = _Work(task, state)
-    alive, tower, height, by_tower = work.graph()
+    graph = work.graph()
+    usable = [not p for p in work.inpos]
     out: list[list[int]] = []
-    order = [i for i in range(task.n) if alive[i]]
-    for limit in (1, 2, 3, 4, task.n + 1):
+    order = [i for i in range(task.n) if usable[i]]
+    for limit in (1, 2, 3, 4, 6, task.n + 2):
         for v in order:
-            if not alive[v]:
-                continue
-            cyc = work.shortest_cycle(v, alive, tower, height, by_tower, limit)
+            cyc = graph.breaker_cycle(v, usable, limit)
             if cyc is not None:
                 out.append(cyc)
                 for u in cyc:
-                    alive[u] = False
+                    usable[u] = False
     return out
 
 
@@ -317,10 +360,18 @@ def lower_bound(task: StackTask, state: StackState) -> int:
     the module docstring for the proof."""
     if is_goal(task, state):
         return 0
-    mis = misplaced(task, state)
+    return base_bound(task, state) + 2 * len(deadlocks(task, state))
+
+
+def base_bound(task: StackTask, state: StackState) -> int:
+    """``2 x misplaced``, less one for a held block (its first move is one action), plus two
+    when that block cannot go to its goal now (it must then move twice)."""
+    work = _Work(task, state)
+    base = 2 * sum(1 for p in work.inpos if not p)
     h = state.held
-    base = 2 * len(mis) - (1 if h is not None else 0)
-    return base + 2 * len(deadlocks(task, state))
+    if h is not None:
+        base += -1 + (2 if work.dest(h) is None else 0)
+    return base
 
 
 def us_plan(task: StackTask, state: StackState) -> list[StackAction]:
