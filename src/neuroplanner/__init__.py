@@ -22,6 +22,8 @@ if "neuroplanner/Rearrange-v0" not in registry:
     register(
         id="neuroplanner/Rearrange-v0", entry_point="neuroplanner.world.rearrange_env:RearrangeEnv"
     )
+if "neuroplanner/Stack-v0" not in registry:
+    register(id="neuroplanner/Stack-v0", entry_point="neuroplanner.world.stacking.env:StackEnv")
 if "neuroplanner/PandaSwap-v0" not in registry:  # needs pybullet (neuroplanner[sim])
     register(id="neuroplanner/PandaSwap-v0", entry_point="neuroplanner.world.panda.env:PandaSwap")
 if "neuroplanner/PandaRearrange-v0" not in registry:  # needs pybullet (neuroplanner[sim])

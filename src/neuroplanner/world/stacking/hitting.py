@@ -97,9 +97,7 @@ def _sweep(
     return chosen
 
 
-def _milp(
-    cycles: list[frozenset[int]], n: int, node_limit: int
-) -> tuple[set[int] | None, float]:
+def _milp(cycles: list[frozenset[int]], n: int, node_limit: int) -> tuple[set[int] | None, float]:
     """The program's best hitting set (``None`` if it found none) and its dual bound."""
     try:
         import numpy as np
