@@ -16,7 +16,7 @@ from types import ModuleType
 from typing import NoReturn
 
 from neuroplanner import __version__
-from neuroplanner.cli import evaluate, export, generate, reproduce, rollout, show, train
+from neuroplanner.cli import evaluate, export, generate, plan, reproduce, rollout, show, train
 from neuroplanner.errors import NeuroplannerError
 
 VERBS: dict[str, ModuleType] = {
@@ -27,6 +27,7 @@ VERBS: dict[str, ModuleType] = {
     "reproduce": reproduce,
     "rollout": rollout,
     "export": export,
+    "plan": plan,
 }
 
 

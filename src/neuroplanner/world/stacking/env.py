@@ -184,8 +184,13 @@ class StackEnv(gym.Env):
         return "\n".join(lines)
 
 
-def state_of(obs: dict[str, Any]) -> StackState:
-    """The state an observation shows."""
+def state_of(obs: Any) -> StackState:
+    """The state an observation shows (a :class:`StackState` passes through; a dict may carry
+    it as ``state`` or as the ``below`` array)."""
+    if isinstance(obs, StackState):
+        return obs
+    if isinstance(obs.get("state"), StackState):
+        return obs["state"]
     return StackState(tuple(int(v) for v in obs["below"]))
 
 
@@ -221,11 +226,12 @@ class Episode:
 
 
 def run_episode(env: StackEnv, policy: Any, seed: int, task: StackTask | None = None) -> Episode:
-    """Run ``policy`` (``reset(task)``, ``act(obs)``) for one episode of ``env``."""
+    """Run ``policy`` (``reset(task)``, ``act(obs)``) for one episode of ``env``; the policy
+    sees the observation with the :class:`StackState` added under ``state``."""
     obs, info = env.reset(seed=seed, options={"task": task} if task is not None else None)
     policy.reset(env.task)
     while True:
-        obs, _r, term, trunc, info = env.step(policy.act(obs))
+        obs, _r, term, trunc, info = env.step(policy.act({**obs, "state": env.state}))
         if term or trunc:
             break
     return Episode(
