@@ -327,6 +327,17 @@ FOLLOW_UPS = [
     ),
 ]
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND + FOLLOW_UPS}
+STANDALONE: dict[str, Callable[[Path, Callable[[str], None]], str]] = {
+    "ipc2023-blocksworld": lambda out, log: _ipc2023().reproduce(out, log),
+}
+
+
+def _ipc2023() -> Any:
+    from neuroplanner.experiments import ipc2023
+
+    return ipc2023
+
+
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
 SECTION_425 = _swap(0.2)  # the dataset whose test split every design is scored on
@@ -468,6 +479,8 @@ def reproduce(
     tabulated as mean ± sd over them (:mod:`neuroplanner.experiments.stats`). ``backend`` says
     where the jobs run (default: ``jobs`` local processes).
     """
+    if names and all(n in STANDALONE for n in names):  # tables that are no training run
+        return "\n".join(STANDALONE[n](out, log) for n in names)
     if group is not None and group not in GROUPS:
         raise NeuroplannerError(f"unknown group {group!r}: use one of {list(GROUPS)}")
     unknown = [n for n in names if n not in EXPERIMENTS]

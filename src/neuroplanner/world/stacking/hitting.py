@@ -7,20 +7,24 @@ table), any such ``D`` gives a plan of cost ``2 x (misplaced + |D|)`` (less one 
 block): the expert's constructive moves plus one table move for each block of ``D`` it cannot
 place directly. So the optimum is a minimum hitting set of the cycles' breaker sets.
 
-Cycles are generated lazily (implicit hitting set): start from a packing, hit the known
-cycles greedily, search for a cycle that the current set misses, add it, repeat until the set
-hits every cycle (checked by a search from every block). Then an integer program over the
-known cycles (``scipy.optimize.milp``, HiGHS, node-limited so the answer is deterministic)
-may find a smaller set; its dual bound, over any subset of the cycles, is a lower bound on
-``|D|`` for every plan, so ``2 x misplaced (- 1 if held) + 2 x ceil(dual bound)`` is a proven
-lower bound on the plan cost, exact when the program closes its gap on a set that hits all
-cycles.
+The set the expert uses (:func:`table_set`): start from a packing, hit the known cycles
+greedily, then one sweep that searches every breaker for a cycle the set misses and adds one
+of its blocks (later additions only shrink what is usable, so one pass ends with a set that
+hits every cycle), then drop members whose removal opens no cycle. Optionally an integer
+program (``scipy.optimize.milp``, node-limited, deterministic) over the known cycles.
+
+The bound (:func:`strong_lower_bound`): the linear relaxation of the hitting set, over cycles
+added by separation (the lightest cycle under the current solution, by Dijkstra, from every
+breaker) until none is lighter than 1. Any relaxation over any subset of cycles bounds
+``|D|`` from below, so ``base + 2 x ceil(LP)`` is a proven lower bound on the plan cost; on the
+IPC tasks it meets the exact optimum where that was computed (``docs/stacking.md``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from neuroplanner.world.stacking.expert import _Graph, _Work, base_bound, deadlocks
 from neuroplanner.world.stacking.state import StackState, StackTask, is_goal
@@ -149,9 +153,112 @@ def table_set(
     return TableSet(frozenset(chosen), True, math.ceil(bound - 1e-6), len(cycles))
 
 
-def strong_lower_bound(task: StackTask, state: StackState, programs: int = 4) -> int:
-    """The hitting-set bound: ``2 x misplaced (- 1 if held) + 2 x (bound on |D|)``; never
-    below :func:`expert.lower_bound`, and exact when the program closes its gap."""
+def strong_lower_bound(task: StackTask, state: StackState, rounds: int = 60) -> int:
+    """The hitting-set bound ``base_bound + 2 x ceil(LP)``, the LP being the fractional
+    hitting set of the cycles found by :func:`lp_bound` (never below
+    :func:`expert.lower_bound`: the packing's cycles are among them)."""
     if is_goal(task, state):
         return 0
-    return base_bound(task, state) + 2 * table_set(task, state, programs=programs).bound
+    value, _rounds = lp_bound(task, state, rounds)
+    return base_bound(task, state) + 2 * math.ceil(value - 1e-6)
+
+
+def lightest_cycle(
+    graph: _Graph, v: int, weight: list[float], below: float = 1.0
+) -> tuple[float, list[int]] | None:
+    """The cycle that ``v`` breaks with the least total ``weight`` on its breakers (Dijkstra
+    on the layered graph; a tower's edges are one event, scanned once), if that weight is
+    under ``below``; its weight and breakers."""
+    import heapq
+
+    work, tower, height, by_tower = graph.work, graph.tower, graph.height, graph.by_tower
+    if tower[v] < 0:
+        return None
+    done = [0] * len(by_tower)
+    final: dict[tuple[int, int], tuple[Any, bool]] = {}
+    heap: list[tuple[float, int, int, Any, Any]] = []
+    seq = 0
+
+    def push(d: float, kind: int, payload: Any, parent: Any) -> None:
+        nonlocal seq
+        if d < below - 1e-9:
+            seq += 1
+            heapq.heappush(heap, (d, seq, kind, payload, parent))
+
+    start = (v, -1)
+    push(weight[v], 1, (tower[v], height[v]), (start, True))
+    while heap:
+        d, _s, kind, payload, parent = heapq.heappop(heap)
+        if kind == 1:  # a tower event: every anchor below that height, at distance d
+            t, h = payload
+            for hh in range(done[t], h):
+                for wl in by_tower[t][hh]:
+                    if wl not in final:
+                        push(d, 0, wl, (parent[0], True))
+            done[t] = max(done[t], h)
+            continue
+        node = payload
+        if node in final or (node[1] == 1 and (node[0], 0) in final):
+            continue
+        final[node] = parent
+        u, lay = node
+        if node == (v, 1):
+            breakers = [v]
+            cur = node
+            while True:
+                src, via_tower = final[cur]
+                if src == start:
+                    return d, breakers
+                if src[1] == 1 and via_tower:
+                    breakers.append(src[0])
+                cur = src
+        if tower[u] >= 0:
+            push(d + (weight[u] if lay == 1 else 0.0), 1, (tower[u], height[u]), (node, True))
+        s = work.support[u]
+        if s >= 0 and not work.inpos[s]:
+            push(d, 0, (s, 1), (node, False))
+    return None
+
+
+def lp_bound(task: StackTask, state: StackState, rounds: int = 60) -> tuple[float, int]:
+    """The fractional hitting-set bound over *all* cycles, by separation: solve the linear
+    program over the known cycles, add every cycle lighter than 1 under its solution, repeat
+    until none is. Over any set of cycles the program is a relaxation of the hitting set, so
+    its value bounds ``|D|`` from below for every plan; at convergence it is the fractional
+    optimum over all cycles. Returns the value and the rounds used (``rounds`` + 1: stopped
+    before convergence, the bound still valid)."""
+    import numpy as np
+    from scipy.optimize import linprog
+    from scipy.sparse import csr_matrix
+
+    work = _Work(task, state)
+    graph = work.graph()
+    every = [not p for p in work.inpos]
+    breakers = [v for v in range(task.n) if every[v] and graph.breaker_cycle(v, every)]
+    cycles = {frozenset(c) for c in deadlocks(task, state)}
+    if not breakers:
+        return 0.0, 0
+    for r in range(rounds):
+        rows = list(cycles)
+        if rows:
+            ri = [k for k, c in enumerate(rows) for _ in c]
+            ci = [u for c in rows for u in c]
+            a = csr_matrix((-np.ones(len(ri)), (ri, ci)), shape=(len(rows), task.n))
+            res = linprog(
+                np.ones(task.n), A_ub=a, b_ub=-np.ones(len(rows)), bounds=(0, 1), method="highs"
+            )
+            x = [float(v) for v in res.x]
+            value = float(res.fun)
+        else:
+            x, value = [0.0] * task.n, 0.0
+        new = 0
+        for v in breakers:
+            hit = lightest_cycle(graph, v, x)
+            if hit is not None:
+                c = frozenset(hit[1])
+                if c not in cycles:
+                    cycles.add(c)
+                    new += 1
+        if not new:
+            return value, r + 1
+    return value, rounds + 1

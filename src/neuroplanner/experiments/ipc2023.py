@@ -1,0 +1,284 @@
+"""``reproduce ipc2023-blocksworld``: the IPC 2023 learning-track Blocksworld table.
+
+Over the 90 test tasks (regenerated from the published seeds, checked by SHA-256, written
+under ``out/tasks``): coverage, the IPC quality score Σ min(1, best known / cost) against the
+published costs, Σ cost against Σ of the proven lower bounds, time per task by size (and own
+tasks of 1,000 and 2,000 blocks), peers run in the same process tree with a stated per-task
+limit (LAMA's first plan through the Fast Downward of ``up-fast-downward``; pyperplan GBFS
+h_FF), every plan validated by unified-planning; then the closed loop under failures on the
+tasks' initial states (success with its 95 % Wilson lower bound, steps against the expert on
+the same seeds). The policy is pluggable (``expert`` or a learned model).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from neuroplanner.io import check_out_dir, write_json, write_text
+
+
+@dataclass(frozen=True, kw_only=True)
+class IpcConfig:
+    """One run of the table."""
+
+    policy: str = "expert"
+    """expert, gn1, us-greedy, or a learned model (directory or shipped name)"""
+    sets: tuple[str, ...] = ("easy", "medium", "hard")
+    """which test sets (easy 5-30, medium 35-150, hard 160-488 blocks)"""
+    ids: tuple[int, ...] = ()
+    """a subset of instance ids in each set (empty: all 30)"""
+    peers: tuple[str, ...] = ("lama", "gbfs-ff")
+    """peer planners: lama (Fast Downward lama-first), gbfs-ff (pyperplan)"""
+    peer_limit_s: float = 60.0
+    """per-task wall-clock limit of each peer"""
+    peer_max_blocks: int = 500
+    """peers only on tasks up to this many blocks"""
+    lb_rounds: int = 60
+    """separation rounds of the LP lower bound (0: the packing bound only)"""
+    big_sizes: tuple[int, ...] = (1000, 2000)
+    """own-generated sizes timed beside the test tasks"""
+    closed_loop_p: tuple[float, ...] = (0.2, 0.45)
+    """failure probabilities of the closed loop"""
+    q: float = 0.05
+    """disturbance probability per step in the closed loop"""
+    closed_loop_max_blocks: int = 500
+    """closed loop only on tasks up to this many blocks"""
+    seed: int = 0
+    """closed-loop seed (episode k uses seed + k)"""
+
+
+QUICK = IpcConfig(
+    ids=(1, 10, 20, 30),
+    peer_limit_s=20.0,
+    peer_max_blocks=150,
+    lb_rounds=20,
+    big_sizes=(1000,),
+    closed_loop_max_blocks=150,
+)
+
+
+def _peer(kind: str, domain: Path, problem: Path, limit: float, work: Path) -> dict[str, Any]:
+    """Run one peer in a subprocess under ``limit`` seconds; its plan text or why not."""
+    plan = work / f"{kind}.plan"
+    plan.unlink(missing_ok=True)
+    if kind == "lama":
+        import up_fast_downward
+
+        fd = Path(up_fast_downward.__file__).parent / "downward" / "fast-downward.py"
+        cmd = [
+            sys.executable,
+            str(fd),
+            "--plan-file",
+            str(plan),
+            "--alias",
+            "lama-first",
+            str(domain),
+            str(problem),
+        ]
+    elif kind == "gbfs-ff":
+        tmp = work / "task.pddl"
+        tmp.write_text(problem.read_text())
+        cmd = [sys.executable, "-m", "pyperplan", "-s", "gbf", "-H", "hff", str(domain), str(tmp)]
+        plan = work / "task.pddl.soln"
+        plan.unlink(missing_ok=True)
+    else:
+        raise ValueError(f"unknown peer {kind}")
+    t0 = time.perf_counter()
+    try:
+        subprocess.run(cmd, cwd=work, capture_output=True, timeout=limit, check=False)
+    except subprocess.TimeoutExpired:
+        return {"solved": False, "why": f"over {limit:g} s", "seconds": limit}
+    secs = time.perf_counter() - t0
+    if not plan.exists():
+        return {"solved": False, "why": "no plan", "seconds": secs}
+    return {"solved": True, "text": plan.read_text(), "seconds": secs}
+
+
+def _cost(text: str) -> int:
+    return sum(1 for x in text.splitlines() if x.strip().startswith("("))
+
+
+def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the table; write ``out/results.json``; return it."""
+    from neuroplanner.baselines.stacking import load_policy, policy_plan
+    from neuroplanner.evaluation.rollout import wilson
+    from neuroplanner.world.stacking import ipc2023 as ipc
+    from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv, run_episode
+    from neuroplanner.world.stacking.expert import lower_bound
+    from neuroplanner.world.stacking.hitting import strong_lower_bound
+    from neuroplanner.world.stacking.pddl_io import plan_text, read_task, validate
+
+    out = check_out_dir(out)
+    tasks_dir = out / "tasks"
+    sets = tuple(s for s in ipc.TEST_SETS if s.folder.split("/")[1] in cfg.sets)
+    ipc.write_tasks(tasks_dir, sets)
+    domain = tasks_dir / "domain.pddl"
+    policy = load_policy(cfg.policy)
+    rows: list[dict[str, Any]] = []
+    work = Path(tempfile.mkdtemp(prefix="ipc2023-"))
+    for s in sets:
+        for k, blocks, _seed in s.sizes():
+            if cfg.ids and k not in cfg.ids:
+                continue
+            name = ipc.task_name(s.folder, k)
+            prob = tasks_dir / name
+            pt = read_task(domain, prob)
+            t0 = time.perf_counter()
+            plan = policy_plan(policy, pt.task)
+            secs = time.perf_counter() - t0
+            text = plan_text(pt, plan)
+            why = validate(domain, prob, text)
+            best = ipc.best_known(name)
+            row: dict[str, Any] = {
+                "task": name,
+                "blocks": blocks,
+                "cost": len(plan),
+                "seconds": round(secs, 4),
+                "valid": why is None,
+                "best_known": best,
+                "quality": min(1.0, best / len(plan)) if why is None and plan else 0.0,
+                "lb": lower_bound(pt.task, pt.task.init),
+            }
+            row["lb_strong"] = (
+                strong_lower_bound(pt.task, pt.task.init, cfg.lb_rounds)
+                if cfg.lb_rounds
+                else row["lb"]
+            )
+            for peer in cfg.peers if blocks <= cfg.peer_max_blocks else ():
+                res = _peer(peer, domain, prob, cfg.peer_limit_s, work)
+                if res.pop("solved"):
+                    ptext = res.pop("text")
+                    pwhy = validate(domain, prob, ptext)
+                    res.update(cost=_cost(ptext), valid=pwhy is None)
+                    res["quality"] = min(1.0, best / res["cost"]) if pwhy is None else 0.0
+                row[peer] = res
+            rows.append(row)
+            log(
+                f"{name}: {blocks} blocks, cost {row['cost']} (lb {row['lb_strong']}, best "
+                f"known {best}), {secs:.2f} s, valid {row['valid']}"
+            )
+    big = []
+    for n in cfg.big_sizes:
+        text = ipc.problem_text(n, 1, 5000 + n, "own")
+        prob = work / f"own-{n}.pddl"
+        prob.write_text(text)
+        pt = read_task(domain, prob)
+        t0 = time.perf_counter()
+        plan = policy_plan(policy, pt.task)
+        secs = time.perf_counter() - t0
+        big.append(
+            {
+                "blocks": n,
+                "seed": 5000 + n,
+                "cost": len(plan),
+                "seconds": round(secs, 3),
+                "lb": lower_bound(pt.task, pt.task.init),
+                "valid": validate(domain, prob, plan_text(pt, plan)) is None,
+            }
+        )
+        log(f"own {n} blocks: cost {len(plan)}, {secs:.2f} s")
+    loops = []
+    for p in cfg.closed_loop_p:
+        ok = steps = ex_steps = 0
+        eps = 0
+        for k, row in enumerate(rows):
+            if row["blocks"] > cfg.closed_loop_max_blocks:
+                continue
+            task = read_task(domain, tasks_dir / row["task"]).task
+            seed = cfg.seed + k
+            ep = run_episode(StackEnv(task=task, p=p, q=cfg.q), policy, seed)
+            same = getattr(policy, "name", "") == "expert"
+            ex = (
+                ep if same else run_episode(StackEnv(task=task, p=p, q=cfg.q), ExpertPolicy(), seed)
+            )
+            eps += 1
+            ok += ep.success
+            steps += ep.steps
+            ex_steps += ex.steps
+        lo = wilson(ok, eps)[0] if eps else 0.0  # percent
+        loops.append(
+            {
+                "p": p,
+                "q": cfg.q,
+                "episodes": eps,
+                "success": ok,
+                "wilson_lo": lo,
+                "steps": steps,
+                "expert_steps": ex_steps,
+            }
+        )
+        log(
+            f"closed loop p={p} q={cfg.q}: {ok}/{eps} (95 % lower {lo:.2f} %), steps {steps} "
+            f"vs expert {ex_steps}"
+        )
+    valid = [r for r in rows if r["valid"]]
+    summary = {
+        "tasks": len(rows),
+        "coverage": len(valid),
+        "quality": round(sum(r["quality"] for r in rows), 2),
+        "sum_cost": sum(r["cost"] for r in valid),
+        "sum_lb": sum(r["lb_strong"] for r in valid),
+        "sum_lb_packing": sum(r["lb"] for r in valid),
+    }
+    for peer in cfg.peers:
+        tried = [r[peer] for r in rows if peer in r]
+        summary[peer] = {
+            "tried": len(tried),
+            "solved": sum(1 for t in tried if t.get("valid")),
+            "quality": round(sum(t.get("quality", 0.0) for t in tried), 2),
+        }
+    result = {
+        "config": asdict(cfg),
+        "policy": getattr(policy, "name", cfg.policy),
+        "summary": summary,
+        "tasks": rows,
+        "big": big,
+        "closed_loop": loops,
+        "source": ipc.reference()["source"],
+    }
+    write_json(out / "results.json", result)
+    return result
+
+
+def markdown(res: dict[str, Any]) -> str:
+    """The table in Markdown."""
+    s = res["summary"]
+    lines = [
+        f"IPC 2023 Blocksworld ({s['tasks']} test tasks), policy {res['policy']}",
+        "",
+        "| planner | coverage | quality | Σ cost / Σ lower bound |",
+        "|---|---|---|---|",
+        f"| {res['policy']} | {s['coverage']}/{s['tasks']} | {s['quality']} | "
+        f"{s['sum_cost']} / {s['sum_lb']} = {s['sum_cost'] / max(s['sum_lb'], 1):.3f} |",
+    ]
+    for peer in res["config"]["peers"]:
+        p = s[peer]
+        lines.append(
+            f"| {peer} (≤ {res['config']['peer_limit_s']:g} s) | {p['solved']}/"
+            f"{p['tried']} | {p['quality']} | |"
+        )
+    for c in res["closed_loop"]:
+        lines.append(
+            f"\nclosed loop p={c['p']} q={c['q']}: {c['success']}/{c['episodes']} "
+            f"(95 % lower {c['wilson_lo']:.2f} %), steps {c['steps']} vs expert "
+            f"{c['expert_steps']}"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def reproduce(out: Path, log: Callable[[str], None] = print, quick: bool = False) -> str:
+    """The registry's entry: the full table (``quick``: a subset) under ``out/ipc2023``."""
+    res = run_table(QUICK if quick else IpcConfig(), Path(out) / "ipc2023-blocksworld", log)
+    table = markdown(res)
+    write_text(Path(out) / "ipc2023-blocksworld" / "results.md", table)
+    write_text(Path(out) / "results-custom.md", table)
+    write_text(Path(out) / "results-custom.json", json.dumps(res["summary"], indent=2) + "\n")
+    return table
