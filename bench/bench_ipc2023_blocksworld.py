@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--big", default=None, help="comma list of own sizes ('' for none)")
     ap.add_argument("--loop-p", default=None, help="comma list of failure probabilities ('' none)")
     ap.add_argument("--loop-max-blocks", type=int, default=None, help="closed loop up to this size")
+    ap.add_argument("--loop-episodes", type=int, default=None, help="episodes per task and p")
     a = ap.parse_args()
     cfg = QUICK if a.quick else IpcConfig()
 
@@ -49,6 +50,7 @@ def main() -> None:
         "big_sizes": tup(a.big, int),
         "closed_loop_p": tup(a.loop_p, float),
         "closed_loop_max_blocks": a.loop_max_blocks,
+        "closed_loop_episodes": a.loop_episodes,
     }
     cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
     res = run_table(cfg, a.out, log=lambda m: print(m, flush=True))

@@ -51,8 +51,10 @@ class IpcConfig:
     """disturbance probability per step in the closed loop"""
     closed_loop_max_blocks: int = 500
     """closed loop only on tasks up to this many blocks"""
+    closed_loop_episodes: int = 1
+    """closed-loop episodes per task and failure probability"""
     seed: int = 0
-    """closed-loop seed (episode k uses seed + k)"""
+    """closed-loop seed (episode j of task k uses seed + k * episodes + j)"""
 
 
 QUICK = IpcConfig(
@@ -193,16 +195,19 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
             if row["blocks"] > cfg.closed_loop_max_blocks:
                 continue
             task = read_task(domain, tasks_dir / row["task"]).task
-            seed = cfg.seed + k
-            ep = run_episode(StackEnv(task=task, p=p, q=cfg.q), policy, seed)
-            same = getattr(policy, "name", "") == "expert"
-            ex = (
-                ep if same else run_episode(StackEnv(task=task, p=p, q=cfg.q), ExpertPolicy(), seed)
-            )
-            eps += 1
-            ok += ep.success
-            steps += ep.steps
-            ex_steps += ex.steps
+            for j in range(cfg.closed_loop_episodes):
+                seed = cfg.seed + k * cfg.closed_loop_episodes + j
+                ep = run_episode(StackEnv(task=task, p=p, q=cfg.q), policy, seed)
+                same = getattr(policy, "name", "") == "expert"
+                ex = (
+                    ep
+                    if same
+                    else run_episode(StackEnv(task=task, p=p, q=cfg.q), ExpertPolicy(), seed)
+                )
+                eps += 1
+                ok += ep.success
+                steps += ep.steps
+                ex_steps += ex.steps
         lo = wilson(ok, eps)[0] if eps else 0.0  # percent
         loops.append(
             {
