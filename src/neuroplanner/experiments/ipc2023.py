@@ -111,7 +111,6 @@ def _cost(text: str) -> int:
 def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the table; write ``out/results.json``; return it."""
     from neuroplanner.baselines.stacking import load_policy, policy_plan
-    from neuroplanner.evaluation.rollout import wilson
     from neuroplanner.world.stacking import ipc2023 as ipc
     from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv, run_episode
     from neuroplanner.world.stacking.expert import lower_bound
@@ -208,6 +207,8 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
                 ok += ep.success
                 steps += ep.steps
                 ex_steps += ex.steps
+        from neuroplanner.evaluation.rollout import wilson  # (imports torch: only here)
+
         lo = wilson(ok, eps)[0] if eps else 0.0  # percent
         loops.append(
             {
