@@ -17,3 +17,12 @@ def test_table_on_one_task(tmp_path: Path) -> None:
     assert res["closed_loop"] == []
     assert (tmp_path / "out" / "results.json").exists()
     assert "quality" in markdown(res)
+
+
+def test_reproduce_dispatches_the_ipc_table(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from neuroplanner.experiments import ipc2023, registry
+
+    seen = []
+    monkeypatch.setattr(ipc2023, "reproduce", lambda out, log: seen.append(out) or "table")
+    assert registry.reproduce(["ipc2023-blocksworld"], tmp_path) == "table"
+    assert seen == [tmp_path]
