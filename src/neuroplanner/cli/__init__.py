@@ -16,7 +16,17 @@ from types import ModuleType
 from typing import NoReturn
 
 from neuroplanner import __version__
-from neuroplanner.cli import evaluate, export, generate, panda, reproduce, rollout, show, train
+from neuroplanner.cli import (
+    evaluate,
+    export,
+    generate,
+    panda,
+    plan,
+    reproduce,
+    rollout,
+    show,
+    train,
+)
 from neuroplanner.errors import NeuroplannerError
 
 VERBS: dict[str, ModuleType] = {
@@ -28,6 +38,7 @@ VERBS: dict[str, ModuleType] = {
     "rollout": rollout,
     "export": export,
     "panda": panda,
+    "plan": plan,
 }
 
 
