@@ -120,7 +120,7 @@ def test_budget_truncates_and_failure_options_apply() -> None:
 def test_observation_round_trip_with_a_held_cube() -> None:
     s = State(((1.0, 2.0), None, (3.0, 0.0)), held=1)
     obs = observation(s)
-    assert obs["held"] == 2 and (obs["positions"][1] == -1).all()
+    assert obs["held"] == 1 and (obs["positions"][1] == -1).all()  # the held cube by index
     assert state_of(obs) == s
 
 

@@ -16,8 +16,11 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 ENV_ID = "neuroplanner/CubeSwap-v0"
 
+# The swap's step budget is its default ``max_steps``; the rearrangement's, ``20 N + 100``,
+# depends on the ``cubes`` kwarg, so the env truncates itself (``world.wrappers.rl_ready`` puts
+# that budget in ``spec.max_episode_steps``).
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="neuroplanner.world.env:CubeSwap")
+    register(id=ENV_ID, entry_point="neuroplanner.world.env:CubeSwap", max_episode_steps=1000)
 if "neuroplanner/Rearrange-v0" not in registry:
     register(
         id="neuroplanner/Rearrange-v0", entry_point="neuroplanner.world.rearrange_env:RearrangeEnv"

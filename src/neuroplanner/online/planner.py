@@ -126,6 +126,7 @@ class Planner:
                 f"observation batch of shape {obs.shape}, expected (N, {self.encoding.n_obs})"
             )
         ob.check_rows(self.encoding, obs)
+        self._check_rows(len(obs), rows)
         self._advance(obs, rows)
         if self.npi is not None:
             return self._act_npi(obs, rows)
@@ -184,6 +185,21 @@ class Planner:
         ``{"A": (3, 4), "B": None, "held": "B", "temp": (0, 9)}`` (``temp`` at reset only),
         as a checked compact row (see :mod:`neuroplanner.online.observation`)."""
         return ob.to_row(self.encoding, observation)
+
+    def _check_rows(self, n: int, rows: np.ndarray | None) -> None:
+        """``rows`` (default ``0..n-1``) must name ``n`` distinct state rows of this planner."""
+        if rows is None:
+            if n > self.batch:
+                raise NeuroplannerError(
+                    f"{n} observations for a planner of batch {self.batch}: load it with "
+                    f"batch={n}, or pass rows"
+                )
+            return
+        r = np.asarray(rows)
+        if r.shape != (n,) or r.dtype.kind not in "iu":
+            raise NeuroplannerError(f"rows must be {n} integer row indices, got {rows!r}")
+        if n and (r.min() < 0 or r.max() >= self.batch or len(np.unique(r)) != n):
+            raise NeuroplannerError(f"rows must be distinct indices in 0..{self.batch - 1}")
 
     def _advance(self, obs: np.ndarray, rows: np.ndarray | None) -> None:
         """The episode boundary: the temp cell is shown exactly at each row's first step."""

@@ -31,9 +31,10 @@ from neuroplanner.networks.relational import NEG, NumpyRelational, RearrangeNet,
 from neuroplanner.networks.relational_continuous import ContinuousNet, NumpyContinuous
 from neuroplanner.online.crowded import crowded_place
 from neuroplanner.training.rearrange import Net, decide, load
-from neuroplanner.world.domain import CUBE_NAMES, Action, Domain, Pos, Primitive, State, Task
+from neuroplanner.world.domain import Action, Domain, Pos, Primitive, State, Task
 from neuroplanner.world.feedback import Feedback
 from neuroplanner.world.rearrange import check_task
+from neuroplanner.world.rearrange_env import read_state
 
 Observation = State | Mapping[str, Any]
 CHUNK = 2_000_000  # rows x N x N per torch call: bounds the memory of a batched decision
@@ -184,11 +185,14 @@ class RearrangePlanner:
         pos, held = positions_of(state)
         return self.fast.logits(pos, held, s.goal, s.buffer, s.cand, s.cand_valid, s.tol)
 
-    def act_batch(self, tasks: Sequence[Task], states: Sequence[State]) -> list[Action]:
+    def act_batch(self, tasks: Sequence[Task], states: Sequence[Observation]) -> list[Action]:
         """One action per row ``(tasks[i], states[i])``; stateless (``reset`` is not needed),
         rows may mix cube counts. Rows are grouped by N and decided in bounded chunks."""
         if len(tasks) != len(states):
             raise NeuroplannerError(f"{len(tasks)} tasks but {len(states)} states")
+        for t in {id(t): t for t in tasks}.values():  # the world's checks, as act makes them
+            check_task(self.domain, t)
+        checked = [read_state(self.domain, t, s) for t, s in zip(tasks, states, strict=True)]
         out: list[Action | None] = [None] * len(tasks)
         by_n: dict[int, list[int]] = {}
         for i, t in enumerate(tasks):
@@ -199,7 +203,7 @@ class RearrangePlanner:
                 g = self.domain.grid
                 goal = np.array([[_cell(p, g) for p in tasks[i].goal] for i in rows], np.int64)
                 buf = np.array([_cell(tasks[i].temp, g) for i in rows], np.int64)
-                cells = [_cells(states[i], g) for i in rows]
+                cells = [_cells(checked[i], g) for i in rows]
                 pos = np.stack([c[0] for c in cells])
                 held = np.array([c[1] for c in cells], np.int64)
                 for i, k, c, t in zip(rows, *self.decide_cells(goal, buf, pos, held), strict=True):
@@ -210,31 +214,19 @@ class RearrangePlanner:
                 part = rows[k : k + step]
                 specs = [self._spec(tasks[i]) for i in part]
                 for i, a in zip(
-                    part, decide(self.net, specs, [states[i] for i in part]), strict=True
+                    part, decide(self.net, specs, [checked[i] for i in part]), strict=True
                 ):
                     out[i] = a
         return [a for a in out if a is not None]
 
     # --- observation formats -------------------------------------------------------------------
     def to_state(self, observation: Observation) -> State:
-        """A :class:`State`, or a dict: ``{"positions": [(x, y) or None, ...], "held": i}`` or,
-        for up to 26 cubes, ``{"A": (3, 4), "B": None, "held": "B"}``."""
+        """The checked :class:`State` of an observation of this episode's task: a State, the
+        env's own observation dict as is, ``{"positions": [(x, y) or None, ...], "held": i}``
+        or, for up to 26 cubes, ``{"A": (3, 4), "B": None, "held": "B"}`` (see
+        :func:`~neuroplanner.world.rearrange_env.read_state`, the world's one check)."""
         assert self.task is not None
-        n = self.task.n_cubes
-        if isinstance(observation, State):
-            state = observation
-        elif isinstance(observation, Mapping):
-            state = _dict_state(observation, n)
-        else:
-            raise NeuroplannerError(
-                f"an observation is a State or a dict, got {type(observation).__name__}"
-            )
-        if len(state.positions) != n:
-            raise NeuroplannerError(f"observation has {len(state.positions)} cubes, task {n}")
-        for i, p in enumerate(state.positions):
-            if (p is None) != (state.held == i):
-                raise NeuroplannerError(f"cube {i} must have no position exactly when held")
-        return state
+        return read_state(self.domain, self.task, observation)
 
     def _check_size(self, n: int) -> None:
         if self.design != "flat":
@@ -265,33 +257,6 @@ def _action(kind: int, cube: int, cell: int, grid: int) -> Action:
     if kind == Primitive.PLACE:
         return Action(Primitive.PLACE, target=(float(cell // grid), float(cell % grid)))
     return Action(Primitive.DONE)
-
-
-def _dict_state(d: Mapping[str, Any], n: int) -> State:
-    if "positions" in d:
-        unknown = set(d) - {"positions", "held"}
-        if unknown:
-            raise NeuroplannerError(f"unknown observation keys {sorted(unknown)}")
-        held = d.get("held")
-        positions = tuple(_pos(p) for p in d["positions"])
-        return State(positions, None if held is None else int(held))
-    if n > len(CUBE_NAMES):
-        raise NeuroplannerError(f"name {n} cubes by index: {{'positions': [...], 'held': i}}")
-    names = CUBE_NAMES[:n]
-    unknown = set(d) - set(names) - {"held"}
-    if unknown:
-        raise NeuroplannerError(f"unknown observation keys {sorted(unknown)}: use {list(names)}")
-    missing = [c for c in names if c not in d]
-    if missing:
-        raise NeuroplannerError(f"observation lacks cube {missing[0]}")
-    held = d.get("held")
-    if held is not None and held not in names:
-        raise NeuroplannerError(f"held must be one of {list(names)} or None, got {held!r}")
-    return State(tuple(_pos(d[c]) for c in names), None if held is None else names.index(held))
-
-
-def _pos(p: Any) -> Pos | None:
-    return None if p is None else (float(p[0]), float(p[1]))
 
 
 def load_rearrange_planner(

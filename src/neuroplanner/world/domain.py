@@ -92,6 +92,10 @@ class Domain:
     continuous: bool = False
 
     def __post_init__(self) -> None:
+        if isinstance(self.grid, bool | np.bool_) or not isinstance(self.grid, int | np.integer):
+            raise NeuroplannerError(f"grid size must be an integer, got {self.grid!r}")
+        if not isinstance(self.continuous, bool | np.bool_):
+            raise NeuroplannerError(f"continuous must be True or False, got {self.continuous!r}")
         if not MIN_GRID <= self.grid <= MAX_GRID:
             raise NeuroplannerError(
                 f"grid size {self.grid} is out of range: use {MIN_GRID}..{MAX_GRID}"
@@ -306,6 +310,8 @@ class FailureModel:
     after_step: int = 0
 
     def __post_init__(self) -> None:
+        if isinstance(self.p, bool | np.bool_) or not isinstance(self.p, int | float | np.number):
+            raise NeuroplannerError(f"failure probability must be a number, got {self.p!r}")
         if not 0.0 <= self.p < 1.0:
             raise NeuroplannerError(f"failure probability {self.p} is out of range: use [0, 1)")
         if self.rule is not None and self.rule not in RULES:

@@ -20,10 +20,14 @@ from neuroplanner.world.domain import (
     Domain,
     FailureModel,
     Primitive,
+    State,
     Task,
     random_swap_task,
 )
 from neuroplanner.world.encoding import Encoding
+from neuroplanner.world.observation import check_row
+from neuroplanner.world.rearrange import check_task
+from neuroplanner.world.rearrange_env import check_action
 from neuroplanner.world.render import board, frame
 
 
@@ -61,8 +65,9 @@ class ActionSpace(spaces.Dict):
 class CubeSwap(gym.Env):
     """Swap two cubes with Pick/Place under failures; ``Done`` ends the episode.
 
-    Reward is 1 when ``Done`` is emitted in a solved state, else 0. An inapplicable action
-    changes nothing and is reported in ``info["inapplicable"]`` (``strict=True`` raises).
+    Reward is 1 when ``Done`` is emitted in a solved state, else 0 (``info["is_success"]``
+    says the same as a bool at every step). An inapplicable action changes nothing and is
+    reported in ``info["inapplicable"]`` (``strict=True`` raises).
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 2}
@@ -76,8 +81,12 @@ class CubeSwap(gym.Env):
         render_mode: str | None = None,
         strict: bool = False,
     ) -> None:
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int | np.integer):
+            raise NeuroplannerError(f"max_steps must be an integer, got {max_steps!r}")
         if max_steps < 1:
             raise NeuroplannerError(f"step budget must be at least 1, got {max_steps}")
+        if not isinstance(strict, bool):
+            raise NeuroplannerError(f"strict must be True or False, got {strict!r}")
         self.domain = Domain(grid, continuous)
         self.encoding = Encoding(self.domain)
         self.default_failures = FailureModel(p)
@@ -98,10 +107,12 @@ class CubeSwap(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
-        """Options: ``task`` (a :class:`Task`), ``failures`` (a :class:`FailureModel`)."""
+        """Options: ``task`` (a :class:`Task` of two cubes, checked as the rearrangement checks
+        its tasks), ``failures`` (a :class:`FailureModel`). The first observation is checked
+        by the same rules the planner's ``act`` applies (:func:`check_row`)."""
         self._begin(seed, options)
         self.state = self._task.initial_state
-        return self._obs(first=True), {"solved": False, "failed": False}
+        return self._obs(first=True), self._info(self.state)
 
     def _begin(self, seed: int | None, options: dict[str, Any] | None) -> dict[str, Any]:
         """What every swap episode starts with, here and on the Panda: the env seeded, the
@@ -109,8 +120,17 @@ class CubeSwap(gym.Env):
         zero. Returns the options, for what a subclass reads from them."""
         super().reset(seed=seed)
         options = options or {}
-        self.task = options.get("task") or self._random_task()
-        self.failures = options.get("failures") or self.default_failures
+        task = options.get("task")
+        if task is not None:
+            check_task(self.domain, task, self.encoding.n_cubes)
+        failures = options.get("failures")
+        if failures is not None and not isinstance(failures, FailureModel):
+            raise NeuroplannerError(
+                f"reset option failures must be a FailureModel, got {failures!r}"
+            )
+        self.task = task or self._random_task()
+        check_row(self.encoding, self.encoding.compact_obs(self.task.initial_state, self.task.temp))
+        self.failures = failures or self.default_failures
         self.tracker = AttemptTracker()
         self.t = 0
         self.primitive_failures = 0
@@ -145,6 +165,7 @@ class CubeSwap(gym.Env):
         if terminated and solved:
             reward = 1.0
         info["solved"] = solved
+        info["is_success"] = bool(terminated and solved)
         truncated = not terminated and self.t >= self.max_steps
         return self._obs(first=False), reward, terminated, truncated, info
 
@@ -166,10 +187,18 @@ class CubeSwap(gym.Env):
             raise NeuroplannerError("call reset() before step()")
         return self.task
 
+    def _info(self, state: State) -> dict[str, Any]:
+        """The reset info: the step info's keys that make sense before any action."""
+        return {
+            "solved": self._task.solved(state, self.domain),
+            "failed": False,
+            "is_success": False,
+        }
+
     def to_action(self, action: Any) -> Action:
-        """Accept an :class:`Action` or the action space's dict."""
+        """Accept an :class:`Action` (its arguments checked) or the action space's dict."""
         if isinstance(action, Action):
-            return action
+            return check_action(action, self.encoding.n_cubes)
         try:
             cls = int(action["primitive"])
             tx, ty = (float(v) for v in np.asarray(action["target"]).reshape(2))

@@ -31,8 +31,10 @@ primitives an optimal plan needs without failures, ``Done`` excluded.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 
@@ -100,44 +102,85 @@ def _clear_positions(
     return out
 
 
-def check_task(domain: Domain, task: Task) -> None:
-    """Raise :class:`NeuroplannerError` unless ``task`` is a legal rearrangement task."""
-    n = task.n_cubes
+def check_task(domain: Domain, task: Task, n_cubes: int | None = None) -> None:
+    """Raise :class:`NeuroplannerError` unless ``task`` is a legal rearrangement task (of
+    ``n_cubes`` cubes if given): every position a pair of finite numbers on the table, starts
+    mutually clear, goals mutually clear, the buffer free at start and at goal."""
+    if not isinstance(task, Task):
+        raise NeuroplannerError(f"a task is a neuroplanner Task, got {type(task).__name__}")
+    if not isinstance(task.start, tuple | list) or not isinstance(task.goal, tuple | list):
+        raise NeuroplannerError("a task's start and goal are sequences of (x, y) positions")
+    n = len(task.start)
     if n < 1 or len(task.goal) != n:
         raise NeuroplannerError(
             f"a task needs one goal per cube: {n} cubes, {len(task.goal)} goals"
         )
+    if n_cubes is not None and n != n_cubes:
+        raise NeuroplannerError(f"the task has {n} cubes, this world {n_cubes}")
     for name, group in (("start", task.start), ("goal", task.goal)):
+        seen: set[tuple[float, float]] = set()
         for i, p in enumerate(group):
-            if not domain.in_bounds(p):
-                raise NeuroplannerError(f"{name} position {p} of cube {i} is off the table")
-            if any(domain.collide(p, q) for q in group[:i]):
+            q = position(domain, p, f"{name} position of cube {i}")
+            if (
+                (q in seen)
+                if not domain.continuous
+                else any(domain.collide(q, r) for r in group[:i])
+            ):
                 raise NeuroplannerError(f"two cubes share the {name} position {p}")
-    if not domain.in_bounds(task.temp) or any(
-        domain.collide(task.temp, q) for q in (*task.start, *task.goal)
-    ):
-        raise NeuroplannerError(
-            f"the buffer {task.temp} must be on the table, free at start and goal"
-        )
+            seen.add(q)
+    t = position(domain, task.temp, "the buffer")
+    if any(domain.collide(t, q) for q in (*task.start, *task.goal)):
+        raise NeuroplannerError(f"the buffer {task.temp} must be free at start and at goal")
+
+
+def position(domain: Domain, p: object, what: str) -> Pos:
+    """``p`` as a position on the table: two finite real numbers (not bools, not strings), on
+    the grid or in [0, 1]^2; anything else raises one :class:`NeuroplannerError` line."""
+    ok = (
+        isinstance(p, Sequence | np.ndarray)
+        and not isinstance(p, str | bytes)
+        and len(p) == 2
+        and all(isinstance(v, Real) and not isinstance(v, bool | np.bool_) for v in p)
+    )
+    if not ok:
+        raise NeuroplannerError(f"{what} must be a pair of numbers (x, y), got {p!r}")
+    x, y = float(p[0]), float(p[1])  # type: ignore[index]
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise NeuroplannerError(f"{what} must be finite, got {p!r}")
+    if not domain.in_bounds((x, y)):
+        g = domain.grid
+        table = "the table [0, 1]^2" if domain.continuous else f"a cell of the {g}x{g} grid"
+        raise NeuroplannerError(f"{what} {p!r} is not {table}")
+    return (x, y)
 
 
 def check_state(domain: Domain, task: Task, state: State) -> None:
     """Raise :class:`NeuroplannerError` unless ``state`` is a legal state of ``task``: one
     position per cube, on the table and mutually clear, ``None`` exactly for the held cube."""
     n = task.n_cubes
+    if not isinstance(state.positions, tuple | list):
+        raise NeuroplannerError("a state's positions are a sequence of (x, y) or None")
     if len(state.positions) != n:
         raise NeuroplannerError(f"the state has {len(state.positions)} cubes, the task {n}")
-    if state.held is not None and not 0 <= state.held < n:
-        raise NeuroplannerError(f"held cube {state.held} does not exist: use 0..{n - 1} or None")
+    h = state.held
+    if h is not None and (
+        isinstance(h, bool | np.bool_) or not isinstance(h, int | np.integer) or not 0 <= h < n
+    ):
+        raise NeuroplannerError(f"held cube {h!r} does not exist: use 0..{n - 1} or None")
+    seen: set[tuple[float, float]] = set()
     for i, p in enumerate(state.positions):
-        if (p is None) != (i == state.held):
-            raise NeuroplannerError(f"cube {i} must have a position unless it is the held cube")
+        if (p is None) != (i == h):
+            raise NeuroplannerError(f"cube {i} must have no position exactly when held")
         if p is None:
             continue
-        if not domain.in_bounds(p):
-            raise NeuroplannerError(f"cube {i} at {p} is off the table")
-        if any(q is not None and domain.collide(p, q) for q in state.positions[:i]):
+        q = position(domain, p, f"cube {i}")
+        if (
+            (q in seen)
+            if not domain.continuous
+            else any(r is not None and domain.collide(q, r) for r in state.positions[:i])
+        ):
             raise NeuroplannerError(f"cube {i} at {p} collides with another cube")
+        seen.add(q)
 
 
 def at_goal(domain: Domain, task: Task, state: State, cube: int) -> bool:
@@ -385,6 +428,8 @@ class Disturbance:
     q: float = 0.0
 
     def __post_init__(self) -> None:
+        if isinstance(self.q, bool | np.bool_) or not isinstance(self.q, int | float | np.number):
+            raise NeuroplannerError(f"disturbance probability must be a number, got {self.q!r}")
         if not 0.0 <= self.q < 1.0:
             raise NeuroplannerError(f"disturbance probability {self.q} is out of range: use [0, 1)")
 

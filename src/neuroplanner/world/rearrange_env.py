@@ -3,8 +3,12 @@ reference loop that runs any policy through it under failures and disturbances.
 
 The task specification (every cube's goal and the buffer) is observed at reset only, as the
 thesis's temporary cell is; later observations carry only the state (each cube's position or
-``-1`` while held, and which cube the gripper holds). Nothing computed from the goal is ever
-observed. The environment, not the policy, decides failures, disturbances and success.
+``-1`` while held, and which cube the gripper holds: its index, ``-1`` when the hand is empty,
+the same convention as a :class:`State`'s ``held``, where ``None`` is the empty hand). Nothing
+computed from the goal is ever observed (:mod:`neuroplanner.world.wrappers` adds the task to
+every observation for a memoryless RL policy, as an option). :func:`read_state` is the one
+check of an observation in this world: the planners call it in ``act`` and ``act_batch``.
+The environment, not the policy, decides failures, disturbances and success.
 
 Randomness, per episode: the task (when not given) is drawn from ``self.np_random``; then three
 independent streams are spawned from it, one for failure draws, one for where failed places
@@ -14,8 +18,10 @@ and a policy's choice of place target never shifts the next failure draw.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from numbers import Real
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -29,6 +35,7 @@ from neuroplanner.world.domain import (
     AttemptTracker,
     Domain,
     FailureModel,
+    Pos,
     Primitive,
     State,
     Task,
@@ -48,19 +55,22 @@ from neuroplanner.world.rearrange import (
 
 ENV_ID = "neuroplanner/Rearrange-v0"
 HELD = -1.0  # a held cube's position, and any task field after the first observation
+NO_CUBE = -1  # ``held`` with an empty hand; ``info["disturbed"]`` when no cube was moved
 
 
 class RearrangeEnv(gym.Env):
     """Rearrange ``cubes`` cubes on a ``grid`` x ``grid`` table (or [0,1]^2 if ``continuous``).
 
-    Observation (a dict): ``positions`` (N, 2), ``-1`` for a held cube; ``held`` (0 = hand
-    empty, ``i + 1`` = cube ``i``); ``goals`` (N, 2) and ``buffer`` (2,), real at reset and
-    ``-1`` afterwards. Action (a dict or an :class:`Action`): ``primitive`` (0 Pick, 1 Place,
+    Observation (a dict): ``positions`` (N, 2), ``-1`` for a held cube; ``held`` (the held
+    cube's index, ``-1`` = hand empty); ``goals`` (N, 2) and ``buffer`` (2,), real at reset
+    and ``-1`` afterwards. Action (a dict or an :class:`Action`): ``primitive`` (0 Pick, 1 Place,
     2 Done), ``cube`` for Pick, ``target`` for Place. Reward 1 when ``Done`` is emitted in a
     solved state, else 0. Per step a primitive fails with probability ``p`` (a failed pick
     changes nothing; a failed place drops the cube on a random free cell other than the
     target); then with probability ``q`` a table cube is moved to a random free cell.
     An inapplicable action changes nothing and is reported in ``info["inapplicable"]``.
+    ``info`` keys have one type at every step: ``failed``, ``solved``, ``is_success`` bools,
+    ``disturbed`` the moved cube or ``-1``, ``inapplicable`` a reason or None.
     """
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 2}
@@ -75,8 +85,11 @@ class RearrangeEnv(gym.Env):
         max_steps: int | None = None,
         render_mode: str | None = None,
     ) -> None:
+        _integer(cubes, "cubes")
         if cubes < 1:
             raise NeuroplannerError(f"a rearrangement needs at least one cube, got {cubes}")
+        if max_steps is not None:
+            _integer(max_steps, "max_steps")
         self.domain = Domain(grid, continuous)
         if not continuous and cubes > grid**2 - 1:
             raise NeuroplannerError(
@@ -95,7 +108,7 @@ class RearrangeEnv(gym.Env):
         self.observation_space = spaces.Dict(
             {
                 "positions": xy,
-                "held": spaces.Discrete(cubes + 1),
+                "held": spaces.Discrete(cubes + 1, start=NO_CUBE),
                 "goals": spaces.Box(HELD, hi, (cubes, 2), np.float32),
                 "buffer": spaces.Box(HELD, hi, (2,), np.float32),
             }
@@ -119,31 +132,42 @@ class RearrangeEnv(gym.Env):
         state other than the task's), ``p`` / ``failures`` (a :class:`FailureModel`), ``q`` /
         ``disturbance`` (a :class:`Disturbance`)."""
         super().reset(seed=seed)
-        options = options or {}
-        task = options.get("task") or random_task(self.domain, self.n_cubes, self.np_random)
-        if task.n_cubes != self.n_cubes:
+        options = dict(options or {})
+        unknown = set(options) - {"task", "state", "p", "failures", "q", "disturbance"}
+        if unknown:
+            raise NeuroplannerError(
+                f"unknown reset options {sorted(map(str, unknown))}: use task, state, p, "
+                "failures, q, disturbance"
+            )
+        task = options.get("task")
+        if task is None:
+            task = random_task(self.domain, self.n_cubes, self.np_random)
+        elif isinstance(task, Task) and task.n_cubes != self.n_cubes:
             raise NeuroplannerError(
                 f"the task has {task.n_cubes} cubes but this env was made for {self.n_cubes}: "
                 "make the env with cubes=N"
             )
         check_task(self.domain, task)
+        self.failures = _option(options, "failures", FailureModel, "p", self.default_failures.p)
+        self.disturbance = _option(
+            options, "disturbance", Disturbance, "q", self.default_disturbance.q
+        )
+        state = options.get("state")
+        state = task.initial_state if state is None else read_state(self.domain, task, state)
         self.task = task
-        self.failures = options.get("failures") or FailureModel(
-            options.get("p", self.default_failures.p)
-        )
-        self.disturbance = options.get("disturbance") or Disturbance(
-            options.get("q", self.default_disturbance.q)
-        )
         seeds = self.np_random.integers(0, 2**63, size=3)
         self.fail_rng, self.drop_rng, self.disturb_rng = (np.random.default_rng(s) for s in seeds)
-        self.state = options.get("state") or task.initial_state
-        check_state(self.domain, task, self.state)
+        self.state = state
         self.tracker = AttemptTracker()
         self.t = 0
-        return self._obs(first=True), {"solved": solved(self.domain, task, self.state)}
+        return self._obs(first=True), {
+            "solved": solved(self.domain, task, self.state),
+            "is_success": False,
+        }
 
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict]:
-        assert self.task is not None, "call reset() first"
+        if self.task is None:
+            raise NeuroplannerError("call reset() before step()")
         act = self.to_action(action)
         if self.domain.continuous and act.target is not None:  # keep every position a float32,
             act = place(*(float(v) for v in np.asarray(act.target, np.float32)))  # as observed
@@ -151,7 +175,7 @@ class RearrangeEnv(gym.Env):
             "action": act,
             "failed": False,
             "inapplicable": None,
-            "disturbed": None,
+            "disturbed": NO_CUBE,
         }
         terminated = act.kind is Primitive.DONE
         if not terminated:
@@ -168,7 +192,8 @@ class RearrangeEnv(gym.Env):
                 )
         self.t += 1
         info["solved"] = solved(self.domain, self.task, self.state)
-        reward = 1.0 if terminated and info["solved"] else 0.0
+        info["is_success"] = bool(terminated and info["solved"])
+        reward = 1.0 if info["is_success"] else 0.0
         truncated = not terminated and self.t >= self.max_steps
         return self._obs(first=False), reward, terminated, truncated, info
 
@@ -202,8 +227,47 @@ class RearrangeEnv(gym.Env):
         return observation(self.state, self.task if first else None)
 
     def to_action(self, action: Any) -> Action:
-        """Accept an :class:`Action` or the action space's dict."""
-        return to_action(action, self.domain.continuous)
+        """Accept an :class:`Action` or the action space's dict (checked: a cube index that
+        exists, a target that is a pair of finite numbers)."""
+        return check_action(to_action(action, self.domain.continuous), self.n_cubes)
+
+
+def _integer(v: object, what: str) -> int:
+    if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer):
+        raise NeuroplannerError(f"{what} must be an integer, got {v!r}")
+    return int(v)
+
+
+def _option(options: dict[str, Any], key: str, kind: type, short: str, default: float) -> Any:
+    """``options[key]`` (an instance of ``kind``), else ``kind(options[short])``, else the
+    env's default (a failure model from ``p``, a disturbance from ``q``)."""
+    v = options.get(key)
+    if v is not None:
+        if not isinstance(v, kind):
+            raise NeuroplannerError(f"reset option {key} must be a {kind.__name__}, got {v!r}")
+        return v
+    return kind(options.get(short, default))
+
+
+def check_action(act: Action, n_cubes: int) -> Action:
+    """``act`` if its arguments have the right types (what :meth:`Domain.inapplicable` can
+    judge), else one :class:`NeuroplannerError` line: a Pick names a cube ``0..N-1``, a Place
+    a pair of finite numbers (whether it is on the table is a precondition, not a type)."""
+    if not isinstance(act, Action) or not isinstance(act.kind, Primitive):
+        raise NeuroplannerError(f"not an action: {act!r}")
+    if act.kind is Primitive.PICK:
+        c = act.cube
+        if isinstance(c, bool | np.bool_) or not isinstance(c, int | np.integer):
+            raise NeuroplannerError(f"Pick takes a cube index 0..{n_cubes - 1}, got {c!r}")
+    if act.kind is Primitive.PLACE:
+        t = act.target
+        ok = isinstance(t, tuple | list | np.ndarray) and len(t) == 2
+        if not ok or not all(
+            isinstance(v, Real) and not isinstance(v, bool | np.bool_) and math.isfinite(v)
+            for v in t  # type: ignore[union-attr]
+        ):
+            raise NeuroplannerError(f"Place takes a pair of finite numbers (x, y), got {t!r}")
+    return act
 
 
 def observation(state: State, task: Task | None = None) -> dict[str, Any]:
@@ -215,18 +279,147 @@ def observation(state: State, task: Task | None = None) -> dict[str, Any]:
     if task is not None:
         goals[:] = np.asarray(task.goal, np.float32)
         buffer[:] = np.asarray(task.temp, np.float32)
-    held = 0 if state.held is None else state.held + 1
+    held = NO_CUBE if state.held is None else state.held
     return {"positions": pos, "held": held, "goals": goals, "buffer": buffer}
 
 
-def state_of(obs: dict[str, Any]) -> State:
-    """The world state an observation carries (positions and gripper)."""
-    held = int(obs["held"]) - 1
+def state_of(obs: Mapping[str, Any]) -> State:
+    """The world state an observation carries (positions and gripper), unchecked: see
+    :func:`read_state` for the check against a task."""
+    held = int(obs["held"])
     pos = tuple(
         None if i == held else (float(x), float(y))
         for i, (x, y) in enumerate(np.asarray(obs["positions"]))
     )
     return State(pos, None if held < 0 else held)
+
+
+KEYS = ("positions", "held", "goals", "buffer")
+
+
+def read_state(domain: Domain, task: Task, observation: Any) -> State:
+    """The :class:`State` an observation of ``task`` shows, or one :class:`NeuroplannerError`
+    line naming the rule it breaks: the one observation check of the rearrangement world (the
+    env's ``reset(options={"state": ...})``, the planners' ``act`` and ``act_batch``).
+
+    Accepted, for the task's N cubes: a :class:`State`; the env's own observation dict as is
+    (``positions`` (N, 2) with ``(-1, -1)`` for the held cube, ``held`` the cube index or
+    ``-1``; ``goals`` and ``buffer``, if given, either ``-1`` or the task's own); the same with
+    ``None`` for the held cube's position and ``held=None``; for N <= 26 ``{"A": (3, 4),
+    "B": None, "held": "B"}``. The rules: every position a pair of finite numbers on the table
+    (no bools, no strings), no two cubes on one cell, exactly the held cube without a position.
+    """
+    n = task.n_cubes
+    if isinstance(observation, State):
+        raw_pos: Any = observation.positions
+        held: Any = observation.held
+    elif isinstance(observation, Mapping):
+        raw_pos, held = _dict_fields(domain, task, observation)
+    else:
+        raise NeuroplannerError(
+            f"an observation is a State or a dict, got {type(observation).__name__}"
+        )
+    held = _held_index(held, n)
+    positions = _positions(raw_pos, n)
+    state = State(positions, held)
+    check_state(domain, task, state)
+    return state
+
+
+def _dict_fields(domain: Domain, task: Task, d: Mapping[str, Any]) -> tuple[Any, Any]:
+    n = task.n_cubes
+    if "positions" in d:
+        unknown = set(d) - set(KEYS)
+        if unknown:
+            raise NeuroplannerError(
+                f"unknown observation keys {sorted(map(str, unknown))}: use {list(KEYS)}"
+            )
+        if "goals" in d or "buffer" in d:
+            _check_shown_task(domain, task, d)
+        return d["positions"], d.get("held")
+    from neuroplanner.world.domain import CUBE_NAMES
+
+    if n > len(CUBE_NAMES):
+        raise NeuroplannerError(f"name {n} cubes by index: {{'positions': [...], 'held': i}}")
+    names = CUBE_NAMES[:n]
+    unknown = set(d) - set(names) - {"held"}
+    if unknown:
+        raise NeuroplannerError(
+            f"unknown observation keys {sorted(map(str, unknown))}: use {list(names)} and held, "
+            f"or {list(KEYS)}"
+        )
+    missing = [c for c in names if c not in d]
+    if missing:
+        raise NeuroplannerError(f"observation lacks cube {missing[0]}")
+    held = d.get("held")
+    if held is not None and (not isinstance(held, str) or held not in names):
+        raise NeuroplannerError(f"held must be one of {list(names)} or None, got {held!r}")
+    return [d[c] for c in names], None if held is None else names.index(held)
+
+
+def _check_shown_task(domain: Domain, task: Task, d: Mapping[str, Any]) -> None:
+    """``goals`` and ``buffer`` of an env observation: all ``-1`` (after the first step) or
+    the task's own (the first observation); anything else is another task."""
+    n = task.n_cubes
+    try:
+        goals = np.asarray(d.get("goals", np.full((n, 2), HELD)), dtype=np.float64)
+        buffer = np.asarray(d.get("buffer", np.full(2, HELD)), dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise NeuroplannerError(f"observation goals and buffer must be numbers: {e}") from None
+    if goals.shape != (n, 2) or buffer.shape != (2,):
+        raise NeuroplannerError(
+            f"observation goals of shape {goals.shape} and buffer {buffer.shape}: expected "
+            f"({n}, 2) and (2,)"
+        )
+    if (goals == HELD).all() and (buffer == HELD).all():
+        return
+    want_g = np.asarray(task.goal, np.float32).astype(np.float64)
+    want_b = np.asarray(task.temp, np.float32).astype(np.float64)
+    if not (np.array_equal(goals, want_g) and np.array_equal(buffer, want_b)):
+        raise NeuroplannerError(
+            "the observation shows another task than the one given at reset(task): "
+            "reset the planner with this episode's task"
+        )
+
+
+def _held_index(held: Any, n: int) -> int | None:
+    if held is None:
+        return None
+    if isinstance(held, np.ndarray) and held.shape == () and held.dtype.kind in "iu":
+        held = held.item()
+    if isinstance(held, bool | np.bool_) or not isinstance(held, int | np.integer):
+        raise NeuroplannerError(f"held must be a cube index 0..{n - 1}, -1 or None, got {held!r}")
+    if not -1 <= held < n:
+        raise NeuroplannerError(f"held cube {held} does not exist: use 0..{n - 1}, -1 or None")
+    return None if held == NO_CUBE else int(held)
+
+
+def _positions(raw: Any, n: int) -> tuple[Pos | None, ...]:
+    """One entry per cube: ``None`` or ``(-1, -1)`` for the held cube, else the pair as is
+    (:func:`~neuroplanner.world.rearrange.check_state` then checks each on the table)."""
+    if isinstance(raw, np.ndarray):
+        if raw.dtype.kind not in "iuf" or raw.shape != (n, 2):
+            raise NeuroplannerError(
+                f"positions must be an ({n}, 2) array of numbers, got {raw.dtype} {raw.shape}"
+            )
+        return tuple(None if x == HELD and y == HELD else (x, y) for x, y in raw.tolist())
+    if isinstance(raw, str | bytes) or not isinstance(raw, Sequence):
+        raise NeuroplannerError(f"positions must be a sequence of {n} (x, y) pairs, got {raw!r}")
+    if len(raw) != n:
+        raise NeuroplannerError(f"the observation has {len(raw)} cubes, the task {n}")
+    out: list[Pos | None] = []
+    for p in raw:
+        if isinstance(p, Sequence | np.ndarray) and not isinstance(p, str | bytes) and len(p) == 2:
+            x, y = p[0], p[1]
+            if (
+                all(isinstance(v, Real) and not isinstance(v, bool | np.bool_) for v in (x, y))
+                and x == HELD
+                and y == HELD
+            ):
+                out.append(None)
+                continue
+        out.append(p)
+    return tuple(out)
 
 
 def task_of(obs: dict[str, Any]) -> Task:
@@ -328,7 +521,7 @@ def run_episode(
         _, _, term, trunc, info = env.step(act)
         ep.actions.append(act)
         ep.failed.append(bool(info["failed"]))
-        ep.disturbed.append(info["disturbed"])
+        ep.disturbed.append(None if info["disturbed"] == NO_CUBE else info["disturbed"])
         ep.inapplicable += info["inapplicable"] is not None
         if on_step is not None:
             on_step(ep)
