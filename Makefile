@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml .ci/constraints.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c .ci/constraints.txt torch==2.13.0
-	$(PY) -m pip install -q -c .ci/constraints.txt -e ".[dev,baselines,onnx,sim,planning,ray]"
+	$(PY) -m pip install -q -c .ci/constraints.txt -e ".[dev,baselines,onnx,sim,planning,ray,rl]"
 	touch $(STAMP)
 
 install: $(STAMP)

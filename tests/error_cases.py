@@ -161,6 +161,59 @@ def _act_batch_twice(t: Path) -> object:
     return planner.act_batch(np.array([OBS, OBS], dtype=np.float32))
 
 
+def _rearrange_act(obs: object, continuous: bool = False) -> Callable[[Path], object]:
+    """A rearrangement planner (grid or continuous) reset with a seeded 4-cube task, then
+    ``act(obs)``; ``obs`` may name the task's own cells as ``"s0"``.. ``"s3"``."""
+
+    def call(t: Path) -> object:
+        import numpy as np
+
+        from neuroplanner.online.rearrange import load_rearrange_planner
+        from neuroplanner.world.rearrange import random_task
+
+        planner = load_rearrange_planner("rearrange-continuous" if continuous else "rearrange")
+        task = random_task(planner.domain, 4, np.random.default_rng(0))
+        planner.reset(task)
+        return planner.act(obs)
+
+    return call
+
+
+def _rearrange_reset(task: object) -> Callable[[Path], object]:
+    def call(t: Path) -> object:
+        from neuroplanner.online.rearrange import load_rearrange_planner
+
+        return load_rearrange_planner("rearrange").reset(task)  # type: ignore[arg-type]
+
+    return call
+
+
+def _swap_env(
+    make: dict, task: tuple | None = None, pick: object = None
+) -> Callable[[Path], object]:
+    """``CubeSwap-v0`` made with ``make``, reset with ``Task(*task)``, then ``Pick(pick)``."""
+
+    def call(t: Path) -> object:
+        import gymnasium as gym
+
+        import neuroplanner
+        from neuroplanner.world.domain import Action, Primitive, Task
+
+        env = gym.make(neuroplanner.ENV_ID, **make)
+        env.reset(seed=0, options={"task": Task(*task)} if task else None)
+        return env.step(Action(Primitive.PICK, cube=pick)) if pick is not None else None  # type: ignore[arg-type]
+
+    return call
+
+
+def _swap_batch_of_two(t: Path) -> object:
+    import numpy as np
+
+    from neuroplanner.online.planner import load_planner
+
+    return load_planner("swap-memory").act_batch(np.array([OBS, OBS], dtype=np.float32))
+
+
 # --- the rows -------------------------------------------------------------------------------------
 def _restored(t: Path) -> bool:
     from neuroplanner.data.dataset import load
@@ -575,6 +628,89 @@ CASES: list[Case] = [
         "`train --task rearrange --steps 0` (would save untrained weights)",
         ("train", "--task", "rearrange", "--out", "rr", "--steps", "0"),
         match="--steps must be at least 1",
+    ),
+    # issue 22, rows 1, 2, 14, 15: one observation check per world, at the planners' and envs' door
+    Case(
+        "ER1",
+        "22",
+        "rearrangement planner: two cubes on one cell",
+        api=_rearrange_act({"positions": [(0, 0), (0, 0), (2, 2), (3, 3)], "held": None}),
+        rc="raises",
+        match="collides with another cube",
+    ),
+    Case(
+        "ER2",
+        "22",
+        "rearrangement planner: a NaN position",
+        api=_rearrange_act({"positions": [(math.nan, 1), (1, 1), (2, 2), (3, 3)], "held": None}),
+        rc="raises",
+        match="must be finite",
+    ),
+    Case(
+        "ER3",
+        "22",
+        "rearrangement planner: `held=7` of 4 cubes",
+        api=_rearrange_act({"positions": [(0, 0), None, (2, 2), (3, 3)], "held": 7}),
+        rc="raises",
+        match="held cube 7 does not exist",
+    ),
+    Case(
+        "ER4",
+        "22",
+        'rearrangement planner: `reset("string")`',
+        api=_rearrange_reset("string"),
+        rc="raises",
+        match="a task is a neuroplanner Task",
+    ),
+    Case(
+        "ER5",
+        "22",
+        "continuous planner: a cube at (5, 5)",
+        api=_rearrange_act(
+            {"positions": [(5.0, 5.0), (0.1, 0.1), (0.5, 0.5), (0.9, 0.9)], "held": None}, True
+        ),
+        rc="raises",
+        match="is not on the table",
+    ),
+    Case(
+        "ER6",
+        "22",
+        "`CubeSwap-v0` reset with two starts on one cell",
+        api=_swap_env({}, task=(((1, 1), (1, 1)), ((1, 1), (1, 1)), (2, 2))),
+        rc="raises",
+        match="two cubes share the start position",
+    ),
+    Case(
+        "ER7",
+        "22",
+        "`gym.make(ENV_ID, grid=10.5)`",
+        api=_swap_env({"grid": 10.5}),
+        rc="raises",
+        match="grid size must be an integer",
+    ),
+    Case(
+        "ER8",
+        "22",
+        "`CubeSwap-v0` step `Action(PICK, cube=0.5)`",
+        api=_swap_env({}, pick=0.5),
+        rc="raises",
+        match="Pick takes a cube index",
+    ),
+    Case(
+        "ER9",
+        "22",
+        "swap planner: bools as numbers",
+        api=_act([True, False, 5, 6, 0, 1, 1]),
+        rc="raises",
+        match="True/False are not numbers",
+    ),
+    Case(
+        "ER10",
+        "22",
+        "swap planner: `act_batch` of 2 rows on a planner of batch 1",
+        api=_swap_batch_of_two,
+        rc="raises",
+        match="for a planner of batch 1",
     ),
 ]
 

@@ -108,6 +108,23 @@ def check_task(domain: Domain, task: Task, n_cubes: int | None = None) -> None:
     mutually clear, goals mutually clear, the buffer free at start and at goal."""
     if not isinstance(task, Task):
         raise NeuroplannerError(f"a task is a neuroplanner Task, got {type(task).__name__}")
+    try:
+        key: tuple[Domain, Task] | None = (domain, task)
+        if key in _TASKS_OK and n_cubes in (None, task.n_cubes):
+            return  # checked before: a batched harness asks about the same tasks every step
+    except TypeError:  # a field that is not hashable (a list): check it every time
+        key = None
+    _check_task(domain, task, n_cubes)
+    if key is not None:
+        if len(_TASKS_OK) >= 100_000:
+            _TASKS_OK.clear()
+        _TASKS_OK.add(key)
+
+
+_TASKS_OK: set[tuple[Domain, Task]] = set()
+
+
+def _check_task(domain: Domain, task: Task, n_cubes: int | None) -> None:
     if not isinstance(task.start, tuple | list) or not isinstance(task.goal, tuple | list):
         raise NeuroplannerError("a task's start and goal are sequences of (x, y) positions")
     n = len(task.start)
@@ -149,15 +166,44 @@ def position(domain: Domain, p: object, what: str) -> Pos:
         raise NeuroplannerError(f"{what} must be finite, got {p!r}")
     if not domain.in_bounds((x, y)):
         g = domain.grid
-        table = "the table [0, 1]^2" if domain.continuous else f"a cell of the {g}x{g} grid"
+        table = "on the table [0, 1]^2" if domain.continuous else f"a cell of the {g}x{g} grid"
         raise NeuroplannerError(f"{what} {p!r} is not {table}")
     return (x, y)
+
+
+def _plain_grid_ok(g: int, n: int, positions: object, held: object) -> bool:
+    """A fast yes for :func:`check_state` on the grid (False: ask the full check, which names
+    the rule): ``n`` tuples of two int or float cells, distinct, ``None`` only for ``held``."""
+    if type(positions) is not tuple or len(positions) != n:
+        return False
+    if held is not None and (type(held) is not int or not 0 <= held < n):
+        return False
+    axis = _AXES.get(g) or _AXES.setdefault(g, frozenset(range(g)))
+    seen = set()
+    for i, p in enumerate(positions):
+        if p is None:
+            if i != held:
+                return False
+            continue
+        if i == held or type(p) is not tuple or len(p) != 2:
+            return False
+        x, y = p
+        if type(x) not in _PLAIN or type(y) not in _PLAIN or x not in axis or y not in axis:
+            return False
+        seen.add((x, y))
+    return len(seen) == n - (held is not None)
+
+
+_PLAIN = (float, int)
+_AXES: dict[int, frozenset[int]] = {}
 
 
 def check_state(domain: Domain, task: Task, state: State) -> None:
     """Raise :class:`NeuroplannerError` unless ``state`` is a legal state of ``task``: one
     position per cube, on the table and mutually clear, ``None`` exactly for the held cube."""
     n = task.n_cubes
+    if not domain.continuous and _plain_grid_ok(domain.grid, n, state.positions, state.held):
+        return  # the common case, in a few comparisons per cube (a batched harness's hot path)
     if not isinstance(state.positions, tuple | list):
         raise NeuroplannerError("a state's positions are a sequence of (x, y) or None")
     if len(state.positions) != n:

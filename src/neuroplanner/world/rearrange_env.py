@@ -310,10 +310,10 @@ def read_state(domain: Domain, task: Task, observation: Any) -> State:
     (no bools, no strings), no two cubes on one cell, exactly the held cube without a position.
     """
     n = task.n_cubes
-    if isinstance(observation, State):
-        raw_pos: Any = observation.positions
-        held: Any = observation.held
-    elif isinstance(observation, Mapping):
+    if isinstance(observation, State):  # already the world's form: the rules alone
+        check_state(domain, task, observation)
+        return observation
+    if isinstance(observation, Mapping):
         raw_pos, held = _dict_fields(domain, task, observation)
     else:
         raise NeuroplannerError(
