@@ -12,6 +12,8 @@ probability (default 0.2), ``--shaping`` the potential (``cost``, ``goals`` or `
 Run:  nice -n 10 python bench/bench_rl.py --world swap --steps 1000000 --out out/rl-swap.json
 Target (issue 21): >= 95 % success on the swap at p 0.2 within 10^6 environment steps.
 Needs the ``rl`` extra (stable-baselines3). Writes one JSON: config, curve, machine, load.
+``--vec-check 10000 --out X.json`` instead runs 10,000 random steps of ``gymnasium.make_vec``
+(sync and async, 4 sub-envs) on every env and kwargs combination ``docs/rl.md`` shows.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
@@ -41,6 +44,7 @@ WORLDS: dict[str, tuple[str, dict[str, Any]]] = {
     "rearrange4": (REARRANGE, {"cubes": 4}),
 }
 TEST_SEED = 1_000_000
+NET = {"net_arch": [256, 256]}  # SB3's default 64 x 64 is narrow for 100 place cells
 
 
 def _cpu_s() -> float:
@@ -61,11 +65,13 @@ def _cpu_model() -> str:
 def success(model: PPO, make: Any, episodes: int) -> float:
     """The greedy policy's success rate on ``episodes`` test episodes."""
     env, solved = make(), 0
+    masked = type(model).__name__ == "MaskablePPO"
     for e in range(episodes):
         obs, info = env.reset(seed=TEST_SEED + e)
         done = False
         while not done:
-            action, _ = model.predict(obs, deterministic=True)
+            kw = {"action_masks": env.get_wrapper_attr("action_masks")()} if masked else {}
+            action, _ = model.predict(obs, deterministic=True, **kw)
             obs, _, term, trunc, info = env.step(action)
             done = term or trunc
         solved += bool(info["is_success"])
@@ -99,18 +105,108 @@ class Curve(BaseCallback):
         print(point, flush=True)
 
 
+VEC_CASES: list[tuple[str, dict[str, Any], bool]] = [  # (env id, kwargs, rl_ready)
+    (neuroplanner.ENV_ID, {"p": 0.45}, False),
+    (neuroplanner.ENV_ID, {"p": 0.2, "continuous": True}, False),
+    (neuroplanner.ENV_ID, {"p": 0.2, "max_steps": 60}, True),
+    (REARRANGE, {"cubes": 4, "q": 0.05}, False),
+    (REARRANGE, {"cubes": 8, "grid": 16, "p": 0.45, "q": 0.05}, False),
+    (REARRANGE, {"cubes": 4, "p": 0.2, "q": 0.05, "continuous": True}, False),
+    (REARRANGE, {"cubes": 4, "p": 0.2, "q": 0.05}, True),
+]
+
+
+def vec_check(steps: int) -> list[dict[str, Any]]:
+    """``steps`` random steps of 4 sub-envs through ``gymnasium.make_vec`` in both modes, for
+    every case of :data:`VEC_CASES`; each row says whether it ran and ``close()`` returned."""
+    out = []
+    for env_id, kwargs, ready in VEC_CASES:
+        for mode in ("sync", "async"):
+            t0 = time.time()
+            wrappers = [rl_ready] if ready else None
+            envs = gym.make_vec(
+                env_id, num_envs=4, vectorization_mode=mode, wrappers=wrappers, **kwargs
+            )
+            envs.reset(seed=0)
+            envs.action_space.seed(0)
+            for _ in range(steps):
+                envs.step(envs.action_space.sample())
+            envs.close()
+            row = {"env": env_id, "kwargs": kwargs, "rl_ready": ready, "mode": mode}
+            row |= {"steps": steps, "closed": True, "wall_s": round(time.time() - t0, 1)}
+            print(row, flush=True)
+            out.append(row)
+    return out
+
+
+def imitation(model: PPO, make: Any, steps: int, epochs: int, seed: int) -> dict[str, Any]:
+    """Behaviour cloning into the same SB3 policy: ``steps`` environment steps of the optimal
+    expert (its actions, with failures, so recovery states are seen), then ``epochs`` of
+    cross-entropy on them. The imitation side of the research question, on the same net."""
+    from neuroplanner.world.rearrange import expert_action
+
+    env = make()
+    inner = env.unwrapped
+    index = env.get_wrapper_attr("index")
+    obs_l, act_l = [], []
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        a = index(expert_action(inner.domain, inner.task, inner.state))
+        obs_l.append(obs)
+        act_l.append(a)
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            obs, _ = env.reset()
+    x = torch.as_tensor(np.stack(obs_l))
+    y = torch.as_tensor(np.array(act_l))
+    policy = model.policy
+    opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        for idx in torch.randperm(len(x), generator=g).split(256):
+            _, logp, _ = policy.evaluate_actions(x[idx], y[idx])
+            loss = -logp.mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    return {"expert_steps": steps, "epochs": epochs, "final_loss": round(loss.item(), 4)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--vec-check",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="only run make_vec (sync and async) for STEPS random steps on every documented case",
+    )
     ap.add_argument("--world", choices=list(WORLDS), default="swap")
     ap.add_argument("--steps", type=int, default=200_000, help="environment steps in all")
     ap.add_argument("--eval-every", type=int, default=20_000)
     ap.add_argument("--episodes", type=int, default=100, help="test episodes per point")
     ap.add_argument("--p", type=float, default=0.2, help="failure probability")
     ap.add_argument("--shaping", choices=["cost", "goals", "none"], default="cost")
+    ap.add_argument(
+        "--algo",
+        choices=["ppo", "maskable"],
+        default="ppo",
+        help="SB3 PPO, or sb3-contrib's MaskablePPO (reads the wrappers' action mask)",
+    )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--imitation",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="instead of PPO: clone the expert from STEPS env steps into the same policy",
+    )
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     torch.set_num_threads(1)
+    if a.vec_check:
+        write_json(a.out, {"vec_check": vec_check(a.vec_check), "cpu": _cpu_model()})
+        return
     env_id, kwargs = WORLDS[a.world]
     kwargs = {**kwargs, "p": a.p}
     shaping = None if a.shaping == "none" else a.shaping
@@ -121,11 +217,25 @@ def main() -> None:
 
     load0, t0 = os.getloadavg(), time.time()
     venv = make_vec_env(make, n_envs=8, seed=a.seed)
-    model = PPO("MlpPolicy", venv, seed=a.seed, n_steps=256, gamma=gamma, verbose=0)
+    algo: Any = PPO
+    if a.algo == "maskable":
+        from sb3_contrib import MaskablePPO
+
+        algo = MaskablePPO
+    model = algo(
+        "MlpPolicy", venv, seed=a.seed, n_steps=256, gamma=gamma, policy_kwargs=NET, verbose=0
+    )
     curve = Curve(make, a.eval_every, a.episodes, t0)
-    model.learn(a.steps, callback=curve)
-    if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
-        curve.record()
+    if a.imitation:
+        point = imitation(model, make, a.imitation, 20, a.seed)
+        point |= {"steps": a.imitation, "success": success(model, make, a.episodes)}
+        point |= {"wall_s": round(time.time() - t0, 1), "cpu_s": round(_cpu_s(), 1)}
+        print(point, flush=True)
+        curve.points.append(point)
+    else:
+        model.learn(a.steps, callback=curve)
+        if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
+            curve.record()
     write_json(
         a.out,
         {
@@ -133,9 +243,10 @@ def main() -> None:
             "env": env_id,
             "kwargs": kwargs,
             "shaping": a.shaping,
+            "method": "imitation" if a.imitation else a.algo,
             "gamma": gamma,
             "seed": a.seed,
-            "algorithm": "stable-baselines3 PPO MlpPolicy, n_envs 8, n_steps 256, defaults else",
+            "algorithm": "MlpPolicy 256x256, n_envs 8, n_steps 256, else SB3 defaults",
             "test_episodes": a.episodes,
             "test_seeds_from": TEST_SEED,
             "curve": curve.points,

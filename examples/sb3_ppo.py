@@ -24,7 +24,8 @@ def make() -> gym.Env:  # failures with probability 0.2; at most 60 primitives p
     return rl_ready(gym.make(neuroplanner.ENV_ID, p=0.2, max_steps=60), shaping="cost")
 
 
-model = PPO("MlpPolicy", make_vec_env(make, n_envs=8, seed=0), seed=0, n_steps=256)
+venv = make_vec_env(make, n_envs=8, seed=0)
+model = PPO("MlpPolicy", venv, seed=0, n_steps=256, policy_kwargs={"net_arch": [256, 256]})
 model.learn(STEPS)
 
 env, solved = make(), 0

@@ -61,7 +61,7 @@ def test_the_task_is_in_every_observation() -> None:
     first = obs.copy()
     inner = env.unwrapped
     g2 = 100
-    task_part = slice(2 * 2 * g2 // 2 + 3, None)  # goals and temp, after positions and held
+    task_part = slice(2 * g2 + 3, 5 * g2 + 3)  # goals and temp, after positions and held
     for _ in range(6):
         obs, *_ = env.step(env.get_wrapper_attr("index")(inner_expert(inner)))
         assert np.array_equal(obs[task_part], first[task_part])
@@ -130,7 +130,7 @@ def test_make_vec_steps_and_closes(mode: str) -> None:
         SWAP, num_envs=2, vectorization_mode=mode, p=0.2, max_steps=30, wrappers=[rl_ready]
     )
     obs, info = flat.reset(seed=0)
-    assert obs.shape == (2, 503) and info["action_mask"].shape == (2, 103)
+    assert obs.shape == (2, 703) and info["action_mask"].shape == (2, 103)
     for _ in range(50):
         flat.step(np.array([0, 1]))
     flat.close()
@@ -141,3 +141,15 @@ def test_registrations_carry_the_step_budget() -> None:
     env = rl_ready(gym.make(REARRANGE, cubes=6))
     assert env.spec is not None and env.spec.max_episode_steps == 20 * 6 + 100
     assert Primitive.DONE == 2
+
+
+def test_sb3_ppo_and_maskable_ppo_take_the_wrapped_env() -> None:
+    sb3 = pytest.importorskip("stable_baselines3")
+    contrib = pytest.importorskip("sb3_contrib")
+    env = rl_ready(gym.make(SWAP, p=0.2, max_steps=20), shaping="cost")
+    sb3.PPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1, seed=0).learn(64)
+    model = contrib.MaskablePPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1, seed=0)
+    model.learn(64)
+    obs, info = env.reset(seed=0)
+    a, _ = model.predict(obs, action_masks=info["action_mask"], deterministic=True)
+    assert info["action_mask"][int(a)]  # a masked policy picks an applicable action

@@ -14,7 +14,8 @@ Three small wrappers, composable and each optional, give what they take::
 - :class:`TaskObservation`: a flat ``Box`` in [0, 1] that carries the task at every step, so a
   memoryless policy can solve it: per cube a one-hot plane of its cell (zeros while held), a
   one-hot of the held cube (slot N = hand empty), per cube a plane of its goal, a plane of the
-  buffer (the swap's temporary cell).
+  buffer (the swap's temporary cell), then the occupied cells and the held cube's goal (both
+  read off the rest: nothing a planner computes).
 - :class:`PotentialShaping`: adds ``F = gamma * phi(s') - phi(s)`` to the reward, with
   ``phi(terminal) = 0``, which keeps the optimal policy (Ng, Harada and Russell, 1999). Two
   potentials: ``"goals"`` (the share of cubes on their goal) and ``"cost"`` (minus the optimal
@@ -134,8 +135,7 @@ class TaskObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.ObservationWrapper.__init__(self, env)
         self.domain, self.n_cubes = _world(env)
-        g2, n = self.domain.grid**2, self.n_cubes
-        self.size = 2 * n * g2 + (n + 1) + g2
+        self.size = n_planes(self.n_cubes, self.domain.grid)
         self.observation_space = spaces.Box(0.0, 1.0, (self.size,), np.float32)
 
     def observation(self, observation: Any) -> np.ndarray:
@@ -143,20 +143,33 @@ class TaskObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         return planes(self.domain, task, state)
 
 
+def n_planes(n_cubes: int, grid: int) -> int:
+    """The length of :func:`planes`: ``2 N + 3`` planes of ``G * G`` cells, ``N + 1`` held."""
+    return (2 * n_cubes + 3) * grid * grid + n_cubes + 1
+
+
 def planes(domain: Domain, task: Task, state: State) -> np.ndarray:
-    """The :class:`TaskObservation` vector of ``state`` in ``task`` (float32)."""
+    """The :class:`TaskObservation` vector of ``state`` in ``task`` (float32): per cube a
+    plane of its cell (zeros while held), the held cube one-hot (slot N: hand empty), per cube
+    a plane of its goal, the buffer's plane; then two planes read off those, so that a small
+    network need not learn to compute them: every occupied cell, and the held cube's goal."""
     g, n = domain.grid, task.n_cubes
     g2 = g * g
-    out = np.zeros(2 * n * g2 + (n + 1) + g2, dtype=np.float32)
+    out = np.zeros(n_planes(n, g), dtype=np.float32)
+    held = n * g2
+    goals = held + n + 1
+    occupied = goals + (n + 1) * g2
     for i, p in enumerate(state.positions):
         if p is not None:
-            out[i * g2 + int(p[0]) * g + int(p[1])] = 1.0
-    held = n * g2
+            c = int(p[0]) * g + int(p[1])
+            out[i * g2 + c] = out[occupied + c] = 1.0
     out[held + (n if state.held is None else state.held)] = 1.0
-    goals = held + n + 1
     for i, q in enumerate(task.goal):
         out[goals + i * g2 + int(q[0]) * g + int(q[1])] = 1.0
     out[goals + n * g2 + int(task.temp[0]) * g + int(task.temp[1])] = 1.0
+    if state.held is not None:
+        q = task.goal[state.held]
+        out[occupied + g2 + int(q[0]) * g + int(q[1])] = 1.0
     return out
 
 
