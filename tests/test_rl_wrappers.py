@@ -86,13 +86,17 @@ def test_shaping_telescopes_and_rewards_the_expert() -> None:
             env_total += info["reward_env"]
             if term or trunc:
                 break
-        assert env_total == 1.0 and abs(total - (env_total - phi0)) < 1e-9
+        phi_end = 1.0 if kind == "goals" else 0.0  # both potentials are largest when solved
+        assert env_total == 1.0 and abs(total - (env_total + phi_end - phi0)) < 1e-9
     env = PotentialShaping(FlatActions(gym.make(SWAP, p=0.0)), "cost", gamma=0.99)
     env.reset(seed=2)
     inner = env.unwrapped
     before = optimal_cost(inner.domain, inner.task, inner.state)
     _, r, *_ = env.step(env.get_wrapper_attr("index")(inner_expert(inner)))
     assert before == 6 and float(r) > 0  # one optimal step closer to the goal
+    env.reset(seed=2)
+    _, r, term, *_ = env.step(env.get_wrapper_attr("n_actions") - 1)  # Done on the start table
+    assert term and -0.1 < float(r) < 0.1  # quitting pays (almost) nothing
     with pytest.raises(NeuroplannerError, match="potential"):
         PotentialShaping(FlatActions(gym.make(SWAP)), "distance")
     with pytest.raises(NeuroplannerError, match="grid"):

@@ -16,10 +16,14 @@ Three small wrappers, composable and each optional, give what they take::
   one-hot of the held cube (slot N = hand empty), per cube a plane of its goal, a plane of the
   buffer (the swap's temporary cell), then the occupied cells and the held cube's goal (both
   read off the rest: nothing a planner computes).
-- :class:`PotentialShaping`: adds ``F = gamma * phi(s') - phi(s)`` to the reward, with
-  ``phi(terminal) = 0``, which keeps the optimal policy (Ng, Harada and Russell, 1999). Two
-  potentials: ``"goals"`` (the share of cubes on their goal) and ``"cost"`` (minus the optimal
-  expert's primitives to go, divided by ``2 N + 2``). Pass the learner's own ``gamma``.
+- :class:`PotentialShaping`: adds ``F = gamma * phi(s') - phi(s)`` to the reward (Ng, Harada
+  and Russell, 1999). Two potentials: ``"cost"`` (minus the optimal expert's primitives to go,
+  divided by ``2 N + 2``) and ``"goals"`` (the share of cubes on their goal). ``phi`` is taken
+  of the state an episode ends in, not set to 0 there: the shaped return is then the world's
+  return plus ``gamma^T phi(s_T) - phi(s_0)``, and both potentials are largest exactly on a
+  solved table, so a policy that always ends solved (the optimal one: ``Done`` is the agent's
+  own choice) stays optimal. With ``phi(terminal) = 0`` instead, ``Done`` at the start would
+  pay ``-phi(s_0) = +1`` under ``"cost"``: PPO learns to quit. Pass the learner's ``gamma``.
 
 Both grid worlds already give ``info["is_success"]`` (a bool at every step, True on ``Done`` in
 a solved state), which SB3's ``Monitor`` logs as the success rate.
@@ -185,8 +189,8 @@ def potential(domain: Domain, task: Task, state: State, kind: str) -> float:
 
 
 class PotentialShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Reward plus ``gamma * phi(s') - phi(s)``, ``phi`` 0 at a terminal state; the world's own
-    reward stays in ``info["reward_env"]``. Shaping of this form keeps the optimal policy."""
+    """Reward plus ``gamma * phi(s') - phi(s)`` (``phi`` of every state, the last included: see
+    the module); the world's own reward stays in ``info["reward_env"]``."""
 
     def __init__(self, env: gym.Env, potential: str = "cost", gamma: float = 0.99) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, potential=potential, gamma=gamma)
@@ -210,7 +214,7 @@ class PotentialShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, r, term, trunc, info = self.env.step(action)
-        phi = 0.0 if term else self._potential()
+        phi = self._potential()  # of the state the step ends in, terminal or not (see above)
         shaped = float(r) + self.gamma * phi - self._phi
         self._phi = phi
         return obs, shaped, term, trunc, {**info, "reward_env": float(r)}
