@@ -321,7 +321,7 @@ def main() -> None:
             "policy": a.policy,
             "gamma": gamma,
             "seed": a.seed,
-            "algorithm": "MlpPolicy 256x256, n_envs 8, n_steps 256, else SB3 defaults",
+            "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, else SB3 defaults",
             "test_episodes": a.episodes,
             "test_seeds_from": TEST_SEED,
             "curve": curve.points,
