@@ -8,7 +8,7 @@ failures (p = 0.2), so they are the states a replanner really meets.
 
 Run: python bench/bench_replan_rearrange.py [--out DIR]  ->  DIR/replan_rearrange.json, .png
 From Python: ``measure(...)`` returns the rows; ``plot(rows, path, extra=...)`` draws them
-(REVAL adds the learned planner's latency as ``extra``).
+(bench_rearrange.py adds the learned planner's latency as ``extra``).
 """
 
 from __future__ import annotations
@@ -26,9 +26,10 @@ import numpy as np
 
 from neuroplanner.baselines.rearrange_replan import RearrangeReplanner
 from neuroplanner.io import atomic_path
+from neuroplanner.online.loop import run_episode
 from neuroplanner.world.domain import Domain, State, Task
 from neuroplanner.world.rearrange import random_task
-from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 NS = (2, 4, 8, 16, 32)
 PLANNERS = ("pyperplan", "fd")

@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING, Any
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import check_out_file
+from neuroplanner.online.policy import interventions
 from neuroplanner.world.domain import FailureModel, parse_script
 
 if TYPE_CHECKING:
-    from neuroplanner.evaluation.policies import Policy
-    from neuroplanner.evaluation.rearrange_run import RearrangeReport
+    from neuroplanner.evaluation.policies import SwapPolicy
     from neuroplanner.evaluation.rollout import EpisodeRecord
     from neuroplanner.world.encoding import Encoding
 
@@ -31,7 +31,9 @@ SWEEP_BUDGETS = (30, 100)
 
 @dataclass(frozen=True)
 class RolloutConfig:
-    """Which closed-loop rollouts to run; every field is a ``neuroplanner rollout`` flag."""
+    """The swap world's closed-loop rollouts (the abstract grid or a Panda swap world); every
+    field is a ``neuroplanner rollout`` flag (the other worlds' configs:
+    :mod:`neuroplanner.evaluation.worlds`)."""
 
     episodes: int = 1000
     """episodes per condition"""
@@ -58,16 +60,6 @@ class RolloutConfig:
     world: str = "grid"
     """grid (the abstract table) or panda, panda-obstacles, ... (a simulated Franka Panda;
     needs pybullet: pip install 'neuroplanner[sim]'), see evaluation/panda.py"""
-    cubes: int | None = None
-    """rearrangement: N cubes (a rearrangement model such as models/rearrange, or 'expert';
-    a model's default is 4)"""
-    grid: int = 10
-    """rearrangement: the G x G grid"""
-    disturb: float = 0.0
-    """rearrangement: probability q per step that a cube on the table is moved elsewhere"""
-    sweep_cubes: bool = False
-    """rearrangement: success at --p/--disturb for N = 2 .. 128 and batch-1 latency against N,
-    as the PNG --plot"""
 
     def validate(self) -> None:
         if self.episodes < 1 or self.budget < 1:
@@ -150,15 +142,15 @@ def conditions(cfg: RolloutConfig) -> list[Condition]:
     return [Condition(name, cfg.p, FailureModel(cfg.p, script=script))]
 
 
-def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[Policy, int]], Encoding]:
+def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[SwapPolicy, int]], Encoding]:
     """The planner of ``run`` (or, for ``run == "expert"``, the expert alone) and the baselines,
     each with its number of episodes; and the encoding they share."""
-    from neuroplanner.evaluation.policies import BatchPolicy, NetworkPolicy, expert_policy
+    from neuroplanner.evaluation.policies import NetworkPolicy, PerRow, expert_policy
     from neuroplanner.online.planner import load_planner
     from neuroplanner.world.domain import Domain
     from neuroplanner.world.encoding import Encoding
 
-    out: list[tuple[Policy, int]] = []
+    out: list[tuple[SwapPolicy, int]] = []
     if run == "expert":
         enc = Encoding(Domain())
     else:
@@ -173,7 +165,7 @@ def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[Policy, int]], En
         from neuroplanner.baselines.replan import ReplanPolicy
 
         rp = ReplanPolicy(enc.domain)
-        out.append((BatchPolicy(rp.name, rp.decide, rp.reset, enc), cfg.baseline_episodes))
+        out.append((PerRow(rp.name, rp.decide, rp.reset, enc), cfg.baseline_episodes))
     return out, enc
 
 
@@ -186,8 +178,8 @@ def closed_loop(
     progress: bool = False,
 ) -> ClosedLoopReport:
     """Run every condition of ``cfg`` for every policy (see the module docstring). The swap
-    task only: ``neuroplanner rollout`` calls :func:`rollout_report`, which sends a
-    rearrangement run to :mod:`neuroplanner.evaluation.rearrange_run`.
+    task only (:func:`neuroplanner.evaluation.worlds.rollout` sends every other world to its
+    own runner).
 
     ``gif``: episode 0 of the first policy and condition as an animated GIF; ``plot`` (with a
     sweep): success against p.
@@ -202,7 +194,7 @@ def closed_loop(
         if run == "expert":
             raise NeuroplannerError("--stress suite scores a trained planner, not the expert")
         return ClosedLoopReport(suite=stress_suite(run, episodes=cfg.episodes))
-    from neuroplanner.evaluation.panda import world_factory
+    from neuroplanner.evaluation.panda_worlds import world_factory
 
     make_env = world_factory(cfg.world)
     conds = conditions(cfg)
@@ -221,7 +213,7 @@ def closed_loop(
                 progress=progress,
                 make_env=make_env,
             )
-            s = summarize_rollouts(recs, pol.interventions, report.budgets, cfg.traces)
+            s = summarize_rollouts(recs, interventions(pol), report.budgets, cfg.traces)
             name = cond.name if cfg.world == "grid" else f"{cond.name} {cfg.world}"
             report.rows.append({"planner": pol.name, "condition": name, "p": cond.p, **s})
             if gif is not None and ci == 0 and pi == 0 and make_env is not None:
@@ -240,25 +232,6 @@ def closed_loop(
         success_vs_p(report.rows, plot)
         report.written.append(f"wrote {plot}")
     return report
-
-
-def rollout_report(
-    run: str,
-    cfg: RolloutConfig,
-    *,
-    gif: Path | None = None,
-    plot: Path | None = None,
-    progress: bool = False,
-) -> ClosedLoopReport | RearrangeReport:
-    """``neuroplanner rollout``: a rearrangement model (or ``expert`` with ``--cubes`` or
-    ``--sweep-cubes``) through :func:`~neuroplanner.evaluation.rearrange_run.
-    rearrange_closed_loop`, anything else through :func:`closed_loop`."""
-    from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop, wants_rearrange
-
-    cfg.validate()
-    if wants_rearrange(run, cfg):
-        return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
-    return closed_loop(run, cfg, gif=gif, plot=plot, progress=progress)
 
 
 def format_table(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> str:

@@ -12,7 +12,6 @@ from neuroplanner.world.observation import (
     checked_row,
     dict_row,
     row_problem,
-    shows_temp,
     to_row,
     vector_row,
 )
@@ -27,7 +26,6 @@ __all__ = [
     "checked_row",
     "dict_row",
     "row_problem",
-    "shows_temp",
     "to_row",
     "vector_row",
 ]

@@ -1,8 +1,8 @@
-"""The optimal expert's closed-loop success and steps over the issue's sizes (scalar loop).
+"""The optimal expert's closed-loop success and steps over the target sizes (scalar loop).
 
 A sanity reference for the evaluation harness: the expert must finish every episode within the
 step budget 20 N + 100 at p = 0.45 and q = 0.05, on the grid and in the continuous domain.
-Run: python bench/expert_rearrange.py [--episodes 100]
+Run: python bench/studies/expert_rearrange.py [--episodes 100]
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv, run_episode
+from neuroplanner.online.loop import run_episode
+from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 GRID = ((2, 10), (4, 10), (8, 10), (16, 10), (32, 16), (64, 16), (64, 32), (128, 32))
 CONTINUOUS = ((2, 10), (8, 10), (16, 10))
