@@ -23,7 +23,9 @@ def test_reproduce_dispatches_the_ipc_table(tmp_path: Path, monkeypatch) -> None
     from neuroplanner.experiments import ipc2023, registry
 
     seen = []
-    monkeypatch.setattr(ipc2023, "run_table", lambda cfg, out, log: seen.append(out) or {"summary": {}})
+    monkeypatch.setattr(
+        ipc2023, "run_table", lambda cfg, out, log: seen.append(out) or {"summary": {}}
+    )
     monkeypatch.setattr(ipc2023, "markdown", lambda res: "table")
     monkeypatch.setattr(ipc2023, "write_text", lambda path, text: None)
     assert registry.reproduce(["ipc2023-blocksworld"], tmp_path) == "table"

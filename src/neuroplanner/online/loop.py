@@ -63,7 +63,8 @@ def run_episode(
         _, _, term, trunc, info = env.step(act)
         ep.actions.append(act)
         ep.failed.append(bool(info["failed"]))
-        ep.disturbed.append(info["disturbed"])
+        moved = info["disturbed"]  # the moved cube; -1 (Rearrange-v0) or None when none
+        ep.disturbed.append(None if moved is None or moved < 0 else moved)
         ep.inapplicable += info["inapplicable"] is not None
         if on_step is not None:
             on_step(ep)

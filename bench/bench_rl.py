@@ -1,0 +1,338 @@
+"""The RL benchmark: Stable-Baselines3 PPO with the shipped wrappers, success against steps.
+
+One run trains PPO (``MlpPolicy``, 8 environments in one process) on one world through
+:func:`neuroplanner.world.wrappers.rl_ready` and, every ``--eval-every`` environment steps,
+plays ``--episodes`` test episodes greedily (seeds from 1,000,000 on, disjoint from training's)
+and records the success rate, the environment steps and the wall and CPU seconds so far.
+
+Worlds: ``swap`` (CubeSwap-v0, G 10, at most 60 primitives per episode), ``rearrange2`` and
+``rearrange4`` (Rearrange-v0, N 2 or 4, G 10, budget 20 N + 100). ``--p`` sets the failure
+probability (default 0.2), ``--shaping`` the potential (``cost``, ``goals`` or ``none``).
+
+Run:  nice -n 10 python bench/bench_rl.py --world swap --steps 1000000 --out out/rl-swap.json
+Target (issue 21): >= 95 % success on the swap at p 0.2 within 10^6 environment steps.
+Needs the ``rl`` extra (stable-baselines3). Writes one JSON: config, curve, machine, load.
+``--vec-check 10000 --out X.json`` instead runs 10,000 random steps of ``gymnasium.make_vec``
+(sync and async, 4 sub-envs) on every env and kwargs combination ``docs/rl.md`` shows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+
+import neuroplanner
+from neuroplanner.io import write_json
+from neuroplanner.world.rearrange_env import ENV_ID as REARRANGE
+from neuroplanner.world.wrappers import rl_ready
+
+WORLDS: dict[str, tuple[str, dict[str, Any]]] = {
+    "swap": (neuroplanner.ENV_ID, {"max_steps": 60}),
+    "rearrange2": (REARRANGE, {"cubes": 2}),
+    "rearrange4": (REARRANGE, {"cubes": 4}),
+}
+TEST_SEED = 1_000_000
+NET = {"net_arch": [256, 256]}  # SB3's default 64 x 64 is narrow for 100 place cells
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+class CellNet(torch.nn.Module):
+    """An object-centric actor-critic head over :func:`~neuroplanner.world.wrappers.planes`:
+    one small network shared by every cell (so what is learnt at one cell holds at all), a
+    Pick logit per cube from the embeddings of its cell and its goal cell, one per cell for
+    Place, ``Done`` and the value from the pooled cells. Logits in ``FlatActions`` order."""
+
+    def __init__(self, n: int, g: int, width: int = 64) -> None:
+        super().__init__()
+        self.n, self.g2 = n, g * g
+        self.latent_dim_pi, self.latent_dim_vf = n + g * g + 1, width
+        c = 2 * n + 3 + n + 1  # per cell: the 2N + 3 planes, and the held one-hot everywhere
+        relu = torch.nn.ReLU
+        self.cell = torch.nn.Sequential(
+            torch.nn.Linear(c, width), relu(), torch.nn.Linear(width, width), relu()
+        )
+        self.place = torch.nn.Linear(width, 1)
+        self.pick = torch.nn.Sequential(
+            torch.nn.Linear(3 * width, width), relu(), torch.nn.Linear(width, 1)
+        )
+        self.done = torch.nn.Linear(2 * width, 1)
+        self.value = torch.nn.Sequential(torch.nn.Linear(2 * width, width), relu())
+
+    def _cells(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        n, g2 = self.n, self.g2
+        b = x.shape[0]
+        pos = x[:, : n * g2].reshape(b, n, g2)
+        held = x[:, n * g2 : n * g2 + n + 1]
+        rest = x[:, n * g2 + n + 1 :].reshape(b, n + 3, g2)  # goals, buffer, occupied, held goal
+        planes = torch.cat([pos, rest], 1).transpose(1, 2)  # (B, G2, 2N + 3)
+        feat = torch.cat([planes, held[:, None].expand(b, g2, n + 1)], -1)
+        h = self.cell(feat)  # (B, G2, W)
+        pooled = torch.cat([h.mean(1), h.max(1).values], -1)  # (B, 2W)
+        return h, pooled, pos, rest[:, :n]
+
+    def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
+        h, pooled, pos, goal = self._cells(x)
+        at = pos @ h  # (B, N, W): the embedding of each cube's cell (zeros while held)
+        to = goal @ h  # (B, N, W): of its goal cell
+        mean = h.mean(1, keepdim=True).expand_as(at)
+        pick = self.pick(torch.cat([at, to, mean], -1))[..., 0]  # (B, N)
+        return torch.cat([pick, self.place(h)[..., 0], self.done(pooled)], -1)
+
+    def forward_critic(self, x: torch.Tensor) -> torch.Tensor:
+        return self.value(self._cells(x)[1])
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.forward_actor(x), self.forward_critic(x)
+
+
+def cell_policy(base: type, n: int, g: int) -> type:
+    """``base`` (SB3's or sb3-contrib's actor-critic policy) with :class:`CellNet` as its
+    latent network; its action net passes the logits through as they are."""
+
+    class CellPolicy(base):  # type: ignore[misc,valid-type]
+        def _build_mlp_extractor(self) -> None:
+            self.mlp_extractor = CellNet(n, g)
+
+        def _build(self, lr_schedule: Any) -> None:
+            super()._build(lr_schedule)
+            self.action_net = torch.nn.Identity()  # no parameters: the optimizer needs none
+
+    return CellPolicy
+
+
+def success(model: PPO, make: Any, episodes: int) -> float:
+    """The greedy policy's success rate on ``episodes`` test episodes."""
+    env, solved = make(), 0
+    masked = type(model).__name__ == "MaskablePPO"
+    for e in range(episodes):
+        obs, info = env.reset(seed=TEST_SEED + e)
+        done = False
+        while not done:
+            kw = {"action_masks": env.get_wrapper_attr("action_masks")()} if masked else {}
+            action, _ = model.predict(obs, deterministic=True, **kw)
+            obs, _, term, trunc, info = env.step(action)
+            done = term or trunc
+        solved += bool(info["is_success"])
+    return solved / episodes
+
+
+class Curve(BaseCallback):
+    """Success against environment steps, measured every ``every`` steps."""
+
+    def __init__(self, make: Any, every: int, episodes: int, t0: float) -> None:
+        super().__init__()
+        self.make, self.every, self.episodes, self.t0 = make, every, episodes, t0
+        self.points: list[dict[str, float]] = []
+        self.next = every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next:
+            self.next += self.every
+            self.record()
+        return True
+
+    def record(self) -> None:
+        s = success(self.model, self.make, self.episodes)  # type: ignore[arg-type]
+        point = {
+            "steps": self.num_timesteps,
+            "success": s,
+            "wall_s": round(time.time() - self.t0, 1),
+            "cpu_s": round(_cpu_s(), 1),
+        }
+        self.points.append(point)
+        print(point, flush=True)
+
+
+VEC_CASES: list[tuple[str, dict[str, Any], bool]] = [  # (env id, kwargs, rl_ready)
+    (neuroplanner.ENV_ID, {"p": 0.45}, False),
+    (neuroplanner.ENV_ID, {"p": 0.2, "continuous": True}, False),
+    (neuroplanner.ENV_ID, {"p": 0.2, "max_steps": 60}, True),
+    (REARRANGE, {"cubes": 4, "q": 0.05}, False),
+    (REARRANGE, {"cubes": 8, "grid": 16, "p": 0.45, "q": 0.05}, False),
+    (REARRANGE, {"cubes": 4, "p": 0.2, "q": 0.05, "continuous": True}, False),
+    (REARRANGE, {"cubes": 4, "p": 0.2, "q": 0.05}, True),
+]
+
+
+def vec_check(steps: int) -> list[dict[str, Any]]:
+    """``steps`` random steps of 4 sub-envs through ``gymnasium.make_vec`` in both modes, for
+    every case of :data:`VEC_CASES`; each row says whether it ran and ``close()`` returned."""
+    out = []
+    for env_id, kwargs, ready in VEC_CASES:
+        for mode in ("sync", "async"):
+            t0 = time.time()
+            wrappers = [rl_ready] if ready else None
+            envs = gym.make_vec(
+                env_id, num_envs=4, vectorization_mode=mode, wrappers=wrappers, **kwargs
+            )
+            envs.reset(seed=0)
+            envs.action_space.seed(0)
+            for _ in range(steps):
+                envs.step(envs.action_space.sample())
+            envs.close()
+            row = {"env": env_id, "kwargs": kwargs, "rl_ready": ready, "mode": mode}
+            row |= {"steps": steps, "closed": True, "wall_s": round(time.time() - t0, 1)}
+            print(row, flush=True)
+            out.append(row)
+    return out
+
+
+def imitation(model: PPO, make: Any, steps: int, epochs: int, seed: int) -> dict[str, Any]:
+    """Behaviour cloning into the same SB3 policy: ``steps`` environment steps of the optimal
+    expert (its actions, with failures, so recovery states are seen), then ``epochs`` of
+    cross-entropy on them. The imitation side of the research question, on the same net."""
+    from neuroplanner.world.rearrange import expert_action
+
+    env = make()
+    inner = env.unwrapped
+    index = env.get_wrapper_attr("index")
+    obs_l, act_l = [], []
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        a = index(expert_action(inner.domain, inner.task, inner.state))
+        obs_l.append(obs)
+        act_l.append(a)
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            obs, _ = env.reset()
+    x = torch.as_tensor(np.stack(obs_l))
+    y = torch.as_tensor(np.array(act_l))
+    policy = model.policy
+    opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        for idx in torch.randperm(len(x), generator=g).split(256):
+            _, logp, _ = policy.evaluate_actions(x[idx], y[idx])
+            loss = -logp.mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    return {"expert_steps": steps, "epochs": epochs, "final_loss": round(loss.item(), 4)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--vec-check",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="only run make_vec (sync and async) for STEPS random steps on every documented case",
+    )
+    ap.add_argument("--world", choices=list(WORLDS), default="swap")
+    ap.add_argument("--steps", type=int, default=200_000, help="environment steps in all")
+    ap.add_argument("--eval-every", type=int, default=20_000)
+    ap.add_argument("--episodes", type=int, default=100, help="test episodes per point")
+    ap.add_argument("--p", type=float, default=0.2, help="failure probability")
+    ap.add_argument("--shaping", choices=["cost", "goals", "none"], default="cost")
+    ap.add_argument(
+        "--algo",
+        choices=["ppo", "maskable"],
+        default="ppo",
+        help="SB3 PPO, or sb3-contrib's MaskablePPO (reads the wrappers' action mask)",
+    )
+    ap.add_argument(
+        "--policy",
+        choices=["mlp", "cells"],
+        default="mlp",
+        help="SB3's MlpPolicy 256x256, or the object-centric CellNet (one net shared by cells)",
+    )
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--imitation",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="instead of PPO: clone the expert from STEPS env steps into the same policy",
+    )
+    ap.add_argument("--out", type=Path, required=True)
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    if a.vec_check:
+        write_json(a.out, {"vec_check": vec_check(a.vec_check), "cpu": _cpu_model()})
+        return
+    env_id, kwargs = WORLDS[a.world]
+    kwargs = {**kwargs, "p": a.p}
+    shaping = None if a.shaping == "none" else a.shaping
+    gamma = 0.99
+
+    def make() -> gym.Env:
+        return rl_ready(gym.make(env_id, **kwargs), shaping=shaping, gamma=gamma)
+
+    load0, t0 = os.getloadavg(), time.time()
+    venv = make_vec_env(make, n_envs=8, seed=a.seed)
+    algo: Any = PPO
+    if a.algo == "maskable":
+        from sb3_contrib import MaskablePPO
+
+        algo = MaskablePPO
+    policy: Any = "MlpPolicy"
+    kw: dict[str, Any] = {"policy_kwargs": NET}
+    if a.policy == "cells":
+        inner = make().unwrapped
+        n = inner.n_cubes if hasattr(inner, "n_cubes") else 2
+        policy, kw = cell_policy(algo.policy_aliases["MlpPolicy"], n, inner.domain.grid), {}
+    model = algo(policy, venv, seed=a.seed, n_steps=256, gamma=gamma, verbose=0, **kw)
+    curve = Curve(make, a.eval_every, a.episodes, t0)
+    if a.imitation:
+        point = imitation(model, make, a.imitation, 20, a.seed)
+        point |= {"steps": a.imitation, "success": success(model, make, a.episodes)}
+        point |= {"wall_s": round(time.time() - t0, 1), "cpu_s": round(_cpu_s(), 1)}
+        print(point, flush=True)
+        curve.points.append(point)
+    else:
+        model.learn(a.steps, callback=curve)
+        if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
+            curve.record()
+    write_json(
+        a.out,
+        {
+            "world": a.world,
+            "env": env_id,
+            "kwargs": kwargs,
+            "shaping": a.shaping,
+            "method": "imitation" if a.imitation else a.algo,
+            "policy": a.policy,
+            "gamma": gamma,
+            "seed": a.seed,
+            "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, else SB3 defaults",
+            "test_episodes": a.episodes,
+            "test_seeds_from": TEST_SEED,
+            "curve": curve.points,
+            "cpu": _cpu_model(),
+            "torch_threads": 1,
+            "load_start": [round(x, 2) for x in load0],
+            "load_end": [round(x, 2) for x in os.getloadavg()],
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()
