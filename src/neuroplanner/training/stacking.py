@@ -1,0 +1,374 @@
+"""Training the atoms encoder on small Blocksworld tasks: expert labels, then DAgger.
+
+``python -m neuroplanner.training.stacking --out DIR`` (``make model-blocksworld`` for the
+shipped model). Tasks come from the stacking world's generator at 2..``max_blocks`` blocks (never
+more than 30: the model is meant to stretch to the IPC's 488 and beyond). Phase 0 labels the
+states of expert episodes (under failures p and disturbances q, so the states off the expert's
+own path are seen too) and random legal states; each DAgger round then runs the current network
+in closed loop on fresh tasks and labels every state it visits with the expert's action. The
+loss is the cross-entropy of the expert's action over the applicable actions and done; with
+``ties`` on, every applicable action after which the expert's own plan is no longer than its
+plan from here is a positive too (the expert picks among equally good moves arbitrarily, so a
+single label would ask the network to learn an arbitrary tie-break).
+
+Same seed, same bytes: every draw flows from ``seed``, torch runs on one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.io import atomic_path, write_json
+from neuroplanner.networks.atoms import AtomConfig, AtomGraph, AtomNet, NumpyAtomNet, pack
+from neuroplanner.online.stacking import (
+    encode,
+    schema_of,
+    step_with_failures,
+)
+from neuroplanner.world.stacking.expert import expert_action, expert_plan
+from neuroplanner.world.stacking.generate import random_state, random_task
+from neuroplanner.world.stacking.state import (
+    Op,
+    StackAction,
+    StackState,
+    StackTask,
+    applicable_actions,
+    apply,
+    is_goal,
+)
+
+WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-blocksworld-1"
+
+
+@dataclass(frozen=True)
+class StackTrainConfig:
+    """One training run of the blocksworld planner (every field is saved with the model)."""
+
+    seed: int = 0
+    """Seeds every draw: tasks, failures, batches, initial weights."""
+    min_blocks: int = 2
+    """Smallest task drawn."""
+    max_blocks: int = 30
+    """Largest task drawn (≤ 30: the IPC's training sizes)."""
+    partial: float = 0.2
+    """Share of tasks whose goal names only some blocks (the others unconstrained)."""
+    p_fail: tuple[float, ...] = (0.0, 0.2, 0.45)
+    """Failure probabilities an episode draws from (pick fails, placed block falls)."""
+    q_disturb: float = 0.05
+    """Disturbance probability per step in the episodes that draw p > 0."""
+    expert_episodes: int = 300
+    """Expert episodes labelled in phase 0."""
+    random_states: int = 3000
+    """Random legal states (hand empty or holding) labelled in phase 0."""
+    dagger_rounds: int = 3
+    """Closed-loop rounds of the network, each labelled by the expert."""
+    dagger_episodes: int = 120
+    """Episodes per DAgger round."""
+    steps: int = 2400
+    """Optimiser steps in phase 0; each DAgger round trains ``steps // 2`` more."""
+    batch: int = 32
+    """Graphs per optimiser step."""
+    lr: float = 3e-3
+    """Adam learning rate (cosine-decayed to a tenth within each phase)."""
+    extra_jitter: int = 4
+    """Training adds 0..extra_jitter rounds at random beyond ``rounds = L + extra_rounds``."""
+    ties: bool = True
+    """All expert-equivalent actions as positives (else the expert's one action)."""
+    hidden: int = 32
+    """Object embedding width."""
+    msg_hidden: int = 32
+    """Hidden width of every MLP."""
+    extra_rounds: int = 4
+    """Rounds beyond the longest chain."""
+    max_steps_factor: int = 6
+    """Episode cap: ``max_steps_factor * n + 20`` steps."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.min_blocks <= self.max_blocks <= 30:
+            raise NeuroplannerError("training tasks must have 1 <= min_blocks <= max_blocks <= 30")
+
+    @property
+    def model(self) -> AtomConfig:
+        return AtomConfig(
+            hidden=self.hidden, msg_hidden=self.msg_hidden, extra_rounds=self.extra_rounds
+        )
+
+
+@dataclass
+class Example:
+    graph: AtomGraph
+    cands: list[tuple[int, tuple[int, ...]]]
+    pos: np.ndarray  # (len(cands) + 1,) bool; the last entry is done
+
+
+def _draw_task(cfg: StackTrainConfig, rng: np.random.Generator) -> StackTask:
+    n = int(rng.integers(cfg.min_blocks, cfg.max_blocks + 1))
+    partial = float(rng.uniform(0.1, 0.8)) if rng.random() < cfg.partial else 0.0
+    return random_task(n, rng, partial=partial)
+
+
+def label(
+    cfg: StackTrainConfig, model: AtomConfig, task: StackTask, s: StackState, jitter: int
+) -> Example:
+    """The example of state ``s``: its graph, applicable actions and the expert's positives."""
+    acts = applicable_actions(s)
+    acts = [a for a in acts if a.op != Op.DONE]
+    a_star = expert_action(task, s)
+    pos = np.zeros(len(acts) + 1, bool)
+    if a_star.op == Op.DONE:
+        pos[-1] = True
+    else:
+        pos[acts.index(a_star)] = True
+        if cfg.ties and len(acts) > 1:
+            base = len(expert_plan(task, s))
+            for i, a in enumerate(acts):
+                if not pos[i] and 1 + len(expert_plan(task, apply(s, a))) <= base:
+                    pos[i] = True
+    graph = encode(model, task, s, extra=model.extra_rounds + jitter)
+    return Example(graph, [schema_of(model, a) for a in acts], pos)
+
+
+def _episode_states(
+    cfg: StackTrainConfig,
+    task: StackTask,
+    rng: np.random.Generator,
+    choose: Callable[[StackTask, StackState], StackAction],
+) -> list[StackState]:
+    p = float(rng.choice(cfg.p_fail))
+    q = cfg.q_disturb if p > 0 else 0.0
+    s, out = task.init, []
+    for _ in range(cfg.max_steps_factor * task.init.n + 20):
+        out.append(s)
+        if is_goal(task, s):
+            break
+        a = choose(task, s)
+        if a.op == Op.DONE:
+            break
+        s = step_with_failures(s, a, p, q, rng)
+    return out
+
+
+def _random_state(task: StackTask, rng: np.random.Generator) -> StackState:
+    return random_state(task.n, rng, held=bool(rng.random() < 0.5))
+
+
+def _loss(net: AtomNet, batch: Sequence[Example]) -> tuple[torch.Tensor, float]:
+    p, where = pack([e.graph for e in batch], [e.cands for e in batch], net.cfg)
+    logits, done = net(p)
+    offs = np.cumsum([0] + [int(t.shape[0]) for t in logits])
+    flat = torch.cat([*logits, done])
+    seg, idx, pos = [], [], []
+    for gi, (e, w) in enumerate(zip(batch, where, strict=True)):
+        rows = [int(offs[s]) + r for s, r in w] + [int(offs[-1]) + gi]
+        idx += rows
+        seg += [gi] * len(rows)
+        pos += e.pos.tolist()
+    ii = torch.tensor(idx)
+    sg = torch.tensor(seg)
+    ps = torch.tensor(pos, dtype=torch.bool)
+    x = flat[ii]
+    m = torch.full((len(batch),), -1e9).scatter_reduce(0, sg, x.detach(), "amax")
+    ex = torch.exp(x - m[sg])
+    s_all = torch.zeros(len(batch)).index_add(0, sg, ex)
+    s_pos = torch.zeros(len(batch)).index_add(0, sg, ex * ps)
+    loss = (torch.log(s_all) - torch.log(s_pos + 1e-30)).mean()
+    best = torch.full((len(batch),), -1e9).scatter_reduce(0, sg, x.detach(), "amax")
+    hit = ((x.detach() == best[sg]) & ps).float()
+    acc = float(torch.zeros(len(batch)).index_add(0, sg, hit).clamp(max=1).mean())
+    return loss, acc
+
+
+def _fit(
+    net: AtomNet,
+    data: list[Example],
+    steps: int,
+    cfg: StackTrainConfig,
+    rng: np.random.Generator,
+    log: Callable[[str], None],
+) -> dict:
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=cfg.lr / 10)
+    ema_l, ema_a = 0.0, 0.0
+    # batches of like rounds (a window of the examples sorted by rounds): a packed batch runs
+    # its largest graph's rounds for all, so mixing 3 and 40 rounds would waste most of it
+    order = np.argsort([e.graph.rounds for e in data], kind="stable")
+    win = min(len(data), 8 * cfg.batch)
+    for k in range(steps):
+        lo = int(rng.integers(0, len(data) - win + 1))
+        batch = [data[int(order[lo + i])] for i in rng.integers(0, win, cfg.batch)]
+        loss, acc = _loss(net, batch)
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+        opt.step()
+        sched.step()
+        lv = float(loss.detach())
+        ema_l = 0.98 * ema_l + 0.02 * lv if k else lv
+        ema_a = 0.98 * ema_a + 0.02 * acc if k else acc
+        if (k + 1) % 250 == 0 or k + 1 == steps:
+            log(f"  step {k + 1}/{steps}: loss {ema_l:.4f} acc {ema_a:.4f}")
+    return {"loss": ema_l, "acc": ema_a}
+
+
+def train(cfg: StackTrainConfig, log: Callable[[str], None] = print) -> tuple[AtomNet, dict]:
+    """Train from scratch; the network and the training record."""
+    from neuroplanner.online.stacking import StackPolicy
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(cfg.seed)
+    model = cfg.model
+    net = AtomNet(model)
+    t0, c0 = time.time(), time.process_time()
+
+    def jit() -> int:
+        return int(rng.integers(0, cfg.extra_jitter + 1))
+
+    data: list[Example] = []
+    for _ in range(cfg.expert_episodes):
+        task = _draw_task(cfg, rng)
+        for s in _episode_states(cfg, task, rng, expert_action):
+            data.append(label(cfg, model, task, s, jit()))
+    for _ in range(cfg.random_states):
+        task = _draw_task(cfg, rng)
+        data.append(label(cfg, model, task, _random_state(task, rng), jit()))
+    log(f"phase 0: {len(data)} decisions")
+    phases = [{"decisions": len(data), **_fit(net, data, cfg.steps, cfg, rng, log)}]
+    for r in range(cfg.dagger_rounds):
+        pol = StackPolicy(NumpyAtomNet(net), {})
+        new, solved = 0, 0
+        for _ in range(cfg.dagger_episodes):
+            task = _draw_task(cfg, rng)
+            pol.reset(task)
+            states = _episode_states(cfg, task, rng, lambda _t, s, pol=pol: pol.act(s))
+            solved += is_goal(task, states[-1])
+            for s in states:
+                data.append(label(cfg, model, task, s, jit()))
+                new += 1
+        log(f"dagger {r + 1}: {new} states, solved {solved}/{cfg.dagger_episodes}")
+        fit = _fit(net, data, cfg.steps // 2, cfg, rng, log)
+        phases.append({"dagger_states": new, "solved": solved, "decisions": len(data), **fit})
+    record = {
+        "phases": phases,
+        "train_seconds": round(time.time() - t0, 1),
+        "cpu_seconds": round(time.process_time() - c0, 1),
+    }
+    return net, record
+
+
+# --- the model directory -------------------------------------------------------------------------
+def _commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=False
+        )
+        return out.stdout.strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+def save(out: Path | str, net: AtomNet, cfg: StackTrainConfig, record: dict) -> None:
+    """``weights.safetensors`` (the JSON config in its header too) and ``config.json``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
+    for k, v in tensors.items():
+        if not bool(torch.isfinite(v).all()):
+            raise NeuroplannerError(f"refusing to save {out}: tensor {k} holds NaN or inf")
+    meta = {
+        "format": FORMAT,
+        "task": "blocksworld",
+        "design": net.cfg.design,
+        "model": net.cfg.to_dict(),
+        "train": {**asdict(cfg), "p_fail": list(cfg.p_fail)},
+        "provenance": {
+            "seed": cfg.seed,
+            "data": "generated: world.stacking.expert.random_task, expert labels, DAgger",
+            "commit": _commit(),
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+        },
+        "record": record,
+    }
+    with atomic_path(out / WEIGHTS) as tmp:
+        save_file(tensors, str(tmp), metadata={"neuroplanner": json.dumps(meta, sort_keys=True)})
+    write_json(out / CONFIG, meta)
+
+
+def load(path: Path | str) -> tuple[AtomNet, dict]:
+    """A saved blocksworld network and its config; one clear error for anything else (not a
+    model directory, another format, tensors missing, of the wrong shape, or not finite)."""
+    path = Path(path)
+    if not (path / WEIGHTS).is_file() or not (path / CONFIG).is_file():
+        raise NeuroplannerError(f"{path} holds no blocksworld model ({WEIGHTS} + {CONFIG})")
+    try:
+        meta = json.loads((path / CONFIG).read_text())
+    except (OSError, ValueError) as e:
+        raise NeuroplannerError(f"{path / CONFIG} is not readable JSON: {e}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise NeuroplannerError(f"{path / CONFIG} is not a blocksworld model config ({FORMAT})")
+    net = AtomNet(AtomConfig.from_dict(meta.get("model", {})))
+    try:
+        tensors = load_file(str(path / WEIGHTS))
+    except (SafetensorError, OSError) as e:
+        raise NeuroplannerError(f"{path / WEIGHTS} is not a safetensors file: {e}") from None
+    want = net.state_dict()
+    if set(tensors) != set(want):
+        raise NeuroplannerError(
+            f"{path / WEIGHTS} does not fit its config: tensors {sorted(set(tensors) ^ set(want))}"
+        )
+    for k, v in tensors.items():
+        if tuple(v.shape) != tuple(want[k].shape):
+            raise NeuroplannerError(
+                f"{path / WEIGHTS}: tensor {k} has shape {tuple(v.shape)}, the config says "
+                f"{tuple(want[k].shape)}"
+            )
+        if not bool(torch.isfinite(v).all()):
+            raise NeuroplannerError(f"{path / WEIGHTS}: tensor {k} holds NaN or inf values")
+    net.load_state_dict(tensors, strict=True)
+    net.eval()
+    return net, meta
+
+
+def _parse(argv: Sequence[str] | None) -> tuple[Path, StackTrainConfig]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, type=Path)
+    base = StackTrainConfig()
+    for f in fields(StackTrainConfig):
+        v = getattr(base, f.name)
+        if isinstance(v, bool):
+            ap.add_argument(f"--{f.name.replace('_', '-')}", type=lambda s: s == "true", default=v)
+        elif isinstance(v, tuple):
+            ap.add_argument(f"--{f.name.replace('_', '-')}", type=float, nargs="+", default=v)
+        else:
+            ap.add_argument(f"--{f.name.replace('_', '-')}", type=type(v), default=v)
+    a = vars(ap.parse_args(argv))
+    out = a.pop("out")
+    a["p_fail"] = tuple(a["p_fail"])
+    return out, StackTrainConfig(**a)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    out, cfg = _parse(argv)
+    if (out / WEIGHTS).exists():
+        raise NeuroplannerError(f"{out} already holds a model: a model is never overwritten")
+    net, record = train(cfg)
+    save(out, net, cfg, record)
+    print(f"saved {out} ({record['train_seconds']} s, cpu {record['cpu_seconds']} s)")
+
+
+if __name__ == "__main__":
+    main()
