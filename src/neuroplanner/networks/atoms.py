@@ -369,43 +369,65 @@ class NumpyAtomNet:
         out: np.ndarray = y @ w[2] + w[3]
         return out
 
-    def embed(self, g: AtomGraph, rounds: int | None = None) -> np.ndarray:
-        d = self.cfg.hidden
-        h = np.zeros((g.n, d), np.float32)
+    def embed(
+        self,
+        g: AtomGraph,
+        rounds: int | None = None,
+        h0: np.ndarray | None = None,
+        tol: float | None = None,
+    ) -> tuple[np.ndarray, int]:
+        """(n, d) embeddings after ``rounds`` rounds (default: the graph's own) from ``h0``
+        (default: zeros), and the rounds run; with ``tol``, stop early once no entry moved
+        more than ``tol`` in a round (a fixed point to that tolerance)."""
+        d, m = self.cfg.hidden, self.cfg.msg_hidden
+        h = np.zeros((g.n, d), np.float32) if h0 is None else h0.astype(np.float32, copy=True)
         zn = np.broadcast_to(g.nullary, (g.n, g.nullary.size))
         wu = self.update
         # the update's first layer split by input block: the bits' part is the same every round
         w_h, w_a, w_b = wu[0][:d], wu[0][d : 2 * d], wu[0][2 * d :]
         const = np.concatenate([g.unary, zn], 1) @ w_b + wu[1]
-        live = [
-            (mlp, s, e, uq)
-            for mlp, (s, e), uq in zip(self.msg, g.edges, g.unique, strict=True)
-            if s.size
-        ]
-        for _ in range(g.rounds if rounds is None else rounds):
+        live = [k for k, (s, _) in enumerate(g.edges) if s.size]
+        # every live relation's first layer, per argument position, in one matmul of h
+        w1 = np.concatenate([np.concatenate([self.msg[k][0][:d], self.msg[k][0][d:]], 1)
+                             for k in live] or [np.zeros((d, 0), np.float32)], 1)  # fmt: skip
+        t_max = g.rounds if rounds is None else rounds
+        t = 0
+        while t < t_max:
+            p = h @ w1  # (n, 2 m per live relation)
             agg = np.zeros((g.n, d), np.float32)
-            for mlp, s, e, uq in live:
-                m = self._run(mlp, np.concatenate([h[s], h[e]], 1))
-                if uq:
-                    agg[s] += m[:, :d]
-                    agg[e] += m[:, d:]
+            for j, k in enumerate(live):
+                s, e = g.edges[k]
+                _b1, w2, b2 = self.msg[k][1], self.msg[k][2], self.msg[k][3]
+                y = p[s, 2 * m * j : 2 * m * j + m]
+                y += p[e, 2 * m * j + m : 2 * m * (j + 1)]
+                y += _b1
+                np.maximum(y, 0, out=y)
+                msg = y @ w2
+                msg += b2
+                if g.unique[k]:
+                    agg[s] += msg[:, :d]
+                    agg[e] += msg[:, d:]
                 else:
-                    np.add.at(agg, s, m[:, :d])
-                    np.add.at(agg, e, m[:, d:])
+                    np.add.at(agg, s, msg[:, :d])
+                    np.add.at(agg, e, msg[:, d:])
             y = h @ w_h
             y += agg @ w_a
             y += const
             np.maximum(y, 0, out=y)
-            zc = y @ wu[2] + wu[3]
+            zc = y @ wu[2]
+            zc += wu[3]
             gate = 1.0 / (1.0 + np.exp(-zc[:, :d]))
-            h = h + gate * (np.tanh(zc[:, d:]) - h)
-        return h
+            step = gate * (np.tanh(zc[:, d:]) - h)
+            h += step
+            t += 1
+            if tol is not None and float(np.abs(step).max(initial=0.0)) <= tol:
+                break
+        return h, t
 
-    def logits(
-        self, g: AtomGraph, cands: Sequence[tuple[int, tuple[int, ...]]], rounds: int | None = None
+    def readout(
+        self, h: np.ndarray, g: AtomGraph, cands: Sequence[tuple[int, tuple[int, ...]]]
     ) -> tuple[np.ndarray, float]:
-        """The logits of ``cands`` (schema index, object args) and of done."""
-        h = self.embed(g, rounds)
+        """The logits of ``cands`` (schema index, object args) and of done, from embeddings."""
         pool = np.maximum(h.max(0), -1.0) if g.n else np.full(self.cfg.hidden, -1.0, np.float32)
         gl = np.concatenate([pool, g.nullary])
         out = np.empty(len(cands), np.float32)
@@ -416,3 +438,9 @@ class NumpyAtomNet:
             x = np.stack([np.concatenate([*(h[a] for a in cands[r][1]), gl]) for r in rows])
             out[rows] = self._run(self.heads[si], x)[:, 0]
         return out, float(self._run(self.done, gl[None])[0, 0])
+
+    def logits(
+        self, g: AtomGraph, cands: Sequence[tuple[int, tuple[int, ...]]], rounds: int | None = None
+    ) -> tuple[np.ndarray, float]:
+        """The logits of ``cands`` and of done after the graph's own rounds from zeros."""
+        return self.readout(self.embed(g, rounds)[0], g, cands)

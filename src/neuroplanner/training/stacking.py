@@ -69,15 +69,15 @@ class StackTrainConfig:
     """Failure probabilities an episode draws from (pick fails, placed block falls)."""
     q_disturb: float = 0.05
     """Disturbance probability per step in the episodes that draw p > 0."""
-    expert_episodes: int = 300
+    expert_episodes: int = 150
     """Expert episodes labelled in phase 0."""
-    random_states: int = 3000
+    random_states: int = 1500
     """Random legal states (hand empty or holding) labelled in phase 0."""
-    dagger_rounds: int = 3
+    dagger_rounds: int = 2
     """Closed-loop rounds of the network, each labelled by the expert."""
-    dagger_episodes: int = 120
+    dagger_episodes: int = 80
     """Episodes per DAgger round."""
-    steps: int = 2400
+    steps: int = 1200
     """Optimiser steps in phase 0; each DAgger round trains ``steps // 2`` more."""
     batch: int = 32
     """Graphs per optimiser step."""
