@@ -6,7 +6,7 @@ NP    := $(VENV)/bin/neuroplanner
 STAMP := $(VENV)/.installed-stamp
 OUT   ?= out
 
-.PHONY: install test typecheck lint demo bench reproduce model model-rearrange clean model-rearrange-continuous
+.PHONY: install test typecheck lint demo bench reproduce model model-rearrange clean model-rearrange-continuous model-blocksworld
 
 $(STAMP): pyproject.toml .ci/constraints.txt
 	python3 -m venv $(VENV)
@@ -75,6 +75,12 @@ model-rearrange: install
 
 model-rearrange-continuous: install
 	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.rearrange_continuous --out $(OUT)/rearrange-continuous-model
+
+# Retrain the shipped blocksworld planner (models/blocksworld: the atoms encoder, <= 30 blocks).
+model-blocksworld: install
+	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.stacking --out $(OUT)/blocksworld
+	OMP_NUM_THREADS=1 $(PY) bench/bench_stacking_planner.py --model $(OUT)/blocksworld \
+		--parts quality,towers --out $(OUT)/blocksworld
 
 clean:
 	rm -rf $(OUT) .pytest_cache .ruff_cache .mypy_cache

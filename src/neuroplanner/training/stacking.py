@@ -27,13 +27,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, write_json
 from neuroplanner.networks.atoms import AtomConfig, AtomGraph, AtomNet, NumpyAtomNet, pack
 from neuroplanner.online.stacking import (
+    StackPolicy,
     encode,
     schema_of,
     step_with_failures,
@@ -223,10 +224,15 @@ def _fit(
     return {"loss": ema_l, "acc": ema_a}
 
 
+def _acting(pol: StackPolicy) -> Callable[[StackTask, StackState], StackAction]:
+    def choose(_task: StackTask, s: StackState) -> StackAction:
+        return pol.act(s)
+
+    return choose
+
+
 def train(cfg: StackTrainConfig, log: Callable[[str], None] = print) -> tuple[AtomNet, dict]:
     """Train from scratch; the network and the training record."""
-    from neuroplanner.online.stacking import StackPolicy
-
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(1)
     rng = np.random.default_rng(cfg.seed)
@@ -253,7 +259,7 @@ def train(cfg: StackTrainConfig, log: Callable[[str], None] = print) -> tuple[At
         for _ in range(cfg.dagger_episodes):
             task = _draw_task(cfg, rng)
             pol.reset(task)
-            states = _episode_states(cfg, task, rng, lambda _t, s, pol=pol: pol.act(s))
+            states = _episode_states(cfg, task, rng, _acting(pol))
             solved += is_goal(task, states[-1])
             for s in states:
                 data.append(label(cfg, model, task, s, jit()))
@@ -290,6 +296,7 @@ def save(out: Path | str, net: AtomNet, cfg: StackTrainConfig, record: dict) -> 
             raise NeuroplannerError(f"refusing to save {out}: tensor {k} holds NaN or inf")
     meta = {
         "format": FORMAT,
+        "family": "blocksworld",
         "task": "blocksworld",
         "design": net.cfg.design,
         "model": net.cfg.to_dict(),
@@ -309,36 +316,39 @@ def save(out: Path | str, net: AtomNet, cfg: StackTrainConfig, record: dict) -> 
 
 
 def load(path: Path | str) -> tuple[AtomNet, dict]:
-    """A saved blocksworld network and its config; one clear error for anything else (not a
-    model directory, another format, tensors missing, of the wrong shape, or not finite)."""
+    """A saved blocksworld network and its config, read from the safetensors header (the
+    ``config.json`` beside it is a copy for people); one clear error for anything else: no
+    model there, another format, tensors missing or of the wrong shape, or not finite."""
     path = Path(path)
-    if not (path / WEIGHTS).is_file() or not (path / CONFIG).is_file():
-        raise NeuroplannerError(f"{path} holds no blocksworld model ({WEIGHTS} + {CONFIG})")
+    file = path / WEIGHTS if path.is_dir() else path
+    if not file.is_file():
+        raise NeuroplannerError(f"{path} holds no blocksworld model ({WEIGHTS})")
     try:
-        meta = json.loads((path / CONFIG).read_text())
-    except (OSError, ValueError) as e:
-        raise NeuroplannerError(f"{path / CONFIG} is not readable JSON: {e}") from None
+        with safe_open(str(file), framework="pt") as f:
+            raw = (f.metadata() or {}).get("neuroplanner")
+        meta = json.loads(raw) if raw is not None else None
+    except (SafetensorError, OSError, ValueError) as e:
+        raise NeuroplannerError(f"{file} is not a readable blocksworld model: {e}") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise NeuroplannerError(f"{path / CONFIG} is not a blocksworld model config ({FORMAT})")
+        raise NeuroplannerError(f"{file} is not a blocksworld model (its header is no {FORMAT})")
     net = AtomNet(AtomConfig.from_dict(meta.get("model", {})))
-    try:
-        tensors = load_file(str(path / WEIGHTS))
-    except (SafetensorError, OSError) as e:
-        raise NeuroplannerError(f"{path / WEIGHTS} is not a safetensors file: {e}") from None
     want = net.state_dict()
-    if set(tensors) != set(want):
+    with safe_open(str(file), framework="pt") as f:
+        have = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
+    if set(have) != set(want):
         raise NeuroplannerError(
-            f"{path / WEIGHTS} does not fit its config: tensors {sorted(set(tensors) ^ set(want))}"
+            f"{file} does not fit its config: tensors {sorted(set(have) ^ set(want))[:3]}"
         )
-    for k, v in tensors.items():
-        if tuple(v.shape) != tuple(want[k].shape):
+    for k, v in want.items():
+        if have[k] != tuple(v.shape):
             raise NeuroplannerError(
-                f"{path / WEIGHTS}: tensor {k} has shape {tuple(v.shape)}, the config says "
-                f"{tuple(want[k].shape)}"
+                f"{file}: tensor {k} has shape {have[k]}, its config says {tuple(v.shape)}"
             )
-        if not bool(torch.isfinite(v).all()):
-            raise NeuroplannerError(f"{path / WEIGHTS}: tensor {k} holds NaN or inf values")
-    net.load_state_dict(tensors, strict=True)
+    tensors = load_file(str(file))
+    for k, t in tensors.items():
+        if not bool(torch.isfinite(t.float()).all()):
+            raise NeuroplannerError(f"{file}: tensor {k} holds NaN or inf values")
+    net.load_state_dict({k: t.float() for k, t in tensors.items()}, strict=True)
     net.eval()
     return net, meta
 

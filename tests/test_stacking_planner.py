@@ -1,0 +1,194 @@
+"""The atoms encoder, the blocksworld policy and its checkpoints (tiny data; nothing timed)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.networks.atoms import (
+    AtomConfig,
+    AtomNet,
+    NumpyAtomNet,
+    encode_atoms,
+    longest_chain,
+    pack,
+)
+from neuroplanner.online.stacking import (
+    GoalArrays,
+    StackPolicy,
+    encode,
+    load_stack_policy,
+    schema_of,
+    stack_graph,
+)
+from neuroplanner.training.stacking import WEIGHTS, StackTrainConfig, load, save, train
+from neuroplanner.world.stacking.expert import expert_plan
+from neuroplanner.world.stacking.generate import random_state, random_task
+from neuroplanner.world.stacking.state import (
+    TABLE,
+    Op,
+    StackState,
+    StackTask,
+    applicable_actions,
+    apply,
+    block_names,
+    is_goal,
+)
+
+TINY = StackTrainConfig(
+    seed=3,
+    max_blocks=6,
+    expert_episodes=4,
+    random_states=10,
+    dagger_rounds=1,
+    dagger_episodes=2,
+    steps=3,
+    batch=4,
+    hidden=8,
+    msg_hidden=8,
+)
+
+
+def _tasks(k: int, seed: int, n_max: int = 25) -> list[StackTask]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(k):
+        t = random_task(int(rng.integers(1, n_max)), rng, partial=0.5 if i % 2 else 0.0)
+        out.append(replace(t, init=random_state(t.n, rng)))
+    return out
+
+
+def test_numpy_equals_torch() -> None:
+    torch.manual_seed(0)
+    net = AtomNet(AtomConfig(hidden=8, msg_hidden=12))
+    fast = NumpyAtomNet(net)
+    for task in _tasks(6, 1):
+        acts = applicable_actions(task.init)
+        cands = [schema_of(net.cfg, a) for a in acts]
+        g = encode(net.cfg, task, task.init)
+        p, where = pack([g], [cands], net.cfg)
+        with torch.no_grad():
+            lt, dt = net(p)
+        ln, dn = fast.logits(g, cands)
+        want = np.array([float(lt[s][r]) for s, r in where[0]])
+        np.testing.assert_allclose(ln, want, rtol=1e-4, atol=1e-5)
+        assert dn == pytest.approx(float(dt[0]), abs=1e-5)
+
+
+def test_array_graph_equals_atoms_graph() -> None:
+    cfg = AtomConfig()
+    for task in _tasks(40, 2):
+        a, b = encode(cfg, task, task.init), stack_graph(cfg, task, task.init, GoalArrays(task))
+        assert a.rounds == b.rounds
+        np.testing.assert_array_equal(a.unary, b.unary)
+        np.testing.assert_array_equal(a.nullary, b.nullary)
+        for (s1, d1), (s2, d2) in zip(a.edges, b.edges, strict=True):
+            assert sorted(zip(s1.tolist(), d1.tolist(), strict=True)) == sorted(
+                zip(s2.tolist(), d2.tolist(), strict=True)
+            )
+
+
+def test_rounds_grow_with_the_tallest_tower() -> None:
+    cfg = AtomConfig(extra_rounds=4)
+    n = 600
+    task = StackTask(
+        block_names(n),
+        StackState.from_towers(n, [list(range(n))]),
+        tuple([TABLE] * n),
+    )
+    assert stack_graph(cfg, task, task.init, GoalArrays(task)).rounds == n - 1 + 4
+    assert longest_chain(3, np.array([0, 1, 2]), np.array([1, 2, 0])) == 3  # a cycle: n
+
+
+def test_unknown_atoms_are_refused() -> None:
+    cfg = AtomConfig()
+    with pytest.raises(NeuroplannerError, match="no predicate"):
+        encode_atoms(cfg, ["a"], [("above", "a", "a")], [])
+    with pytest.raises(NeuroplannerError, match="unknown object"):
+        encode_atoms(cfg, ["a"], [("clear", "b")], [])
+
+
+def test_training_is_deterministic_and_the_checkpoint_round_trips(tmp_path: Path) -> None:
+    net1, _ = train(TINY, log=lambda _s: None)
+    net2, rec = train(TINY, log=lambda _s: None)
+    for k, v in net1.state_dict().items():
+        assert torch.equal(v, net2.state_dict()[k])
+    save(tmp_path / "m", net1, TINY, rec)
+    net3, meta = load(tmp_path / "m")
+    assert meta["task"] == "blocksworld" and meta["provenance"]["seed"] == TINY.seed
+    assert json.loads((tmp_path / "m" / "config.json").read_text())["design"] == "atoms"
+    for k, v in net1.state_dict().items():
+        assert torch.equal(v, net3.state_dict()[k])
+    pol = load_stack_policy(tmp_path / "m")
+    task = _tasks(1, 4, 6)[0]
+    pol.reset(task)
+    assert pol.act(task.init) in applicable_actions(task.init) or is_goal(task, task.init)
+
+
+def _corrupt(path: Path, how: str) -> None:
+    f = path / WEIGHTS
+    from safetensors import safe_open
+
+    with safe_open(str(f), framework="pt") as h:
+        meta = h.metadata()
+    t = load_file(str(f))
+    k = sorted(t)[0]
+    if how == "nan":
+        t[k] = t[k].clone()
+        t[k].view(-1)[0] = float("nan")
+    else:
+        t[k] = torch.zeros(*t[k].shape, 2)
+    save_file(t, str(f), metadata=meta)
+
+
+@pytest.mark.parametrize(("how", "msg"), [("nan", "NaN or inf"), ("shape", "has shape")])
+def test_bad_checkpoints_are_refused(tmp_path: Path, how: str, msg: str) -> None:
+    net, rec = train(replace(TINY, dagger_rounds=0, steps=1), log=lambda _s: None)
+    save(tmp_path / "m", net, TINY, rec)
+    _corrupt(tmp_path / "m", how)
+    with pytest.raises(NeuroplannerError, match=msg):
+        load(tmp_path / "m")
+    with pytest.raises(NeuroplannerError, match="holds no blocksworld model"):
+        load(tmp_path / "nowhere")
+
+
+def test_policy_contract_and_done_shield() -> None:
+    torch.manual_seed(1)
+    net = AtomNet(AtomConfig(hidden=8, msg_hidden=8))
+    with torch.no_grad():
+        last = net.done[2]
+        assert isinstance(last, torch.nn.Linear)
+        last.bias.fill_(100.0)  # a network that always says done
+    pol = StackPolicy(NumpyAtomNet(net), {})
+    assert pol.name == "atoms"
+    with pytest.raises(NeuroplannerError, match="before reset"):
+        pol.act(StackState((TABLE,)))
+    for task in _tasks(5, 5, 8):
+        if is_goal(task, task.init):
+            continue
+        pol.reset(task)
+        a = pol.act({"state": task.init})
+        assert a.op != Op.DONE and a in applicable_actions(task.init)
+        assert pol.vetoed == 1
+        assert pol.act_batch([task.init]) == [a]
+
+
+def test_shipped_model_solves_unseen_sizes_like_the_expert() -> None:
+    pol = load_stack_policy("blocksworld")
+    rng = np.random.default_rng(20_000)
+    for n in (8, 40):
+        task = random_task(n, rng)
+        pol.reset(task)
+        s, k = task.init, 0
+        while not is_goal(task, s) and k < 4 * n + 20:
+            s = apply(s, pol.act(s))
+            k += 1
+        assert is_goal(task, s)
+        assert k <= 1.1 * len(expert_plan(task, task.init)) + 2
