@@ -302,8 +302,9 @@ class AtomNet(nn.Module):
         self.heads = nn.ModuleList([_mlp(a * d + d + z, m, 1) for _, a in cfg.schemas])
         self.done = _mlp(d + z, m, 1)
 
-    def embed(self, p: Packed, rounds: int | None = None) -> torch.Tensor:
-        """(N, d) object embeddings after each graph's own rounds (``rounds`` overrides)."""
+    def embed(self, p: Packed, rounds: int | None = None, noise: float = 0.0) -> torch.Tensor:
+        """(N, d) object embeddings after each graph's own rounds (``rounds`` overrides);
+        ``noise``: std of Gaussian noise added after every round (training only)."""
         d = self.cfg.hidden
         n = p.node_graph.shape[0]
         h = torch.zeros(n, d)
@@ -319,16 +320,18 @@ class AtomNet(nn.Module):
             zc = self.update(torch.cat([h, agg, p.unary, zn], 1))
             gate = torch.sigmoid(zc[:, :d])
             new = (1 - gate) * h + gate * torch.tanh(zc[:, d:])
+            if noise > 0:
+                new = new + noise * torch.randn_like(new)
             if rounds is None:
                 new = torch.where((t < p.node_rounds)[:, None], new, h)
             h = new
         return h
 
     def forward(
-        self, p: Packed, rounds: int | None = None
+        self, p: Packed, rounds: int | None = None, noise: float = 0.0
     ) -> tuple[list[torch.Tensor], torch.Tensor]:
         """Per schema, the logits of its candidates (C_s,); the done logits (G,)."""
-        h = self.embed(p, rounds)
+        h = self.embed(p, rounds, noise)
         d = self.cfg.hidden
         pool = torch.full((p.graphs, d), -1.0).scatter_reduce(
             0, p.node_graph[:, None].expand(-1, d), h, "amax", include_self=True

@@ -173,12 +173,21 @@ def _state_of(obs: Any) -> StackState:
 class StackPolicy:
     """The atoms network as a planner (numpy inference, one decision per call)."""
 
-    def __init__(self, net: NumpyAtomNet, meta: dict, name: str = "atoms") -> None:
+    def __init__(
+        self, net: NumpyAtomNet, meta: dict, name: str = "atoms", warm: float | None = None
+    ) -> None:
         self.net = net
         self.meta = meta
         self._name = name
+        self.warm = warm
+        """None: every decision runs the model's rounds from zero embeddings (the model's
+        definition). A tolerance: start from the last decision's embeddings and stop once no
+        entry moves more than it in a round (at most the model's rounds) — a fixed-point
+        shortcut, measured against the definition in ``bench/bench_stacking_planner.py``."""
         self.task: StackTask | None = None
         self.vetoed = 0
+        self.rounds_run = 0
+        self._h: np.ndarray | None = None
 
     @property
     def name(self) -> str:
@@ -190,6 +199,8 @@ class StackPolicy:
         self.task = task
         self.goal = GoalArrays(task)
         self.vetoed = 0
+        self.rounds_run = 0
+        self._h = None
 
     def scores(
         self, s: StackState, rounds: int | None = None
@@ -199,7 +210,14 @@ class StackPolicy:
             raise NeuroplannerError("act() before reset(task)")
         acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
         g = stack_graph(self.net.cfg, self.task, s, self.goal)
-        lg, done = self.net.logits(g, [schema_of(self.net.cfg, a) for a in acts], rounds)
+        cands = [schema_of(self.net.cfg, a) for a in acts]
+        if self.warm is not None and rounds is None and self._h is not None:
+            h, used = self.net.embed(g, h0=self._h, tol=self.warm)
+        else:
+            h, used = self.net.embed(g, rounds)
+        self._h = h if self.warm is not None else None
+        self.rounds_run += used
+        lg, done = self.net.readout(h, g, cands)
         return acts, lg, done
 
     def act(self, obs: Any) -> StackAction:
@@ -215,8 +233,11 @@ class StackPolicy:
         return [self.act(o) for o in obs_list]
 
 
-def load_stack_policy(path_or_name: Path | str = "blocksworld") -> StackPolicy:
-    """The planner of a model directory, or of a model shipped in the package by name."""
+def load_stack_policy(
+    path_or_name: Path | str = "blocksworld", warm: float | None = None
+) -> StackPolicy:
+    """The planner of a model directory, or of a model shipped in the package by name
+    (``warm``: see :attr:`StackPolicy.warm`)."""
     from neuroplanner.training.checkpoint import shipped
     from neuroplanner.training.stacking import load
 
@@ -224,4 +245,4 @@ def load_stack_policy(path_or_name: Path | str = "blocksworld") -> StackPolicy:
     if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
         path = shipped(path.name)
     net, meta = load(path)
-    return StackPolicy(NumpyAtomNet(net), meta, name=f"atoms:{path.name}")
+    return StackPolicy(NumpyAtomNet(net), meta, name=f"atoms:{path.name}", warm=warm)

@@ -42,12 +42,14 @@ from neuroplanner.online.stacking import (
 from neuroplanner.world.stacking.expert import expert_action, expert_plan
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (
+    TABLE,
     Op,
     StackAction,
     StackState,
     StackTask,
     applicable_actions,
     apply,
+    block_names,
     is_goal,
 )
 
@@ -66,6 +68,13 @@ class StackTrainConfig:
     """Largest task drawn (≤ 30: the IPC's training sizes)."""
     partial: float = 0.2
     """Share of tasks whose goal names only some blocks (the others unconstrained)."""
+    tower_share: float = 0.0
+    """Share of tasks drawn as one tall goal tower (:func:`tower_task`): standing right, with
+    two blocks swapped at a random height (all above misplaced), or inverted, and a few of
+    its top blocks on the table — the random generator rarely makes towers this tall."""
+    state_noise: float = 0.0
+    """Std of Gaussian noise added to every embedding after every training round (robust
+    attractors: what a message says must survive many more rounds than trained)."""
     p_fail: tuple[float, ...] = (0.0, 0.2, 0.45)
     """Failure probabilities an episode draws from (pick fails, placed block falls)."""
     q_disturb: float = 0.05
@@ -115,8 +124,29 @@ class Example:
     pos: np.ndarray  # (len(cands) + 1,) bool; the last entry is done
 
 
+def tower_task(n: int, rng: np.random.Generator) -> StackTask:
+    """One goal tower of ``n`` blocks in a random order; the start is that tower with its top
+    0-3 blocks on the table, and with two adjacent blocks swapped (p 0.5) or inverted (p 0.15)."""
+    order = [int(i) for i in rng.permutation(n)]
+    goal = [TABLE] * n
+    for k in range(1, n):
+        goal[order[k]] = order[k - 1]
+    loose = int(rng.integers(0, min(3, n - 1) + 1))
+    tower = order[: n - loose]
+    u = rng.random()
+    if u < 0.5 and len(tower) >= 2:
+        j = int(rng.integers(0, len(tower) - 1))
+        tower[j], tower[j + 1] = tower[j + 1], tower[j]
+    elif u < 0.65:
+        tower = tower[::-1]
+    init = StackState.from_towers(n, [tower, *([b] for b in order[n - loose :])])
+    return StackTask(block_names(n), init, tuple(goal))
+
+
 def _draw_task(cfg: StackTrainConfig, rng: np.random.Generator) -> StackTask:
     n = int(rng.integers(cfg.min_blocks, cfg.max_blocks + 1))
+    if rng.random() < cfg.tower_share:
+        return tower_task(max(n, 2), rng)
     partial = float(rng.uniform(0.1, 0.8)) if rng.random() < cfg.partial else 0.0
     return random_task(n, rng, partial=partial)
 
@@ -166,9 +196,9 @@ def _random_state(task: StackTask, rng: np.random.Generator) -> StackState:
     return random_state(task.n, rng, held=bool(rng.random() < 0.5))
 
 
-def _loss(net: AtomNet, batch: Sequence[Example]) -> tuple[torch.Tensor, float]:
+def _loss(net: AtomNet, batch: Sequence[Example], noise: float = 0.0) -> tuple[torch.Tensor, float]:
     p, where = pack([e.graph for e in batch], [e.cands for e in batch], net.cfg)
-    logits, done = net(p)
+    logits, done = net(p, noise=noise)
     offs = np.cumsum([0] + [int(t.shape[0]) for t in logits])
     flat = torch.cat([*logits, done])
     seg, idx, pos = [], [], []
@@ -210,7 +240,7 @@ def _fit(
     for k in range(steps):
         lo = int(rng.integers(0, len(data) - win + 1))
         batch = [data[int(order[lo + i])] for i in rng.integers(0, win, cfg.batch)]
-        loss, acc = _loss(net, batch)
+        loss, acc = _loss(net, batch, cfg.state_noise)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
