@@ -38,15 +38,13 @@ from neuroplanner.online.stacking import (
     stack_graph,
     step_with_failures,
 )
+from neuroplanner.training.stacking import tower_probe
 from neuroplanner.world.stacking.expert import expert_action, expert_plan, lower_bound
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (
-    TABLE,
     Op,
     StackAction,
-    StackState,
     StackTask,
-    block_names,
     is_goal,
 )
 
@@ -83,6 +81,36 @@ def latency(pol: StackPolicy, sizes: list[int], decisions: int, seed: int) -> li
         dt = (time.perf_counter() - t0) / len(rounds)
         row = {"n": n, "decisions": len(rounds), "ms_per_decision": round(1e3 * dt, 2),
                "mean_rounds": round(float(np.mean(rounds)), 1)}  # fmt: skip
+        print(row, flush=True)
+        out.append(row)
+    return out
+
+
+def warm(model: str, sizes: list[int], tol: float, decisions: int, seed: int) -> list[dict]:
+    """The warm-started fixed-point shortcut against the definition (rounds from zeros) on the
+    same closed-loop states: how often the decisions differ, rounds and time per decision."""
+    out = []
+    fast, cold = load_stack_policy(model, warm=tol), load_stack_policy(model)
+    for n in sizes:
+        task = random_task(n, np.random.default_rng(seed + n))
+        fast.reset(task)
+        cold.reset(task)
+        s, differ, k, t_fast, t_cold = task.init, 0, 0, 0.0, 0.0
+        while k < decisions and not is_goal(task, s):
+            t0 = time.perf_counter()
+            a = fast.act(s)
+            t1 = time.perf_counter()
+            b = cold.act(s)
+            t_fast += t1 - t0
+            t_cold += time.perf_counter() - t1
+            differ += a != b
+            s = step_with_failures(s, a, 0.0, 0.0, np.random.default_rng(0))
+            k += 1
+        row = {"n": n, "tol": tol, "decisions": k, "differ": differ,
+               "warm_rounds_per_decision": round(fast.rounds_run / max(k, 1), 1),
+               "cold_rounds_per_decision": round(cold.rounds_run / max(k, 1), 1),
+               "warm_ms": round(1e3 * t_fast / max(k, 1), 2),
+               "cold_ms": round(1e3 * t_cold / max(k, 1), 2)}  # fmt: skip
         print(row, flush=True)
         out.append(row)
     return out
@@ -154,27 +182,6 @@ def scan(pol: StackPolicy, sizes: list[int], states: int, seed: int) -> list[dic
     return out
 
 
-def tower_probe(n: int) -> dict[str, tuple[StackTask, str]]:
-    """The four tall-tower states (see the module docstring) and the right decision in each."""
-    z = n
-    names = block_names(n + 1)
-    tower = list(range(n))
-    swapped = [1, 0, *range(2, n)]
-    goal_z = tuple([TABLE, *range(n - 1)] + [n - 1])
-    ok = StackState.from_towers(n + 1, [tower, [z]])
-    bad = StackState.from_towers(n + 1, [swapped, [z]])
-    alone = tuple([TABLE, *range(n - 1)])
-    return {
-        "ok": (StackTask(names, ok, goal_z), f"pickup {z}"),
-        "swapped": (StackTask(names, bad, goal_z), f"unstack {n - 1}"),
-        "alone-ok": (StackTask(names[:n], StackState.from_towers(n, [tower]), alone), "done"),
-        "alone-swapped": (
-            StackTask(names[:n], StackState.from_towers(n, [swapped]), alone),
-            f"unstack {n - 1}",
-        ),
-    }
-
-
 def _say(a: StackAction) -> str:
     return "done" if a.op == Op.DONE else f"{a.op.name.lower()} {a.block}"
 
@@ -200,6 +207,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="blocksworld")
     ap.add_argument("--parts", default="latency,quality,failures,scan,towers")
+    ap.add_argument("--name", default="stacking-planner", help="the JSON file's name")
     ap.add_argument("--seed", type=int, default=10_000)
     ap.add_argument("--latency-sizes", default="10,100,488,1000")
     ap.add_argument("--decisions", type=int, default=30)
@@ -211,15 +219,19 @@ def main() -> None:
     ap.add_argument("--scan-states", default="10000,1000,100")
     ap.add_argument("--tower-sizes", default="30,100,488")
     ap.add_argument("--fixed-rounds", default="8,32")
+    ap.add_argument("--warm", type=float, default=None, help="run with StackPolicy.warm = TOL")
+    ap.add_argument("--warm-sizes", default="100,488")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args()
 
     def ints(s: str) -> list[int]:
         return [int(x) for x in s.split(",") if x]
 
-    pol = load_stack_policy(a.model)
+    pol = load_stack_policy(a.model, warm=a.warm)
     parts = a.parts.split(",")
-    res: dict = {"model": a.model, "seed": a.seed}
+    res: dict = {"model": a.model, "seed": a.seed, "warm": a.warm}
+    if "warm" in parts:
+        res["warm_vs_cold"] = warm(a.model, ints(a.warm_sizes), a.warm or 1e-3, a.decisions, a.seed)
     if "latency" in parts:
         res["latency"] = latency(pol, ints(a.latency_sizes), a.decisions, a.seed)
     if "quality" in parts:
@@ -236,7 +248,7 @@ def main() -> None:
         res["towers"] = towers(pol, ints(a.tower_sizes), ints(a.fixed_rounds))
     if a.out is not None:
         a.out.mkdir(parents=True, exist_ok=True)
-        (a.out / "stacking-planner.json").write_text(json.dumps(res, indent=1) + "\n")
+        (a.out / f"{a.name}.json").write_text(json.dumps(res, indent=1) + "\n")
 
 
 if __name__ == "__main__":

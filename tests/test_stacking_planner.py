@@ -28,7 +28,14 @@ from neuroplanner.online.stacking import (
     schema_of,
     stack_graph,
 )
-from neuroplanner.training.stacking import WEIGHTS, StackTrainConfig, load, save, train
+from neuroplanner.training.stacking import (
+    WEIGHTS,
+    StackTrainConfig,
+    load,
+    save,
+    tower_probe,
+    train,
+)
 from neuroplanner.world.stacking.expert import expert_plan
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (
@@ -192,3 +199,23 @@ def test_shipped_model_solves_unseen_sizes_like_the_expert() -> None:
             k += 1
         assert is_goal(task, s)
         assert k <= 1.1 * len(expert_plan(task, task.init)) + 2
+
+
+def test_tower_tasks_are_tall_and_legal() -> None:
+    from neuroplanner.training.stacking import tower_task
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        t = tower_task(12, rng)
+        assert sum(g == TABLE for g in t.goal) == 1  # one goal tower
+        assert max(len(x) for x in t.init.towers()) >= 9
+
+
+def test_shipped_model_sees_a_deep_swap() -> None:
+    """Two towers of 60 that differ only at their bottom: the right first move differs."""
+    pol = load_stack_policy("blocksworld")
+    for case, (task, want) in tower_probe(60).items():
+        pol.reset(task)
+        a = pol.act(task.init)
+        got = "done" if a.op == Op.DONE else f"{a.op.name.lower()} {a.block}"
+        assert got == want, case

@@ -143,6 +143,31 @@ def tower_task(n: int, rng: np.random.Generator) -> StackTask:
     return StackTask(block_names(n), init, tuple(goal))
 
 
+def tower_probe(n: int) -> dict[str, tuple[StackTask, str]]:
+    """Four states of one tower of ``n`` blocks, and the right decision in each (the expert's):
+    under a goal that is the tower with one more block ``z`` on top, the tower standing right
+    (``pickup z``) and with its two bottom blocks swapped (every block misplaced: unstack the
+    top); under the tower's own goal, right (done) and swapped (unstack the top). The states
+    of each pair differ only ``n`` blocks down from where the decision is made."""
+    z = n
+    names = block_names(n + 1)
+    tower = list(range(n))
+    swapped = [1, 0, *range(2, n)]
+    goal_z = tuple([TABLE, *range(n - 1)] + [n - 1])
+    ok = StackState.from_towers(n + 1, [tower, [z]])
+    bad = StackState.from_towers(n + 1, [swapped, [z]])
+    alone = tuple([TABLE, *range(n - 1)])
+    return {
+        "ok": (StackTask(names, ok, goal_z), f"pickup {z}"),
+        "swapped": (StackTask(names, bad, goal_z), f"unstack {n - 1}"),
+        "alone-ok": (StackTask(names[:n], StackState.from_towers(n, [tower]), alone), "done"),
+        "alone-swapped": (
+            StackTask(names[:n], StackState.from_towers(n, [swapped]), alone),
+            f"unstack {n - 1}",
+        ),
+    }
+
+
 def _draw_task(cfg: StackTrainConfig, rng: np.random.Generator) -> StackTask:
     n = int(rng.integers(cfg.min_blocks, cfg.max_blocks + 1))
     if rng.random() < cfg.tower_share:
