@@ -68,11 +68,11 @@ class StackTrainConfig:
     """Largest task drawn (≤ 30: the IPC's training sizes)."""
     partial: float = 0.2
     """Share of tasks whose goal names only some blocks (the others unconstrained)."""
-    tower_share: float = 0.0
+    tower_share: float = 0.25
     """Share of tasks drawn as one tall goal tower (:func:`tower_task`): standing right, with
     two blocks swapped at a random height (all above misplaced), or inverted, and a few of
     its top blocks on the table — the random generator rarely makes towers this tall."""
-    state_noise: float = 0.0
+    state_noise: float = 0.1
     """Std of Gaussian noise added to every embedding after every training round (robust
     attractors: what a message says must survive many more rounds than trained)."""
     p_fail: tuple[float, ...] = (0.0, 0.2, 0.45)
@@ -97,9 +97,9 @@ class StackTrainConfig:
     """Training adds 0..extra_jitter rounds at random beyond ``rounds = L + extra_rounds``."""
     ties: bool = True
     """All expert-equivalent actions as positives (else the expert's one action)."""
-    hidden: int = 32
+    hidden: int = 16
     """Object embedding width."""
-    msg_hidden: int = 32
+    msg_hidden: int = 16
     """Hidden width of every MLP."""
     extra_rounds: int = 4
     """Rounds beyond the longest chain."""
@@ -294,6 +294,7 @@ def train(cfg: StackTrainConfig, log: Callable[[str], None] = print) -> tuple[At
     model = cfg.model
     net = AtomNet(model)
     t0, c0 = time.time(), time.process_time()
+    commit = _commit()  # the code this run imports, read before it trains
 
     def jit() -> int:
         return int(rng.integers(0, cfg.extra_jitter + 1))
@@ -323,6 +324,7 @@ def train(cfg: StackTrainConfig, log: Callable[[str], None] = print) -> tuple[At
         fit = _fit(net, data, cfg.steps // 2, cfg, rng, log)
         phases.append({"dagger_states": new, "solved": solved, "decisions": len(data), **fit})
     record = {
+        "commit": commit,
         "phases": phases,
         "train_seconds": round(time.time() - t0, 1),
         "cpu_seconds": round(time.process_time() - c0, 1),
@@ -341,8 +343,12 @@ def _commit() -> str:
         return "unknown"
 
 
+_TIMINGS = ("train_seconds", "cpu_seconds")
+
+
 def save(out: Path | str, net: AtomNet, cfg: StackTrainConfig, record: dict) -> None:
-    """``weights.safetensors`` (the JSON config in its header too) and ``config.json``."""
+    """``weights.safetensors`` (the JSON config in its header) and ``config.json`` (the
+    header again, with the run's timings)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
@@ -358,16 +364,18 @@ def save(out: Path | str, net: AtomNet, cfg: StackTrainConfig, record: dict) -> 
         "train": {**asdict(cfg), "p_fail": list(cfg.p_fail)},
         "provenance": {
             "seed": cfg.seed,
-            "data": "generated: world.stacking.expert.random_task, expert labels, DAgger",
-            "commit": _commit(),
+            "data": "generated: world.stacking.generate.random_task and tower_task, expert "
+            "labels (ties: every expert-equivalent action), DAgger",
+            "commit": record.get("commit") or _commit(),
             "python": platform.python_version(),
             "torch": torch.__version__,
         },
-        "record": record,
+        "record": {k: v for k, v in record.items() if k not in _TIMINGS},
     }
+    # the header holds no timings: the same seed at the same commit writes the same bytes
     with atomic_path(out / WEIGHTS) as tmp:
         save_file(tensors, str(tmp), metadata={"neuroplanner": json.dumps(meta, sort_keys=True)})
-    write_json(out / CONFIG, meta)
+    write_json(out / CONFIG, {**meta, "record": record})
 
 
 def load(path: Path | str) -> tuple[AtomNet, dict]:
