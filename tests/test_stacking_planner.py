@@ -122,12 +122,23 @@ def test_unknown_atoms_are_refused() -> None:
         encode_atoms(cfg, ["a"], [("clear", "b")], [])
 
 
-def test_training_is_deterministic_and_the_checkpoint_round_trips(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[AtomNet, AtomNet, dict]:
+    """Two trainings of the tiny config (the same seed)."""
     net1, _ = train(TINY, log=lambda _s: None)
     net2, rec = train(TINY, log=lambda _s: None)
+    return net1, net2, rec
+
+
+def test_training_is_deterministic_and_the_checkpoint_round_trips(
+    tiny: tuple[AtomNet, AtomNet, dict], tmp_path: Path
+) -> None:
+    net1, net2, rec = tiny
     for k, v in net1.state_dict().items():
         assert torch.equal(v, net2.state_dict()[k])
     save(tmp_path / "m", net1, TINY, rec)
+    save(tmp_path / "m2", net2, TINY, rec)
+    assert (tmp_path / "m" / WEIGHTS).read_bytes() == (tmp_path / "m2" / WEIGHTS).read_bytes()
     net3, meta = load(tmp_path / "m")
     assert meta["task"] == "blocksworld" and meta["provenance"]["seed"] == TINY.seed
     assert json.loads((tmp_path / "m" / "config.json").read_text())["design"] == "atoms"
@@ -156,9 +167,10 @@ def _corrupt(path: Path, how: str) -> None:
 
 
 @pytest.mark.parametrize(("how", "msg"), [("nan", "NaN or inf"), ("shape", "has shape")])
-def test_bad_checkpoints_are_refused(tmp_path: Path, how: str, msg: str) -> None:
-    net, rec = train(replace(TINY, dagger_rounds=0, steps=1), log=lambda _s: None)
-    save(tmp_path / "m", net, TINY, rec)
+def test_bad_checkpoints_are_refused(
+    tiny: tuple[AtomNet, AtomNet, dict], tmp_path: Path, how: str, msg: str
+) -> None:
+    save(tmp_path / "m", tiny[0], TINY, tiny[2])
     _corrupt(tmp_path / "m", how)
     with pytest.raises(NeuroplannerError, match=msg):
         load(tmp_path / "m")
