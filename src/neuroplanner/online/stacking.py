@@ -3,8 +3,9 @@
 :class:`StackPolicy` meets the one policy contract (``name``, ``reset(task)``, ``act(obs)``,
 ``act_batch``): ``reset`` takes a :class:`~neuroplanner.world.stacking.state.StackTask` (the
 goal, given once per episode); ``act`` takes the current
-:class:`~neuroplanner.world.stacking.state.StackState` (or an observation that carries one as
-``.state`` or ``["state"]``), writes it as ground atoms with the world's own
+:class:`~neuroplanner.world.stacking.state.StackState` (or an observation that carries one:
+``.state``, ``["state"]``, or ``["below"]`` as ``neuroplanner/Stack-v0`` gives), writes it as
+ground atoms with the world's own
 :func:`~neuroplanner.world.stacking.state.atoms`, and returns the applicable action (the
 world's :func:`~neuroplanner.world.stacking.state.applicable_actions`) or done with the highest
 logit. Done is the network's call too; the world's ``is_goal`` is consulted only as the shield:
@@ -167,6 +168,8 @@ def _state_of(obs: Any) -> StackState:
     st = obs.get("state") if isinstance(obs, Mapping) else getattr(obs, "state", None)
     if isinstance(st, StackState):
         return st
+    if isinstance(obs, Mapping) and "below" in obs:  # the Stack-v0 env's array observation
+        return StackState(tuple(int(v) for v in obs["below"]))
     raise NeuroplannerError(f"cannot read a blocksworld state from {type(obs).__name__}")
 
 
