@@ -119,17 +119,19 @@ def warm(model: str, sizes: list[int], tol: float, decisions: int, seed: int) ->
 def quality(pol: StackPolicy, sizes: list[int], episodes: int, seed: int) -> list[dict]:
     out = []
     for n in sizes:
-        cost = exp = lb = solved = 0
+        cost = exp = lb = solved = avoided = 0
         t0 = time.perf_counter()
         for ep in range(episodes):
             task = random_task(n, np.random.default_rng(seed + 1000 * n + ep))
             ok, k = _rollout(pol, task, 0.0, 0.0, 0, 4 * n + 20)
+            avoided += pol.avoided
             solved += ok
             cost += k
             exp += len(expert_plan(task, task.init))
             lb += lower_bound(task, task.init)
         row = {"n": n, "episodes": episodes, "solved": solved, "cost": cost, "expert": exp,
-               "lower_bound": lb, "cost/expert": round(cost / max(exp, 1), 4),
+               "lower_bound": lb, "loop_guard": avoided,
+               "cost/expert": round(cost / max(exp, 1), 4),
                "cost/lb": round(cost / max(lb, 1), 4),
                "seconds_per_task": round((time.perf_counter() - t0) / episodes, 2)}  # fmt: skip
         print(row, flush=True)
@@ -141,11 +143,12 @@ def failures(pol: StackPolicy, sizes: list[int], episodes: int, seed: int, q: fl
     out = []
     for p in (0.2, 0.45):
         for n in sizes:
-            net_ok = exp_ok = net_steps = exp_steps = 0
+            net_ok = exp_ok = net_steps = exp_steps = avoided = 0
             for ep in range(episodes):
                 task = random_task(n, np.random.default_rng(seed + 7 * n + ep))
                 cap = 40 * n + 100
                 ok, k = _rollout(pol, task, p, q, seed + ep, cap)
+                avoided += pol.avoided
                 eok, ek = _rollout(None, task, p, q, seed + ep, cap)
                 net_ok += ok
                 exp_ok += eok
@@ -153,7 +156,7 @@ def failures(pol: StackPolicy, sizes: list[int], episodes: int, seed: int, q: fl
                 exp_steps += ek
             row = {"p": p, "q": q, "n": n, "episodes": episodes, "success": net_ok / episodes,
                    "expert_success": exp_ok / episodes, "steps": net_steps,
-                   "expert_steps": exp_steps,
+                   "expert_steps": exp_steps, "loop_guard": avoided,
                    "steps/expert": round(net_steps / max(exp_steps, 1), 4)}  # fmt: skip
             print(row, flush=True)
             out.append(row)

@@ -189,8 +189,12 @@ class StackPolicy:
         shortcut, measured against the definition in ``bench/bench_stacking_planner.py``."""
         self.task: StackTask | None = None
         self.vetoed = 0
+        self.avoided = 0
+        """Decisions where the best action led back to a state seen this episode and the
+        best action that does not was taken instead (the loop guard)."""
         self.rounds_run = 0
         self._h: np.ndarray | None = None
+        self._seen: set[tuple[int, ...]] = set()
 
     @property
     def name(self) -> str:
@@ -202,8 +206,10 @@ class StackPolicy:
         self.task = task
         self.goal = GoalArrays(task)
         self.vetoed = 0
+        self.avoided = 0
         self.rounds_run = 0
         self._h = None
+        self._seen = set()
 
     def scores(
         self, s: StackState, rounds: int | None = None
@@ -224,13 +230,23 @@ class StackPolicy:
         return acts, lg, done
 
     def act(self, obs: Any) -> StackAction:
+        """The best applicable action, or done. Two guards, neither knowing Blocksworld:
+        done only where the world says the goal holds (the shield), and the loop guard —
+        an action whose successor is a state already seen this episode is taken only when
+        every action's is (a plan that revisits a state wasted the moves in between)."""
         s = _state_of(obs)
+        self._seen.add(s.below)
         acts, lg, done = self.scores(s)
         if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
             return StackAction(Op.DONE)
         if done >= lg.max():
             self.vetoed += 1
-        return acts[int(np.argmax(lg))]
+        order = np.argsort(-lg, kind="stable")
+        for rank, i in enumerate(order):
+            if apply(s, acts[int(i)]).below not in self._seen:
+                self.avoided += rank > 0
+                return acts[int(i)]
+        return acts[int(order[0])]
 
     def act_batch(self, obs_list: Sequence[Any]) -> list[StackAction]:
         return [self.act(o) for o in obs_list]
