@@ -231,3 +231,21 @@ def test_shipped_model_sees_a_deep_swap() -> None:
         a = pol.act(task.init)
         got = "done" if a.op == Op.DONE else f"{a.op.name.lower()} {a.block}"
         assert got == want, case
+
+
+def test_loop_guard_never_steps_back_into_a_seen_state_when_it_can_avoid_it() -> None:
+    torch.manual_seed(2)
+    pol = StackPolicy(NumpyAtomNet(AtomNet(AtomConfig(hidden=8, msg_hidden=8))), {})
+    task = random_task(7, np.random.default_rng(9))
+    pol.reset(task)
+    s, seen = task.init, set()
+    for _ in range(40):
+        seen.add(s.below)
+        a = pol.act(s)
+        if a.op == Op.DONE:
+            break
+        nxt = apply(s, a)
+        if nxt.below in seen:
+            assert all(apply(s, b).below in seen for b in applicable_actions(s))
+        s = nxt
+    assert len(seen) > 5

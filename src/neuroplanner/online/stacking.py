@@ -195,6 +195,7 @@ class StackPolicy:
         self.rounds_run = 0
         self._h: np.ndarray | None = None
         self._seen: set[tuple[int, ...]] = set()
+        self._expect: tuple[int, ...] | None = None
 
     @property
     def name(self) -> str:
@@ -210,6 +211,7 @@ class StackPolicy:
         self.rounds_run = 0
         self._h = None
         self._seen = set()
+        self._expect = None
 
     def scores(
         self, s: StackState, rounds: int | None = None
@@ -232,9 +234,13 @@ class StackPolicy:
     def act(self, obs: Any) -> StackAction:
         """The best applicable action, or done. Two guards, neither knowing Blocksworld:
         done only where the world says the goal holds (the shield), and the loop guard —
-        an action whose successor is a state already seen this episode is taken only when
-        every action's is (a plan that revisits a state wasted the moves in between)."""
+        an action whose successor is a state already seen since the last surprise (a failure
+        or a disturbance: the state is not the one the last action should have made) is
+        taken only when every action's is (a plan that revisits a state wasted the moves in
+        between; after a failure, trying again is no loop)."""
         s = _state_of(obs)
+        if self._expect is not None and s.below != self._expect:
+            self._seen = set()  # a failure or a disturbance: a retry is no loop
         self._seen.add(s.below)
         acts, lg, done = self.scores(s)
         if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
@@ -242,11 +248,14 @@ class StackPolicy:
         if done >= lg.max():
             self.vetoed += 1
         order = np.argsort(-lg, kind="stable")
+        pick = acts[int(order[0])]
         for rank, i in enumerate(order):
             if apply(s, acts[int(i)]).below not in self._seen:
                 self.avoided += rank > 0
-                return acts[int(i)]
-        return acts[int(order[0])]
+                pick = acts[int(i)]
+                break
+        self._expect = apply(s, pick).below
+        return pick
 
     def act_batch(self, obs_list: Sequence[Any]) -> list[StackAction]:
         return [self.act(o) for o in obs_list]
