@@ -32,13 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroplanner.online.stacking import (
-    StackPolicy,
-    load_stack_policy,
-    stack_graph,
-    step_with_failures,
-)
-from neuroplanner.training.stacking import tower_probe
+from neuroplanner.networks.atoms_stacking import stack_graph
+from neuroplanner.online.stacking import StackPolicy, load_stack_policy
+from neuroplanner.training.stacking import step_with_failures, tower_probe
 from neuroplanner.world.stacking.expert import expert_action, expert_plan, lower_bound
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (

@@ -20,14 +20,8 @@ from neuroplanner.networks.atoms import (
     longest_chain,
     pack,
 )
-from neuroplanner.online.stacking import (
-    GoalArrays,
-    StackPolicy,
-    encode,
-    load_stack_policy,
-    schema_of,
-    stack_graph,
-)
+from neuroplanner.networks.atoms_stacking import GoalArrays, encode, schema_of, stack_graph
+from neuroplanner.online.stacking import StackPolicy, load_stack_policy
 from neuroplanner.training.stacking import (
     WEIGHTS,
     StackTrainConfig,

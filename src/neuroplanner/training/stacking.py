@@ -33,15 +33,11 @@ from safetensors.torch import load_file, save_file
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, write_json
 from neuroplanner.networks.atoms import AtomConfig, AtomGraph, AtomNet, NumpyAtomNet, pack
-from neuroplanner.online.stacking import (
-    StackPolicy,
-    encode,
-    schema_of,
-    step_with_failures,
-)
+from neuroplanner.networks.atoms_stacking import GoalArrays, encode, schema_of, stack_graph
 from neuroplanner.world.stacking.expert import expert_action, expert_plan
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (
+    HELD,
     TABLE,
     Op,
     StackAction,
@@ -122,6 +118,30 @@ class Example:
     graph: AtomGraph
     cands: list[tuple[int, tuple[int, ...]]]
     pos: np.ndarray  # (len(cands) + 1,) bool; the last entry is done
+
+
+def step_with_failures(
+    s: StackState, a: StackAction, p: float, q: float, rng: np.random.Generator
+) -> StackState:
+    """The thesis's failures, for training and benches where no env runs: a pick fails with
+    ``p`` (the block stays), a put or stack fails with ``p`` (the block falls onto the table);
+    then with ``q`` a clear block (not the held one) moves onto the table or another clear
+    block."""
+    if a.op == Op.DONE:
+        return s
+    lift = a.op in (Op.PICKUP, Op.UNSTACK)
+    fail = rng.random() < p
+    nxt = apply(s, a) if not fail else s if lift else apply(s, StackAction(Op.PUTDOWN, a.block))
+    if q > 0 and rng.random() < q:
+        tops = [i for i in nxt.tops() if nxt.below[i] != HELD]
+        if tops:
+            x = tops[int(rng.integers(len(tops)))]
+            dests = [TABLE] + [y for y in tops if y != x]
+            d = dests[int(rng.integers(len(dests)))]
+            below = list(nxt.below)
+            below[x] = d
+            nxt = StackState(tuple(below))
+    return nxt
 
 
 def tower_task(n: int, rng: np.random.Generator) -> StackTask:
@@ -279,9 +299,18 @@ def _fit(
     return {"loss": ema_l, "acc": ema_a}
 
 
-def _acting(pol: StackPolicy) -> Callable[[StackTask, StackState], StackAction]:
-    def choose(_task: StackTask, s: StackState) -> StackAction:
-        return pol.act(s)
+def _acting(fast: NumpyAtomNet) -> Callable[[StackTask, StackState], StackAction]:
+    """The network's choice in DAgger's episodes: its best applicable action (the episodes
+    stop at the goal, so done is never asked for)."""
+    last: list[tuple[StackTask, GoalArrays]] = []  # the current task's goal arrays
+
+    def choose(task: StackTask, s: StackState) -> StackAction:
+        if not last or last[0][0] is not task:
+            last[:] = [(task, GoalArrays(task))]
+        acts = applicable_actions(s)
+        g = stack_graph(fast.cfg, task, s, last[0][1])
+        lg, _done = fast.logits(g, [schema_of(fast.cfg, a) for a in acts])
+        return acts[int(np.argmax(lg))]
 
     return choose
 
@@ -310,12 +339,11 @@ def train(cfg: StackTrainConfig, log: Callable[[str], None] = print) -> tuple[At
     log(f"phase 0: {len(data)} decisions")
     phases = [{"decisions": len(data), **_fit(net, data, cfg.steps, cfg, rng, log)}]
     for r in range(cfg.dagger_rounds):
-        pol = StackPolicy(NumpyAtomNet(net), {})
+        choose = _acting(NumpyAtomNet(net))
         new, solved = 0, 0
         for _ in range(cfg.dagger_episodes):
             task = _draw_task(cfg, rng)
-            pol.reset(task)
-            states = _episode_states(cfg, task, rng, _acting(pol))
+            states = _episode_states(cfg, task, rng, choose)
             solved += is_goal(task, states[-1])
             for s in states:
                 data.append(label(cfg, model, task, s, jit()))
