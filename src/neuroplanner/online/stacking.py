@@ -1,0 +1,152 @@
+"""The learned blocksworld planner: the atoms encoder deciding one action at a time.
+
+:class:`StackPolicy` meets the one policy contract (``name``, ``reset(task)``, ``act(obs)``,
+``act_batch``): ``reset`` takes a :class:`~neuroplanner.world.stacking.state.StackTask` (the
+goal, given once per episode); ``act`` takes the current
+:class:`~neuroplanner.world.stacking.state.StackState` (or an observation that carries one:
+``.state``, ``["state"]``, or ``["below"]`` as ``neuroplanner/Stack-v0`` gives), writes it as
+ground atoms with the world's own
+:func:`~neuroplanner.world.stacking.state.atoms`, and returns the applicable action (the
+world's :func:`~neuroplanner.world.stacking.state.applicable_actions`) or done with the highest
+logit. Done is the network's call too; the world's ``is_goal`` is consulted only as the shield:
+a done the network gives on an unsolved state is replaced by its best applicable action and
+counted in :attr:`StackPolicy.vetoed` (``bench/bench_stacking_planner.py --scan`` counts how
+often the network alone would have said done there).
+
+:func:`load_stack_policy` reads a model directory or a shipped model's name (``blocksworld``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.networks.atoms import NumpyAtomNet
+from neuroplanner.networks.atoms_stacking import GoalArrays, schema_of, stack_graph
+from neuroplanner.world.stacking.state import (
+    Op,
+    StackAction,
+    StackState,
+    StackTask,
+    applicable_actions,
+    apply,
+    is_goal,
+)
+
+
+def _state_of(obs: Any) -> StackState:
+    if isinstance(obs, StackState):
+        return obs
+    st = obs.get("state") if isinstance(obs, Mapping) else getattr(obs, "state", None)
+    if isinstance(st, StackState):
+        return st
+    if isinstance(obs, Mapping) and "below" in obs:  # the Stack-v0 env's array observation
+        return StackState(tuple(int(v) for v in obs["below"]))
+    raise NeuroplannerError(f"cannot read a blocksworld state from {type(obs).__name__}")
+
+
+class StackPolicy:
+    """The atoms network as a planner (numpy inference, one decision per call)."""
+
+    def __init__(
+        self, net: NumpyAtomNet, meta: dict, name: str = "atoms", warm: float | None = None
+    ) -> None:
+        self.net = net
+        self.meta = meta
+        self._name = name
+        self.warm = warm
+        """None: every decision runs the model's rounds from zero embeddings (the model's
+        definition). A tolerance: start from the last decision's embeddings and stop once no
+        entry moves more than it in a round (at most the model's rounds) — a fixed-point
+        shortcut, measured against the definition in ``bench/bench_stacking_planner.py``."""
+        self.task: StackTask | None = None
+        self.vetoed = 0
+        self.avoided = 0
+        """Decisions where the best action led back to a state seen this episode and the
+        best action that does not was taken instead (the loop guard)."""
+        self.rounds_run = 0
+        self._h: np.ndarray | None = None
+        self._seen: set[tuple[int, ...]] = set()
+        self._expect: tuple[int, ...] | None = None
+
+    @property
+    def name(self) -> str:
+        return self._name
+
+    def reset(self, task: StackTask) -> None:
+        if not isinstance(task, StackTask):
+            raise NeuroplannerError(f"a blocksworld policy resets on a StackTask, not {task!r}")
+        self.task = task
+        self.goal = GoalArrays(task)
+        self.vetoed = 0
+        self.avoided = 0
+        self.rounds_run = 0
+        self._h = None
+        self._seen = set()
+        self._expect = None
+
+    def scores(
+        self, s: StackState, rounds: int | None = None
+    ) -> tuple[list[StackAction], np.ndarray, float]:
+        """The applicable actions of ``s``, their logits, and the done logit."""
+        if self.task is None:
+            raise NeuroplannerError("act() before reset(task)")
+        acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
+        g = stack_graph(self.net.cfg, self.task, s, self.goal)
+        cands = [schema_of(self.net.cfg, a) for a in acts]
+        if self.warm is not None and rounds is None and self._h is not None:
+            h, used = self.net.embed(g, h0=self._h, tol=self.warm)
+        else:
+            h, used = self.net.embed(g, rounds)
+        self._h = h if self.warm is not None else None
+        self.rounds_run += used
+        lg, done = self.net.readout(h, g, cands)
+        return acts, lg, done
+
+    def act(self, obs: Any) -> StackAction:
+        """The best applicable action, or done. Two guards, neither knowing Blocksworld:
+        done only where the world says the goal holds (the shield), and the loop guard —
+        an action whose successor is a state already seen since the last surprise (a failure
+        or a disturbance: the state is not the one the last action should have made) is
+        taken only when every action's is (a plan that revisits a state wasted the moves in
+        between; after a failure, trying again is no loop)."""
+        s = _state_of(obs)
+        if self._expect is not None and s.below != self._expect:
+            self._seen = set()  # a failure or a disturbance: a retry is no loop
+        self._seen.add(s.below)
+        acts, lg, done = self.scores(s)
+        if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
+            return StackAction(Op.DONE)
+        if done >= lg.max():
+            self.vetoed += 1
+        order = np.argsort(-lg, kind="stable")
+        pick = acts[int(order[0])]
+        for rank, i in enumerate(order):
+            if apply(s, acts[int(i)]).below not in self._seen:
+                self.avoided += rank > 0
+                pick = acts[int(i)]
+                break
+        self._expect = apply(s, pick).below
+        return pick
+
+    def act_batch(self, obs_list: Sequence[Any]) -> list[StackAction]:
+        return [self.act(o) for o in obs_list]
+
+
+def load_stack_policy(
+    path_or_name: Path | str = "blocksworld", warm: float | None = None
+) -> StackPolicy:
+    """The planner of a model directory, or of a model shipped in the package by name
+    (``warm``: see :attr:`StackPolicy.warm`)."""
+    from neuroplanner.training.checkpoint import shipped
+    from neuroplanner.training.stacking import load
+
+    path = Path(path_or_name)
+    if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
+        path = shipped(path.name)
+    net, meta = load(path)
+    return StackPolicy(NumpyAtomNet(net), meta, name=f"atoms:{path.name}", warm=warm)
