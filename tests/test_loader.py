@@ -202,3 +202,11 @@ def test_a_nan_rearrangement_model_is_refused_by_rollout(
     rc = main(["rollout", str(d), "--cubes", "4", "--episodes", "2"])
     err = capsys.readouterr().err
     assert rc == 2 and "NaN or inf" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_one_loader_reads_the_shipped_blocksworld_model() -> None:
+    """The stacking family is one line of MODELS: its shipped model loads by bare name."""
+    from neuroplanner.online.loader import MODELS, load_policy
+
+    assert "blocksworld" in MODELS
+    assert load_policy("blocksworld").name == "atoms:blocksworld"

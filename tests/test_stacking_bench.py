@@ -24,9 +24,13 @@ def test_reproduce_dispatches_the_ipc_table(tmp_path: Path, monkeypatch) -> None
 
     seen = []
     monkeypatch.setattr(
-        ipc2023, "run_table", lambda cfg, out, log: seen.append(out) or {"summary": {}}
+        ipc2023,
+        "run_table",
+        lambda cfg, out, log: seen.append(out) or {"summary": {}, "big": [], "closed_loop": []},
     )
     monkeypatch.setattr(ipc2023, "markdown", lambda res: "table")
     monkeypatch.setattr(ipc2023, "write_text", lambda path, text: None)
     assert registry.reproduce(["ipc2023-blocksworld"], tmp_path) == "table"
-    assert seen == [tmp_path / "ipc2023-blocksworld"]
+    assert seen == [
+        tmp_path / "ipc2023-blocksworld" / p for p in ("blocksworld", "expert", "us-greedy")
+    ]

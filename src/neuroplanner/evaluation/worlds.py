@@ -71,12 +71,12 @@ def rollout(
 ) -> Any:
     """``neuroplanner rollout RUN [--world W] ...``: the report of ``run`` in its world, the
     config built by keyword from ``options`` (the flags the user gave, by field name)."""
-    from neuroplanner.training.checkpoint import locate
+    from neuroplanner.training.checkpoint import locate, shipped_names
 
     if run != "expert" and not locate(run).exists():  # before any flag is held against it
         raise NeuroplannerError(
             f"no checkpoint at {run}: no such path (a shipped model loads by its bare name: "
-            "swap-memory, rearrange, rearrange-continuous, rearrange-deepset, rearrange-flat)"
+            f"{shipped_names()})"
         )
     kind = world_of(run, world, set(options))
     cls = WORLDS[kind]

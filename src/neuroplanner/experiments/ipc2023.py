@@ -282,23 +282,32 @@ def markdown(res: dict[str, Any]) -> str:
 
 @dataclass(frozen=True)
 class IpcExperiment:
-    """``neuroplanner reproduce ipc2023-blocksworld``: the whole table (``quick``: a subset),
-    results-NAME.md and .json under ``out``, the per-task records under ``out/NAME``."""
+    """``neuroplanner reproduce ipc2023-blocksworld``: the table for each policy of
+    ``configs`` in turn (the learned planner with the peers first, then the designs beside it),
+    results-NAME.md and .json under ``out``, each policy's per-task records under
+    ``out/NAME/POLICY``."""
 
     name: str = "ipc2023-blocksworld"
     description: str = (
-        "IPC 2023 learning-track Blocksworld, 90 test tasks: coverage, quality, cost over a "
-        "proven bound, time by size, peers, closed loop under failures"
+        "IPC 2023 learning-track Blocksworld, 90 test tasks: the learned planner, the expert "
+        "and the greedy US; coverage, quality, cost over a proven bound, time by size, peers, "
+        "closed loop under failures"
     )
-    config: IpcConfig = IpcConfig()
+    configs: tuple[IpcConfig, ...] = (
+        IpcConfig(policy="blocksworld"),
+        IpcConfig(policy="expert", peers=()),
+        IpcConfig(policy="us-greedy", peers=(), big_sizes=(), closed_loop_p=()),
+    )
 
     def run(self, out: Path, workers: int = 2, log: Callable[[str], None] = print) -> str:
-        res = run_table(self.config, Path(out) / self.name, log)
-        table = markdown(res)
+        tables, summary = [], {}
+        for cfg in self.configs:
+            res = run_table(cfg, Path(out) / self.name / cfg.policy, log)
+            tables.append(markdown(res))
+            summary[cfg.policy] = {**res["summary"], "big": res["big"], "loop": res["closed_loop"]}
+        table = "\n".join(tables)
         write_text(Path(out) / f"results-{self.name}.md", table)
-        write_text(
-            Path(out) / f"results-{self.name}.json", json.dumps(res["summary"], indent=2) + "\n"
-        )
+        write_text(Path(out) / f"results-{self.name}.json", json.dumps(summary, indent=2) + "\n")
         return table
 
 
@@ -306,5 +315,6 @@ IPC2023 = {e.name: e for e in (IpcExperiment(),)}
 
 
 def reproduce(out: Path, log: Callable[[str], None] = print, quick: bool = False) -> str:
-    """The full table (``quick``: a subset) under ``out``."""
-    return IpcExperiment(config=QUICK if quick else IpcConfig()).run(out, log=log)
+    """The full table (``quick``: the subset :data:`QUICK`, expert only) under ``out``."""
+    configs = (QUICK,) if quick else IpcExperiment.configs
+    return IpcExperiment(configs=configs).run(out, log=log)

@@ -25,12 +25,13 @@ from typing import Any
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.online.planner import load_planner
 from neuroplanner.online.rearrange import load_rearrange_planner
-from neuroplanner.training.checkpoint import family, locate
+from neuroplanner.online.stacking import load_stack_policy
+from neuroplanner.training.checkpoint import family, locate, shipped_names
 
 MODELS: dict[str, Callable[..., Any]] = {
     "swap": load_planner,  # best.safetensors (neuroplanner-checkpoint-1): shield=, batch=
     "rearrange": load_rearrange_planner,  # weights.safetensors: grid=, continuous=
-    # "blocksworld": neuroplanner.online.stacking.load_stack_policy,  (the stacking world)
+    "blocksworld": load_stack_policy,  # weights.safetensors (the atoms encoder): warm=
 }
 """Model family -> its loader ``(path, **options) -> policy`` (a policy of
 :mod:`neuroplanner.online.policy`)."""
@@ -42,7 +43,7 @@ def load_policy(path_or_name: Path | str, **options: Any) -> Any:
     path = locate(path_or_name)
     name = family(path)
     if name is None:
-        shipped = "swap-memory, rearrange, rearrange-continuous, rearrange-deepset, rearrange-flat"
+        shipped = shipped_names()
         where = "no such path" if not path.exists() else "no neuroplanner model there"
         raise NeuroplannerError(
             f"{path_or_name}: {where}; give a run directory, a checkpoint or a shipped model's "

@@ -61,6 +61,13 @@ def shipped(name: str) -> Path:
     return Path(str(files("neuroplanner") / "models" / name))
 
 
+def shipped_names() -> str:
+    """The shipped models' bare names, for messages (read off the package, never listed by
+    hand)."""
+    root = shipped("")
+    return ", ".join(sorted(p.name for p in root.iterdir() if p.is_dir() and p.name[0] != "_"))
+
+
 def locate(path: Path | str) -> Path:
     """The one place a model name is resolved: a path that exists is itself; a bare name that
     is no path here (``swap-memory``, ``rearrange``) is the model shipped inside the package,
