@@ -30,7 +30,7 @@ def test_reproduce_dispatches_the_ipc_table(tmp_path: Path, monkeypatch) -> None
     )
     monkeypatch.setattr(ipc2023, "markdown", lambda res: "table")
     monkeypatch.setattr(ipc2023, "write_text", lambda path, text: None)
-    assert registry.reproduce(["ipc2023-blocksworld"], tmp_path) == "table"
+    assert registry.reproduce(["ipc2023-blocksworld"], tmp_path) == "table\ntable\ntable"
     assert seen == [
         tmp_path / "ipc2023-blocksworld" / p for p in ("blocksworld", "expert", "us-greedy")
     ]
