@@ -45,8 +45,25 @@ def _state_of(obs: Any) -> StackState:
     if isinstance(st, StackState):
         return st
     if isinstance(obs, Mapping) and "below" in obs:  # the Stack-v0 env's array observation
-        return StackState(tuple(int(v) for v in obs["below"]))
+        return StackState(_below_of(obs["below"]))
     raise NeuroplannerError(f"cannot read a blocksworld state from {type(obs).__name__}")
+
+
+def _below_of(raw: Any) -> tuple[int, ...]:
+    """``below`` as integers, refused in one line unless it is a flat sequence of whole
+    numbers (no bools, no NaN, no strings); the world's ``StackState`` checks the rest."""
+    try:
+        vals = list(np.asarray(raw).reshape(-1)) if np.ndim(raw) == 1 else None
+    except (TypeError, ValueError):
+        vals = None
+    if vals is None or any(
+        isinstance(v, bool | np.bool_)
+        or not isinstance(v, int | np.integer | float | np.floating)
+        or not float(v).is_integer()
+        for v in vals
+    ):
+        raise NeuroplannerError(f"below must be a flat sequence of block indices, got {raw!r:.80}")
+    return tuple(int(v) for v in vals)
 
 
 class StackPolicy:
@@ -115,6 +132,8 @@ class StackPolicy:
         taken only when every action's is (a plan that revisits a state wasted the moves in
         between; after a failure, trying again is no loop)."""
         s = _state_of(obs)
+        if self.task is not None and s.n != self.task.n:
+            raise NeuroplannerError(f"a state of {s.n} blocks for a task of {self.task.n}")
         if self._expect is not None and s.below != self._expect:
             self._seen = set()  # a failure or a disturbance: a retry is no loop
         self._seen.add(s.below)
