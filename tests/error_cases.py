@@ -1039,6 +1039,38 @@ CASES: list[Case] = [
         match="True/False are not numbers",
     ),
     Case(
+        "E98",
+        "22.3",
+        "a rearrangement model with one weight set to NaN (ran: every episode a `PickA()` loop)",
+        ("rollout", "rr_nan", "--cubes", "4", "--episodes", "2"),
+        match="NaN or inf values in torch.float32",
+        needs=("nan:rr_nan",),
+    ),
+    Case(
+        "E99",
+        "22.4",
+        "float64 weights finite in float64, infinite in float32 (x 1e300)",
+        ("rollout", "huge64.safetensors", "--episodes", "2"),
+        match="NaN or inf values in torch.float32",
+        needs=("huge64:huge64.safetensors",),
+    ),
+    Case(
+        "E100",
+        "22.10",
+        "a rearrangement model with a weight of another shape",
+        ("rollout", "rr_shape", "--cubes", "4", "--episodes", "2"),
+        match="does not fit its model config",
+        needs=("shape:rr_shape",),
+    ),
+    Case(
+        "E101",
+        "22.10",
+        "a pickle named `weights.safetensors`",
+        ("rollout", "rr_pickle", "--cubes", "4", "--episodes", "2"),
+        match="rr_pickle",
+        needs=("pickle:rr_pickle",),
+    ),
+    Case(
         "ER10",
         "22",
         "swap planner: `act_batch` of 2 rows on a planner of batch 1",
@@ -1091,11 +1123,50 @@ def prepare(t: Path, case: Case) -> list[subprocess.Popen]:
         elif kind == "userold":  # a user's own folder named like a killed save's leftover
             (t / f".{name}.old").mkdir()
             (t / f".{name}.old" / "mine.txt").write_text("my own folder\n")
+        elif kind in ("nan", "huge64", "shape", "pickle"):  # a damaged copy of a shipped model
+            _bad_model(t / name, kind)
         elif kind == "plot":  # a PNG an earlier `show --plot` wrote
             from neuroplanner.data.summary import show
 
             show(t / "d", plot=t / name)
     return procs
+
+
+def _bad_model(path: Path, kind: str) -> None:
+    """A copy of a shipped model with one defect: a NaN weight or one of another shape (of
+    the rearrangement model, a directory), float64 weights x 1e300 (of the swap checkpoint, a
+    file: finite in float64, infinite in float32), or a pickle under the weights' name."""
+    import pickle
+    import shutil
+
+    import torch
+    from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
+
+    from neuroplanner.training.checkpoint import HEADER, shipped
+
+    if kind == "huge64":
+        src = shipped("swap-memory") / "best.safetensors"
+        with safe_open(str(src), framework="pt") as f:
+            meta = f.metadata()
+        t = {k: v.double() * 1e300 for k, v in load_file(str(src)).items()}
+        save_file(t, str(path), metadata=meta)
+        return
+    shutil.copytree(shipped("rearrange"), path)
+    weights = path / "weights.safetensors"
+    if kind == "pickle":
+        weights.write_bytes(pickle.dumps({"w": [1.0, 2.0]}))
+        return
+    with safe_open(str(weights), framework="pt") as f:
+        meta = f.metadata()
+    t = load_file(str(weights))
+    k = next(k for k, v in t.items() if v.dim() == 2)
+    if kind == "nan":
+        t[k] = t[k].clone()
+        t[k].view(-1)[0] = float("nan")
+    else:
+        t[k] = torch.zeros(t[k].shape[0] + 1, t[k].shape[1])
+    save_file(t, str(weights), metadata={HEADER: meta[HEADER]})
 
 
 def _cut_run(t: Path) -> None:
