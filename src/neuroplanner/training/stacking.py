@@ -20,6 +20,7 @@ import argparse
 import json
 import platform
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
@@ -31,7 +32,14 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.io import atomic_path, write_json
+from neuroplanner.io import (
+    atomic_dir,
+    atomic_path,
+    check_out_dir,
+    clean_temp_dirs,
+    output_lock,
+    write_json,
+)
 from neuroplanner.networks.atoms import AtomConfig, AtomGraph, AtomNet, NumpyAtomNet, pack
 from neuroplanner.networks.atoms_stacking import GoalArrays, encode, schema_of, stack_graph
 from neuroplanner.world.stacking.expert import expert_action, expert_plan
@@ -378,7 +386,6 @@ def save(out: Path | str, net: AtomNet, cfg: StackTrainConfig, record: dict) -> 
     """``weights.safetensors`` (the JSON config in its header) and ``config.json`` (the
     header again, with the run's timings)."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
     for k, v in tensors.items():
         if not bool(torch.isfinite(v).all()):
@@ -400,10 +407,13 @@ def save(out: Path | str, net: AtomNet, cfg: StackTrainConfig, record: dict) -> 
         },
         "record": {k: v for k, v in record.items() if k not in _TIMINGS},
     }
-    # the header holds no timings: the same seed at the same commit writes the same bytes
-    with atomic_path(out / WEIGHTS) as tmp:
-        save_file(tensors, str(tmp), metadata={"neuroplanner": json.dumps(meta, sort_keys=True)})
-    write_json(out / CONFIG, {**meta, "record": record})
+    # the header holds no timings: the same seed at the same commit writes the same bytes;
+    # weights and config appear together or not at all (a kill leaves a temp dir, no model)
+    with atomic_dir(out) as tmp_dir:
+        with atomic_path(tmp_dir / WEIGHTS) as tmp:
+            head = {"neuroplanner": json.dumps(meta, sort_keys=True)}
+            save_file(tensors, str(tmp), metadata=head)
+        write_json(tmp_dir / CONFIG, {**meta, "record": record})
 
 
 def load(path: Path | str) -> tuple[AtomNet, dict]:
@@ -462,12 +472,26 @@ def _parse(argv: Sequence[str] | None) -> tuple[Path, StackTrainConfig]:
     return out, StackTrainConfig(**a)
 
 
+def train_to(out: Path | str, cfg: StackTrainConfig) -> dict:
+    """Train ``cfg`` and save it in the new directory ``out``, under the output lock (a second
+    command writing ``out`` meanwhile is refused; a model is never overwritten); the record."""
+    out = check_out_dir(out)
+    with output_lock(out, "--out"):
+        clean_temp_dirs(out, (WEIGHTS, CONFIG))  # what a killed train left
+        if out.exists() and any(out.iterdir()):
+            raise NeuroplannerError(f"--out {out} is not empty: a model is never overwritten")
+        net, record = train(cfg)
+        save(out, net, cfg, record)
+    return record
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     out, cfg = _parse(argv)
-    if (out / WEIGHTS).exists():
-        raise NeuroplannerError(f"{out} already holds a model: a model is never overwritten")
-    net, record = train(cfg)
-    save(out, net, cfg, record)
+    try:
+        record = train_to(out, cfg)
+    except NeuroplannerError as e:
+        print(f"neuroplanner.training.stacking: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     print(f"saved {out} ({record['train_seconds']} s, cpu {record['cpu_seconds']} s)")
 
 
