@@ -1071,6 +1071,38 @@ CASES: list[Case] = [
         needs=("pickle:rr_pickle",),
     ),
     Case(
+        "E102",
+        "22.10",
+        "`evaluate` of a checkpoint whose header has `pointer [[1]]`",
+        ("evaluate", "h_pointer1.safetensors", "--no-long"),
+        match="h_pointer1.safetensors",
+        needs=("header-pointer1:h_pointer1.safetensors",),
+    ),
+    Case(
+        "E103",
+        "22.10",
+        '`evaluate` of a checkpoint whose header has `pointer [["a","b"]]`',
+        ("evaluate", "h_pointer-str.safetensors", "--no-long"),
+        match="h_pointer-str.safetensors",
+        needs=("header-pointer-str:h_pointer-str.safetensors",),
+    ),
+    Case(
+        "E104",
+        "22.10",
+        '`evaluate` of a checkpoint whose header has `data: "nope"`',
+        ("evaluate", "h_data.safetensors", "--no-long"),
+        match="h_data.safetensors",
+        needs=("header-data:h_data.safetensors",),
+    ),
+    Case(
+        "E105",
+        "22.10",
+        "`evaluate` of a checkpoint whose header has a header nested 200 deep",
+        ("evaluate", "h_deep.safetensors", "--no-long"),
+        match="h_deep.safetensors",
+        needs=("header-deep:h_deep.safetensors",),
+    ),
+    Case(
         "ER10",
         "22",
         "swap planner: `act_batch` of 2 rows on a planner of batch 1",
@@ -1125,6 +1157,8 @@ def prepare(t: Path, case: Case) -> list[subprocess.Popen]:
             (t / f".{name}.old" / "mine.txt").write_text("my own folder\n")
         elif kind in ("nan", "huge64", "shape", "pickle"):  # a damaged copy of a shipped model
             _bad_model(t / name, kind)
+        elif kind.startswith("header-"):  # the swap checkpoint with one header field edited
+            _bad_header(t / name, kind.removeprefix("header-"))
         elif kind == "plot":  # a PNG an earlier `show --plot` wrote
             from neuroplanner.data.summary import show
 
@@ -1167,6 +1201,29 @@ def _bad_model(path: Path, kind: str) -> None:
     else:
         t[k] = torch.zeros(t[k].shape[0] + 1, t[k].shape[1])
     save_file(t, str(weights), metadata={HEADER: meta[HEADER]})
+
+
+HEADER_EDITS = {
+    "pointer1": lambda h: h["model"].update(pointer=[[1]]),
+    "pointer-str": lambda h: h["model"].update(pointer=[["a", "b"]]),
+    "data": lambda h: h.update(data="nope"),
+    "deep": lambda h: h.update(train=json.loads("[" * 200 + "]" * 200)),
+}
+
+
+def _bad_header(path: Path, edit: str) -> None:
+    """The shipped swap checkpoint, its tensors unchanged, one header field as issue 22 row 10
+    found them: a pointer of one number, a pointer of strings, data a string, nesting 200 deep."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
+
+    from neuroplanner.training.checkpoint import HEADER, shipped
+
+    src = shipped("swap-memory") / "best.safetensors"
+    with safe_open(str(src), framework="pt") as f:
+        head = json.loads((f.metadata() or {})[HEADER])
+    HEADER_EDITS[edit](head)
+    save_file(load_file(str(src)), str(path), metadata={HEADER: json.dumps(head)})
 
 
 def _cut_run(t: Path) -> None:
