@@ -22,7 +22,11 @@ from neuroplanner.training.checkpoint import HEADER, shipped
 from neuroplanner.world.rearrange import random_task
 from neuroplanner.world.stacking.generate import random_task as random_stack_task
 
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+# derandomized: the same examples on every run, so CI is deterministic; raise max_examples
+# (or drop derandomize) locally to search further
+SETTINGS = settings(
+    max_examples=60, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
 
 # anything a caller might hand a planner: numbers of every kind, strings, None, nesting
 ATOM = st.one_of(

@@ -107,7 +107,7 @@ def dict_row(enc: Encoding, d: Mapping[str, Any]) -> np.ndarray:
             f"unknown observation keys {sorted(map(str, unknown))}: use {list(names)}, held, temp"
         )
     held = d.get("held")
-    if held is not None and held not in names:
+    if held is not None and (not isinstance(held, str) or held not in names):
         raise NeuroplannerError(f"held must be one of {list(names)} or None, got {held!r}")
     positions: list[Pos | None] = []
     for c in names:
