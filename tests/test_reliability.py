@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from races import race
 
 from neuroplanner.data.dataset import GenConfig, generate, load, save
 from neuroplanner.errors import NeuroplannerError
@@ -122,13 +123,7 @@ def test_two_generate_processes_into_one_out_never_both_succeed(tmp_path: Path) 
             [*CLI, "generate", "--out", str(out)] + ["--episodes", "3000", "--seed", str(s)]
             for s in (1, 2)
         ]
-        procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
-        results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
-        codes = sorted(rc for rc, _ in results)
-        assert codes == [0, 2], results
-        loser = next(err for rc, err in results if rc == 2)
-        assert len(loser.strip().splitlines()) == 1
-        winner_seed = 1 if results[0][0] == 0 else 2
+        winner_seed = race(cmds, env)
         assert load(out).meta["seed"] == winner_seed  # the winner's dataset, whole
 
 
@@ -142,12 +137,7 @@ def test_two_train_processes_into_one_out_never_mix_or_both_succeed(
         + ["--units", "8", "--epochs", "3", "--batch-size", "8", "--seed", str(s)]
         for s in (1, 2)
     ]
-    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
-    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
-    assert sorted(rc for rc, _ in results) == [0, 2], results
-    loser = next(err for rc, err in results if rc == 2)
-    assert len(loser.strip().splitlines()) == 1
-    winner = 1 if results[0][0] == 0 else 2
+    winner = race(cmds, env)
     config = json.loads((out / "config.json").read_text())
     assert config["train"]["seed"] == winner  # one run, whole: config and weights agree
     assert read_meta(out)["train"]["seed"] == winner
@@ -167,12 +157,7 @@ def test_two_train_processes_through_a_symlink_never_mix_or_both_succeed(
         + ["--units", "8", "--epochs", "3", "--batch-size", "8", "--seed", str(s)]
         for name, s in (("x", 1), ("alias", 2))
     ]
-    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
-    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
-    assert sorted(rc for rc, _ in results) == [0, 2], results
-    loser = next(err for rc, err in results if rc == 2)
-    assert len(loser.strip().splitlines()) == 1
-    winner = 1 if results[0][0] == 0 else 2
+    winner = race(cmds, env)
     out = tmp_path / "x"
     assert json.loads((out / "config.json").read_text())["train"]["seed"] == winner
     assert read_meta(out)["train"]["seed"] == winner
@@ -192,12 +177,7 @@ def test_two_rearrangement_generates_into_one_out_never_both_succeed(tmp_path: P
         + ["1-2", "--random-states", "300", "--expert-episodes", "20", "--seed", str(s)]
         for name, s in (("x", 1), ("alias", 2))
     ]
-    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
-    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
-    assert sorted(rc for rc, _ in results) == [0, 2], results
-    loser = next(err for rc, err in results if rc == 2)
-    assert len(loser.strip().splitlines()) == 1
-    winner = 1 if results[0][0] == 0 else 2
+    winner = race(cmds, env)
     _, meta = load_decisions(tmp_path / "x")
     assert meta["config"]["seed"] == winner
     assert sorted(os.listdir(tmp_path)) == ["alias", "x"]
@@ -217,12 +197,7 @@ def test_two_rearrangement_trains_into_one_out_never_mix_or_both_succeed(tmp_pat
         + ["--dagger-rounds", "0", "--steps", "2", "--seed", str(s)]
         for name, s in (("x", 1), ("alias", 2))
     ]
-    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=env) for c in cmds]
-    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
-    assert sorted(rc for rc, _ in results) == [0, 2], results
-    loser = next(err for rc, err in results if rc == 2)
-    assert len(loser.strip().splitlines()) == 1
-    winner = 1 if results[0][0] == 0 else 2
+    winner = race(cmds, env)
     _, meta = load(tmp_path / "x")
     assert meta["train"]["seed"] == winner
     assert sorted(os.listdir(tmp_path)) == ["alias", "x"]

@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+from races import race
+
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 TRAIN = [sys.executable, "-m", "neuroplanner.training.stacking"]
 TINY = ["--min-blocks", "2", "--max-blocks", "3", "--expert-episodes", "2"]
@@ -26,12 +28,7 @@ def test_two_stacking_trains_into_one_out_never_mix_or_both_succeed(tmp_path: Pa
         [*TRAIN, "--out", str(tmp_path / name), *TINY, "--seed", str(s)]
         for name, s in (("x", 1), ("alias", 2))
     ]
-    procs = [subprocess.Popen(c, stderr=subprocess.PIPE, text=True, env=ENV) for c in cmds]
-    results = [(p.wait(), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
-    assert sorted(rc for rc, _ in results) == [0, 2], results
-    loser = next(err for rc, err in results if rc == 2)
-    assert len(loser.strip().splitlines()) == 1, loser
-    winner = 1 if results[0][0] == 0 else 2
+    winner = race(cmds, ENV)
     _, meta = load(tmp_path / "x")
     assert meta["train"]["seed"] == winner
     assert sorted(os.listdir(tmp_path)) == ["alias", "x"]
