@@ -33,19 +33,19 @@ from neuroplanner.baselines.twoarms import CpSatReplanner, nearest_arm, one_arm_
 from neuroplanner.baselines.twoarms_cpsat import optimal_makespan
 from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.io import write_json
+from neuroplanner.online.harness import run_episode
+from neuroplanner.online.policy import Policy
 from neuroplanner.world.twoarms import (
     TwoArmExpert,
-    TwoArmPolicy,
     TwoArmsEnv,
     initial_state,
     makespan_lower_bound,
-    run_episode,
 )
 
 MODEL: Path | None = None  # --model: the learned policy joins every part
 
 
-def _learned(env: TwoArmsEnv) -> list[TwoArmPolicy]:
+def _learned(env: TwoArmsEnv) -> list[Policy[Any, Any, Any]]:
     if MODEL is None:
         return []
     from neuroplanner.online.twoarms import load_twoarms_planner
@@ -53,7 +53,7 @@ def _learned(env: TwoArmsEnv) -> list[TwoArmPolicy]:
     return [load_twoarms_planner(MODEL, env.domain)]
 
 
-def _policies(env: TwoArmsEnv) -> list[TwoArmPolicy]:
+def _policies(env: TwoArmsEnv) -> list[Policy[Any, Any, Any]]:
     base = [TwoArmExpert(env.domain), nearest_arm(env.domain), one_arm_at_a_time(env.domain)]
     return base + _learned(env)
 
@@ -80,8 +80,8 @@ def optimum(
             unproved += not opt.optimal
             lb_gap.append(opt.makespan / max(1, makespan_lower_bound(env.domain, task, start)))
             for pol in _policies(env):
-                ep = run_episode(pol, env, seed=seed + i, task=task)
-                ratio = ep.makespan / max(1, opt.makespan) if ep.success else float("inf")
+                ep = run_episode(env, pol, seed=seed + i, task=task, keep=True)
+                ratio = ep.steps / max(1, opt.makespan) if ep.success else float("inf")
                 ratios.setdefault(pol.name, []).append(ratio)
         row = {
             "n_cubes": n,
@@ -107,11 +107,13 @@ def optimum(
     return rows
 
 
-def _episodes(pol: TwoArmPolicy, env: TwoArmsEnv, episodes: int, seed: int) -> dict[str, Any]:
-    eps = [run_episode(pol, env, seed=seed + i) for i in range(episodes)]
+def _episodes(
+    pol: Policy[Any, Any, Any], env: TwoArmsEnv, episodes: int, seed: int
+) -> dict[str, Any]:
+    eps = [run_episode(env, pol, seed=seed + i, keep=True) for i in range(episodes)]
     ok = sum(e.success for e in eps)
     lo, _ = wilson(ok, episodes)
-    span = np.array([e.makespan for e in eps if e.success] or [0])
+    span = np.array([e.steps for e in eps if e.success] or [0])
     return {
         "policy": pol.name,
         "success": ok,

@@ -7,7 +7,8 @@ import numpy as np
 from gymnasium.utils.env_checker import check_env
 
 import neuroplanner  # noqa: F401  (registers the environments)
-from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv, run_episode, state_of
+from neuroplanner.online.harness import run_episode
+from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv, state_of
 from neuroplanner.world.stacking.generate import random_task
 from neuroplanner.world.stacking.state import (
     TABLE,
@@ -62,7 +63,7 @@ def test_expert_closes_the_loop_under_failures_and_disturbances() -> None:
     for seed in range(5):
         task = random_task(8, rng)
         ep = run_episode(StackEnv(task=task, p=0.45, q=0.05), ExpertPolicy(), seed)
-        assert ep.success and ep.infeasible == 0
+        assert ep.success and ep.extras["infeasible"] == 0
 
 
 def test_same_seed_same_episode() -> None:

@@ -6,7 +6,8 @@ from __future__ import annotations
 import pytest
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.twoarms import Op, TwoArmsEnv, initial_state, run_episode
+from neuroplanner.online.harness import run_episode
+from neuroplanner.world.twoarms import Op, TwoArmsEnv, initial_state
 
 pytest.importorskip("ortools")
 from neuroplanner.baselines.twoarms import (
@@ -24,8 +25,8 @@ def test_every_baseline_meets_the_contract_and_solves_under_failures() -> None:
         pol = make(env.domain)
         assert isinstance(pol.name, str)
         for seed in range(3):
-            ep = run_episode(pol, env, seed=seed)
-            assert ep.success and ep.arm_conflicts == 0 and ep.inapplicable == 0
+            ep = run_episode(env, pol, seed=seed, keep=True)
+            assert ep.success and ep.extras["arm_conflicts"] == 0 and ep.extras["inapplicable"] == 0
 
 
 def test_replanner_is_optimal_without_failures_and_solves_once() -> None:
@@ -35,24 +36,24 @@ def test_replanner_is_optimal_without_failures_and_solves_once() -> None:
         assert env.task is not None
         best = optimal_makespan(env.domain, env.task, initial_state(env.task)).makespan
         pol = CpSatReplanner(env.domain)
-        ep = run_episode(pol, env, seed=seed, task=env.task)
-        assert ep.success and ep.makespan == best
+        ep = run_episode(env, pol, seed=seed, task=env.task, keep=True)
+        assert ep.success and ep.steps == best
         assert pol.solves == (1 if best else 0)
 
 
 def test_replanner_replans_after_a_failure() -> None:
     env = TwoArmsEnv(cubes=2, grid=4, p=0.5)
     pol = CpSatReplanner(env.domain)
-    ep = run_episode(pol, env, seed=1)
-    assert ep.success and ep.failures > 0 and pol.solves > 1
+    ep = run_episode(env, pol, seed=1, keep=True)
+    assert ep.success and ep.extras["failures"] > 0 and pol.solves > 1
 
 
 def test_baselines_differ_from_the_expert_as_designed() -> None:
     env = TwoArmsEnv(cubes=6, grid=10, p=0.2)
-    ep = run_episode(one_arm_at_a_time(env.domain), env, seed=0)
+    ep = run_episode(env, one_arm_at_a_time(env.domain), seed=0, keep=True)
     assert ep.success and all(Op.WAIT in (a.kind, b.kind) for a, b in ep.actions)
     dom = env.domain
-    ep = run_episode(nearest_arm(dom), env, seed=0)
+    ep = run_episode(env, nearest_arm(dom), seed=0, keep=True)
     assert ep.success
     for s, (left, right) in zip(ep.states, ep.actions, strict=False):
         for arm, act in ((0, left), (1, right)):

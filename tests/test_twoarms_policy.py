@@ -11,6 +11,7 @@ import torch
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.twoarms import TwoArmNet, decide_joint
+from neuroplanner.online.harness import run_episode
 from neuroplanner.online.twoarms import TwoArmsPlanner, load_twoarms_planner
 from neuroplanner.training.twoarms import (
     CONFIG,
@@ -28,7 +29,6 @@ from neuroplanner.world.twoarms import (
     arm_pick,
     conflict,
     random_state,
-    run_episode,
 )
 from neuroplanner.world.twoarms.features import N_FEATURES, options
 
@@ -68,8 +68,10 @@ def test_tiny_training_is_deterministic_and_the_saved_policy_runs(tmp_path: Path
     env = TwoArmsEnv(cubes=3, grid=10, p=0.2)
     pol = load_twoarms_planner(tmp_path / "m", env.domain)
     for seed in range(3):
-        ep = run_episode(pol, env, seed=seed)
-        assert ep.arm_conflicts == 0 and ep.inapplicable == 0  # even barely trained
+        ep = run_episode(env, pol, seed=seed, keep=True)
+        assert (
+            ep.extras["arm_conflicts"] == 0 and ep.extras["inapplicable"] == 0
+        )  # even barely trained
 
 
 def test_an_untrained_scorer_never_sends_a_conflict_or_an_inapplicable_primitive() -> None:

@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import neuroplanner  # noqa: F401 - registers the environments
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.harness import run_episode
 from neuroplanner.world.domain import FailureModel, Task
 from neuroplanner.world.rearrange import random_task
 from neuroplanner.world.twoarms import (
@@ -26,7 +27,6 @@ from neuroplanner.world.twoarms import (
     expert_joint,
     initial_state,
     makespan_lower_bound,
-    run_episode,
     solved,
     state_of,
 )
@@ -142,8 +142,8 @@ def test_the_task_is_observed_at_reset_only_and_state_of_reads_observations() ->
 
 def test_same_seed_same_episode() -> None:
     env = TwoArmsEnv(cubes=6, grid=10, p=0.3, q=0.1)
-    a = run_episode(TwoArmExpert(env.domain), env, seed=5)
-    b = run_episode(TwoArmExpert(env.domain), env, seed=5)
+    a = run_episode(env, TwoArmExpert(env.domain), seed=5, keep=True)
+    b = run_episode(env, TwoArmExpert(env.domain), seed=5, keep=True)
     assert a.states == b.states and a.actions == b.actions
 
 
@@ -156,17 +156,17 @@ def test_expert_solves_without_conflicts_and_never_beats_the_bound(
 ) -> None:
     env = TwoArmsEnv(cubes=n, grid=g, split=split, p=p, q=q)
     for seed in range(8):
-        ep = run_episode(TwoArmExpert(env.domain), env, seed=seed)
-        assert ep.success and ep.arm_conflicts == 0 and ep.inapplicable == 0
-        assert ep.makespan >= ep.lower_bound
+        ep = run_episode(env, TwoArmExpert(env.domain), seed=seed, keep=True)
+        assert ep.success and ep.extras["arm_conflicts"] == 0 and ep.extras["inapplicable"] == 0
+        assert ep.steps >= makespan_lower_bound(env.domain, ep.task, ep.states[0])
 
 
 def test_a_cube_no_arm_carries_alone_is_handed_over_through_the_band() -> None:
     dom = TwoArmDomain(10, 0.6)
     task = Task(start=((0.0, 0.0),), goal=((9.0, 9.0),), temp=(2.0, 2.0))
     env = TwoArmsEnv(cubes=1, grid=10)
-    ep = run_episode(TwoArmExpert(dom), env, seed=0, task=task)
-    assert ep.success and ep.makespan == 4 == makespan_lower_bound(dom, task, initial_state(task))
+    ep = run_episode(env, TwoArmExpert(dom), seed=0, task=task, keep=True)
+    assert ep.success and ep.steps == 4 == makespan_lower_bound(dom, task, initial_state(task))
     left_place = ep.actions[1][LEFT]
     assert left_place.kind is Op.PLACE and dom.in_band(left_place.target or (0, 0))
     assert ep.actions[2][RIGHT] == arm_pick(0)
@@ -177,13 +177,13 @@ def test_the_thesis_swap_with_one_arm_per_cube_at_p_045() -> None:
     task = Task(start=((1.0, 4.0), (8.0, 4.0)), goal=((8.0, 4.0), (1.0, 4.0)), temp=(5.0, 0.0))
     env = TwoArmsEnv(cubes=2, grid=10, p=0.45)
     for seed in range(100):
-        ep = run_episode(TwoArmExpert(env.domain), env, seed=seed, task=task)
-        assert ep.success and ep.arm_conflicts == 0
+        ep = run_episode(env, TwoArmExpert(env.domain), seed=seed, task=task, keep=True)
+        assert ep.success and ep.extras["arm_conflicts"] == 0
 
 
 def test_one_arm_at_a_time_never_moves_both_arms() -> None:
     env = TwoArmsEnv(cubes=8, grid=10, p=0.2)
     pol = TwoArmExpert(env.domain, concurrent=False, label="one-arm")
-    ep = run_episode(pol, env, seed=2)
+    ep = run_episode(env, pol, seed=2, keep=True)
     assert ep.success and all(Op.WAIT in (a.kind, b.kind) for a, b in ep.actions)
     assert solved(ep.task, ep.states[-1])

@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from neuroplanner.evaluation.policies import NetworkPolicy, PerRow, SwapPolicy, expert_policy
+from neuroplanner.online.harness import EnvRows, run_vector
 from neuroplanner.online.planner import Planner
 from neuroplanner.world.domain import Action, FailureModel, Primitive
 from neuroplanner.world.env import CubeSwap
@@ -71,42 +72,43 @@ def run_episodes(
     progress: bool = False,
     make_env: Callable[[int], gym.Env] | None = None,
 ) -> list[EpisodeRecord]:
-    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each;
-    ``make_env(budget)`` builds another world with CubeSwap's interface (the Panda's)."""
-    if make_env is None:
-        envs: list[gym.Env] = [CubeSwap(grid, continuous, max_steps=budget) for _ in range(n)]
-    else:
-        envs = [make_env(budget) for _ in range(n)]
-    obs = np.stack(
-        [e.reset(seed=seed + i, options={"failures": failures})[0] for i, e in enumerate(envs)]
+    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each, in the
+    harness's vector loop (:func:`neuroplanner.online.harness.run_vector`) over ``n`` rows of
+    ``CubeSwap``; ``make_env(budget)`` builds another world with CubeSwap's interface (the
+    Panda's)."""
+    make: Callable[[], gym.Env] = (
+        (lambda: CubeSwap(grid, continuous, max_steps=budget))
+        if make_env is None
+        else (lambda: make_env(budget))
     )
-    policy.reset_batch([getattr(e.unwrapped, "task", None) for e in envs])
-    recs = [EpisodeRecord(False, 0, 0, 0, 0) for _ in range(n)]
-    live = np.ones(n, dtype=bool)
+    venv = EnvRows([make] * n)
     bar = tqdm(total=n, desc=policy.name, disable=not progress, unit="ep")
-    while live.any():
-        rows = np.flatnonzero(live)
-        for r, act in zip(rows, policy.act_batch(obs[rows], rows), strict=True):
-            o, _, term, trunc, info = envs[r].step(act)
-            obs[r] = o
-            rec = recs[r]
-            rec.steps += 1
-            rec.actions.append(act)
-            rec.failed.append(info["failed"])
-            rec.failures += info["failed"]
-            rec.inapplicable += info["inapplicable"] is not None
-            if term or trunc:
-                live[r] = False
-                rec.success = bool(term and info["solved"])
-                bar.update(1)
+    runs = run_vector(
+        venv,
+        policy,
+        [seed + i for i in range(n)],
+        options={"failures": failures},
+        keep=True,
+        on_done=lambda _row: bar.update(1),
+    )
     bar.close()
-    for rec in recs:
+    recs = []
+    for run in runs:
+        failed = [bool(i["failed"]) for i in run.infos]
         prims = [
-            (a, f)
-            for a, f in zip(rec.actions, rec.failed, strict=True)
-            if a.kind is not Primitive.DONE
+            (a, f) for a, f in zip(run.actions, failed, strict=True) if a.kind is not Primitive.DONE
         ]
-        rec.expert_steps = expected_length([f for _, f in prims], [a for a, _ in prims])
+        recs.append(
+            EpisodeRecord(
+                success=run.success,
+                steps=run.steps,
+                expert_steps=expected_length([f for _, f in prims], [a for a, _ in prims]),
+                failures=sum(failed),
+                inapplicable=sum(i.get("inapplicable") is not None for i in run.infos),
+                actions=run.actions,
+                failed=failed,
+            )
+        )
     return recs
 
 

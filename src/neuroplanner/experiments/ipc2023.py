@@ -111,8 +111,9 @@ def _cost(text: str) -> int:
 def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the table; write ``out/results.json``; return it."""
     from neuroplanner.baselines.stacking import load_policy, policy_plan
+    from neuroplanner.online.harness import run_episode
     from neuroplanner.world.stacking import ipc2023 as ipc
-    from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv, run_episode
+    from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv
     from neuroplanner.world.stacking.expert import lower_bound
     from neuroplanner.world.stacking.hitting import strong_lower_bound
     from neuroplanner.world.stacking.pddl_io import plan_text, read_task, validate

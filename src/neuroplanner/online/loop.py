@@ -1,18 +1,20 @@
-"""The scalar episode loop: one policy, one Gymnasium world, one episode at a time.
+"""The rearrangement's episode record over the harness's scalar loop.
 
-This is the reference loop of the rearrangement worlds (grid and continuous): any policy of
-the one contract (:class:`~neuroplanner.online.policy.Policy`: ``reset(task)``, then
-``act(state)``) runs through :class:`~neuroplanner.world.rearrange_env.RearrangeEnv` until it
-says ``Done`` or the step budget ends the episode. The batched harness
+Any policy of the one contract (:class:`~neuroplanner.online.policy.Policy`: ``reset(task)``,
+then ``act(state)``) runs through :class:`~neuroplanner.world.rearrange_env.RearrangeEnv` (grid
+or continuous) in :func:`neuroplanner.online.harness.run_episode` until it says ``Done`` or the
+step budget ends the episode; :func:`run_episode` reads the record as an :class:`Episode`
+(every state, action, failure and disturbance). The batched harness
 (:func:`neuroplanner.evaluation.rearrange.run_tasks`) must reproduce its records exactly; the
 replay tests in ``tests/test_rearrange_eval.py`` hold it to that.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
+from neuroplanner.online import harness
 from neuroplanner.online.policy import Policy
 from neuroplanner.world.domain import Action, State, Task
 from neuroplanner.world.rearrange import optimal_cost
@@ -47,28 +49,25 @@ def run_episode(
     env: RearrangeEnv,
     seed: int,
     task: Task | None = None,
-    on_step: Callable[[Episode], None] | None = None,
 ) -> Episode:
-    """Run ``policy`` in ``env`` (seeded ``seed``) until ``Done`` or the step budget.
+    """Run ``policy`` in ``env`` (seeded ``seed``) until ``Done`` or the step budget: the
+    harness's scalar loop (:func:`neuroplanner.online.harness.run_episode`), the policy shown
+    the world's :class:`State`, its record read as an :class:`Episode`."""
+    rec = harness.run_episode(env, policy, seed, task=task, view=_state, keep=True)
+    moved = [i["disturbed"] for i in rec.infos]  # the moved cube; -1 (Rearrange-v0) or None
+    return Episode(
+        rec.task,
+        states=rec.states,
+        actions=rec.actions,
+        failed=[bool(i["failed"]) for i in rec.infos],
+        disturbed=[None if m is None or m < 0 else m for m in moved],
+        inapplicable=sum(i["inapplicable"] is not None for i in rec.infos),
+        success=rec.success,
+        expert_cost=optimal_cost(env.domain, rec.task, rec.states[0]),
+    )
 
-    This is the scalar reference loop: a batched harness must reproduce its records exactly.
-    """
-    env.reset(seed=seed, options={"task": task} if task is not None else None)
-    assert env.task is not None
-    ep = Episode(env.task, expert_cost=optimal_cost(env.domain, env.task, env.state))
-    policy.reset(env.task)
-    while True:
-        ep.states.append(env.state)
-        act = policy.act(env.state)
-        _, _, term, trunc, info = env.step(act)
-        ep.actions.append(act)
-        ep.failed.append(bool(info["failed"]))
-        moved = info["disturbed"]  # the moved cube; -1 (Rearrange-v0) or None when none
-        ep.disturbed.append(None if moved is None or moved < 0 else moved)
-        ep.inapplicable += info["inapplicable"] is not None
-        if on_step is not None:
-            on_step(ep)
-        if term or trunc:
-            ep.success = bool(term and info["solved"])
-            ep.states.append(env.state)
-            return ep
+
+def _state(env: Any, obs: Any) -> State:
+    """What the rearrangement's policies decide from: the world's state (the observation holds
+    it too, :func:`~neuroplanner.world.rearrange_env.state_of`, without the task's buffer)."""
+    return env.unwrapped.state

@@ -169,6 +169,12 @@ class CubeSwap(gym.Env):
         truncated = not terminated and self.t >= self.max_steps
         return self._obs(first=False), reward, terminated, truncated, info
 
+    @staticmethod
+    def tally(extras: dict[str, float], info: dict[str, Any]) -> None:
+        """Add one step's counts to the harness's record: failed and inapplicable primitives."""
+        extras["failures"] = extras.get("failures", 0) + bool(info["failed"])
+        extras["inapplicable"] = extras.get("inapplicable", 0) + (info["inapplicable"] is not None)
+
     def render(self) -> str | np.ndarray | None:
         temp = self.task.temp if self.task else None
         if self.render_mode == "ansi":

@@ -210,6 +210,15 @@ class RearrangeEnv(gym.Env):
         else:
             self.state = self.domain.apply(self.state, act)
 
+    @staticmethod
+    def tally(extras: dict[str, float], info: dict[str, Any]) -> None:
+        """Add one step's counts to the harness's record: failed and inapplicable primitives,
+        disturbances."""
+        moved = info["disturbed"]
+        extras["failures"] = extras.get("failures", 0) + bool(info["failed"])
+        extras["inapplicable"] = extras.get("inapplicable", 0) + (info["inapplicable"] is not None)
+        extras["disturbances"] = extras.get("disturbances", 0) + (moved is not None and moved >= 0)
+
     def render(self) -> str | np.ndarray | None:
         from neuroplanner.world.render import board, rearrange_frame
 

@@ -92,7 +92,12 @@ class PandaSwap(PandaExecutive, CubeSwap):
         task = self._task
         self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(task))
         self._lay_out(task.start)
-        info = {"solved": False, "failed": False, "obstacles": self.obstacles}
+        info = {
+            "solved": False,
+            "failed": False,
+            "is_success": False,
+            "obstacles": self.obstacles,
+        }
         return self._obs(first=True), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -121,6 +126,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
         info["solved"] = solved
         info["lost"] = self.lost
         info["reports"] = self.reports
+        info["is_success"] = bool(terminated and solved)  # the Gymnasium convention
         truncated = not terminated and self.t >= self.max_steps
         reward = 1.0 if act.kind is Primitive.DONE and solved else 0.0
         return self._obs(first=False), reward, terminated, truncated, info

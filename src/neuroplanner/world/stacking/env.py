@@ -23,7 +23,6 @@ the same failures.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -175,6 +174,12 @@ class StackEnv(gym.Env):
             "infeasible": self.infeasible,
         }
 
+    @staticmethod
+    def tally(extras: dict[str, float], info: dict[str, Any]) -> None:
+        """The episode's counts for the harness's record (``info`` carries them cumulated)."""
+        for k in ("failures", "disturbances", "infeasible"):
+            extras[k] = int(info[k])
+
     def render(self) -> str | None:
         towers = self.state.towers()
         names = self.task.blocks
@@ -212,32 +217,3 @@ class ExpertPolicy:
         if self._ex is None:
             raise NeuroplannerError("call reset(task) before act(obs)")
         return self._ex.action(state_of(obs))
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One closed-loop episode's record."""
-
-    steps: int
-    success: bool
-    failures: int
-    disturbances: int
-    infeasible: int
-
-
-def run_episode(env: StackEnv, policy: Any, seed: int, task: StackTask | None = None) -> Episode:
-    """Run ``policy`` (``reset(task)``, ``act(obs)``) for one episode of ``env``; the policy
-    sees the observation with the :class:`StackState` added under ``state``."""
-    obs, info = env.reset(seed=seed, options={"task": task} if task is not None else None)
-    policy.reset(env.task)
-    while True:
-        obs, _r, term, trunc, info = env.step(policy.act({**obs, "state": env.state}))
-        if term or trunc:
-            break
-    return Episode(
-        info["steps"],
-        info["is_success"],
-        info["failures"],
-        info["disturbances"],
-        info["infeasible"],
-    )

@@ -6,12 +6,9 @@ part of the columns; see ``docs/two-arms.md``. No torch here.
 
 from neuroplanner.world.twoarms.env import (
     ENV_ID,
-    TwoArmEpisode,
     TwoArmExpert,
-    TwoArmPolicy,
     TwoArmsEnv,
     observation,
-    run_episode,
     state_of,
     to_joint,
 )
@@ -43,9 +40,7 @@ __all__ = [
     "JointAction",
     "Op",
     "TwoArmDomain",
-    "TwoArmEpisode",
     "TwoArmExpert",
-    "TwoArmPolicy",
     "TwoArmState",
     "TwoArmsEnv",
     "arm_pick",
@@ -57,7 +52,6 @@ __all__ = [
     "makespan_lower_bound",
     "observation",
     "random_state",
-    "run_episode",
     "solved",
     "state_of",
     "to_joint",

@@ -12,9 +12,8 @@ failure draws (left arm first), for where failed places drop, and for disturbanc
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +22,7 @@ from gymnasium import spaces
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import AttemptTracker, FailureModel, State, Task
 from neuroplanner.world.rearrange import Disturbance, check_task, random_task, step_budget
-from neuroplanner.world.twoarms.expert import Assign, expert_joint, makespan_lower_bound
+from neuroplanner.world.twoarms.expert import Assign, expert_joint
 from neuroplanner.world.twoarms.rules import (
     LEFT,
     RIGHT,
@@ -194,6 +193,17 @@ class TwoArmsEnv(gym.Env):
         info["failed"][arm] = fail
         return fail
 
+    @staticmethod
+    def tally(extras: dict[str, float], info: dict[str, Any]) -> None:
+        """Add one tick's counts to the harness's record: failed and inapplicable primitives
+        (per arm), disturbances; the arm conflicts so far."""
+        extras["failures"] = extras.get("failures", 0) + sum(bool(f) for f in info["failed"])
+        extras["disturbances"] = extras.get("disturbances", 0) + (info["disturbed"] is not None)
+        extras["inapplicable"] = extras.get("inapplicable", 0) + sum(
+            w is not None for w in info["inapplicable"]
+        )
+        extras["arm_conflicts"] = int(info["arm_conflicts"])
+
     def render(self) -> str | None:
         if self.task is None or self.render_mode != "ansi":
             return None
@@ -278,18 +288,7 @@ def _arm_action(a: Any) -> ArmAction:
     raise NeuroplannerError(f"arm primitive {kind} out of range: 0 Wait, 1 Pick, 2 Place")
 
 
-# --- policies and the reference loop ----------------------------------------------------------
-class TwoArmPolicy(Protocol):
-    """The policy contract: ``name``, the task once per episode, one joint action per tick."""
-
-    @property
-    def name(self) -> str: ...
-
-    def reset(self, task: Task) -> None: ...
-
-    def act(self, obs: Any) -> JointAction: ...
-
-
+# --- the expert as a policy (the loop is neuroplanner.online.harness.run_episode) ---------
 @dataclass
 class TwoArmExpert:
     """The greedy-parallel expert as a policy; ``concurrent`` and ``assign`` give the
@@ -318,54 +317,3 @@ class TwoArmExpert:
             concurrent=self.concurrent,
             assign=self.assign,
         )
-
-
-@dataclass
-class TwoArmEpisode:
-    """One episode: states (before each tick, plus the last), joint actions, the outcome."""
-
-    task: Task
-    states: list[TwoArmState] = field(default_factory=list)
-    actions: list[JointAction] = field(default_factory=list)
-    failures: int = 0
-    disturbances: int = 0
-    inapplicable: int = 0
-    arm_conflicts: int = 0
-    success: bool = False
-    lower_bound: int = 0  # makespan_lower_bound at the start state
-
-    @property
-    def makespan(self) -> int:
-        return len(self.actions)
-
-
-def run_episode(
-    policy: TwoArmPolicy,
-    env: TwoArmsEnv,
-    seed: int,
-    task: Task | None = None,
-    on_step: Callable[[TwoArmEpisode], None] | None = None,
-) -> TwoArmEpisode:
-    """Run ``policy`` in ``env`` (seeded ``seed``) until solved or the tick budget."""
-    obs, _ = env.reset(seed=seed, options={"task": task} if task is not None else None)
-    assert env.task is not None
-    ep = TwoArmEpisode(env.task, lower_bound=makespan_lower_bound(env.domain, env.task, env.state))
-    policy.reset(env.task)
-    if solved(env.task, env.state):
-        ep.success, ep.states = True, [env.state]
-        return ep
-    while True:
-        ep.states.append(env.state)
-        joint = policy.act(obs)
-        obs, _, term, trunc, info = env.step(joint)
-        ep.actions.append(joint)
-        ep.failures += sum(info["failed"])
-        ep.disturbances += info["disturbed"] is not None
-        ep.inapplicable += sum(w is not None for w in info["inapplicable"])
-        ep.arm_conflicts = info["arm_conflicts"]
-        if on_step is not None:
-            on_step(ep)
-        if term or trunc:
-            ep.success = bool(term)
-            ep.states.append(env.state)
-            return ep

@@ -1,0 +1,301 @@
+"""The one harness: two episode loops over Gymnasium worlds, one condition, one record, one table.
+
+Every closed loop of the project runs through one of two loops here:
+
+* :func:`run_episode` — the scalar loop: one :class:`~neuroplanner.online.policy.Policy` in one
+  Gymnasium env (any registered id, or an env object): ``reset(seed=, options=)``, the task
+  told once (``info["task"]``, else the env's ``task``), then ``act(obs)`` and ``step`` until
+  ``terminated`` or ``truncated``.
+* :func:`run_vector` — the vector loop: one :class:`~neuroplanner.online.policy.BatchPolicy`
+  over a ``gymnasium.vector.VectorEnv`` (one episode per row): ``reset_batch(tasks)``, then
+  ``act_batch(obs[rows], rows)`` for the live rows only; a row whose episode ended is stepped
+  with its last action and its autoreset ignored (Gymnasium's ``NEXT_STEP`` mode), so its record
+  is that of its first episode.
+
+Both return :class:`Record`: seed, success (``info["is_success"]`` of the last step, the
+Gymnasium convention every world of the project follows), steps, return, and the world's own
+counts in ``extras`` (a world adds them by a ``tally(extras, info)`` method on its env, called
+after every step). A :class:`Condition` names a registered world id, its ``kwargs`` (``p``,
+``q``, cubes, ...), reset options and seeds; :func:`run` drives a policy over one, and
+:func:`markdown` formats rows of :func:`summary` as a table.
+
+The loops sit beside the policy contract they drive, in ``online/``, so that ``baselines/`` and
+``evaluation/`` (which come after it) both use them. The per-world adapters
+(``online.loop.run_episode`` for the rearrangement, ``evaluation.rollout.run_episodes`` for the
+swap) only turn a record into the world's richer episode type.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from copy import deepcopy
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
+from gymnasium.vector.utils import concatenate
+
+from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.policy import BatchPolicy, Policy
+
+View = Callable[[gym.Env, Any], Any]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One experimental condition: a registered world, its settings, the episodes' seeds."""
+
+    world: str
+    """A registered Gymnasium id (``neuroplanner/Stack-v0``, ``neuroplanner/TwoArms-v0``, ...)."""
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """The env's constructor arguments (``p``, ``q``, ``n``, ``cubes``, ...)."""
+    seeds: tuple[int, ...] = (0,)
+    """One episode per seed, in order."""
+    options: Mapping[str, Any] = field(default_factory=dict)
+    """Options passed to every ``reset`` (a task, a failure model, ...)."""
+
+    @property
+    def label(self) -> str:
+        """The condition in a table: the id without its namespace, then its settings."""
+        name = self.world.split("/")[-1]
+        args = ", ".join(f"{k}={v}" for k, v in self.kwargs.items())
+        return f"{name} ({args})" if args else name
+
+
+@dataclass
+class Record:
+    """One episode's record. ``states`` (the world's state before each action, then the last),
+    ``actions`` and ``infos`` (one per step) are kept only when asked for (``keep=True``)."""
+
+    seed: int
+    task: Any = None
+    success: bool = False
+    steps: int = 0
+    ret: float = 0.0
+    extras: dict[str, float] = field(default_factory=dict)
+    states: list[Any] = field(default_factory=list)
+    actions: list[Any] = field(default_factory=list)
+    infos: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _note(rec: Record, env: gym.Env, act: Any, reward: float, info: dict[str, Any]) -> None:
+    rec.steps += 1
+    rec.ret += float(reward)
+    tally = getattr(env.unwrapped, "tally", None)
+    if tally is not None:
+        tally(rec.extras, info)
+
+
+def _task(env: gym.Env, info: Mapping[str, Any]) -> Any:
+    return info["task"] if "task" in info else getattr(env.unwrapped, "task", None)
+
+
+def run_episode(
+    env: gym.Env | str,
+    policy: Policy[Any, Any, Any],
+    seed: int,
+    *,
+    task: Any = None,
+    options: Mapping[str, Any] | None = None,
+    view: View | None = None,
+    keep: bool = False,
+) -> Record:
+    """The scalar loop: ``policy`` in ``env`` (an env or a registered id), seeded ``seed``,
+    until ``terminated`` or ``truncated``. ``task`` goes into the reset options; ``view(env,
+    obs)`` is what the policy is shown (default the observation itself). An episode whose
+    reset already reports ``is_success`` (a table solved from the start) has no step."""
+    if isinstance(env, str):
+        env = gym.make(env)
+    opts = {**(options or {}), **({"task": task} if task is not None else {})}
+    obs, info = env.reset(seed=seed, options=opts or None)
+    state = getattr(env.unwrapped, "state", None)
+    rec = Record(seed, _task(env, info))
+    policy.reset(rec.task)
+    if info.get("is_success"):
+        rec.success = True
+        rec.states = [state] if keep else []
+        return rec
+    while True:
+        if keep:
+            rec.states.append(env.unwrapped.state)  # type: ignore[attr-defined]
+        act = policy.act(obs if view is None else view(env, obs))
+        obs, reward, term, trunc, info = env.step(act)
+        _note(rec, env, act, float(reward), info)
+        if keep:
+            rec.actions.append(act)
+            rec.infos.append(info)
+        if term or trunc:
+            rec.success = bool(info.get("is_success", False))
+            if keep:
+                rec.states.append(env.unwrapped.state)  # type: ignore[attr-defined]
+            return rec
+
+
+class EnvRows(SyncVectorEnv):
+    """A ``SyncVectorEnv`` whose actions are one world action per row (a sequence, not a
+    batched space sample): the worlds' actions are objects (``Action``, ``StackAction``), as
+    their ``step`` accepts them. Steps, autoreset (``NEXT_STEP``) and info batching are
+    Gymnasium's; ``envs[i]`` is row ``i``'s env. A row given ``None`` is left as it is (no step,
+    its last results repeated, no info): :func:`run_vector` so waits an ended episode out
+    instead of stepping its world on, and every world steps exactly as long as its episode."""
+
+    def __init__(self, make_envs: Sequence[Callable[[], gym.Env]]) -> None:
+        super().__init__(list(make_envs), autoreset_mode=AutoresetMode.NEXT_STEP)
+
+    def step(self, actions: Any) -> Any:
+        # Gymnasium's SyncVectorEnv.step, with the rows' actions taken as given.
+        infos: dict[str, Any] = {}
+        for i, action in enumerate(actions):
+            if action is None:
+                continue
+            if self._autoreset_envs[i]:
+                self._env_obs[i], env_info = self.envs[i].reset()
+                self._rewards[i] = 0.0
+                self._terminations[i] = False
+                self._truncations[i] = False
+            else:
+                (
+                    self._env_obs[i],
+                    self._rewards[i],
+                    self._terminations[i],
+                    self._truncations[i],
+                    env_info,
+                ) = self.envs[i].step(action)
+            infos = self._add_info(infos, env_info, i)
+        self._observations = concatenate(
+            self.single_observation_space, self._env_obs, self._observations
+        )
+        self._autoreset_envs = np.logical_or(self._terminations, self._truncations)
+        return (
+            deepcopy(self._observations),
+            np.copy(self._rewards),
+            np.copy(self._terminations),
+            np.copy(self._truncations),
+            infos,
+        )
+
+
+def _take(obs: Any, rows: np.ndarray) -> Any:
+    """The live rows of a batched observation (an array, or a dict of arrays)."""
+    if isinstance(obs, Mapping):
+        return {k: _take(v, rows) for k, v in obs.items()}
+    if isinstance(obs, tuple):
+        return tuple(_take(v, rows) for v in obs)
+    return obs[rows]
+
+
+def _row(infos: Mapping[str, Any], i: int) -> dict[str, Any]:
+    """Row ``i``'s info out of a vector env's batched infos (the keys its mask sets)."""
+    return {k: v[i] for k, v in infos.items() if not k.startswith("_") and infos[f"_{k}"][i]}
+
+
+def run_vector(
+    venv: VectorEnv,
+    policy: BatchPolicy[Any, Any, Any],
+    seeds: Sequence[int],
+    *,
+    options: Mapping[str, Any] | None = None,
+    keep: bool = False,
+    on_done: Callable[[int], None] | None = None,
+) -> list[Record]:
+    """The vector loop: one episode per row of ``venv``, row ``i`` seeded ``seeds[i]``;
+    ``policy.act_batch(_take(obs, rows), rows)`` decides for the live rows until each has ended
+    (``on_done(row)`` is told when one does). The rows' tasks are read from their envs
+    (``get_attr("task")``) and given once to ``reset_batch``."""
+    n = venv.num_envs
+    if len(seeds) != n:
+        raise NeuroplannerError(
+            f"{len(seeds)} seeds for a vector env of {n} rows: give one per row"
+        )
+    opts = dict(options) if options else None
+    obs, _ = venv.reset(seed=list(seeds), options=opts)  # type: ignore[arg-type]  # one per row
+    envs: list[gym.Env] = list(getattr(venv, "envs", ()))
+    if envs:
+        tasks = [getattr(e.unwrapped, "task", None) for e in envs]
+    else:
+        tasks = list(venv.get_attr("task"))  # type: ignore[attr-defined]  # Sync and Async
+    idle = isinstance(venv, EnvRows)
+    recs = [Record(int(s), t) for s, t in zip(seeds, tasks, strict=True)]
+    policy.reset_batch(tasks)
+    live = np.ones(n, dtype=bool)
+    last: list[Any] = [None] * n
+    while live.any():
+        rows = np.flatnonzero(live)
+        if keep and envs:
+            for r in rows:
+                recs[r].states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
+        acts: list[Any] = [None] * n if idle else list(last)
+        for r, act in zip(rows, policy.act_batch(_take(obs, rows), rows), strict=True):
+            last[r] = acts[r] = act
+        obs, rewards, terms, truncs, infos = venv.step(acts)
+        for r in rows:
+            info = _row(infos, int(r))
+            rec = recs[r]
+            rec.steps += 1
+            rec.ret += float(rewards[r])
+            if envs:
+                tally = getattr(envs[r].unwrapped, "tally", None)
+                if tally is not None:
+                    tally(rec.extras, info)
+            if keep:
+                rec.actions.append(last[r])
+                rec.infos.append(info)
+            if terms[r] or truncs[r]:
+                live[r] = False
+                rec.success = bool(info.get("is_success", False))
+                if keep and envs:
+                    rec.states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
+                if on_done is not None:
+                    on_done(int(r))
+    return recs
+
+
+def run(
+    cond: Condition,
+    policy: Policy[Any, Any, Any],
+    *,
+    view: View | None = None,
+    keep: bool = False,
+) -> list[Record]:
+    """``policy`` over ``cond``: one env made from its id and kwargs, one episode per seed."""
+    env = gym.make(cond.world, **dict(cond.kwargs))
+    try:
+        return [
+            run_episode(env, policy, s, options=cond.options, view=view, keep=keep)
+            for s in cond.seeds
+        ]
+    finally:
+        env.close()
+
+
+def summary(records: Sequence[Record], **columns: Any) -> dict[str, Any]:
+    """One table row: ``columns`` first (policy, condition, ...), then episodes, success (%),
+    mean steps and mean return, then the mean of each extra."""
+    n = len(records)
+    row: dict[str, Any] = dict(columns)
+    row["episodes"] = n
+    row["success"] = round(100 * sum(r.success for r in records) / n, 1) if n else 0.0
+    row["steps"] = round(sum(r.steps for r in records) / n, 2) if n else 0.0
+    row["return"] = round(sum(r.ret for r in records) / n, 3) if n else 0.0
+    keys = sorted({k for r in records for k in r.extras})
+    for k in keys:
+        row[k] = round(sum(r.extras.get(k, 0.0) for r in records) / n, 3)
+    return row
+
+
+def markdown(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None) -> str:
+    """Rows (dicts) as a markdown table; ``columns`` default to every key, in first-seen order."""
+    if not rows:
+        return ""
+    cols = list(columns) if columns is not None else list(dict.fromkeys(k for r in rows for k in r))
+
+    def cell(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:g}"
+        return "" if v is None else str(v)
+
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(cell(r.get(c)) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
