@@ -79,7 +79,7 @@ model-rearrange-continuous: install
 
 # Retrain the shipped blocksworld planner (models/blocksworld: the atoms encoder, <= 30 blocks).
 model-blocksworld: install
-	OMP_NUM_THREADS=1 $(PY) -m neuroplanner.training.stacking --out $(OUT)/blocksworld
+	OMP_NUM_THREADS=1 $(NP) train --task blocksworld --out $(OUT)/blocksworld
 	OMP_NUM_THREADS=1 $(PY) bench/bench_stacking_planner.py --model $(OUT)/blocksworld \
 		--parts quality,towers --out $(OUT)/blocksworld
 

@@ -10,7 +10,7 @@ Parts (each can be skipped; every number goes to stdout and to ``--out``/bench.j
 - ``replan``: the CP-SAT replanner beside the expert under failures (small N: it solves a
   0-1 program at every unpredicted state).
 
-With ``--model DIR`` the learned policy (``python -m neuroplanner.training.twoarms``) runs in
+With ``--model DIR`` the learned policy (``neuroplanner train --task two-arms``) runs in
 every part beside the others.
 
 Run: python bench/bench_twoarms.py --out out/twoarms [--tasks 10] [--episodes 100] [--model DIR]

@@ -236,7 +236,7 @@ def test_train_defaults_are_the_thesis_setup() -> None:
     from dataclasses import replace
 
     from neuroplanner.cli import build_parser
-    from neuroplanner.cli.flags import build
+    from neuroplanner.cli.train import configs
     from neuroplanner.data.dataset import GenConfig
     from neuroplanner.experiments.registry import DEFAULT_TRAIN, EXPERIMENTS
     from neuroplanner.networks.config import Architecture
@@ -246,7 +246,8 @@ def test_train_defaults_are_the_thesis_setup() -> None:
         ["train", "--data", "d", "--out", "r", "--layers", "3", "--units", "50"]
     )
     e = EXPERIMENTS["discrete-p0.2-3x50"]
-    assert build(Architecture, args) == Architecture(**e.model)
+    arch, train = configs(args)
+    assert arch == Architecture(**e.model)
     thesis = TrainConfig(**{**DEFAULT_TRAIN, **e.train, "seed": e.gen.seed})
-    assert build(TrainConfig, args) == replace(thesis, seed=0) == TrainConfig()
+    assert train == replace(thesis, seed=0) == TrainConfig()
     assert replace(e.gen, seed=0) == GenConfig()

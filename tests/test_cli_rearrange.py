@@ -155,7 +155,7 @@ def test_train_swap_still_needs_data(capsys: pytest.CaptureFixture, tmp_path: Pa
     rc, _, err = run(capsys, "train", "--out", tmp_path / "r")
     assert rc == 2 and "--data is required" in err
     rc, _, err = run(capsys, "train", "--task", "rearrange", "--resume", "--out", tmp_path / "r")
-    assert rc == 2 and "drop --resume" in err
+    assert rc == 2 and "--resume does not apply to --task rearrange" in err
 
 
 def test_generate_decisions_then_train_on_them(

@@ -14,7 +14,7 @@ from pathlib import Path
 from races import race
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
-TRAIN = [sys.executable, "-m", "neuroplanner.training.stacking"]
+TRAIN = [sys.executable, "-m", "neuroplanner", "train", "--task", "blocksworld"]
 TINY = ["--min-blocks", "2", "--max-blocks", "3", "--expert-episodes", "2"]
 TINY += ["--random-states", "10", "--dagger-rounds", "0", "--steps", "2"]
 ENV = {**os.environ, "PYTHONPATH": SRC, "OMP_NUM_THREADS": "1"}

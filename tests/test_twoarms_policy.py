@@ -104,14 +104,16 @@ def test_planner_needs_reset_and_a_matching_observation() -> None:
 
 
 def test_loading_a_folder_without_a_model_says_how_to_train_one(tmp_path: Path) -> None:
-    with pytest.raises(NeuroplannerError, match="training.twoarms"):
+    with pytest.raises(NeuroplannerError, match="train --task two-arms"):
         load_twoarms_planner(tmp_path, TwoArmDomain())
 
 
-def test_training_refuses_an_out_folder_holding_another_config(tmp_path: Path) -> None:
-    from neuroplanner.training.twoarms import main
+def test_training_refuses_an_out_folder_holding_another_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from neuroplanner.cli import main
 
     (tmp_path / CONFIG).write_text('{"format": "someone-else"}')
-    with pytest.raises(NeuroplannerError, match="not a two-arm model"):
-        main(["--out", str(tmp_path), "--episodes", "1"])
+    assert main(["train", "--task", "two-arms", "--out", str(tmp_path), "--episodes", "1"]) == 2
+    assert "not a two-arm model" in capsys.readouterr().err
     assert (tmp_path / CONFIG).read_text() == '{"format": "someone-else"}'

@@ -1,6 +1,6 @@
 """Training the atoms encoder on small Blocksworld tasks: expert labels, then DAgger.
 
-``python -m neuroplanner.training.stacking --out DIR`` (``make model-blocksworld`` for the
+``neuroplanner train --task blocksworld --out DIR`` (``make model-blocksworld`` for the
 shipped model). Tasks come from the stacking world's generator at 2..``max_blocks`` blocks (never
 more than 30: the model is meant to stretch to the IPC's 488 and beyond). Phase 0 labels the
 states of expert episodes (under failures p and disturbances q, so the states off the expert's
@@ -16,14 +16,12 @@ Same seed, same bytes: every draw flows from ``seed``, torch runs on one thread.
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -454,24 +452,6 @@ def load(path: Path | str) -> tuple[AtomNet, dict]:
     return net, meta
 
 
-def _parse(argv: Sequence[str] | None) -> tuple[Path, StackTrainConfig]:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", required=True, type=Path)
-    base = StackTrainConfig()
-    for f in fields(StackTrainConfig):
-        v = getattr(base, f.name)
-        if isinstance(v, bool):
-            ap.add_argument(f"--{f.name.replace('_', '-')}", type=lambda s: s == "true", default=v)
-        elif isinstance(v, tuple):
-            ap.add_argument(f"--{f.name.replace('_', '-')}", type=float, nargs="+", default=v)
-        else:
-            ap.add_argument(f"--{f.name.replace('_', '-')}", type=type(v), default=v)
-    a = vars(ap.parse_args(argv))
-    out = a.pop("out")
-    a["p_fail"] = tuple(a["p_fail"])
-    return out, StackTrainConfig(**a)
-
-
 def train_to(out: Path | str, cfg: StackTrainConfig) -> dict:
     """Train ``cfg`` and save it in the new directory ``out``, under the output lock (a second
     command writing ``out`` meanwhile is refused; a model is never overwritten); the record."""
@@ -483,17 +463,3 @@ def train_to(out: Path | str, cfg: StackTrainConfig) -> dict:
         net, record = train(cfg)
         save(out, net, cfg, record)
     return record
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    out, cfg = _parse(argv)
-    try:
-        record = train_to(out, cfg)
-    except NeuroplannerError as e:
-        print(f"neuroplanner.training.stacking: error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
-    print(f"saved {out} ({record['train_seconds']} s, cpu {record['cpu_seconds']} s)")
-
-
-if __name__ == "__main__":
-    main()

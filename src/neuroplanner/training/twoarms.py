@@ -5,12 +5,11 @@ first run by the expert, then (DAgger) by the policy being trained; every tick v
 labelled with the expert's joint action, each arm's decision taken in turn with the first
 arm's expert choice given to the second (``world/twoarms/features.py``).
 
-Run: python -m neuroplanner.training.twoarms --out DIR  (weights.safetensors + config.json)
+Run: ``neuroplanner train --task two-arms --out DIR`` (weights.safetensors + config.json).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from collections.abc import Iterator
@@ -37,18 +36,30 @@ TRAIN_SEED_BASE = 10_000_000  # episode seeds of training; evaluations use seeds
 class TwoArmTrainConfig:
     """Imitation of the two-arm expert."""
 
-    episodes: int = 600  # episodes per data round
-    dagger_rounds: int = 2  # rounds run by the policy being trained, labelled by the expert
-    cubes: tuple[int, ...] = (1, 2, 3, 4)  # N drawn uniformly per episode
-    grid: int = 10  # table size
-    splits: tuple[float, ...] = (0.5, 0.6, 0.7)  # reach split drawn per episode
-    failures: tuple[float, ...] = (0.0, 0.2, 0.45)  # p drawn per episode
-    disturb: float = 0.05  # q in every episode
-    epochs: int = 8  # passes over all data after each round
-    batch: int = 256  # decisions per step
-    lr: float = 3e-3  # Adam learning rate
-    hidden: int = 64  # the scorer's width
-    seed: int = 0  # every random draw (episodes, init, order)
+    episodes: int = 600
+    """Episodes per data round."""
+    dagger_rounds: int = 2
+    """Rounds run by the policy being trained, labelled by the expert."""
+    cubes: tuple[int, ...] = (1, 2, 3, 4)
+    """N drawn uniformly per episode."""
+    grid: int = 10
+    """Table size."""
+    splits: tuple[float, ...] = (0.5, 0.6, 0.7)
+    """Reach split drawn per episode."""
+    failures: tuple[float, ...] = (0.0, 0.2, 0.45)
+    """Failure probabilities p, one drawn per episode."""
+    disturb: float = 0.05
+    """Disturbance probability q in every episode."""
+    epochs: int = 8
+    """Passes over all data after each round."""
+    batch: int = 256
+    """Decisions per step."""
+    lr: float = 3e-3
+    """Adam learning rate."""
+    hidden: int = 64
+    """The scorer's width."""
+    seed: int = 0
+    """Every random draw (episodes, init, order)."""
 
 
 Decision = tuple[np.ndarray, np.ndarray]  # option bits (M, F), acceptable options (M,)
@@ -173,7 +184,7 @@ def load(path: Path | str) -> tuple[TwoArmNet, dict]:
     if not (path / WEIGHTS).exists() or not (path / CONFIG).exists():
         raise NeuroplannerError(
             f"{path} holds no two-arm model ({WEIGHTS} + {CONFIG}): train one with "
-            "`python -m neuroplanner.training.twoarms --out DIR`"
+            "`neuroplanner train --task two-arms --out DIR`"
         )
     meta = json.loads((path / CONFIG).read_text())
     if meta.get("format") != FORMAT:
@@ -184,26 +195,15 @@ def load(path: Path | str) -> tuple[TwoArmNet, dict]:
     return net, meta
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, required=True, help="model folder to write")
-    ap.add_argument("--episodes", type=int, default=TwoArmTrainConfig.episodes)
-    ap.add_argument("--dagger-rounds", type=int, default=TwoArmTrainConfig.dagger_rounds)
-    ap.add_argument("--epochs", type=int, default=TwoArmTrainConfig.epochs)
-    ap.add_argument("--seed", type=int, default=TwoArmTrainConfig.seed)
-    a = ap.parse_args(argv)
-    check_out_dir(a.out)  # before the minutes of training, not after
-    meta = a.out / CONFIG
+def train_to(out: Path | str, cfg: TwoArmTrainConfig) -> dict:
+    """Train ``cfg`` and save it in ``out`` (``weights.safetensors`` + ``config.json``); the
+    record. ``out`` is checked before the minutes of training, not after: a file, or a folder
+    holding another config, is refused."""
+    out = check_out_dir(out)
+    meta = out / CONFIG
     if meta.exists() and json.loads(meta.read_text()).get("format") != FORMAT:
         raise NeuroplannerError(f"{meta} is not a two-arm model's: choose another --out")
     torch.set_num_threads(1)
-    cfg = TwoArmTrainConfig(
-        episodes=a.episodes, dagger_rounds=a.dagger_rounds, epochs=a.epochs, seed=a.seed
-    )
     net, record = train(cfg)
-    save(a.out, net, cfg, record)
-    print(f"wrote {a.out}")
-
-
-if __name__ == "__main__":
-    main()
+    save(out, net, cfg, record)
+    return record
