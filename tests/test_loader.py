@@ -210,3 +210,82 @@ def test_the_one_loader_reads_the_shipped_blocksworld_model() -> None:
 
     assert "blocksworld" in MODELS
     assert load_policy("blocksworld").name == "atoms:blocksworld"
+
+
+# --- the two-arm family: no shipped model, so a tiny one trained here --------------------------
+@pytest.fixture(scope="module")
+def twoarms_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from neuroplanner.training.twoarms import TwoArmTrainConfig, train_to
+
+    out = tmp_path_factory.mktemp("twoarms") / "m"
+    cfg = TwoArmTrainConfig(episodes=2, dagger_rounds=0, epochs=1, cubes=(1, 2), hidden=8)
+    train_to(out, cfg)
+    return out
+
+
+def _twoarms_copy(tmp: Path, model: Path) -> tuple[Path, Path, dict[str, torch.Tensor], str]:
+    d = tmp / "two-arms-copy"
+    shutil.copytree(model, d)
+    weights = d / "weights.safetensors"
+    with safe_open(str(weights), framework="pt") as f:
+        head = (f.metadata() or {})[HEADER]
+    return d, weights, load_file(str(weights)), head
+
+
+def test_the_two_arm_model_is_in_the_one_format_and_loads_through_the_one_loader(
+    twoarms_model: Path, tmp_path: Path
+) -> None:
+    from neuroplanner.online.twoarms import TwoArmsPlanner
+    from neuroplanner.training.twoarms import TwoArmTrainConfig, train_to
+    from neuroplanner.world.twoarms import TwoArmDomain
+
+    assert family(twoarms_model) == "two-arms" and "two-arms" in MODELS
+    _, _, _, head = _twoarms_copy(tmp_path, twoarms_model)
+    meta = json.loads(head)
+    assert meta["family"] == "two-arms" and meta["provenance"]["seed"] == 0
+    pol = load_policy(twoarms_model, domain=TwoArmDomain(grid=6, split=0.5))
+    assert isinstance(pol, TwoArmsPlanner) and pol.domain.grid == 6
+    again = tmp_path / "again"  # same seed, same bytes
+    train_to(
+        again, TwoArmTrainConfig(episodes=2, dagger_rounds=0, epochs=1, cubes=(1, 2), hidden=8)
+    )
+    w = "weights.safetensors"
+    assert (again / w).read_bytes() == (twoarms_model / w).read_bytes()
+
+
+def test_a_two_arm_model_of_format_1_still_loads(twoarms_model: Path, tmp_path: Path) -> None:
+    from neuroplanner.training.twoarms import load
+
+    d, weights, tensors, head = _twoarms_copy(tmp_path, twoarms_model)
+    _write(weights, tensors, None)  # format 1: no header, the config beside
+    old = {**json.loads(head), "format": "neuroplanner-twoarms-1"}
+    (d / "config.json").write_text(json.dumps(old))
+    assert family(d) == "two-arms"
+    net, _ = load(d)
+    want, _ = load(twoarms_model)
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(net.state_dict().values(), want.state_dict().values(), strict=True)
+    )
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TENSORS))
+def test_bad_two_arm_weights_are_refused(twoarms_model: Path, tmp_path: Path, case: str) -> None:
+    d, weights, tensors, head = _twoarms_copy(tmp_path, twoarms_model)
+    edit, says = BAD_TENSORS[case]
+    _write(weights, edit(tensors), head)
+    with pytest.raises(NeuroplannerError, match=says) as e:
+        load_policy(d)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("case", [*sorted(BAD_HEADERS), "a pickle"])
+def test_bad_two_arm_headers_are_one_line(twoarms_model: Path, tmp_path: Path, case: str) -> None:
+    d, weights, tensors, head = _twoarms_copy(tmp_path, twoarms_model)
+    if case == "a pickle":
+        _pickle(weights)
+    else:
+        _write(weights, tensors, BAD_HEADERS[case](json.loads(head)))
+    with pytest.raises(NeuroplannerError) as e:
+        load_policy(d)
+    assert "\n" not in str(e.value)

@@ -26,12 +26,14 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.online.planner import load_planner
 from neuroplanner.online.rearrange import load_rearrange_planner
 from neuroplanner.online.stacking import load_stack_policy
+from neuroplanner.online.twoarms import load_twoarms_planner
 from neuroplanner.training.checkpoint import family, locate, shipped_names
 
 MODELS: dict[str, Callable[..., Any]] = {
     "swap": load_planner,  # best.safetensors (neuroplanner-checkpoint-1): shield=, batch=
     "rearrange": load_rearrange_planner,  # weights.safetensors: grid=, continuous=
     "blocksworld": load_stack_policy,  # weights.safetensors (the atoms encoder): warm=
+    "two-arms": load_twoarms_planner,  # weights.safetensors (the option scorer): domain=
 }
 """Model family -> its loader ``(path, **options) -> policy`` (a policy of
 :mod:`neuroplanner.online.policy`)."""

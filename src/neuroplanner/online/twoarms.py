@@ -48,8 +48,9 @@ class TwoArmsPlanner:
         return decide_joint(self.net, self.domain, self.task, state)
 
 
-def load_twoarms_planner(path: Path | str, domain: TwoArmDomain) -> TwoArmsPlanner:
-    """The policy saved by ``python -m neuroplanner.training.twoarms --out PATH``."""
+def load_twoarms_planner(path: Path | str, domain: TwoArmDomain | None = None) -> TwoArmsPlanner:
+    """The policy saved by ``neuroplanner train --task two-arms --out PATH``, on ``domain``
+    (any grid and split; by default the 10x10 table split at 0.6)."""
     torch.set_num_threads(1)
     net, _ = load(path)
-    return TwoArmsPlanner(net, domain)
+    return TwoArmsPlanner(net, domain if domain is not None else TwoArmDomain())

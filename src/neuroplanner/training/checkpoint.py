@@ -84,7 +84,10 @@ FAMILIES = {  # a header's format -> the model family that reads it (online.load
     FORMAT: "swap",
     "neuroplanner-rearrange-1": "rearrange",  # weights without a header, config.json beside
     "neuroplanner-rearrange-2": "rearrange",
+    "neuroplanner-twoarms-1": "two-arms",  # weights without a header, config.json beside
+    "neuroplanner-twoarms-2": "two-arms",
 }
+HEADERLESS = ("neuroplanner-rearrange-1", "neuroplanner-twoarms-1")  # read off config.json
 MAX_HEADER = 1 << 20  # bytes of header JSON: a header is a config, not a dataset
 
 
@@ -121,12 +124,12 @@ def family(path: Path | str) -> str | None:
                 found = family(path / name)
                 if found is not None:
                     return found
-        try:  # a rearrangement model of format 1: its config.json names it
+        try:  # a model of a format without a header: its config.json names it
             meta = json.loads((path / "config.json").read_text())
         except (OSError, ValueError, RecursionError):
             return None
         got = meta.get("format") if isinstance(meta, dict) else None
-        return FAMILIES.get(got) if isinstance(got, str) and got.endswith("rearrange-1") else None
+        return FAMILIES.get(got) if got in HEADERLESS else None
     if not path.is_file():
         return None
     meta = read_header(path)

@@ -11,24 +11,27 @@ Run: ``neuroplanner train --task two-arms --out DIR`` (weights.safetensors + con
 from __future__ import annotations
 
 import json
+import platform
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, check_out_dir, write_json
 from neuroplanner.networks.twoarms import TwoArmNet, TwoArmNetConfig, decide_joint
+from neuroplanner.training.checkpoint import HEADER, checked_weights, read_header
 from neuroplanner.world.twoarms.env import TwoArmsEnv
 from neuroplanner.world.twoarms.expert import expert_joint
-from neuroplanner.world.twoarms.features import decision_order, equivalent, options
+from neuroplanner.world.twoarms.features import N_FEATURES, decision_order, equivalent, options
 from neuroplanner.world.twoarms.rules import TwoArmDomain, TwoArmState
 
-WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-twoarms-1"
+WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-twoarms-2"
+OLD_FORMAT = "neuroplanner-twoarms-1"  # weights without a header, config.json beside them
 TRAIN_SEED_BASE = 10_000_000  # episode seeds of training; evaluations use seeds below this
 
 
@@ -169,30 +172,81 @@ def train(cfg: TwoArmTrainConfig, log: bool = True) -> tuple[TwoArmNet, dict]:
 
 
 def save(out: Path, net: TwoArmNet, cfg: TwoArmTrainConfig, record: dict) -> None:
-    """``weights.safetensors`` and ``config.json`` (the model, the full config, the record)."""
+    """``weights.safetensors`` in the one checkpoint format (its header names the family,
+    design, model and training configs and provenance; nothing from the clock, so the same
+    seed writes the same bytes) and ``config.json`` (the header again, with the record)."""
     out.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
+    meta = {
+        "format": FORMAT,
+        "family": "two-arms",
+        "task": "two-arms",
+        "design": "scorer",
+        "model": net.cfg.to_dict(),
+        "train": json.loads(json.dumps(asdict(cfg))),  # tuples as lists, as read back
+        "provenance": {
+            "seed": cfg.seed,
+            "data": "generated: expert episodes of world.twoarms, then DAgger rounds of the "
+            "policy being trained, labelled by the expert",
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+        },
+    }
     with atomic_path(out / WEIGHTS) as tmp:
-        save_file(tensors, str(tmp))
-    meta = {"format": FORMAT, "model": net.cfg.to_dict(), "train": asdict(cfg), "record": record}
-    write_json(out / CONFIG, meta)
+        save_file(tensors, str(tmp), metadata={HEADER: json.dumps(meta, sort_keys=True)})
+    write_json(out / CONFIG, {**meta, "record": record})
 
 
 def load(path: Path | str) -> tuple[TwoArmNet, dict]:
-    """A saved two-arm policy network and its config."""
+    """A saved two-arm policy network and its header, each tensor read through
+    :func:`~neuroplanner.training.checkpoint.checked_weights` (names and shapes against the
+    header's config, finite in float32). A model of format 1 (weights without a header, its
+    ``config.json`` beside) still loads."""
     path = Path(path)
-    if not (path / WEIGHTS).exists() or not (path / CONFIG).exists():
+    file = path / WEIGHTS if path.is_dir() else path
+    if not file.is_file():
         raise NeuroplannerError(
-            f"{path} holds no two-arm model ({WEIGHTS} + {CONFIG}): train one with "
+            f"{path} holds no two-arm model ({WEIGHTS}): train one with "
             "`neuroplanner train --task two-arms --out DIR`"
         )
-    meta = json.loads((path / CONFIG).read_text())
-    if meta.get("format") != FORMAT:
-        raise NeuroplannerError(f"{path / CONFIG} is not a two-arm model config")
-    net = TwoArmNet(TwoArmNetConfig(**meta["model"]))
-    net.load_state_dict(load_file(str(path / WEIGHTS)))
+    meta = read_header(file)
+    if meta is None:  # format 1: the config beside the weights
+        try:
+            meta = json.loads((file.parent / CONFIG).read_text())
+        except (OSError, ValueError, RecursionError) as e:
+            raise NeuroplannerError(f"{file} has no header and no readable {CONFIG}: {e}") from None
+        if not isinstance(meta, dict) or meta.get("format") != OLD_FORMAT:
+            raise NeuroplannerError(f"{file.parent / CONFIG} is not a two-arm model config")
+    elif meta.get("format") != FORMAT:
+        raise NeuroplannerError(f"{file} is not a two-arm model (its header is no {FORMAT})")
+    if not isinstance(meta.get("train"), dict):
+        raise NeuroplannerError(f"{file}: the header's train config is no JSON object")
+    cfg = _net_config(file, meta.get("model"))
+    with torch.device("meta"):
+        want = TwoArmNet(cfg).state_dict()
+    net = TwoArmNet(cfg)
+    net.load_state_dict(checked_weights(file, want))
     net.eval()
     return net, meta
+
+
+def _net_config(file: Path, model: object) -> TwoArmNetConfig:
+    """The header's network config, every field checked before a tensor is built."""
+    names = {f.name for f in fields(TwoArmNetConfig)}
+    if not isinstance(model, dict) or set(model) - names:
+        raise NeuroplannerError(
+            f"{file}: the header's model is no two-arm scorer config (fields {sorted(names)})"
+        )
+    for k, v in model.items():
+        if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= 1 << 16:
+            raise NeuroplannerError(f"{file}: the header's model.{k} = {v!r} is no size")
+    cfg = TwoArmNetConfig(**model)
+    if cfg.features != N_FEATURES:
+        raise NeuroplannerError(
+            f"{file}: the model scores {cfg.features} option bits, this feature set has "
+            f"{N_FEATURES}"
+        )
+    return cfg
 
 
 def train_to(out: Path | str, cfg: TwoArmTrainConfig) -> dict:
@@ -201,7 +255,7 @@ def train_to(out: Path | str, cfg: TwoArmTrainConfig) -> dict:
     holding another config, is refused."""
     out = check_out_dir(out)
     meta = out / CONFIG
-    if meta.exists() and json.loads(meta.read_text()).get("format") != FORMAT:
+    if meta.exists() and json.loads(meta.read_text()).get("format") not in (FORMAT, OLD_FORMAT):
         raise NeuroplannerError(f"{meta} is not a two-arm model's: choose another --out")
     torch.set_num_threads(1)
     net, record = train(cfg)
