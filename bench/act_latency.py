@@ -3,7 +3,7 @@ rollouts at p 0.3, resetting at each episode start: ``python bench/act_latency.p
 [--no-checks]``; it prints the median in microseconds.
 
 ``--no-checks`` measures the same planner with the observation checks of
-:mod:`neuroplanner.online.observation` and the episode-boundary check switched off (the row is
+:mod:`neuroplanner.world.observation` and the episode-boundary check switched off (the row is
 only converted to float32, as before they existed): run both in turn to see what they cost.
 """
 
@@ -42,7 +42,7 @@ def main() -> None:
     args = [a for a in sys.argv[1:] if a != "--no-checks"]
     planner = load_planner(args[0] if args else "models/swap-memory")
     if "--no-checks" in sys.argv:
-        from neuroplanner.online import observation
+        from neuroplanner.world import observation
 
         def unchecked(enc: object, o: object) -> tuple[np.ndarray, list[float]]:
             row = np.asarray(o, dtype=np.float32)

@@ -189,7 +189,7 @@ def test_feedback_errors_are_one_line() -> None:
 
 def test_rearrange_table_and_cli(capsys) -> None:
     from neuroplanner.cli import main
-    from neuroplanner.evaluation.panda import PandaRearrangeConfig, rearrange_table
+    from neuroplanner.evaluation.panda_rearrange import PandaRearrangeConfig, rearrange_table
 
     res = rearrange_table(
         PandaRearrangeConfig(cubes=(2,), ps=(0.0,), episodes=1, planners=("model", "expert"))
@@ -284,7 +284,7 @@ def test_a_cube_dropped_between_two_placed_cubes_is_picked_off_centre() -> None:
 
 def test_every_panda_rearrangement_world_is_a_rollout_choice() -> None:
     """The rollout flag's choices and the Panda table's worlds are one list."""
-    from neuroplanner.evaluation.panda import REARRANGE_WORLDS
+    from neuroplanner.evaluation.panda_rearrange import REARRANGE_WORLDS
     from neuroplanner.evaluation.rollout_configs import PANDA_REARRANGE
 
     assert set(PANDA_REARRANGE) == set(REARRANGE_WORLDS)

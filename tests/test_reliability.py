@@ -371,9 +371,9 @@ def test_a_temp_cell_after_t0_starts_a_new_episode_and_a_first_obs_needs_it() ->
 
 
 def test_the_vector_and_batch_checks_agree_on_random_rows() -> None:
-    from neuroplanner.online.observation import _plain_ok, bad_rows, row_problem
     from neuroplanner.world.domain import Domain
     from neuroplanner.world.encoding import Encoding
+    from neuroplanner.world.observation import _plain_ok, bad_rows, row_problem
 
     rng = np.random.default_rng(0)
     for cont in (False, True):
@@ -390,7 +390,7 @@ def test_the_vector_and_batch_checks_agree_on_random_rows() -> None:
 
 
 def test_every_generated_observation_is_accepted() -> None:
-    from neuroplanner.online.observation import bad_rows
+    from neuroplanner.world.observation import bad_rows
 
     for cont in (False, True):
         ds = generate(GenConfig(episodes=200, p=0.4, continuous=cont, seed=5))

@@ -45,7 +45,7 @@ def test_every_published_table_is_a_named_experiment() -> None:
 def test_defaults_are_the_published_settings() -> None:
     from neuroplanner.evaluation import rearrange as R
     from neuroplanner.evaluation import rearrange_continuous as C
-    from neuroplanner.evaluation.panda import REARRANGE_PLANNERS
+    from neuroplanner.evaluation.panda_rearrange import REARRANGE_PLANNERS
 
     table = P.RearrangeTable()
     assert table.sizes == R.SEEN + R.UNSEEN and (table.ps, table.qs) == (R.TABLE_P, R.TABLE_Q)

@@ -15,7 +15,7 @@ import sys
 
 import torch
 
-from neuroplanner.evaluation.panda import REARRANGE_WORLDS, _rearrange_policy
+from neuroplanner.evaluation.panda_rearrange import REARRANGE_WORLDS, _rearrange_policy
 from neuroplanner.world.domain import cube_name
 from neuroplanner.world.panda.rearrange_env import PandaRearrange, feedback_of
 from neuroplanner.world.rearrange_env import state_of

@@ -8,7 +8,8 @@ import json
 
 from neuroplanner.cli.flags import add_flags, build
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.evaluation.panda import PandaRearrangeConfig, PandaTableConfig
+from neuroplanner.evaluation.panda import PandaTableConfig
+from neuroplanner.evaluation.panda_rearrange import PandaRearrangeConfig
 
 HELP = "the planners on a simulated Franka Panda (tables, checks, a demo GIF)"
 
@@ -36,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from neuroplanner.evaluation import panda
+    from neuroplanner.evaluation import panda, panda_rearrange
 
     if a.panda_verb in ("table", "rearrange", "outcomes") and a.episodes < 1:
         raise NeuroplannerError(f"--episodes must be at least 1, got {a.episodes}")
@@ -45,14 +46,14 @@ def run(a: argparse.Namespace) -> int:
         res = panda.panda_table(cfg)
         print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
     elif a.panda_verb == "rearrange":
-        res = panda.rearrange_table(build(PandaRearrangeConfig, a), progress=True)
+        res = panda_rearrange.rearrange_table(build(PandaRearrangeConfig, a), progress=True)
         print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
     elif a.panda_verb == "offcell":
         try:
             cubes = tuple(int(x) for x in a.cubes.split(","))
         except ValueError:
             raise NeuroplannerError(f"--cubes {a.cubes!r} must look like 2,4,8") from None
-        print(json.dumps(panda.off_cell_check(a.run, cubes, a.states), indent=2))
+        print(json.dumps(panda_rearrange.off_cell_check(a.run, cubes, a.states), indent=2))
     elif a.panda_verb == "outcomes":
         print(json.dumps(panda.outcome_stats(a.p, a.episodes), indent=2))
     else:

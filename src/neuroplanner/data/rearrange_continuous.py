@@ -31,11 +31,6 @@ from neuroplanner.world.domain import Domain, Pos, State, Task
 from neuroplanner.world.rearrange import TOLERANCE, optimal_actions, random_task
 
 
-def f32(v: float) -> float:
-    """A coordinate as the environment stores it (float32), as a Python float."""
-    return float(np.float32(v))
-
-
 def lattice(domain: Domain) -> np.ndarray:
     """The half-cell lattice of [0,1]^2 (float32 values, as the expert's parking points):
     (4 G^2, 2) points, the parking candidates beyond the buffer's block."""

@@ -10,7 +10,7 @@ its own defaults (the rearrangement harness seeds episode 0 at its ``EVAL_SEED``
 - ``rearrange-continuous``: :class:`ContinuousRollout`, run by
   ``rearrange_continuous.closed_loop``;
 - ``panda-rearrange`` (a Panda world with a rearrangement model):
-  :class:`PandaRearrangeRollout`, run by ``panda.panda_rearrange_rollout``.
+  :class:`PandaRearrangeRollout`, run by ``panda_rearrange.panda_rearrange_rollout``.
 
 :func:`rollout` picks the world from ``--world`` and the model's family, builds its config by
 keyword from the flags the user gave, and refuses, in one line, a flag the world does not take.
@@ -111,7 +111,7 @@ def run_world(
         from neuroplanner.evaluation.rearrange_continuous import closed_loop as continuous
 
         return continuous(run, cfg, gif=gif, plot=plot)
-    from neuroplanner.evaluation.panda import panda_rearrange_rollout
+    from neuroplanner.evaluation.panda_rearrange import panda_rearrange_rollout
     from neuroplanner.evaluation.rearrange_run import RearrangeReport
 
     for path, flag in ((gif, "--gif"), (plot, "--plot")):

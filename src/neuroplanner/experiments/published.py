@@ -250,7 +250,7 @@ class PandaRearrangeTable:
     planners: tuple[str, ...] = ("model", "model+feedback", "expert", "pyperplan")
 
     def config(self) -> Any:
-        from neuroplanner.evaluation.panda import PandaRearrangeConfig
+        from neuroplanner.evaluation.panda_rearrange import PandaRearrangeConfig
 
         return PandaRearrangeConfig(
             run=self.run_model,
@@ -262,14 +262,14 @@ class PandaRearrangeTable:
         )
 
     def run(self, out: Path, workers: int = 2, log: Log = print) -> str:
-        from neuroplanner.evaluation import panda
+        from neuroplanner.evaluation import panda_rearrange
         from neuroplanner.world.panda import require_pybullet
 
         require_pybullet()
         cfg = self.config()
         _model(cfg.run)
         t0, load0 = time.time(), os.getloadavg()
-        res = panda.rearrange_table(cfg, progress=True)
+        res = panda_rearrange.rearrange_table(cfg, progress=True)
         return _write(self, out, res["rows"], res["markdown"], t0, load0)
 
 

@@ -16,12 +16,12 @@ import numpy as np
 from neuroplanner.data.spec import TaskSpec
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.model import NumpyStepper, PlannerNet
-from neuroplanner.online import observation as ob
 from neuroplanner.online.npi import NPIExecutor
-from neuroplanner.online.observation import Observation
 from neuroplanner.online.shield import gripper, hand_penalty, on_a_cube, place_cells
 from neuroplanner.training.checkpoint import load_model
+from neuroplanner.world import observation as ob
 from neuroplanner.world.domain import Action, Task
+from neuroplanner.world.observation import Observation
 
 NO_TEMP = (
     "the first observation of an episode must show the temp cell (pass what env.reset() "
@@ -121,7 +121,7 @@ class Planner:
         """Decide for ``obs`` (N, n_obs), the observations of state rows ``rows`` (default all).
 
         Every row must be an observation some world state produces (see
-        :mod:`neuroplanner.online.observation`); a row's first observation after ``reset()``
+        :mod:`neuroplanner.world.observation`); a row's first observation after ``reset()``
         must show the temp cell and later ones must not (call ``reset()`` between episodes).
         """
         try:
@@ -190,7 +190,7 @@ class Planner:
     def to_row(self, observation: Observation) -> np.ndarray:
         """A CubeSwap observation vector, or a dict such as
         ``{"A": (3, 4), "B": None, "held": "B", "temp": (0, 9)}`` (``temp`` at reset only),
-        as a checked compact row (see :mod:`neuroplanner.online.observation`)."""
+        as a checked compact row (see :mod:`neuroplanner.world.observation`)."""
         return ob.to_row(self.encoding, observation)
 
     def _check_rows(self, n: int, rows: np.ndarray | None) -> None:

@@ -31,7 +31,6 @@ from neuroplanner.world.panda.executive import (
     PerturbConfig,
     Randomization,
 )
-from neuroplanner.world.panda.perception import CubeReport
 from neuroplanner.world.panda.primitives import MotionConfig
 from neuroplanner.world.panda.scene import SceneConfig
 
@@ -43,7 +42,6 @@ __all__ = [
     "PandaSwap",
     "PerturbConfig",
     "Randomization",
-    "reports_summary",
 ]
 
 
@@ -155,10 +153,6 @@ class PandaSwap(PandaExecutive, CubeSwap):
         for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
             cells.append(free[int(k)])
         return cells
-
-
-def reports_summary(reports: list[CubeReport]) -> str:
-    return ", ".join(f"{'AB'[r.cube]} {r.status} {r.cell}" for r in reports)
 
 
 class FeedbackTemp(gym.Wrapper):
