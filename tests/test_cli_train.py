@@ -52,3 +52,19 @@ def test_two_arms_trains_through_the_verb_with_the_shared_flags(
     assert rc == 0 and f"wrote {out}" in text
     train = json.loads((out / "config.json").read_text())["train"]
     assert train["seed"] == 3 and train["cubes"] == [1, 2] and train["lr"] == 0.003
+    # the model's own world is the two-arm table: rollout runs it and the expert on one seed set
+    rc, text, _ = _run(capsys, "rollout", out, "--episodes", "3", "--cubes", "2", "--json")
+    rows = json.loads(text)["rows"]
+    assert rc == 0 and [r["planner"] for r in rows] == ["learned", "expert"]
+    assert rows[1]["success"] == 100.0 and rows[0]["episodes"] == 3
+
+
+def test_the_two_arm_world_runs_the_expert_and_refuses_the_swaps_flags(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    rc, text, _ = _run(capsys, "rollout", "expert", "--world", "two-arms", "--episodes", "4")
+    assert rc == 0 and text.startswith("| planner | condition |") and "TwoArms-v0" in text
+    rc, _, err = _run(capsys, "rollout", "expert", "--world", "two-arms", "--no-shield")
+    assert rc == 2 and "--no-shield does not apply to the two-arms world" in err
+    rc, _, err = _run(capsys, "rollout", "swap-memory", "--world", "two-arms")
+    assert rc == 2 and "no two-arm model" in err

@@ -19,8 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--world",
         choices=WORLD_NAMES,
         default=None,
-        help="the world: grid (the swap), rearrange, rearrange-continuous, or a simulated Panda "
-        "world (a swap or, with a rearrangement model, a rearrangement; needs pybullet); "
+        help="the world: grid (the swap), rearrange, rearrange-continuous, two-arms, or a "
+        "simulated Panda world (a swap or, with a rearrangement model, a rearrangement; needs "
+        "pybullet); "
         "default: the model's own",
     )
     add_union_flags(p, WORLDS, exclude=("world",))

@@ -1,4 +1,4 @@
-"""The rollout configs of the rearrangement worlds (the swap's is
+"""The rollout configs of the rearrangement and two-arm worlds (the swap's is
 :class:`~neuroplanner.evaluation.closed_loop.RolloutConfig`): one frozen dataclass per world,
 its fields exactly the ``neuroplanner rollout`` flags that world takes, with its own defaults.
 :mod:`neuroplanner.evaluation.worlds` registers them and runs them."""
@@ -12,7 +12,7 @@ PANDA_REARRANGE: tuple[str, ...] = ("panda", "panda-notidy", "panda-notidy-betwe
 PANDA_REARRANGE += ("panda-obstacles", "panda-obstacles-cycle", "panda-unspaced", "panda-camera")
 PANDA_REARRANGE += ("panda-pushed", "panda-random", "panda-camera-random")
 WORLD_NAMES = tuple(
-    dict.fromkeys((*SWAP_WORLDS, *PANDA_REARRANGE, "rearrange", "rearrange-continuous"))
+    dict.fromkeys((*SWAP_WORLDS, *PANDA_REARRANGE, "rearrange", "rearrange-continuous", "two-arms"))
 )
 
 
@@ -82,3 +82,26 @@ class PandaRearrangeRollout:
     """episodes for the slow pyperplan baseline"""
     world: str = field(default="panda", metadata={"choices": PANDA_REARRANGE})
     """which Panda world"""
+
+
+@dataclass(frozen=True)
+class TwoArmsRollout:
+    """Two arms on one table (``--world two-arms``, or a two-arm model; run by the harness's
+    scalar loop over ``neuroplanner/TwoArms-v0``); every field is a flag."""
+
+    episodes: int = 200
+    """episodes per condition"""
+    p: float = 0.2
+    """failure probability per primitive attempt"""
+    disturb: float = 0.0
+    """probability q per tick that a cube on the table is moved elsewhere"""
+    cubes: int = 4
+    """N cubes"""
+    grid: int = 10
+    """the G x G table"""
+    split: float = 0.6
+    """the share of the columns each arm reaches (0.5: no overlap, 1: both reach all)"""
+    budget: int | None = None
+    """tick budget per episode (none: 20 N + 100)"""
+    seed: int = 0
+    """seed of episode 0 (episode i is seeded seed + i; training draws at 10,000,000 and up)"""

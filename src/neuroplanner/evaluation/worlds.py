@@ -10,7 +10,8 @@ its own defaults (the rearrangement harness seeds episode 0 at its ``EVAL_SEED``
 - ``rearrange-continuous``: :class:`ContinuousRollout`, run by
   ``rearrange_continuous.closed_loop``;
 - ``panda-rearrange`` (a Panda world with a rearrangement model):
-  :class:`PandaRearrangeRollout`, run by ``panda_rearrange.panda_rearrange_rollout``.
+  :class:`PandaRearrangeRollout`, run by ``panda_rearrange.panda_rearrange_rollout``;
+- ``two-arms``: :class:`TwoArmsRollout`, run by ``twoarms.twoarms_rollout`` (the harness).
 
 :func:`rollout` picks the world from ``--world`` and the model's family, builds its config by
 keyword from the flags the user gave, and refuses, in one line, a flag the world does not take.
@@ -31,6 +32,7 @@ from neuroplanner.evaluation.rollout_configs import (
     ContinuousRollout,
     PandaRearrangeRollout,
     RearrangeRollout,
+    TwoArmsRollout,
 )
 
 WORLDS: dict[str, type] = {
@@ -38,6 +40,7 @@ WORLDS: dict[str, type] = {
     "rearrange": RearrangeRollout,
     "rearrange-continuous": ContinuousRollout,
     "panda-rearrange": PandaRearrangeRollout,
+    "two-arms": TwoArmsRollout,
 }
 """World -> its rollout config (a new world is one line here and its runner in :func:`run`)."""
 
@@ -49,8 +52,10 @@ def world_of(run: str, world: str | None, given: set[str]) -> str:
 
     fam = "expert" if run == "expert" else family(run)
     rearranges = fam == "rearrange" or (fam == "expert" and bool({"cubes", "sweep_cubes"} & given))
-    if world in ("rearrange", "rearrange-continuous"):
+    if world in ("rearrange", "rearrange-continuous", "two-arms"):
         return world
+    if world is None and fam == "two-arms":
+        return "two-arms"
     if world is not None and world != "grid":
         return "panda-rearrange" if rearranges else "swap"
     if fam == "rearrange":
@@ -111,12 +116,16 @@ def run_world(
         from neuroplanner.evaluation.rearrange_continuous import closed_loop as continuous
 
         return continuous(run, cfg, gif=gif, plot=plot)
+    for path, flag in ((gif, "--gif"), (plot, "--plot")):
+        if path is not None:
+            raise NeuroplannerError(f"{flag} is not available in the {kind} world")
+    if kind == "two-arms":
+        from neuroplanner.evaluation.twoarms import twoarms_rollout
+
+        return twoarms_rollout(run, cfg)
     from neuroplanner.evaluation.panda_rearrange import panda_rearrange_rollout
     from neuroplanner.evaluation.rearrange_run import RearrangeReport
 
-    for path, flag in ((gif, "--gif"), (plot, "--plot")):
-        if path is not None:
-            raise NeuroplannerError(f"{flag} is not available for a rearrangement on the Panda")
     return RearrangeReport(panda_rearrange_rollout(run, cfg))
 
 
@@ -137,6 +146,7 @@ __all__ = [
     "ContinuousRollout",
     "PandaRearrangeRollout",
     "RearrangeRollout",
+    "TwoArmsRollout",
     "rollout",
     "run_world",
     "world_of",
