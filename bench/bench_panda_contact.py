@@ -18,8 +18,9 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from neuroplanner.evaluation.panda_rearrange import run_panda_episode
 from neuroplanner.world.panda.primitives import MotionConfig
-from neuroplanner.world.panda.rearrange_env import PandaRearrange, run_panda_episode
+from neuroplanner.world.panda.rearrange_env import PandaRearrange
 from neuroplanner.world.panda.scene import SceneConfig
 from neuroplanner.world.rearrange_env import ExpertPolicy
 

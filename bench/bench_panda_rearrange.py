@@ -19,8 +19,9 @@ import statistics
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from neuroplanner.evaluation.panda_rearrange import run_panda_episode
 from neuroplanner.online.rearrange import load_rearrange_planner
-from neuroplanner.world.panda.rearrange_env import PandaRearrange, run_panda_episode
+from neuroplanner.world.panda.rearrange_env import PandaRearrange
 from neuroplanner.world.rearrange_env import ExpertPolicy
 
 

@@ -8,11 +8,11 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from neuroplanner.evaluation.panda_rearrange import run_panda_episode
 from neuroplanner.world.domain import FailureModel, Task, pick, place
 from neuroplanner.world.panda.perception import Status
 from neuroplanner.world.panda.rearrange_env import (
     PandaRearrange,
-    run_panda_episode,
     spaced,
     spaced_task,
 )

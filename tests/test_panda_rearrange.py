@@ -8,6 +8,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.panda_rearrange import run_panda_episode
 from neuroplanner.online.rearrange import load_rearrange_planner
 from neuroplanner.world.domain import Domain, Primitive, State, Task, pick
 from neuroplanner.world.feedback import Feedback
@@ -15,7 +16,6 @@ from neuroplanner.world.panda.rearrange_env import (
     LIVELOCK,
     PandaRearrange,
     feedback_of,
-    run_panda_episode,
     spaced,
 )
 from neuroplanner.world.rearrange import optimal_actions, random_state, random_task

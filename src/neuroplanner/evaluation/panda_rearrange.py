@@ -7,6 +7,7 @@ The swap's Panda table and the physics failure statistics: :mod:`neuroplanner.ev
 
 from __future__ import annotations
 
+import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.harness import run_episode
 from neuroplanner.world.domain import Domain, State
 
 if TYPE_CHECKING:
@@ -92,7 +94,7 @@ def rearrange_table(
     from neuroplanner.world.panda import require_pybullet
 
     require_pybullet()
-    from neuroplanner.world.panda.rearrange_env import PandaRearrange, run_panda_episode
+    from neuroplanner.world.panda.rearrange_env import PandaRearrange
 
     for w in cfg.worlds:
         if w not in REARRANGE_WORLDS:
@@ -314,3 +316,77 @@ def off_cell_check(
             }
         )
     return out
+
+
+def run_panda_episode(
+    policy: Any,
+    env: Any,
+    seed: int,
+    use_feedback: bool = False,
+    options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """One episode of a rearrangement ``policy`` (``reset(task)``, ``act(state)``, with
+    ``use_feedback`` ``act(state, feedback=info["feedback"])``) on the Panda
+    (:class:`~neuroplanner.world.panda.rearrange_env.PandaRearrange`), seeded ``seed``, in the
+    harness's scalar loop (:func:`neuroplanner.online.harness.run_episode`).
+
+    Returns the record: ``success`` (``Done`` on a solved table, nothing lost, no livelock:
+    the env's ``is_success``), ``steps``, ``failures`` (primitives that perception judged
+    failed), ``infeasible`` (commands the motion planner refused), ``inapplicable``, ``lost``,
+    ``tidied`` (cubes the reflex set back), ``off_cell`` (decisions taken with a cube not flat
+    on one cell), ``sim_steps``, ``wall_s``, ``cpu_s`` (the env and the policy together),
+    ``livelock`` (the env's report if it ended the episode for want of progress, else
+    ``None``), ``disturbed`` (pushes) and the ``actions``.
+    """
+    from neuroplanner.world.panda.rearrange_env import feedback_of
+    from neuroplanner.world.rearrange_env import state_of
+
+    off_cell = 0
+
+    def view(e: Any, obs: Any, info: dict[str, Any]) -> Any:
+        nonlocal off_cell
+        off_cell += bool(env.off_cell())
+        return (state_of(obs), feedback_of(info)) if use_feedback else state_of(obs)
+
+    t0, c0, s0 = time.perf_counter(), time.process_time(), env.scene.steps
+    pol = _WithFeedback(policy) if use_feedback else policy
+    rec = run_episode(env, pol, seed, options=options, view=view, keep=True)
+    infos = rec.infos
+    return {
+        "seed": seed,
+        "actions": [str(a) for a in rec.actions],
+        "inapplicable": sum(i["inapplicable"] is not None for i in infos),
+        "tidied": sum(len(i.get("tidied") or []) for i in infos),
+        "off_cell": off_cell,
+        "livelock": infos[-1].get("livelock") if infos else None,
+        "disturbed": sum(i.get("disturbed") is not None for i in infos),
+        "success": rec.success,
+        "steps": rec.steps,
+        "failures": env.primitive_failures,
+        "infeasible": env.infeasible_commands,
+        "lost": env.lost,
+        "sim_steps": env.scene.steps - s0,
+        "percepts": env.percepts,
+        "percept_wrong": env.percept_wrong,
+        "wall_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
+    }
+
+
+@dataclass
+class _WithFeedback:
+    """A rearrangement policy that takes the motion planner's feedback as a keyword, seen by
+    the harness as one of the contract: ``act((state, feedback))``."""
+
+    policy: Any
+
+    @property
+    def name(self) -> str:
+        return str(self.policy.name)
+
+    def reset(self, task: Any) -> None:
+        self.policy.reset(task)
+
+    def act(self, obs: tuple[Any, Any]) -> Any:
+        state, feedback = obs
+        return self.policy.act(state, feedback=feedback)

@@ -40,7 +40,7 @@ from gymnasium.vector.utils import concatenate
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.online.policy import BatchPolicy, Policy
 
-View = Callable[[gym.Env, Any], Any]
+View = Callable[[gym.Env, Any, dict[str, Any]], Any]  # (env, obs, its info) -> the policy's view
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,8 @@ def run_episode(
 ) -> Record:
     """The scalar loop: ``policy`` in ``env`` (an env or a registered id), seeded ``seed``,
     until ``terminated`` or ``truncated``. ``task`` goes into the reset options; ``view(env,
-    obs)`` is what the policy is shown (default the observation itself). An episode whose
+    obs, info)`` is what the policy is shown (default the observation itself; ``info`` is the
+    reset's, then the last step's). An episode whose
     reset already reports ``is_success`` (a table solved from the start) has no step."""
     if isinstance(env, str):
         env = gym.make(env)
@@ -120,7 +121,7 @@ def run_episode(
     while True:
         if keep:
             rec.states.append(env.unwrapped.state)  # type: ignore[attr-defined]
-        act = policy.act(obs if view is None else view(env, obs))
+        act = policy.act(obs if view is None else view(env, obs, info))
         obs, reward, term, trunc, info = env.step(act)
         _note(rec, env, act, float(reward), info)
         if keep:

@@ -67,7 +67,7 @@ def run_episode(
     )
 
 
-def _state(env: Any, obs: Any) -> State:
+def _state(env: Any, obs: Any, info: Any) -> State:
     """What the rearrangement's policies decide from: the world's state (the observation holds
     it too, :func:`~neuroplanner.world.rearrange_env.state_of`, without the task's buffer)."""
     return env.unwrapped.state

@@ -162,6 +162,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             "obstacles": self.obstacles,
             "reports": self.reports,
             "feedback": self.feedback() if self.with_feedback else None,
+            "is_success": False,
         }
         return self._obs(first=True), info
 
@@ -216,6 +217,10 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         info["lost"] = self.lost
         info["reports"] = self.reports
         info["feedback"] = self.feedback() if self.with_feedback else None
+        # success: Done on a solved table, no cube lost, no livelock
+        info["is_success"] = bool(
+            terminated and info["solved"] and not self.lost and not info["livelock"]
+        )
         reward = 1.0 if act.kind is Primitive.DONE and info["solved"] else 0.0
         truncated = not terminated and self.t >= self.max_steps
         return self._obs(first=False), reward, terminated, truncated, info
@@ -409,60 +414,3 @@ def feedback_of(info: dict[str, Any]) -> Feedback:
     """The feedback of a reset's or step's ``info`` (empty if the env computed none)."""
     fb = info.get("feedback")
     return fb if isinstance(fb, Feedback) else Feedback()
-
-
-def run_panda_episode(
-    policy: Any,
-    env: PandaRearrange,
-    seed: int,
-    use_feedback: bool = False,
-    options: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """One episode of a rearrangement ``policy`` (``reset(task)``, ``act(state)``, with
-    ``use_feedback`` ``act(state, feedback=info["feedback"])``) on the Panda, seeded ``seed``.
-
-    Returns the record: ``success`` (``Done`` on a solved table), ``steps``, ``failures``
-    (primitives that perception judged failed), ``infeasible`` (commands the motion planner
-    refused), ``inapplicable``, ``lost``, ``tidied`` (cubes the reflex set back), ``off_cell``
-    (decisions taken with a cube not flat on one cell), ``sim_steps``, ``wall_s``, ``cpu_s``
-    (the env and the policy together), ``livelock`` (the env's report if it ended the episode
-    for want of progress, else ``None``), ``disturbed`` (pushes) and the ``actions``.
-    """
-    import time
-
-    from neuroplanner.world.rearrange_env import state_of
-
-    t0, c0, s0 = time.perf_counter(), time.process_time(), env.scene.steps
-    obs, info = env.reset(seed=seed, options=options)
-    assert env.task is not None
-    policy.reset(env.task)
-    rec: dict[str, Any] = {"seed": seed, "actions": [], "inapplicable": 0, "tidied": 0}
-    rec["off_cell"] = 0
-    disturbed = 0
-    while True:
-        state = state_of(obs)
-        rec["off_cell"] += bool(env.off_cell())
-        kw = {"feedback": feedback_of(info)} if use_feedback else {}
-        act = policy.act(state, **kw)
-        obs, _, term, trunc, info = env.step(act)
-        rec["actions"].append(str(act))
-        rec["inapplicable"] += info["inapplicable"] is not None
-        rec["tidied"] += len(info.get("tidied") or [])
-        disturbed += info.get("disturbed") is not None
-        if term or trunc:
-            rec["livelock"] = info.get("livelock")
-            rec["disturbed"] = disturbed
-            break
-    rec.update(
-        success=bool(term and info["solved"] and not env.lost and not rec["livelock"]),
-        steps=len(rec["actions"]),
-        failures=env.primitive_failures,
-        infeasible=env.infeasible_commands,
-        lost=env.lost,
-        sim_steps=env.scene.steps - s0,
-        percepts=env.percepts,
-        percept_wrong=env.percept_wrong,
-        wall_s=time.perf_counter() - t0,
-        cpu_s=time.process_time() - c0,
-    )
-    return rec
