@@ -144,6 +144,8 @@ class EnvRows(SyncVectorEnv):
 
     def __init__(self, make_envs: Sequence[Callable[[], gym.Env]]) -> None:
         super().__init__(list(make_envs), autoreset_mode=AutoresetMode.NEXT_STEP)
+        self.row_infos: list[dict[str, Any]] = [{} for _ in self.envs]
+        """Each row's own info of the last step it took, as its env returned it (unbatched)."""
 
     def step(self, actions: Any) -> Any:
         # Gymnasium's SyncVectorEnv.step, with the rows' actions taken as given.
@@ -164,6 +166,7 @@ class EnvRows(SyncVectorEnv):
                     self._truncations[i],
                     env_info,
                 ) = self.envs[i].step(action)
+            self.row_infos[i] = env_info
             infos = self._add_info(infos, env_info, i)
         self._observations = concatenate(
             self.single_observation_space, self._env_obs, self._observations
@@ -232,7 +235,7 @@ def run_vector(
             last[r] = acts[r] = act
         obs, rewards, terms, truncs, infos = venv.step(acts)
         for r in rows:
-            info = _row(infos, int(r))
+            info = venv.row_infos[r] if isinstance(venv, EnvRows) else _row(infos, int(r))
             rec = recs[r]
             rec.steps += 1
             rec.ret += float(rewards[r])
