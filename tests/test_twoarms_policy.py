@@ -11,6 +11,7 @@ import torch
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.twoarms import TwoArmNet, decide_joint
+from neuroplanner.online.harness import run_episode
 from neuroplanner.online.twoarms import TwoArmsPlanner, load_twoarms_planner
 from neuroplanner.training.twoarms import (
     CONFIG,
@@ -28,7 +29,6 @@ from neuroplanner.world.twoarms import (
     arm_pick,
     conflict,
     random_state,
-    run_episode,
 )
 from neuroplanner.world.twoarms.features import N_FEATURES, options
 
@@ -68,8 +68,10 @@ def test_tiny_training_is_deterministic_and_the_saved_policy_runs(tmp_path: Path
     env = TwoArmsEnv(cubes=3, grid=10, p=0.2)
     pol = load_twoarms_planner(tmp_path / "m", env.domain)
     for seed in range(3):
-        ep = run_episode(pol, env, seed=seed)
-        assert ep.arm_conflicts == 0 and ep.inapplicable == 0  # even barely trained
+        ep = run_episode(env, pol, seed=seed, keep=True)
+        assert (
+            ep.extras["arm_conflicts"] == 0 and ep.extras["inapplicable"] == 0
+        )  # even barely trained
 
 
 def test_an_untrained_scorer_never_sends_a_conflict_or_an_inapplicable_primitive() -> None:
@@ -102,14 +104,16 @@ def test_planner_needs_reset_and_a_matching_observation() -> None:
 
 
 def test_loading_a_folder_without_a_model_says_how_to_train_one(tmp_path: Path) -> None:
-    with pytest.raises(NeuroplannerError, match="training.twoarms"):
+    with pytest.raises(NeuroplannerError, match="train --task two-arms"):
         load_twoarms_planner(tmp_path, TwoArmDomain())
 
 
-def test_training_refuses_an_out_folder_holding_another_config(tmp_path: Path) -> None:
-    from neuroplanner.training.twoarms import main
+def test_training_refuses_an_out_folder_holding_another_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from neuroplanner.cli import main
 
     (tmp_path / CONFIG).write_text('{"format": "someone-else"}')
-    with pytest.raises(NeuroplannerError, match="not a two-arm model"):
-        main(["--out", str(tmp_path), "--episodes", "1"])
+    assert main(["train", "--task", "two-arms", "--out", str(tmp_path), "--episodes", "1"]) == 2
+    assert "not a two-arm model" in capsys.readouterr().err
     assert (tmp_path / CONFIG).read_text() == '{"format": "someone-else"}'

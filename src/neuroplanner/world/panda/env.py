@@ -31,7 +31,6 @@ from neuroplanner.world.panda.executive import (
     PerturbConfig,
     Randomization,
 )
-from neuroplanner.world.panda.perception import CubeReport
 from neuroplanner.world.panda.primitives import MotionConfig
 from neuroplanner.world.panda.scene import SceneConfig
 
@@ -43,7 +42,6 @@ __all__ = [
     "PandaSwap",
     "PerturbConfig",
     "Randomization",
-    "reports_summary",
 ]
 
 
@@ -92,7 +90,12 @@ class PandaSwap(PandaExecutive, CubeSwap):
         task = self._task
         self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(task))
         self._lay_out(task.start)
-        info = {"solved": False, "failed": False, "obstacles": self.obstacles}
+        info = {
+            "solved": False,
+            "failed": False,
+            "is_success": False,
+            "obstacles": self.obstacles,
+        }
         return self._obs(first=True), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -121,6 +124,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
         info["solved"] = solved
         info["lost"] = self.lost
         info["reports"] = self.reports
+        info["is_success"] = bool(terminated and solved)  # the Gymnasium convention
         truncated = not terminated and self.t >= self.max_steps
         reward = 1.0 if act.kind is Primitive.DONE and solved else 0.0
         return self._obs(first=False), reward, terminated, truncated, info
@@ -149,10 +153,6 @@ class PandaSwap(PandaExecutive, CubeSwap):
         for k in self.np_random.permutation(len(free))[: self.n_obstacles]:
             cells.append(free[int(k)])
         return cells
-
-
-def reports_summary(reports: list[CubeReport]) -> str:
-    return ", ".join(f"{'AB'[r.cube]} {r.status} {r.cell}" for r in reports)
 
 
 class FeedbackTemp(gym.Wrapper):
