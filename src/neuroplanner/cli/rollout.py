@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from neuroplanner.cli.flags import add_union_flags, given
-from neuroplanner.evaluation.worlds import WORLD_NAMES, WORLDS
+from neuroplanner.evaluation.worlds import CONFIGS, WORLD_NAMES
 
 HELP = "closed-loop task success under failures"
 
@@ -24,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "pybullet); "
         "default: the model's own",
     )
-    add_union_flags(p, WORLDS, exclude=("world",))
+    add_union_flags(p, CONFIGS, exclude=("world",))
     p.add_argument(
         "--plot",
         type=Path,
@@ -52,7 +52,7 @@ def run(a: argparse.Namespace) -> int:
     report = rollout(
         a.run,
         world,
-        given(a, WORLDS, exclude=("world",)),
+        given(a, CONFIGS, exclude=("world",)),
         gif=a.gif,
         plot=a.plot,
         progress=sys.stderr.isatty(),
