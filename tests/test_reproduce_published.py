@@ -35,6 +35,10 @@ def test_every_published_table_is_a_named_experiment() -> None:
         "rearrange-continuous",
         "panda-swap",
         "panda-rearrange",
+        "panda-swap-50",
+        "panda-feedback-p0.2",
+        "panda-feedback-p0.45",
+        "panda-perception",
     }
     assert want <= set(registry.NAMED)
     assert not set(registry.NAMED) & set(registry.EXPERIMENTS)
@@ -73,6 +77,43 @@ def test_defaults_are_the_published_settings() -> None:
         cfg = registry.NAMED[name].config()  # type: ignore[attr-defined]
         assert (cfg.worlds, cfg.cubes, cfg.ps, cfg.episodes) == ((world,), cubes, (0.2,), 50)
         assert cfg.planners == ("model", "model+feedback", "expert")
+
+
+README_PANDA = [  # the README's Panda table of the current world: each row's command
+    ("panda-swap-50", "table", "--ps 0.2,0.45 --episodes 50 --baselines= --rearrange="),
+    (
+        "panda-feedback-p0.2",
+        "rearrange",
+        "--worlds panda,panda-pushed --cubes 8 --ps 0.2 --episodes 10 --planners model+feedback "
+        "--seed 10000",
+    ),
+    (
+        "panda-feedback-p0.45",
+        "rearrange",
+        "--cubes 8 --ps 0.45 --episodes 20 --planners model+feedback --seed 10000",
+    ),
+    (
+        "panda-perception",
+        "rearrange",
+        "--worlds panda,panda-camera,panda-random,panda-camera-random --cubes 4 --ps 0.45 "
+        "--episodes 10 --planners model+feedback --seed 10000",
+    ),
+]
+
+
+@pytest.mark.parametrize(("name", "verb", "argv"), README_PANDA)
+def test_the_readme_panda_rows_are_their_commands_by_name(name: str, verb: str, argv: str) -> None:
+    import argparse
+
+    from neuroplanner.cli.flags import add_flags, build
+    from neuroplanner.evaluation.panda import PandaTableConfig
+    from neuroplanner.evaluation.panda_rearrange import PandaRearrangeConfig
+
+    cls = PandaTableConfig if verb == "table" else PandaRearrangeConfig
+    parser = argparse.ArgumentParser()
+    add_flags(parser, cls)
+    cfg = build(cls, parser.parse_args(argv.split()))  # what `neuroplanner panda VERB` builds
+    assert registry.NAMED[name].config() == cfg  # type: ignore[attr-defined]
 
 
 def test_rearrange_table_tiny(tmp_path: Path) -> None:
@@ -119,16 +160,24 @@ def test_rearrange_continuous_tiny(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "name", ["panda-rearrange", "panda-rearrange-obstacles", "panda-rearrange-cycle"]
+    "name",
+    ["panda-rearrange", "panda-rearrange-obstacles", "panda-rearrange-cycle", "panda-perception"],
 )
 def test_panda_rearrange_tiny(tmp_path: Path, name: str) -> None:
     pytest.importorskip("pybullet")
     full = registry.NAMED[name]
-    e = replace(full, cubes=(2,), ps=(0.2,), episodes=1, planners=("expert",))  # type: ignore[type-var]
+    e = replace(  # type: ignore[type-var]
+        full,
+        cubes=(2,),
+        ps=(0.2,),
+        episodes=1,
+        planners=("expert",),
+        worlds=full.worlds[-1:],  # type: ignore[attr-defined]
+    )
     e.run(tmp_path, **QUIET)
     (row,) = _record(tmp_path, name)["rows"]
     assert (row["planner"], row["cubes"], row["episodes"]) == ("expert", 2, 1)
-    assert row["world"] == full.worlds[0]  # type: ignore[attr-defined]
+    assert row["world"] == full.worlds[-1]  # type: ignore[attr-defined]
 
 
 def test_panda_swap_tiny(tmp_path: Path) -> None:

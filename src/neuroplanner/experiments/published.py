@@ -248,6 +248,8 @@ class PandaRearrangeTable:
     episodes: int = 50
     worlds: tuple[str, ...] = ("panda",)
     planners: tuple[str, ...] = ("model", "model+feedback", "expert", "pyperplan")
+    seed: int = 30_000
+    """seed of episode 0 (the README's rows of the current world: 10,000)"""
 
     def config(self) -> Any:
         from neuroplanner.evaluation.panda_rearrange import PandaRearrangeConfig
@@ -259,6 +261,7 @@ class PandaRearrangeTable:
             episodes=self.episodes,
             worlds=self.worlds,
             planners=self.planners,
+            seed=self.seed,
         )
 
     def run(self, out: Path, workers: int = 2, log: Log = print) -> str:
@@ -299,6 +302,50 @@ PUBLISHED: dict[str, NamedExperiment] = {
             ps=(0.2,),
             worlds=("panda-obstacles-cycle",),
             planners=WITHOUT_PYPERPLAN,
+        ),
+        # the README's Panda table of the current world (docs/panda.md, docs/panda-rearrange.md,
+        # "Results in the issue 19 world"): each the `neuroplanner panda ...` line it names
+        PandaSwap(
+            name="panda-swap-50",
+            description="the README's Panda swap row: models/swap-memory alone, p 0.2/0.45, "
+            "50 episodes from seed 10,000; needs pybullet",
+            episodes=50,
+            baselines=(),
+            baseline_episodes=200,  # the verb's default, as the README's command ran (unused)
+        ),
+        PandaRearrangeTable(
+            name="panda-feedback-p0.2",
+            description="the README's Panda rearrangement rows at p 0.2: models/rearrange with "
+            "feedback, N 8, without and with q 0.05 pushes, 10 episodes from seed 10,000; "
+            "needs pybullet",
+            cubes=(8,),
+            ps=(0.2,),
+            episodes=10,
+            worlds=("panda", "panda-pushed"),
+            planners=("model+feedback",),
+            seed=10_000,
+        ),
+        PandaRearrangeTable(
+            name="panda-feedback-p0.45",
+            description="the README's Panda rearrangement row at p 0.45: models/rearrange with "
+            "feedback, N 8, 20 episodes from seed 10,000; needs pybullet",
+            cubes=(8,),
+            ps=(0.45,),
+            episodes=20,
+            planners=("model+feedback",),
+            seed=10_000,
+        ),
+        PandaRearrangeTable(
+            name="panda-perception",
+            description="the README's Panda perception row: models/rearrange with feedback, "
+            "N 4, p 0.45, true poses / camera / randomized / both, 10 episodes from seed "
+            "10,000; needs pybullet",
+            cubes=(4,),
+            ps=(0.45,),
+            episodes=10,
+            worlds=("panda", "panda-camera", "panda-random", "panda-camera-random"),
+            planners=("model+feedback",),
+            seed=10_000,
         ),
     )
 }
