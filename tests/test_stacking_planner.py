@@ -243,3 +243,17 @@ def test_loop_guard_never_steps_back_into_a_seen_state_when_it_can_avoid_it() ->
             assert all(apply(s, b).below in seen for b in applicable_actions(s))
         s = nxt
     assert len(seen) > 5
+
+
+def test_ipc_share_draws_the_ipc_procedure() -> None:
+    from neuroplanner.training.stacking import _draw_task
+
+    cfg = replace(TINY, ipc_share=1.0, tower_share=0.0, min_blocks=20, max_blocks=30)
+    rng = np.random.default_rng(6)
+    tasks = [_draw_task(cfg, rng) for _ in range(30)]
+    assert all(t.init.held is None and None not in t.goal for t in tasks)  # IPC: arm empty
+    # break probability 0.1: about n / 10 towers, far fewer than random_task's mixture
+    towers = np.mean([sum(b == TABLE for b in t.init.below) / t.n for t in tasks])
+    assert 0.04 < towers < 0.2
+    with pytest.raises(NeuroplannerError):
+        replace(TINY, dagger_min_blocks=31)

@@ -76,6 +76,19 @@ class StackTrainConfig:
     """Share of tasks drawn as one tall goal tower (:func:`tower_task`): standing right, with
     two blocks swapped at a random height (all above misplaced), or inverted, and a few of
     its top blocks on the table — the random generator rarely makes towers this tall."""
+    ipc_share: float = 0.0
+    """Share of the other (non-tower) tasks drawn by the IPC 2023 generator's procedure: start
+    and goal each a random order cut into towers with break probability 0.1, nothing held,
+    the whole goal given (:mod:`~neuroplanner.world.stacking.ipc2023` draws the same with
+    Python's ``random`` from the published seeds; here the draws are numpy's, from ``seed``,
+    so no published task is drawn). Its tasks need many more deadlocks broken than
+    :func:`random_task`'s mixture: about 45 % of the blocks go through the table."""
+    dagger_min_blocks: int = 0
+    """Smallest task of the DAgger rounds (0: ``min_blocks``): the network's own mistakes
+    where they cost most, on the larger training tasks."""
+    mistake_copies: int = 0
+    """Extra copies of each DAgger state where the network's own choice is no positive of the
+    expert's (its mistakes weigh ``1 + mistake_copies`` in the loss)."""
     state_noise: float = 0.1
     """Std of Gaussian noise added to every embedding after every training round (robust
     attractors: what a message says must survive many more rounds than trained)."""
@@ -113,6 +126,10 @@ class StackTrainConfig:
     def __post_init__(self) -> None:
         if not 1 <= self.min_blocks <= self.max_blocks <= 30:
             raise NeuroplannerError("training tasks must have 1 <= min_blocks <= max_blocks <= 30")
+        if self.dagger_min_blocks > self.max_blocks:
+            raise NeuroplannerError("dagger_min_blocks must be at most max_blocks")
+        if not 0.0 <= self.ipc_share <= 1.0:
+            raise NeuroplannerError("ipc_share must lie in [0, 1]")
 
     @property
     def model(self) -> AtomConfig:
@@ -196,10 +213,13 @@ def tower_probe(n: int) -> dict[str, tuple[StackTask, str]]:
     }
 
 
-def _draw_task(cfg: StackTrainConfig, rng: np.random.Generator) -> StackTask:
-    n = int(rng.integers(cfg.min_blocks, cfg.max_blocks + 1))
+def _draw_task(cfg: StackTrainConfig, rng: np.random.Generator, low: int = 0) -> StackTask:
+    n = int(rng.integers(max(low, cfg.min_blocks), cfg.max_blocks + 1))
     if rng.random() < cfg.tower_share:
         return tower_task(max(n, 2), rng)
+    # drawn only when used: a config without IPC tasks makes the draws it always made
+    if cfg.ipc_share > 0 and rng.random() < cfg.ipc_share:
+        return random_task(max(n, 2), rng, p_new=0.1, held=False)
     partial = float(rng.uniform(0.1, 0.8)) if rng.random() < cfg.partial else 0.0
     return random_task(n, rng, partial=partial)
 
@@ -348,17 +368,26 @@ def train(cfg: StackTrainConfig, log: Callable[[str], None] = print) -> tuple[At
     phases = [{"decisions": len(data), **_fit(net, data, cfg.steps, cfg, rng, log)}]
     for r in range(cfg.dagger_rounds):
         choose = _acting(NumpyAtomNet(net))
-        new, solved = 0, 0
+        new, solved, wrong = 0, 0, 0
         for _ in range(cfg.dagger_episodes):
-            task = _draw_task(cfg, rng)
+            task = _draw_task(cfg, rng, cfg.dagger_min_blocks)
             states = _episode_states(cfg, task, rng, choose)
             solved += is_goal(task, states[-1])
             for s in states:
-                data.append(label(cfg, model, task, s, jit()))
+                ex = label(cfg, model, task, s, jit())
+                data.append(ex)
                 new += 1
-        log(f"dagger {r + 1}: {new} states, solved {solved}/{cfg.dagger_episodes}")
+                if cfg.mistake_copies and not is_goal(task, s):
+                    acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
+                    if not ex.pos[acts.index(choose(task, s))]:
+                        data += [ex] * cfg.mistake_copies
+                        wrong += 1
+        log(f"dagger {r + 1}: {new} states, {wrong} wrong, solved {solved}/{cfg.dagger_episodes}")
         fit = _fit(net, data, cfg.steps // 2, cfg, rng, log)
-        phases.append({"dagger_states": new, "solved": solved, "decisions": len(data), **fit})
+        more = {"mistakes": wrong} if cfg.mistake_copies else {}
+        phases.append(
+            {"dagger_states": new, "solved": solved, "decisions": len(data), **more, **fit}
+        )
     record = {
         "commit": commit,
         "phases": phases,
