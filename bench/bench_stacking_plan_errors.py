@@ -231,21 +231,61 @@ def dist(samples: int, seed: int) -> dict[str, Any]:
     return out
 
 
+def label_check(model: str, episodes: int, seed: int) -> dict[str, Any]:
+    """On the model's own closed-loop trajectories at 15..30 blocks (half the tasks by the IPC
+    procedure, half by :func:`random_task`), the expert's one-step cost-to-go ``q(a) = 1 +
+    len(expert_plan(apply(s, a)))`` of every action: how often the model's choice is no
+    tie-positive (``q > len(expert_plan(s))``, the training label) or not the argmin of ``q``,
+    and how often the cached expert's own action (``expert_action``, the label's ``a*``)
+    is not the argmin."""
+    from neuroplanner.online.stacking import load_stack_policy
+    from neuroplanner.world.stacking.expert import expert_action
+    from neuroplanner.world.stacking.generate import random_task
+    from neuroplanner.world.stacking.state import applicable_actions, apply, is_goal
+
+    pol = load_stack_policy(model)
+    rng = np.random.default_rng(seed)
+    c: Counter[str] = Counter()
+    for ep in range(episodes):
+        n = int(rng.integers(15, 31))
+        task = random_task(n, rng, p_new=0.1, held=False) if ep % 2 == 0 else random_task(n, rng)
+        pol.reset(task)
+        s, k = task.init, 0
+        while not is_goal(task, s) and k < 8 * n:
+            a = pol.act(s)
+            acts = [x for x in applicable_actions(s) if x.op != Op.DONE]
+            base = len(expert_plan(task, s))
+            q = [1 + len(expert_plan(task, apply(s, x))) for x in acts]
+            c["states"] += 1
+            c["model not tie-positive"] += q[acts.index(a)] > base
+            c["model not argmin"] += q[acts.index(a)] > min(q)
+            c["model regret vs argmin"] += q[acts.index(a)] - min(q)
+            c["expert_action not argmin"] += q[acts.index(expert_action(task, s))] > min(q)
+            c["argmin below the expert's plan"] += min(q) < base
+            s = apply(s, a)
+            k += 1
+    out = dict(c)
+    print(json.dumps(out), flush=True)
+    return {"model": model, "episodes": episodes, "seed": seed, **out}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mode", choices=("errors", "dist"), default="errors")
+    ap.add_argument("--mode", choices=("errors", "dist", "labels"), default="errors")
     ap.add_argument("--model", default="blocksworld")
     ap.add_argument("--sets", default="medium", help="comma list of easy,medium,hard")
     ap.add_argument("--ids", default="", help="comma list of instance ids (default all)")
     ap.add_argument("--no-hitting", action="store_true", help="skip the hitting-set split")
     ap.add_argument("--costs-only", action="store_true", help="plan costs, no move classes")
-    ap.add_argument("--samples", type=int, default=400, help="tasks per drawn distribution")
+    ap.add_argument("--samples", type=int, default=400, help="tasks per distribution / episodes")
     ap.add_argument("--seed", type=int, default=20_000)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args()
     ids = [int(x) for x in a.ids.split(",") if x.strip()] or None
     if a.mode == "dist":
         res = dist(a.samples, a.seed)
+    elif a.mode == "labels":
+        res = label_check(a.model, a.samples, a.seed)
     else:
         res = errors(a.model, a.sets.split(","), ids, not a.no_hitting, a.costs_only)
     if a.out is not None:
