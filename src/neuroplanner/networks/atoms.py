@@ -431,14 +431,28 @@ class NumpyAtomNet:
         self, h: np.ndarray, g: AtomGraph, cands: Sequence[tuple[int, tuple[int, ...]]]
     ) -> tuple[np.ndarray, float]:
         """The logits of ``cands`` (schema index, object args) and of done, from embeddings."""
+        schema = np.fromiter((si for si, _ in cands), np.int64, len(cands))
+        args = np.full((len(cands), 2), -1, np.int64)
+        for i, (_, a) in enumerate(cands):
+            args[i, : len(a)] = a
+        return self.readout_arrays(h, g, schema, args)
+
+    def readout_arrays(
+        self, h: np.ndarray, g: AtomGraph, schema: np.ndarray, args: np.ndarray
+    ) -> tuple[np.ndarray, float]:
+        """:meth:`readout` with the candidates as arrays: ``schema`` (C,) and ``args`` (C, 2)
+        (unused argument slots ignored). Each schema's rows go through its head in one
+        product, in candidate order."""
         pool = np.maximum(h.max(0), -1.0) if g.n else np.full(self.cfg.hidden, -1.0, np.float32)
         gl = np.concatenate([pool, g.nullary])
-        out = np.empty(len(cands), np.float32)
-        by: dict[int, list[int]] = {}
-        for i, (si, _) in enumerate(cands):
-            by.setdefault(si, []).append(i)
-        for si, rows in by.items():
-            x = np.stack([np.concatenate([*(h[a] for a in cands[r][1]), gl]) for r in rows])
+        out = np.empty(schema.size, np.float32)
+        for si in np.unique(schema).tolist():
+            rows = np.flatnonzero(schema == si)
+            ar = self.cfg.schemas[si][1]
+            x = np.concatenate(
+                [*(h[args[rows, j]] for j in range(ar)), np.broadcast_to(gl, (rows.size, gl.size))],
+                1,
+            )
             out[rows] = self._run(self.heads[si], x)[:, 0]
         return out, float(self._run(self.done, gl[None])[0, 0])
 

@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks.atoms import NumpyAtomNet
-from neuroplanner.networks.atoms_stacking import GoalArrays, schema_of, stack_graph
+from neuroplanner.networks.atoms import AtomGraph, NumpyAtomNet
+from neuroplanner.networks.atoms_stacking import SCHEMA_OF_OP, GoalArrays, schema_of, stack_graph
+from neuroplanner.online import atoms_native
 from neuroplanner.world.stacking.state import (
     Op,
     StackAction,
@@ -36,6 +37,20 @@ from neuroplanner.world.stacking.state import (
     apply,
     is_goal,
 )
+
+ENGINES = ("numpy", "native", "incremental")
+"""How a policy runs the rounds: ``numpy`` (:class:`NumpyAtomNet`, BLAS products), ``native``
+(the C rounds, :mod:`neuroplanner.online.atoms_native`), ``incremental`` (the C rounds,
+recomputing only what changed since the last decision: the native engine's embeddings bit for
+bit). native and numpy agree to ~1e-6 (``tests/test_atoms_incremental.py``)."""
+TIE = 1e-3
+"""A C engine's logits differ from numpy's by up to ~1e-4 (float32 sums in another order:
+``bench/bench_stacking_engines.py`` records the largest seen); where a difference the decision
+rests on is smaller than this, numpy's logits decide, so that the C engines take numpy's
+decisions (the bench holds their plans equal to numpy's, action for action)."""
+DEFAULT_ENGINE = "native"
+"""The engine :func:`load_stack_policy` picks where the C rounds build (the fastest measured:
+``bench/bench_stacking_planner.py --parts engines``)."""
 
 
 def _state_of(obs: Any) -> StackState:
@@ -70,11 +85,33 @@ class StackPolicy:
     """The atoms network as a planner (numpy inference, one decision per call)."""
 
     def __init__(
-        self, net: NumpyAtomNet, meta: dict, name: str = "atoms", warm: float | None = None
+        self,
+        net: NumpyAtomNet,
+        meta: dict,
+        name: str = "atoms",
+        warm: float | None = None,
+        engine: str = "numpy",
     ) -> None:
+        if engine not in ENGINES:
+            raise NeuroplannerError(f"engine {engine!r}: one of {', '.join(ENGINES)}")
+        if engine != "numpy" and not atoms_native.available():
+            raise NeuroplannerError(
+                f"engine {engine!r} needs the C rounds (a C compiler; NEUROPLANNER_NATIVE=0 "
+                "turns them off): use engine 'numpy'"
+            )
+        if engine != "numpy" and warm is not None:
+            raise NeuroplannerError("warm runs on the numpy engine only")
         self.net = net
         self.meta = meta
         self._name = name
+        self.engine = engine
+        """How the rounds run (:data:`ENGINES`): the same network, the same decisions."""
+        self._native = atoms_native.NativeAtoms(net) if engine != "numpy" else None
+        self._inc = (
+            atoms_native.IncrementalEmbed(self._native)
+            if self._native is not None and engine == "incremental"
+            else None
+        )
         self.warm = warm
         """None: every decision runs the model's rounds from zero embeddings (the model's
         definition). A tolerance: start from the last decision's embeddings and stop once no
@@ -86,9 +123,14 @@ class StackPolicy:
         """Decisions where the best action led back to a state seen this episode and the
         best action that does not was taken instead (the loop guard)."""
         self.rounds_run = 0
+        self.rechecked = 0
+        """Decisions of a C engine on a near tie (:data:`TIE`), decided by numpy's logits."""
+        self._last: tuple[AtomGraph, np.ndarray, np.ndarray] | None = None
         self._h: np.ndarray | None = None
         self._seen: set[tuple[int, ...]] = set()
         self._expect: tuple[int, ...] | None = None
+        names = [s for s, _ in net.cfg.schemas]
+        self._ix = {op: names.index(s) for op, s in SCHEMA_OF_OP.items() if s in names}
 
     @property
     def name(self) -> str:
@@ -102,9 +144,32 @@ class StackPolicy:
         self.vetoed = 0
         self.avoided = 0
         self.rounds_run = 0
+        self.rechecked = 0
         self._h = None
         self._seen = set()
         self._expect = None
+        if self._inc is not None:
+            self._inc.clear()
+
+    def _cands(self, acts: list[StackAction]) -> tuple[np.ndarray, np.ndarray]:
+        """The actions as the head's (schema index, args) arrays (:func:`schema_of`'s)."""
+        ix = self._ix
+        if any(a.op not in ix for a in acts):
+            schema_of(self.net.cfg, next(a for a in acts if a.op not in ix))  # raises
+        schema = np.fromiter((ix[a.op] for a in acts), np.int64, len(acts))
+        args = np.array([(a.block, a.dest) for a in acts], np.int64).reshape(-1, 2)
+        return schema, args
+
+    def embed(self, g: AtomGraph, rounds: int | None = None) -> tuple[np.ndarray, int]:
+        """The embeddings of graph ``g`` by this policy's engine (``rounds``: a fixed count,
+        always a full pass), and the rounds run."""
+        if self.warm is not None and rounds is None and self._h is not None:
+            return self.net.embed(g, h0=self._h, tol=self.warm)
+        if self._inc is not None and rounds is None:
+            return self._inc.embed(g)
+        if self._native is not None:
+            return self._native.embed(g, rounds)
+        return self.net.embed(g, rounds)
 
     def scores(
         self, s: StackState, rounds: int | None = None
@@ -114,14 +179,12 @@ class StackPolicy:
             raise NeuroplannerError("act() before reset(task)")
         acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
         g = stack_graph(self.net.cfg, self.task, s, self.goal)
-        cands = [schema_of(self.net.cfg, a) for a in acts]
-        if self.warm is not None and rounds is None and self._h is not None:
-            h, used = self.net.embed(g, h0=self._h, tol=self.warm)
-        else:
-            h, used = self.net.embed(g, rounds)
+        schema, args = self._cands(acts)
+        self._last = (g, schema, args)
+        h, used = self.embed(g, rounds)
         self._h = h if self.warm is not None else None
         self.rounds_run += used
-        lg, done = self.net.readout(h, g, cands)
+        lg, done = self.net.readout_arrays(h, g, schema, args)
         return acts, lg, done
 
     def act(self, obs: Any) -> StackAction:
@@ -138,29 +201,52 @@ class StackPolicy:
             self._seen = set()  # a failure or a disturbance: a retry is no loop
         self._seen.add(s.below)
         acts, lg, done = self.scores(s)
+        rank = self._rank(s, acts, lg)
+        if self._native is not None and acts and self._near_tie(lg, done, rank):
+            self.rechecked += 1  # the definition's logits decide (numpy, as the model is held)
+            assert self._last is not None
+            g, schema, args = self._last
+            lg, done = self.net.readout_arrays(self.net.embed(g)[0], g, schema, args)
+            rank = self._rank(s, acts, lg)
         if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
             return StackAction(Op.DONE)
         if done >= lg.max():
             self.vetoed += 1
-        order = np.argsort(-lg, kind="stable")
-        pick = acts[int(order[0])]
-        for rank, i in enumerate(order):
-            if apply(s, acts[int(i)]).below not in self._seen:
-                self.avoided += rank > 0
-                pick = acts[int(i)]
-                break
+        order, used = rank
+        pick = acts[int(order[used])]
+        self.avoided += used > 0
         self._expect = apply(s, pick).below
         return pick
+
+    def _rank(
+        self, s: StackState, acts: list[StackAction], lg: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        """The actions best first, and the rank the loop guard takes (the first whose
+        successor was not seen; the best when every one was)."""
+        order = np.argsort(-lg, kind="stable")
+        for rank, i in enumerate(order.tolist()):
+            if apply(s, acts[i]).below not in self._seen:
+                return order, rank
+        return order, 0
+
+    def _near_tie(self, lg: np.ndarray, done: float, rank: tuple[np.ndarray, int]) -> bool:
+        """Whether a logit difference the decision rests on is below :data:`TIE`: done
+        against the best action, and each of the ranks up to the one taken against the
+        next."""
+        order, used = rank
+        top = lg[order[: used + 2]]
+        return abs(done - float(top[0])) < TIE or bool((top[:-1] - top[1:] < TIE).any())
 
     def act_batch(self, obs_list: Sequence[Any]) -> list[StackAction]:
         return [self.act(o) for o in obs_list]
 
 
 def load_stack_policy(
-    path_or_name: Path | str = "blocksworld", warm: float | None = None
+    path_or_name: Path | str = "blocksworld", warm: float | None = None, engine: str | None = None
 ) -> StackPolicy:
     """The planner of a model directory, or of a model shipped in the package by name
-    (``warm``: see :attr:`StackPolicy.warm`)."""
+    (``warm``: see :attr:`StackPolicy.warm`; ``engine``: :data:`ENGINES`, default
+    :data:`DEFAULT_ENGINE` where the C rounds build, else numpy)."""
     from neuroplanner.training.checkpoint import shipped
     from neuroplanner.training.stacking import load
 
@@ -168,4 +254,6 @@ def load_stack_policy(
     if not path.exists() and len(path.parts) == 1 and shipped(path.name).is_dir():
         path = shipped(path.name)
     net, meta = load(path)
-    return StackPolicy(NumpyAtomNet(net), meta, name=f"atoms:{path.name}", warm=warm)
+    if engine is None:
+        engine = DEFAULT_ENGINE if warm is None and atoms_native.available() else "numpy"
+    return StackPolicy(NumpyAtomNet(net), meta, name=f"atoms:{path.name}", warm=warm, engine=engine)

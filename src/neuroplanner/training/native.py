@@ -54,20 +54,20 @@ def _cache_dir() -> Path:
     return Path(base) / "neuroplanner"
 
 
-def _build(cc: str, flags: tuple[str, ...]) -> Path:
-    """Compile the source to a shared library in the cache (atomically), or reuse it."""
-    src = SOURCE.read_bytes()
+def _build(cc: str, flags: tuple[str, ...], source: Path = SOURCE) -> Path:
+    """Compile ``source`` to a shared library in the cache (atomically), or reuse it."""
+    src = source.read_bytes()
     key = hashlib.sha256(src + " ".join((cc, *flags, _cpu())).encode()).hexdigest()[:16]
     out_dir = _cache_dir()
     out_dir.mkdir(parents=True, exist_ok=True)
-    lib = out_dir / f"lstm_native-{key}.so"
+    lib = out_dir / f"{source.stem}-{key}.so"
     if lib.exists():
         return lib
     fd, tmp = tempfile.mkstemp(dir=out_dir, suffix=".so.tmp")
     os.close(fd)
     try:
         subprocess.run(
-            [cc, *flags, "-o", tmp, str(SOURCE)],
+            [cc, *flags, "-o", tmp, str(source), "-lm"],
             check=True,
             capture_output=True,
             timeout=120,
