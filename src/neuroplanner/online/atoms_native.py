@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroplanner.networks.atoms import AtomGraph, NumpyAtomNet
+from neuroplanner.networks.atoms import AtomConfig, AtomGraph, NumpyAtomNet
 from neuroplanner.training import native
 
 SOURCE = Path(__file__).with_name("atoms_native.c")
@@ -63,6 +63,12 @@ def _library() -> ctypes.CDLL | None:
 def available() -> bool:
     """True when the C rounds are built and loaded (not disabled by the environment)."""
     return _library() is not None
+
+
+def supports(cfg: AtomConfig) -> bool:
+    """Whether the C rounds run this model: built, and widths multiples of 8 up to 256 (the
+    C code's 8-float vectors and buffers)."""
+    return available() and all(w % 8 == 0 and 8 <= w <= 256 for w in (cfg.hidden, cfg.msg_hidden))
 
 
 def _p(a: np.ndarray) -> int:
@@ -116,8 +122,8 @@ class NativeAtoms:
 
     def __init__(self, net: NumpyAtomNet) -> None:
         lib = _library()
-        if lib is None:
-            raise RuntimeError("the atoms C rounds are not available (no compiler?)")
+        if lib is None or not supports(net.cfg):
+            raise RuntimeError("the atoms C rounds do not run this model (see supports)")
         self.lib, self.cfg = lib, net.cfg
         c = net.cfg
         self.dims = (c.hidden, c.msg_hidden, len(c.binary), len(c.unary), len(c.nullary))

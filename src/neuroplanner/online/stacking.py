@@ -94,10 +94,10 @@ class StackPolicy:
     ) -> None:
         if engine not in ENGINES:
             raise NeuroplannerError(f"engine {engine!r}: one of {', '.join(ENGINES)}")
-        if engine != "numpy" and not atoms_native.available():
+        if engine != "numpy" and not atoms_native.supports(net.cfg):
             raise NeuroplannerError(
-                f"engine {engine!r} needs the C rounds (a C compiler; NEUROPLANNER_NATIVE=0 "
-                "turns them off): use engine 'numpy'"
+                f"engine {engine!r} needs the C rounds (a C compiler, not NEUROPLANNER_NATIVE=0, "
+                "widths multiples of 8 up to 256): use engine 'numpy'"
             )
         if engine != "numpy" and warm is not None:
             raise NeuroplannerError("warm runs on the numpy engine only")
@@ -255,5 +255,6 @@ def load_stack_policy(
         path = shipped(path.name)
     net, meta = load(path)
     if engine is None:
-        engine = DEFAULT_ENGINE if warm is None and atoms_native.available() else "numpy"
+        fast = warm is None and atoms_native.supports(net.cfg)
+        engine = DEFAULT_ENGINE if fast else "numpy"
     return StackPolicy(NumpyAtomNet(net), meta, name=f"atoms:{path.name}", warm=warm, engine=engine)
