@@ -7,7 +7,8 @@ Every task is drawn by :func:`neuroplanner.world.stacking.generate.random_task` 
 ``--seed`` (default 10,000; training draws from its own seed 0 stream and ≤ 30 blocks), so the
 sizes above 30 were never trained on. Parts:
 
-* ``latency``: ms per decision in closed loop from the task's start, by size.
+* ``latency``: ms per decision in closed loop from the task's start, by size (wall clock and
+  process CPU; ``--engine`` picks how the rounds run).
 * ``quality``: closed-loop plan cost (no failures) against the expert's plan and the proven
   lower bound (:func:`~neuroplanner.world.stacking.expert.lower_bound`), by size.
 * ``failures``: success and steps under pick/place failures ``p`` and disturbances ``q``,
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from neuroplanner.networks.atoms_stacking import stack_graph
-from neuroplanner.online.stacking import StackPolicy, load_stack_policy
+from neuroplanner.online.stacking import ENGINES, StackPolicy, load_stack_policy
 from neuroplanner.training.stacking import step_with_failures, tower_probe
 from neuroplanner.world.stacking.expert import expert_action, expert_plan, lower_bound
 from neuroplanner.world.stacking.generate import random_state, random_task
@@ -67,7 +68,7 @@ def latency(pol: StackPolicy, sizes: list[int], decisions: int, seed: int) -> li
         task = random_task(n, np.random.default_rng(seed + n))
         pol.reset(task)
         s, rounds = task.init, []
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(decisions):
             rounds.append(stack_graph(pol.net.cfg, task, s, pol.goal).rounds)
             a = pol.act(s)
@@ -75,7 +76,9 @@ def latency(pol: StackPolicy, sizes: list[int], decisions: int, seed: int) -> li
                 break
             s = step_with_failures(s, a, 0.0, 0.0, np.random.default_rng(0))
         dt = (time.perf_counter() - t0) / len(rounds)
+        dc = (time.process_time() - c0) / len(rounds)
         row = {"n": n, "decisions": len(rounds), "ms_per_decision": round(1e3 * dt, 2),
+               "cpu_ms_per_decision": round(1e3 * dc, 2),
                "mean_rounds": round(float(np.mean(rounds)), 1)}  # fmt: skip
         print(row, flush=True)
         out.append(row)
@@ -86,7 +89,7 @@ def warm(model: str, sizes: list[int], tol: float, decisions: int, seed: int) ->
     """The warm-started fixed-point shortcut against the definition (rounds from zeros) on the
     same closed-loop states: how often the decisions differ, rounds and time per decision."""
     out = []
-    fast, cold = load_stack_policy(model, warm=tol), load_stack_policy(model)
+    fast, cold = load_stack_policy(model, warm=tol), load_stack_policy(model, engine="numpy")
     for n in sizes:
         task = random_task(n, np.random.default_rng(seed + n))
         fast.reset(task)
@@ -219,6 +222,9 @@ def main() -> None:
     ap.add_argument("--tower-sizes", default="30,100,488")
     ap.add_argument("--fixed-rounds", default="8,32")
     ap.add_argument("--warm", type=float, default=None, help="run with StackPolicy.warm = TOL")
+    ap.add_argument(
+        "--engine", default=None, choices=ENGINES, help="how the rounds run (default: the fastest)"
+    )
     ap.add_argument("--warm-sizes", default="100,488")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args()
@@ -226,9 +232,9 @@ def main() -> None:
     def ints(s: str) -> list[int]:
         return [int(x) for x in s.split(",") if x]
 
-    pol = load_stack_policy(a.model, warm=a.warm)
+    pol = load_stack_policy(a.model, warm=a.warm, engine=a.engine)
     parts = a.parts.split(",")
-    res: dict = {"model": a.model, "seed": a.seed, "warm": a.warm}
+    res: dict = {"model": a.model, "seed": a.seed, "warm": a.warm, "engine": pol.engine}
     if "warm" in parts:
         res["warm_vs_cold"] = warm(a.model, ints(a.warm_sizes), a.warm or 1e-3, a.decisions, a.seed)
     if "latency" in parts:

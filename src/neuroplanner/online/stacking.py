@@ -14,6 +14,7 @@ counted in :attr:`StackPolicy.vetoed` (``bench/bench_stacking_planner.py --scan`
 often the network alone would have said done there).
 
 :func:`load_stack_policy` reads a model directory or a shipped model's name (``blocksworld``).
+The rounds run in numpy or in C (:data:`ENGINES`; the C engines take numpy's decisions).
 """
 
 from __future__ import annotations
@@ -48,9 +49,9 @@ TIE = 1e-3
 ``bench/bench_stacking_engines.py`` records the largest seen); where a difference the decision
 rests on is smaller than this, numpy's logits decide, so that the C engines take numpy's
 decisions (the bench holds their plans equal to numpy's, action for action)."""
-DEFAULT_ENGINE = "native"
-"""The engine :func:`load_stack_policy` picks where the C rounds build (the fastest measured:
-``bench/bench_stacking_planner.py --parts engines``)."""
+DEFAULT_ENGINE = "incremental"
+"""The engine :func:`load_stack_policy` picks where the C rounds run this model (the fastest
+measured: ``bench/bench_stacking_engines.py``, ``docs/stacking-planner.md``)."""
 
 
 def _state_of(obs: Any) -> StackState:
