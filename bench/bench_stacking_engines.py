@@ -13,7 +13,7 @@ action for action (the run stops with an error otherwise). Time is the plan's wa
 (``policy_plan``: every decision, graph, readout and guard), process CPU beside it. With
 ``--validate`` every plan is checked by the world's independent validator (unified-planning),
 outside the timing. ``--profile`` writes a cProfile of each task's first engine to OUT's
-folder.
+folder. ``--spread K,...`` runs only :func:`spread` on the first task.
 """
 
 from __future__ import annotations
@@ -26,10 +26,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from neuroplanner.baselines.stacking import policy_plan
+from neuroplanner.networks.atoms_stacking import stack_graph
+from neuroplanner.online.atoms_native import Atoms
 from neuroplanner.online.stacking import ENGINES, load_stack_policy
 from neuroplanner.world.stacking import ipc2023 as ipc
 from neuroplanner.world.stacking.pddl_io import plan_text, read_task, validate
+from neuroplanner.world.stacking.state import StackTask, apply
 
 
 def _tasks(ids: list[int], sizes: list[int], seed: int, work: Path) -> list[tuple[str, Path]]:
@@ -43,6 +48,39 @@ def _tasks(ids: list[int], sizes: list[int], seed: int, work: Path) -> list[tupl
     return out
 
 
+def spread(model: str, task: StackTask, at: list[int]) -> list[dict]:
+    """Why the incremental pass cannot save more: along the policy's own plan, at decision
+    ``k`` of ``at`` against decision ``k - 2`` (the same hand), every round's count of objects
+    whose embedding differs (bit for bit, and by more than 1e-6 and 1e-4), the objects whose
+    atoms differ, and how many objects are at a fixed point (the same bits as the round
+    before) in decision ``k``'s pass."""
+    pol = load_stack_policy(model, engine="native")
+    assert pol._native is not None
+    pol.reset(task)
+    s, passes, out = task.init, {}, []
+    for k in range(max(at) + 1):
+        if k in at or k + 2 in at:
+            g = stack_graph(pol.net.cfg, task, s, pol.goal)
+            H = np.zeros((g.rounds + 1, g.n, pol.net.cfg.hidden), np.float32)
+            seed = np.ones(g.n + 1, np.uint8)
+            pol._native.run(g, Atoms.of(g), g.rounds, H, 0, True, seed)
+            passes[k] = (g, H)
+        s = apply(s, pol.act(s))
+    for k in at:
+        (g0, h0), (g1, h1) = passes[k - 2], passes[k]
+        r = min(g0.rounds, g1.rounds)
+        diff = np.abs(h1[: r + 1] - h0[: r + 1]).max(2)  # (rounds + 1, n)
+        fixed = (h1[1:] == h1[:-1]).all(2).sum(1)  # per round of decision k
+        out.append({"decision": k, "rounds": r, "objects": g1.n,
+                    "atoms_changed_objects": int((diff[1] > 0).sum()),
+                    "differ": [int(x) for x in (diff[1:] > 0).sum(1)],
+                    "differ_1e-6": [int(x) for x in (diff[1:] > 1e-6).sum(1)],
+                    "differ_1e-4": [int(x) for x in (diff[1:] > 1e-4).sum(1)],
+                    "fixed_points": [int(x) for x in fixed]})  # fmt: skip
+        print(json.dumps({k: v for k, v in out[-1].items() if not isinstance(v, list)}))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="blocksworld", help="model directory or shipped name")
@@ -52,6 +90,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=10_000, help="own task of n blocks: seed + n")
     ap.add_argument("--validate", action="store_true", help="validate every plan")
     ap.add_argument("--profile", action="store_true", help="cProfile each task's first engine")
+    ap.add_argument("--spread", default="", help="decisions of the first task to run spread at")
     ap.add_argument("--out", type=Path, default=None, help="results JSON")
     a = ap.parse_args()
 
@@ -60,8 +99,16 @@ def main() -> None:
 
     engines = [e for e in a.engines.split(",") if e]
     work = Path(tempfile.mkdtemp(prefix="stack-engines-"))
-    rows = []
-    for name, path in _tasks(ints(a.ipc_ids), ints(a.sizes), a.seed, work):
+    rows: list[dict] = []
+    tasks = _tasks(ints(a.ipc_ids), ints(a.sizes), a.seed, work)
+    if a.spread:
+        res = {"model": a.model, "task": tasks[0][0],
+               "spread": spread(a.model, read_task(work / "domain.pddl", tasks[0][1]).task,
+                                ints(a.spread))}  # fmt: skip
+        if a.out is not None:
+            a.out.write_text(json.dumps(res) + "\n")
+        return
+    for name, path in tasks:
         pt = read_task(work / "domain.pddl", path)
         row: dict = {"task": name, "blocks": pt.task.n}
         ref = None
