@@ -127,7 +127,8 @@ def main() -> None:
             elif plan != ref:
                 raise SystemExit(f"{name}: engine {engine}'s plan differs from {engines[0]}'s")
             row[engine] = {"seconds": round(secs, 3), "cpu_seconds": round(cpu, 3),
-                           "cost": len(plan), "loop_guard": pol.avoided}  # fmt: skip
+                           "cost": len(plan), "loop_guard": pol.avoided,
+                           "rechecked": pol.rechecked, "overruled": pol.overruled}  # fmt: skip
             if engine == "incremental" and pol._inc is not None:
                 row[engine]["recomputed"] = round(pol._inc.computed / max(pol._inc.full, 1), 4)
             if a.validate:

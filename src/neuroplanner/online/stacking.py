@@ -126,6 +126,8 @@ class StackPolicy:
         self.rounds_run = 0
         self.rechecked = 0
         """Decisions of a C engine on a near tie (:data:`TIE`), decided by numpy's logits."""
+        self.overruled = 0
+        """Of those, the ones where numpy's logits picked another action than the C ones."""
         self._last: tuple[AtomGraph, np.ndarray, np.ndarray] | None = None
         self._h: np.ndarray | None = None
         self._seen: set[tuple[int, ...]] = set()
@@ -145,7 +147,7 @@ class StackPolicy:
         self.vetoed = 0
         self.avoided = 0
         self.rounds_run = 0
-        self.rechecked = 0
+        self.rechecked = self.overruled = 0
         self._h = None
         self._seen = set()
         self._expect = None
@@ -208,7 +210,8 @@ class StackPolicy:
             assert self._last is not None
             g, schema, args = self._last
             lg, done = self.net.readout_arrays(self.net.embed(g)[0], g, schema, args)
-            rank = self._rank(s, acts, lg)
+            was, rank = rank, self._rank(s, acts, lg)
+            self.overruled += int(was[0][was[1]]) != int(rank[0][rank[1]])
         if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
             return StackAction(Op.DONE)
         if done >= lg.max():
