@@ -128,7 +128,8 @@ def main() -> None:
                 raise SystemExit(f"{name}: engine {engine}'s plan differs from {engines[0]}'s")
             row[engine] = {"seconds": round(secs, 3), "cpu_seconds": round(cpu, 3),
                            "cost": len(plan), "loop_guard": pol.avoided,
-                           "rechecked": pol.rechecked, "overruled": pol.overruled}  # fmt: skip
+                           "rechecked": pol.rechecked, "overruled": pol.overruled,
+                           "recheck_logit_diff": pol.recheck_diff}  # fmt: skip
             if engine == "incremental" and pol._inc is not None:
                 row[engine]["recomputed"] = round(pol._inc.computed / max(pol._inc.full, 1), 4)
             if a.validate:

@@ -45,10 +45,11 @@ ENGINES = ("numpy", "native", "incremental")
 recomputing only what changed since the last decision: the native engine's embeddings bit for
 bit). native and numpy agree to ~1e-6 (``tests/test_atoms_incremental.py``)."""
 TIE = 1e-3
-"""A C engine's logits differ from numpy's by up to ~1e-4 (float32 sums in another order:
-``bench/bench_stacking_engines.py`` records the largest seen); where a difference the decision
-rests on is smaller than this, numpy's logits decide, so that the C engines take numpy's
-decisions (the bench holds their plans equal to numpy's, action for action)."""
+"""A C engine's logits differ from numpy's in the last bits (float32 sums in another order;
+``bench/bench_stacking_engines.py`` records the largest difference seen on the rechecked
+decisions, :attr:`StackPolicy.recheck_diff`); where a difference the decision rests on is
+smaller than this, numpy's logits decide, so that the C engines take numpy's decisions (the
+bench holds their plans equal to numpy's, action for action)."""
 DEFAULT_ENGINE = "incremental"
 """The engine :func:`load_stack_policy` picks where the C rounds run this model (the fastest
 measured: ``bench/bench_stacking_engines.py``, ``docs/stacking-planner.md``)."""
@@ -83,7 +84,7 @@ def _below_of(raw: Any) -> tuple[int, ...]:
 
 
 class StackPolicy:
-    """The atoms network as a planner (numpy inference, one decision per call)."""
+    """The atoms network as a planner (numpy or C inference, one decision per call)."""
 
     def __init__(
         self,
@@ -128,6 +129,8 @@ class StackPolicy:
         """Decisions of a C engine on a near tie (:data:`TIE`), decided by numpy's logits."""
         self.overruled = 0
         """Of those, the ones where numpy's logits picked another action than the C ones."""
+        self.recheck_diff = 0.0
+        """The largest difference between a C engine's and numpy's logits on those."""
         self._last: tuple[AtomGraph, np.ndarray, np.ndarray] | None = None
         self._h: np.ndarray | None = None
         self._seen: set[tuple[int, ...]] = set()
@@ -148,6 +151,7 @@ class StackPolicy:
         self.avoided = 0
         self.rounds_run = 0
         self.rechecked = self.overruled = 0
+        self.recheck_diff = 0.0
         self._h = None
         self._seen = set()
         self._expect = None
@@ -209,7 +213,10 @@ class StackPolicy:
             self.rechecked += 1  # the definition's logits decide (numpy, as the model is held)
             assert self._last is not None
             g, schema, args = self._last
+            c_lg, c_done = lg, done
             lg, done = self.net.readout_arrays(self.net.embed(g)[0], g, schema, args)
+            diff = max(float(np.abs(lg - c_lg).max(initial=0.0)), abs(done - c_done))
+            self.recheck_diff = max(self.recheck_diff, diff)
             was, rank = rank, self._rank(s, acts, lg)
             self.overruled += int(was[0][was[1]]) != int(rank[0][rank[1]])
         if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
