@@ -5,11 +5,12 @@
     PYTHONPATH=src OMP_NUM_THREADS=1 nice -n 10 python bench/bench_ipc2023_peers.py \\
         --peers wl-gbfs --merge --out docs/ipc2023-peers.json   # one peer again, the rest kept
 
-Limits: ``PeerConfig`` (LAMA 30 s, pyperplan GBFS h_FF 10 s, wl-gbfs 30 s of CPU, 8 GiB per
-task) unless ``--limits`` says otherwise. Writes the per-task JSON at ``--out`` (with the
-commit, date, CPU and load) and prints the table; ``neuroplanner reproduce
-ipc2023-blocksworld`` takes the kept file back instead of running the peers again when its
-limits are the ones asked for.
+Limits: ``PeerConfig`` (LAMA 20 s, pyperplan GBFS h_FF 10 s, wl-gbfs 10 s of CPU, 8 GiB per
+task) unless ``--limits`` says otherwise. The result so far is kept beside ``--out``
+(``*.PEERS.partial.json``) after every task, and a run started again goes on from it. Writes
+the per-task JSON at ``--out`` (with the commit, date, CPU and load) and prints the table;
+``neuroplanner reproduce ipc2023-blocksworld`` takes the kept file back instead of running the
+peers again when its limits are the ones asked for.
 """
 
 from __future__ import annotations
@@ -53,12 +54,16 @@ def main() -> None:
             for k, b, _ in s.sizes()
             if not ids or k in ids
         ]
-        res = run_peers(cfg, Path(tmp) / "domain.pddl", tasks, log=lambda m: print(m, flush=True))
+        partial = a.out.with_suffix(f".{'-'.join(cfg.peers)}.partial.json")
+        res = run_peers(
+            cfg, Path(tmp) / "domain.pddl", tasks, lambda m: print(m, flush=True), partial
+        )
     if a.merge and a.out.exists():
         old = read_json(a.out, "peers' results")
         assert isinstance(old, dict)
         res = merge(old, res)
     write(a.out, res)
+    partial.unlink(missing_ok=True)
     print(markdown(res))
 
 

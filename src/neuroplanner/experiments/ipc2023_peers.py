@@ -22,9 +22,11 @@ ran under; :func:`cached` takes such a file back when its limits are the ones as
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import resource
+import signal
 import subprocess
 import sys
 import tempfile
@@ -38,7 +40,7 @@ from typing import Any
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import read_json, write_json
 
-Command = Callable[[Path, Path, Path, float, int], tuple[list[str], Path]]
+Command = Callable[[Path, Path, Path, "PeerConfig"], tuple[list[str], Path]]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -47,12 +49,16 @@ class PeerConfig:
 
     peers: tuple[str, ...] = ("lama", "gbfs-ff", "wl-gbfs")
     """peer planners (keys of ``PEERS``)"""
-    limits_s: tuple[tuple[str, float], ...] = (("lama", 30.0), ("gbfs-ff", 10.0), ("wl-gbfs", 30.0))
+    limits_s: tuple[tuple[str, float], ...] = (("gbfs-ff", 10.0), ("lama", 20.0), ("wl-gbfs", 10.0))
     """per-task CPU-time limit of each peer, seconds (the IPC's was 1,800)"""
     memory_mib: int = 8192
     """per-task address-space limit, MiB (the IPC's: 8 GiB)"""
-    wall_factor: float = 3.0
-    """wall-clock backstop: this many times the CPU limit, plus 30 s"""
+    wl_model: str = ""
+    """the wl-gbfs model folder (empty: fit one first, into the run's own folder, and keep its
+    training record in the result)"""
+    wall_factor: float = 10.0
+    """wall-clock backstop: this many times the CPU limit, plus 60 s (a loaded machine
+    stretches wall time; the limit that counts is the CPU time)"""
 
     def limit(self, peer: str) -> float:
         """The CPU-time limit of ``peer``, seconds."""
@@ -62,30 +68,27 @@ class PeerConfig:
         return limits[peer]
 
 
-def _lama(domain: Path, problem: Path, work: Path, limit: float, mib: int) -> tuple[list[str], Path]:
+def _lama(domain: Path, problem: Path, work: Path, cfg: PeerConfig) -> tuple[list[str], Path]:
     import up_fast_downward
 
     fd = Path(up_fast_downward.__file__).parent / "downward" / "fast-downward.py"
     plan = work / "lama.plan"
     cmd = [sys.executable, str(fd), "--plan-file", str(plan)]
-    cmd += ["--overall-time-limit", f"{int(limit)}s", "--overall-memory-limit", f"{mib}M"]
+    limit, mib = int(cfg.limit("lama")), cfg.memory_mib
+    cmd += ["--overall-time-limit", f"{limit}s", "--overall-memory-limit", f"{mib}M"]
     return [*cmd, "--alias", "lama-first", str(domain), str(problem)], plan
 
 
-def _gbfs_ff(
-    domain: Path, problem: Path, work: Path, limit: float, mib: int
-) -> tuple[list[str], Path]:
+def _gbfs_ff(domain: Path, problem: Path, work: Path, cfg: PeerConfig) -> tuple[list[str], Path]:
     task = work / "task.pddl"  # pyperplan writes its plan beside the problem: a copy in work
     task.write_text(problem.read_text())
     cmd = [sys.executable, "-m", "pyperplan", "-s", "gbf", "-H", "hff", str(domain), str(task)]
     return cmd, work / "task.pddl.soln"
 
 
-def _wl_gbfs(
-    domain: Path, problem: Path, work: Path, limit: float, mib: int
-) -> tuple[list[str], Path]:
-    plan = work / "wl.plan"
-    cmd = [sys.executable, "-m", "neuroplanner.baselines.wlgoose", "plan"]
+def _wl_gbfs(domain: Path, problem: Path, work: Path, cfg: PeerConfig) -> tuple[list[str], Path]:
+    plan, model = work / "wl.plan", cfg.wl_model or str(work / "wl-model")
+    cmd = [sys.executable, "-m", "neuroplanner.baselines.wlgoose", "plan", "--model", model]
     return [*cmd, str(domain), str(problem), "--out", str(plan)], plan
 
 
@@ -104,6 +107,16 @@ def _limits(cpu_s: float, mib: int) -> Callable[[], None]:
     return set_limits
 
 
+def _env() -> dict[str, str]:
+    """This process's environment, with this ``neuroplanner`` first on the path (the peers run
+    in their own folder, so a relative ``PYTHONPATH`` would not reach it)."""
+    import neuroplanner
+
+    root = str(Path(neuroplanner.__file__).resolve().parents[1])
+    path = os.environ.get("PYTHONPATH", "")
+    return {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else "")}
+
+
 def _children_cpu() -> float:
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
@@ -120,32 +133,40 @@ def run_peer(kind: str, domain: Path, problem: Path, cfg: PeerConfig, work: Path
     if kind not in PEERS:
         raise NeuroplannerError(f"unknown peer {kind!r}: use one of {sorted(PEERS)}")
     limit = cfg.limit(kind)
-    cmd, plan = PEERS[kind](domain, problem, work, limit, cfg.memory_mib)
+    cmd, plan = PEERS[kind](domain, problem, work, cfg)
     plan.unlink(missing_ok=True)
     own = kind == "lama"  # Fast Downward's driver applies the limits to its own components
-    wall = cfg.wall_factor * limit + 30.0
+    wall = cfg.wall_factor * limit + 60.0
     cpu0, t0 = _children_cpu(), time.perf_counter()
+    proc = subprocess.Popen(
+        cmd,
+        cwd=work,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+        start_new_session=True,  # its own process group: a backstop ends every process of it
+        preexec_fn=None if own else _limits(limit, cfg.memory_mib),
+    )
     try:
-        proc = subprocess.run(
-            cmd,
-            cwd=work,
-            capture_output=True,
-            text=True,
-            timeout=wall,
-            check=False,
-            preexec_fn=None if own else _limits(limit, cfg.memory_mib),
-        )
+        stdout, stderr = proc.communicate(timeout=wall)
     except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
         return {"solved": False, "why": f"over the {wall:g} s wall backstop", "wall_s": wall}
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     out = {"cpu_s": round(_children_cpu() - cpu0, 2), "wall_s": round(time.perf_counter() - t0, 2)}
     if proc.returncode in (0, 1, 2, 3) and plan.exists() and plan.stat().st_size:
         return {"solved": True, "text": plan.read_text(), **out}
-    tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or [""]
+    tail = (stderr or stdout or "").strip().splitlines()[-1:] or [""]
     if own:
         why = FD_WHY.get(proc.returncode, f"exit {proc.returncode}: {tail[0][:120]}")
     elif proc.returncode == -24 or out["cpu_s"] >= limit - 0.5:  # SIGXCPU
         why = "out of time"
-    elif "MemoryError" in (proc.stderr or "") or proc.returncode == -9:
+    elif "MemoryError" in (stderr or "") or proc.returncode == -9:
         why = "out of memory"
     else:
         why = f"exit {proc.returncode}, no plan: {tail[0][:120]}"
@@ -193,17 +214,35 @@ def run_peers(
     domain: Path,
     tasks: list[tuple[str, Path, int]],
     log: Callable[[str], None] = print,
+    keep: Path | None = None,
 ) -> dict[str, Any]:
     """Every peer of ``cfg`` on every ``(name, problem file, blocks)``; each plan validated and
-    scored. The result (config, meta, per-task rows, summary per set) is JSON-ready."""
+    scored. The result (config, the run's commit/date/CPU/load, per-task rows, summary per set)
+    is JSON-ready. With ``keep``, the result so far is written there after every task, and the
+    tasks a partial file there already holds under the same config are taken from it."""
     from neuroplanner.world.stacking.ipc2023 import best_known
     from neuroplanner.world.stacking.pddl_io import validate
 
     started, load0 = time.perf_counter(), os.getloadavg()
-    rows = []
+    done: dict[str, dict[str, Any]] = {}
+    if keep is not None and keep.is_file():
+        old = read_json(keep, "peers' results")
+        if isinstance(old, dict) and old.get("config") == json.loads(json.dumps(asdict(cfg))):
+            done = {r["task"]: r for r in old.get("tasks", [])}
+            if done:
+                log(f"{len(done)} tasks taken from {keep}")
+    rows: list[dict[str, Any]] = []
+    trained: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="ipc2023-peers-") as tmp:
         work = Path(tmp)
+        if "wl-gbfs" in cfg.peers and not cfg.wl_model:
+            from neuroplanner.baselines.wlgoose import train
+
+            trained = train(work / "wl-model", log=log)
         for name, prob, blocks in tasks:
+            if name in done:
+                rows.append(done[name])
+                continue
             best = best_known(name)
             row: dict[str, Any] = {"task": name, "blocks": blocks, "best_known": best}
             for peer in cfg.peers:
@@ -219,9 +258,25 @@ def run_peers(
                 row[peer] = res
                 log(f"{name} ({blocks} blocks) {peer}: {_line(res)}")
             rows.append(row)
+            if keep is not None:
+                write_json(keep, _result(cfg, rows, started, load0, False, trained))
+    return _result(cfg, rows, started, load0, True, trained)
+
+
+def _result(
+    cfg: PeerConfig,
+    rows: list[dict[str, Any]],
+    started: float,
+    load0: tuple[float, ...],
+    complete: bool,
+    trained: dict[str, Any],
+) -> dict[str, Any]:
+    run = {**_meta(cfg.peers, started, load0), "complete": complete}
+    if trained:
+        run["wl_train"] = trained
     return {
         "config": asdict(cfg),
-        "runs": [_meta(cfg.peers, started, load0)],
+        "runs": [run],
         "tasks": rows,
         "summary": summary(rows, cfg.peers),
     }
@@ -261,16 +316,19 @@ def summary(rows: list[dict[str, Any]], peers: tuple[str, ...]) -> dict[str, Any
 
 
 def merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
-    """``old`` with the peers of ``new`` run again (their rows replaced, the others kept), on
-    the same tasks and memory limit."""
-    if [r["task"] for r in old["tasks"]] != [r["task"] for r in new["tasks"]]:
-        raise NeuroplannerError("the runs to merge are not on the same tasks")
+    """``old`` with the peers of ``new`` (their rows replaced, the others kept; a task ``new``
+    did not reach keeps no row of them), under the same memory limit."""
     if old["config"]["memory_mib"] != new["config"]["memory_mib"]:
         raise NeuroplannerError("the runs to merge have different memory limits")
     fresh = new["config"]["peers"]
     peers = [p for p in old["config"]["peers"] if p not in fresh] + list(fresh)
     limits = {**dict(old["config"]["limits_s"]), **dict(new["config"]["limits_s"])}
-    tasks = [{**a, **{p: b[p] for p in fresh}} for a, b in zip(old["tasks"], new["tasks"], strict=True)]
+    by = {r["task"]: r for r in new["tasks"]}
+    tasks = []
+    for r in old["tasks"]:
+        row = {k: v for k, v in r.items() if k not in fresh}
+        row.update({p: by[r["task"]][p] for p in fresh if p in by.get(r["task"], {})})
+        tasks.append(row)
     runs = [r for r in old["runs"] if set(r["peers"]) - set(fresh)] + new["runs"]
     config = {**new["config"], "peers": peers, "limits_s": sorted(limits.items())}
     return {"config": config, "runs": runs, "tasks": tasks, "summary": summary(tasks, tuple(peers))}
