@@ -173,7 +173,20 @@ def run_peer(kind: str, domain: Path, problem: Path, cfg: PeerConfig, work: Path
     return {"solved": False, "why": why, **out}
 
 
-def _meta(peers: tuple[str, ...], started: float, load0: tuple[float, ...]) -> dict[str, Any]:
+def _commit() -> str | None:
+    """The checkout's commit (short), or ``None`` outside a git checkout."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        )
+    except OSError:
+        return None
+    return out.stdout.strip() or None
+
+
+def _meta(
+    peers: tuple[str, ...], started: float, load0: tuple[float, ...], commit: str | None
+) -> dict[str, Any]:
     from importlib.metadata import PackageNotFoundError, version
 
     cpu = platform.processor()
@@ -184,12 +197,6 @@ def _meta(peers: tuple[str, ...], started: float, load0: tuple[float, ...]) -> d
                 break
     except OSError:
         pass
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-        ).stdout.strip()
-    except OSError:
-        commit = ""
     versions = {}
     for pkg in ("up-fast-downward", "pyperplan", "wlplan", "unified-planning"):
         try:
@@ -198,7 +205,7 @@ def _meta(peers: tuple[str, ...], started: float, load0: tuple[float, ...]) -> d
             versions[pkg] = None
     return {
         "peers": list(peers),
-        "commit": commit or None,
+        "commit": commit,
         "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "cpu": cpu,
         "cores": os.cpu_count(),
@@ -223,7 +230,7 @@ def run_peers(
     from neuroplanner.world.stacking.ipc2023 import best_known
     from neuroplanner.world.stacking.pddl_io import validate
 
-    started, load0 = time.perf_counter(), os.getloadavg()
+    started, load0, commit = time.perf_counter(), os.getloadavg(), _commit()
     done: dict[str, dict[str, Any]] = {}
     if keep is not None and keep.is_file():
         old = read_json(keep, "peers' results")
@@ -259,19 +266,18 @@ def run_peers(
                 log(f"{name} ({blocks} blocks) {peer}: {_line(res)}")
             rows.append(row)
             if keep is not None:
-                write_json(keep, _result(cfg, rows, started, load0, False, trained))
-    return _result(cfg, rows, started, load0, True, trained)
+                write_json(keep, _result(cfg, rows, (started, load0, commit), False, trained))
+    return _result(cfg, rows, (started, load0, commit), True, trained)
 
 
 def _result(
     cfg: PeerConfig,
     rows: list[dict[str, Any]],
-    started: float,
-    load0: tuple[float, ...],
+    when: tuple[float, tuple[float, ...], str | None],
     complete: bool,
     trained: dict[str, Any],
 ) -> dict[str, Any]:
-    run = {**_meta(cfg.peers, started, load0), "complete": complete}
+    run = {**_meta(cfg.peers, *when), "complete": complete}
     if trained:
         run["wl_train"] = trained
     return {
