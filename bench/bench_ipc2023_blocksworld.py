@@ -1,5 +1,6 @@
 """The IPC 2023 learning-track Blocksworld table: coverage, quality, cost vs a proven lower
-bound, time per task by size, peers in the same run, closed loop under failures.
+bound, time per task by size, closed loop under failures (the peers:
+``bench/bench_ipc2023_peers.py``).
 
     PYTHONPATH=src nice -n 10 python bench/bench_ipc2023_blocksworld.py --quick --out /tmp/ipc
     PYTHONPATH=src python bench/bench_ipc2023_blocksworld.py --out runs/ipc2023   # all 90
@@ -25,9 +26,6 @@ def main() -> None:
     ap.add_argument("--policy", default=None, help="expert (default), gn1, us-greedy or a model")
     ap.add_argument("--sets", default=None, help="comma list of easy,medium,hard")
     ap.add_argument("--ids", default=None, help="comma list of instance ids (1-30)")
-    ap.add_argument("--peers", default=None, help="comma list of lama,gbfs-ff ('' for none)")
-    ap.add_argument("--peer-limit", type=float, default=None, help="seconds per peer per task")
-    ap.add_argument("--peer-max-blocks", type=int, default=None, help="peers only up to this size")
     ap.add_argument("--lb-rounds", type=int, default=None, help="LP separation rounds (0: packing)")
     ap.add_argument("--big", default=None, help="comma list of own sizes ('' for none)")
     ap.add_argument("--loop-p", default=None, help="comma list of failure probabilities ('' none)")
@@ -43,9 +41,6 @@ def main() -> None:
         "policy": a.policy,
         "sets": tup(a.sets, str),
         "ids": tup(a.ids, int),
-        "peers": tup(a.peers, str),
-        "peer_limit_s": a.peer_limit,
-        "peer_max_blocks": a.peer_max_blocks,
         "lb_rounds": a.lb_rounds,
         "big_sizes": tup(a.big, int),
         "closed_loop_p": tup(a.loop_p, float),

@@ -28,6 +28,7 @@ def test_reproduce_dispatches_the_ipc_table(tmp_path: Path, monkeypatch) -> None
         "run_table",
         lambda cfg, out, log: seen.append(out) or {"summary": {}, "big": [], "closed_loop": []},
     )
+    monkeypatch.setattr(ipc2023, "peer_rows", lambda exp, out, log: None)
     monkeypatch.setattr(ipc2023, "markdown", lambda res: "table")
     monkeypatch.setattr(ipc2023, "write_text", lambda path, text: None)
     assert registry.reproduce(["ipc2023-blocksworld"], tmp_path) == "table\ntable\ntable"

@@ -130,10 +130,14 @@ class _Wl:
 
 
 def train(
-    out: Path, cfg: WlConfig = WlConfig(), log: Callable[[str], None] = print
+    out: Path,
+    cfg: WlConfig = WlConfig(),
+    log: Callable[[str], None] = print,
+    ids: tuple[int, ...] = (),
 ) -> dict[str, Any]:
-    """Fit the heuristic on the generated training tasks; write ``out/model.json`` and
-    ``out/config.json``; return the record (states, features, fit error, seconds)."""
+    """Fit the heuristic on the generated training tasks (``ids``: only those instance ids);
+    write ``out/model.json`` and ``out/config.json``; return the record (states, features,
+    fit error, seconds)."""
     import numpy as np
 
     from neuroplanner.world.stacking import ipc2023 as ipc
@@ -145,12 +149,15 @@ def train(
 
     t0, c0 = time.perf_counter(), time.process_time()
     train_set = ipc.SETS[0]
-    problems, targets = [], []
+    problems: list[Any] = []
+    targets: list[int] = []
     with tempfile.TemporaryDirectory(prefix="wl-train-") as tmp:
         ipc.write_tasks(Path(tmp), (train_set,))
         dom = Path(tmp) / "domain.pddl"
         wl = _Wl(dom)
         for k, _blocks, _seed in train_set.sizes():
+            if ids and k not in ids:
+                continue
             task = read_task(dom, Path(tmp) / ipc.task_name(train_set.folder, k)).task
             plan = expert_plan(task, task.init)
             s, states = task.init, [wl.state(task.init, task.blocks)]
@@ -173,7 +180,8 @@ def train(
         gen.save(str(out / "model.json"), [float(v) for v in w])
     record = {
         "config": asdict(cfg),
-        "train_tasks": f"{train_set.folder} ids {train_set.first}-{train_set.last} (generated)",
+        "train_tasks": f"{train_set.folder} ids "
+        + (",".join(map(str, ids)) if ids else f"{train_set.first}-{train_set.last}"),
         "tasks": len(problems),
         "states": int(x.shape[0]),
         "features": int(x.shape[1]),

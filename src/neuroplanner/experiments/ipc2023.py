@@ -3,25 +3,27 @@
 Over the 90 test tasks (regenerated from the published seeds, checked by SHA-256, written
 under ``out/tasks``): coverage, the IPC quality score Σ min(1, best known / cost) against the
 published costs, Σ cost against Σ of the proven lower bounds, time per task by size (and own
-tasks of 1,000 and 2,000 blocks), peers run in the same process tree with a stated per-task
-limit (LAMA's first plan through the Fast Downward of ``up-fast-downward``; pyperplan GBFS
-h_FF), every plan validated by unified-planning; then the closed loop under failures on the
-tasks' initial states (success with its 95 % Wilson lower bound, steps against the expert on
-the same seeds). The policy is pluggable (``expert`` or a learned model).
+tasks of 1,000 and 2,000 blocks), every plan validated by unified-planning; then the closed
+loop under failures on the tasks' initial states (success with its 95 % Wilson lower bound,
+steps against the expert on the same seeds). The policy is pluggable (``expert`` or a learned
+model). The peers (LAMA, pyperplan GBFS h_FF, the WL-GOOSE-style learned peer) run once per
+experiment on the same tasks under the stated limits of :class:`PeerConfig`
+(:mod:`neuroplanner.experiments.ipc2023_peers`); their rows do not depend on the policy, so a
+kept run (``docs/ipc2023-peers.json``) under the same limits is taken back instead.
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from neuroplanner.experiments.ipc2023_peers import PeerConfig, cached, run_peers
+from neuroplanner.experiments.ipc2023_peers import markdown as peers_markdown
 from neuroplanner.io import check_out_dir, write_json, write_text
 
 
@@ -35,12 +37,10 @@ class IpcConfig:
     """which test sets (easy 5-30, medium 35-150, hard 160-488 blocks)"""
     ids: tuple[int, ...] = ()
     """a subset of instance ids in each set (empty: all 30)"""
-    peers: tuple[str, ...] = ("lama", "gbfs-ff")
-    """peer planners: lama (Fast Downward lama-first), gbfs-ff (pyperplan)"""
-    peer_limit_s: float = 60.0
-    """per-task wall-clock limit of each peer"""
-    peer_max_blocks: int = 500
-    """peers only on tasks up to this many blocks"""
+    peers: tuple[str, ...] = ("lama", "gbfs-ff", "wl-gbfs")
+    """peers whose rows stand beside this policy's: lama (Fast Downward lama-first), gbfs-ff
+    (pyperplan), wl-gbfs (WL features, a linear heuristic, GBFS); run under the experiment's
+    PeerConfig limits"""
     lb_rounds: int = 60
     """separation rounds of the LP lower bound (0: the packing bound only)"""
     big_sizes: tuple[int, ...] = (1000, 2000)
@@ -59,53 +59,10 @@ class IpcConfig:
 
 QUICK = IpcConfig(
     ids=(1, 10, 20, 30),
-    peer_limit_s=20.0,
-    peer_max_blocks=150,
     lb_rounds=20,
     big_sizes=(1000,),
     closed_loop_max_blocks=150,
 )
-
-
-def _peer(kind: str, domain: Path, problem: Path, limit: float, work: Path) -> dict[str, Any]:
-    """Run one peer in a subprocess under ``limit`` seconds; its plan text or why not."""
-    plan = work / f"{kind}.plan"
-    plan.unlink(missing_ok=True)
-    if kind == "lama":
-        import up_fast_downward
-
-        fd = Path(up_fast_downward.__file__).parent / "downward" / "fast-downward.py"
-        cmd = [
-            sys.executable,
-            str(fd),
-            "--plan-file",
-            str(plan),
-            "--alias",
-            "lama-first",
-            str(domain),
-            str(problem),
-        ]
-    elif kind == "gbfs-ff":
-        tmp = work / "task.pddl"
-        tmp.write_text(problem.read_text())
-        cmd = [sys.executable, "-m", "pyperplan", "-s", "gbf", "-H", "hff", str(domain), str(tmp)]
-        plan = work / "task.pddl.soln"
-        plan.unlink(missing_ok=True)
-    else:
-        raise ValueError(f"unknown peer {kind}")
-    t0 = time.perf_counter()
-    try:
-        subprocess.run(cmd, cwd=work, capture_output=True, timeout=limit, check=False)
-    except subprocess.TimeoutExpired:
-        return {"solved": False, "why": f"over {limit:g} s", "seconds": limit}
-    secs = time.perf_counter() - t0
-    if not plan.exists():
-        return {"solved": False, "why": "no plan", "seconds": secs}
-    return {"solved": True, "text": plan.read_text(), "seconds": secs}
-
-
-def _cost(text: str) -> int:
-    return sum(1 for x in text.splitlines() if x.strip().startswith("("))
 
 
 def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> dict[str, Any]:
@@ -153,14 +110,6 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
                 if cfg.lb_rounds
                 else row["lb"]
             )
-            for peer in cfg.peers if blocks <= cfg.peer_max_blocks else ():
-                res = _peer(peer, domain, prob, cfg.peer_limit_s, work)
-                if res.pop("solved"):
-                    ptext = res.pop("text")
-                    pwhy = validate(domain, prob, ptext)
-                    res.update(cost=_cost(ptext), valid=pwhy is None)
-                    res["quality"] = min(1.0, best / res["cost"]) if pwhy is None else 0.0
-                row[peer] = res
             rows.append(row)
             log(
                 f"{name}: {blocks} blocks, cost {row['cost']} (lb {row['lb_strong']}, best "
@@ -234,13 +183,6 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
         "sum_lb": sum(r["lb_strong"] for r in valid),
         "sum_lb_packing": sum(r["lb"] for r in valid),
     }
-    for peer in cfg.peers:
-        tried = [r[peer] for r in rows if peer in r]
-        summary[peer] = {
-            "tried": len(tried),
-            "solved": sum(1 for t in tried if t.get("valid")),
-            "quality": round(sum(t.get("quality", 0.0) for t in tried), 2),
-        }
     result = {
         "config": asdict(cfg),
         "policy": getattr(policy, "name", cfg.policy),
@@ -265,12 +207,6 @@ def markdown(res: dict[str, Any]) -> str:
         f"| {res['policy']} | {s['coverage']}/{s['tasks']} | {s['quality']} | "
         f"{s['sum_cost']} / {s['sum_lb']} = {s['sum_cost'] / max(s['sum_lb'], 1):.3f} |",
     ]
-    for peer in res["config"]["peers"]:
-        p = s[peer]
-        lines.append(
-            f"| {peer} (≤ {res['config']['peer_limit_s']:g} s) | {p['solved']}/"
-            f"{p['tried']} | {p['quality']} | |"
-        )
     for c in res["closed_loop"]:
         lines.append(
             f"\nclosed loop p={c['p']} q={c['q']}: {c['success']}/{c['episodes']} "
@@ -285,7 +221,7 @@ class IpcExperiment:
     """``neuroplanner reproduce ipc2023-blocksworld``: the table for each policy of
     ``configs`` in turn (the learned planner with the peers first, then the designs beside it),
     results-NAME.md and .json under ``out``, each policy's per-task records under
-    ``out/NAME/POLICY``."""
+    ``out/NAME/POLICY``; the peers' (:func:`peer_rows`) under ``out/NAME/peers.json``."""
 
     name: str = "ipc2023-blocksworld"
     description: str = (
@@ -298,6 +234,10 @@ class IpcExperiment:
         IpcConfig(policy="expert", peers=()),
         IpcConfig(policy="us-greedy", peers=(), big_sizes=(), closed_loop_p=()),
     )
+    peer_config: PeerConfig = PeerConfig()
+    """the peers' limits (the peers named by the configs run under them)"""
+    peers_kept: str = "docs/ipc2023-peers.json"
+    """a kept peers' run, taken back when it ran the same limits on these tasks ('': run them)"""
 
     def run(self, out: Path, workers: int = 2, log: Callable[[str], None] = print) -> str:
         tables, summary = [], {}
@@ -305,10 +245,48 @@ class IpcExperiment:
             res = run_table(cfg, Path(out) / self.name / cfg.policy, log)
             tables.append(markdown(res))
             summary[cfg.policy] = {**res["summary"], "big": res["big"], "loop": res["closed_loop"]}
+        peers = peer_rows(self, Path(out) / self.name, log)
+        if peers is not None:
+            tables.append(peers_markdown(peers))
+            summary["peers"] = peers["summary"]
         table = "\n".join(tables)
         write_text(Path(out) / f"results-{self.name}.md", table)
         write_text(Path(out) / f"results-{self.name}.json", json.dumps(summary, indent=2) + "\n")
         return table
+
+
+def peer_rows(
+    exp: IpcExperiment, out: Path, log: Callable[[str], None] = print
+) -> dict[str, Any] | None:
+    """The peers named by ``exp``'s configs on the tasks of the first config that names any,
+    under ``exp.peer_config``'s limits: taken from ``exp.peers_kept`` when it holds them under
+    the same limits, else run; written to ``out/peers.json``. ``None`` when no config names a
+    peer."""
+    from neuroplanner.world.stacking import ipc2023 as ipc
+
+    named = [c for c in exp.configs if c.peers]
+    if not named:
+        return None
+    first = named[0]
+    peers = tuple(dict.fromkeys(p for c in named for p in c.peers))
+    pcfg = replace(exp.peer_config, peers=peers)
+    sets = tuple(s for s in ipc.TEST_SETS if s.folder.split("/")[1] in first.sets)
+    chosen = [
+        (ipc.task_name(s.folder, k), b)
+        for s in sets
+        for k, b, _ in s.sizes()
+        if not first.ids or k in first.ids
+    ]
+    res = cached(Path(exp.peers_kept), pcfg, [n for n, _ in chosen]) if exp.peers_kept else None
+    if res is not None:
+        log(f"peers: {len(chosen)} tasks taken from {exp.peers_kept} (same limits)")
+    else:
+        tasks_dir = check_out_dir(out) / "peers-tasks"
+        ipc.write_tasks(tasks_dir, sets)
+        tasks = [(n, tasks_dir / n, b) for n, b in chosen]
+        res = run_peers(pcfg, tasks_dir / "domain.pddl", tasks, log, keep=out / "peers.json")
+    write_json(out / "peers.json", res)
+    return res
 
 
 IPC2023 = {e.name: e for e in (IpcExperiment(),)}

@@ -197,7 +197,7 @@ def _meta(
                 break
     except OSError:
         pass
-    versions = {}
+    versions: dict[str, str | None] = {}
     for pkg in ("up-fast-downward", "pyperplan", "wlplan", "unified-planning"):
         try:
             versions[pkg] = version(pkg)
@@ -380,8 +380,8 @@ def markdown(res: dict[str, Any]) -> str:
             )
     for m in res.get("runs", []):
         lines.append(
-            f"\n{', '.join(m['peers'])}: run {m['date']}, commit {m['commit']}, {m['cpu']}, "
-            f"load {m['load_before']} → {m['load_after']}"
+            f"\n{', '.join(m['peers'])}: run {m.get('date')}, commit {m.get('commit')}, "
+            f"{m.get('cpu')}, load {m.get('load_before')} → {m.get('load_after')}"
             + (f" (kept in {res['cached_from']})" if "cached_from" in res else "")
         )
     return "\n".join(lines) + "\n"
