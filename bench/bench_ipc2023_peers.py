@@ -4,6 +4,7 @@
         --peers lama,gbfs-ff --out docs/ipc2023-peers.json
     PYTHONPATH=src OMP_NUM_THREADS=1 nice -n 10 python bench/bench_ipc2023_peers.py \\
         --peers wl-gbfs --merge --out docs/ipc2023-peers.json   # one peer again, the rest kept
+    python bench/bench_ipc2023_peers.py --join A.json B.json ... --out docs/ipc2023-peers.json
 
 Limits: ``PeerConfig`` (LAMA 20 s, pyperplan GBFS h_FF 10 s, wl-gbfs 10 s of CPU, 8 GiB per
 task) unless ``--limits`` says otherwise. The result so far is kept beside ``--out``
@@ -20,7 +21,14 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from neuroplanner.experiments.ipc2023_peers import PeerConfig, markdown, merge, run_peers, write
+from neuroplanner.experiments.ipc2023_peers import (
+    PeerConfig,
+    concat,
+    markdown,
+    merge,
+    run_peers,
+    write,
+)
 from neuroplanner.io import read_json
 from neuroplanner.world.stacking import ipc2023 as ipc
 
@@ -34,7 +42,28 @@ def main() -> None:
     ap.add_argument("--sets", default="easy,medium,hard", help="comma list of easy,medium,hard")
     ap.add_argument("--ids", default="", help="comma list of instance ids (default: all 30)")
     ap.add_argument("--merge", action="store_true", help="replace only these peers in --out")
+    ap.add_argument(
+        "--join",
+        nargs="+",
+        type=Path,
+        default=None,
+        help="no run: join result files (each peer's parts run on different tasks, then the "
+        "peers side by side) into --out",
+    )
     a = ap.parse_args()
+    if a.join:
+        by_peers: dict[tuple[str, ...], list[dict]] = {}
+        for path in a.join:
+            part = read_json(path, "peers' results")
+            assert isinstance(part, dict)
+            by_peers.setdefault(tuple(part["config"]["peers"]), []).append(part)
+        joined = [concat(parts) for parts in by_peers.values()]
+        res = joined[0]
+        for other in joined[1:]:
+            res = merge(res, other)
+        write(a.out, res)
+        print(markdown(res))
+        return
     cfg = PeerConfig()
     if a.peers is not None:
         cfg = replace(cfg, peers=tuple(p for p in a.peers.split(",") if p))

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from neuroplanner.errors import NeuroplannerError
 from neuroplanner.experiments import ipc2023_peers as peers
-from neuroplanner.experiments.ipc2023_peers import PeerConfig, cached, merge, run_peers
+from neuroplanner.experiments.ipc2023_peers import PeerConfig, cached, concat, merge, run_peers
 from neuroplanner.world.stacking import ipc2023
 from neuroplanner.world.stacking.pddl_io import read_task, validate
 from neuroplanner.world.stacking.state import apply, is_goal
@@ -88,6 +89,16 @@ def test_kept_runs_merge_and_are_taken_back_only_under_the_same_limits(tmp_path:
     assert cached(path, other, [P01]) is None  # another limit: run again
     assert cached(path, same, ["testing/medium/p01.pddl"]) is None  # a task it lacks
     assert "| lama | 20, 8192 | easy | 1/1 | 0.50 |" in peers.markdown(got)
+
+
+def test_a_run_split_over_processes_joins_in_the_tracks_order() -> None:
+    whole = _kept("lama", 20.0, 20)
+    hard, easy = ({**whole, "tasks": [t]} for t in whole["tasks"][::-1])
+    joined = concat([hard, easy])
+    assert [t["task"] for t in joined["tasks"]] == [t["task"] for t in whole["tasks"]]
+    assert len(joined["runs"]) == 2 and joined["summary"]["lama"]["all"]["tried"] == 2
+    with pytest.raises(NeuroplannerError, match="different"):
+        concat([whole, _kept("lama", 30.0, 20)])
 
 
 def test_gbfs_finds_a_valid_plan_with_any_heuristic(tmp_path: Path) -> None:

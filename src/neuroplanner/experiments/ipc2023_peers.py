@@ -340,6 +340,24 @@ def merge(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
     return {"config": config, "runs": runs, "tasks": tasks, "summary": summary(tasks, tuple(peers))}
 
 
+def concat(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """Runs of the same peers under the same config on different tasks (one run split over
+    processes) as one: the tasks in the track's order, every run's record kept."""
+    cfg = parts[0]["config"]
+    if any(p["config"] != cfg for p in parts):
+        raise NeuroplannerError("the runs to join have different peers or limits")
+    rows = {r["task"]: r for p in parts for r in p["tasks"]}
+    order = {"easy": 0, "medium": 1, "hard": 2}
+    tasks = sorted(rows.values(), key=lambda r: (order.get(_set_of(r["task"]), 3), r["task"]))
+    runs = [run for p in parts for run in p["runs"]]
+    return {
+        "config": cfg,
+        "runs": runs,
+        "tasks": tasks,
+        "summary": summary(tasks, tuple(cfg["peers"])),
+    }
+
+
 def cached(path: Path, cfg: PeerConfig, names: list[str]) -> dict[str, Any] | None:
     """The kept run at ``path`` cut to ``names``, when it ran every peer of ``cfg`` under the
     same limits on every one of those tasks; else ``None`` (run them)."""
