@@ -26,6 +26,12 @@ def main() -> None:
     ap.add_argument("--policy", default=None, help="expert (default), gn1, us-greedy or a model")
     ap.add_argument("--sets", default=None, help="comma list of easy,medium,hard")
     ap.add_argument("--ids", default=None, help="comma list of instance ids (1-30)")
+    ap.add_argument(
+        "--peers",
+        default=None,
+        help="comma list of the peers named in the results' config ('' for none); they are run "
+        "by bench/bench_ipc2023_peers.py and reproduce, not here",
+    )
     ap.add_argument("--lb-rounds", type=int, default=None, help="LP separation rounds (0: packing)")
     ap.add_argument("--big", default=None, help="comma list of own sizes ('' for none)")
     ap.add_argument("--loop-p", default=None, help="comma list of failure probabilities ('' none)")
@@ -41,6 +47,7 @@ def main() -> None:
         "policy": a.policy,
         "sets": tup(a.sets, str),
         "ids": tup(a.ids, int),
+        "peers": tup(a.peers, str),
         "lb_rounds": a.lb_rounds,
         "big_sizes": tup(a.big, int),
         "closed_loop_p": tup(a.loop_p, float),
