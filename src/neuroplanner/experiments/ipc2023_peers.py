@@ -398,8 +398,10 @@ def markdown(res: dict[str, Any]) -> str:
             )
     for m in res.get("runs", []):
         lines.append(
-            f"\n{', '.join(m['peers'])}: run {m.get('date')}, commit {m.get('commit')}, "
-            f"{m.get('cpu')}, load {m.get('load_before')} → {m.get('load_after')}"
+            f"\n{', '.join(m['peers'])}: ran until {m.get('date')}"
+            + ("" if m.get("complete", True) else " (stopped; its tasks so far kept)")
+            + f", commit {m.get('commit')}, {m.get('cpu')}, load {m.get('load_before')} → "
+            f"{m.get('load_after')}"
             + (f" (kept in {res['cached_from']})" if "cached_from" in res else "")
         )
     return "\n".join(lines) + "\n"
