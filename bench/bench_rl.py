@@ -22,6 +22,7 @@ import argparse
 import os
 import platform
 import resource
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -145,9 +146,18 @@ def success(model: PPO, make: Any, episodes: int) -> float:
 class Curve(BaseCallback):
     """Success against environment steps, measured every ``every`` steps."""
 
-    def __init__(self, make: Any, every: int, episodes: int, t0: float) -> None:
+    def __init__(
+        self,
+        make: Any,
+        every: int,
+        episodes: int,
+        t0: float,
+        stop_at: float = 2.0,
+        save: Any = None,
+    ) -> None:
         super().__init__()
         self.make, self.every, self.episodes, self.t0 = make, every, episodes, t0
+        self.stop_at, self.save = stop_at, save
         self.points: list[dict[str, float]] = []
         self.next = every
 
@@ -155,6 +165,9 @@ class Curve(BaseCallback):
         if self.num_timesteps >= self.next:
             self.next += self.every
             self.record()
+            if self.save is not None:
+                self.save(self.points)  # the curve so far survives a run stopped for time
+            return self.points[-1]["success"] < self.stop_at
         return True
 
     def record(self) -> None:
@@ -236,6 +249,38 @@ def imitation(model: PPO, make: Any, steps: int, epochs: int, seed: int) -> dict
     return {"expert_steps": steps, "epochs": epochs, "final_loss": round(loss.item(), 4)}
 
 
+def result(
+    a: argparse.Namespace,
+    env_id: str,
+    kwargs: dict[str, Any],
+    gamma: float,
+    points: list[dict[str, float]],
+    load0: tuple[float, float, float],
+) -> dict[str, Any]:
+    """The run's JSON: its config, the curve so far, the machine and the load."""
+    return {
+        "command": "python bench/bench_rl.py " + " ".join(sys.argv[1:]),
+        "world": a.world,
+        "env": env_id,
+        "kwargs": kwargs,
+        "shaping": a.shaping,
+        "method": "imitation" if a.imitation else a.algo,
+        "policy": a.policy,
+        "gamma": gamma,
+        "seed": a.seed,
+        "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, else SB3 defaults",
+        "test_episodes": a.episodes,
+        "test_seeds_from": TEST_SEED,
+        "stop_at": a.stop_at,
+        "curve": points,
+        "cpu": _cpu_model(),
+        "torch_threads": 1,
+        "load_start": [round(x, 2) for x in load0],
+        "load_end": [round(x, 2) for x in os.getloadavg()],
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -264,6 +309,13 @@ def main() -> None:
         help="SB3's MlpPolicy 256x256, or the object-centric CellNet (one net shared by cells)",
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--stop-at",
+        type=float,
+        default=2.0,
+        metavar="RATE",
+        help="end training at the first point whose success rate is at least RATE",
+    )
     ap.add_argument(
         "--imitation",
         type=int,
@@ -299,7 +351,11 @@ def main() -> None:
         n = inner.n_cubes if hasattr(inner, "n_cubes") else 2
         policy, kw = cell_policy(algo.policy_aliases["MlpPolicy"], n, inner.domain.grid), {}
     model = algo(policy, venv, seed=a.seed, n_steps=256, gamma=gamma, verbose=0, **kw)
-    curve = Curve(make, a.eval_every, a.episodes, t0)
+
+    def save(points: list[dict[str, float]]) -> None:
+        write_json(a.out, result(a, env_id, kwargs, gamma, points, load0))
+
+    curve = Curve(make, a.eval_every, a.episodes, t0, a.stop_at, save)
     if a.imitation:
         point = imitation(model, make, a.imitation, 20, a.seed)
         point |= {"steps": a.imitation, "success": success(model, make, a.episodes)}
@@ -310,28 +366,7 @@ def main() -> None:
         model.learn(a.steps, callback=curve)
         if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
             curve.record()
-    write_json(
-        a.out,
-        {
-            "world": a.world,
-            "env": env_id,
-            "kwargs": kwargs,
-            "shaping": a.shaping,
-            "method": "imitation" if a.imitation else a.algo,
-            "policy": a.policy,
-            "gamma": gamma,
-            "seed": a.seed,
-            "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, else SB3 defaults",
-            "test_episodes": a.episodes,
-            "test_seeds_from": TEST_SEED,
-            "curve": curve.points,
-            "cpu": _cpu_model(),
-            "torch_threads": 1,
-            "load_start": [round(x, 2) for x in load0],
-            "load_end": [round(x, 2) for x in os.getloadavg()],
-            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        },
-    )
+    save(curve.points)
 
 
 if __name__ == "__main__":

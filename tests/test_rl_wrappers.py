@@ -86,8 +86,8 @@ def test_shaping_telescopes_and_rewards_the_expert() -> None:
             env_total += info["reward_env"]
             if term or trunc:
                 break
-        phi_end = 1.0 if kind == "goals" else 0.0  # both potentials are largest when solved
-        assert env_total == 1.0 and abs(total - (env_total + phi_end - phi0)) < 1e-9
+        assert 0.0 <= phi0 < 1.0  # phi in [0, 1], 1 only when solved, 0 once terminated
+        assert env_total == 1.0 and abs(total - (env_total - phi0)) < 1e-9
     env = PotentialShaping(FlatActions(gym.make(SWAP, p=0.0)), "cost", gamma=0.99)
     env.reset(seed=2)
     inner = env.unwrapped
@@ -96,7 +96,14 @@ def test_shaping_telescopes_and_rewards_the_expert() -> None:
     assert before == 6 and float(r) > 0  # one optimal step closer to the goal
     env.reset(seed=2)
     _, r, term, *_ = env.step(env.get_wrapper_attr("n_actions") - 1)  # Done on the start table
-    assert term and -0.1 < float(r) < 0.1  # quitting pays (almost) nothing
+    assert term and float(r) == 0.0  # quitting at the start pays nothing (phi(s0) = 0)
+    env.reset(seed=2)
+    index = env.get_wrapper_attr("index")
+    env.step(index(inner_expert(inner)))  # one step of progress: phi = 1 / 6
+    _, r, term, _, info = env.step(0 if inner.state.held is not None else 1)  # changes nothing
+    assert not term and info["inapplicable"] and -0.01 < float(r) < 0  # stalling costs a little
+    _, r, term, *_ = env.step(env.get_wrapper_attr("n_actions") - 1)
+    assert term and float(r) == pytest.approx(-1 / 6)  # quitting gives the progress back
     with pytest.raises(NeuroplannerError, match="potential"):
         PotentialShaping(FlatActions(gym.make(SWAP)), "distance")
     with pytest.raises(NeuroplannerError, match="grid"):

@@ -16,14 +16,17 @@ Three small wrappers, composable and each optional, give what they take::
   one-hot of the held cube (slot N = hand empty), per cube a plane of its goal, a plane of the
   buffer (the swap's temporary cell), then the occupied cells and the held cube's goal (both
   read off the rest: nothing a planner computes).
-- :class:`PotentialShaping`: adds ``F = gamma * phi(s') - phi(s)`` to the reward (Ng, Harada
-  and Russell, 1999). Two potentials: ``"cost"`` (minus the optimal expert's primitives to go,
-  divided by ``2 N + 2``) and ``"goals"`` (the share of cubes on their goal). ``phi`` is taken
-  of the state an episode ends in, not set to 0 there: the shaped return is then the world's
-  return plus ``gamma^T phi(s_T) - phi(s_0)``, and both potentials are largest exactly on a
-  solved table, so a policy that always ends solved (the optimal one: ``Done`` is the agent's
-  own choice) stays optimal. With ``phi(terminal) = 0`` instead, ``Done`` at the start would
-  pay ``-phi(s_0) = +1`` under ``"cost"``: PPO learns to quit. Pass the learner's ``gamma``.
+- :class:`PotentialShaping`: adds ``F = gamma * phi(s') - phi(s)`` to the reward, with
+  ``phi(terminal) = 0`` (Ng, Harada and Russell, 1999: that keeps the optimal policy). Two
+  potentials, both in [0, 1] and 1 exactly on a solved table: ``"cost"``
+  (``max(0, 1 - c / (2 N + 2))``, ``c`` the optimal expert's primitives to go) and ``"goals"``
+  (the share of cubes on their goal). The sign matters to PPO, not to the optimum: with
+  ``phi >= 0`` a step that changes nothing pays ``(gamma - 1) phi <= 0`` and ``Done`` on an
+  unsolved table pays ``-phi <= 0`` (it gives back the progress), so neither stalling nor
+  quitting is a local optimum. (Measured: with ``phi = -c / (2 N + 2) <= 0`` a stall paid
+  ``+(1 - gamma) |phi|`` per step and PPO learned to stall until the time limit; with that
+  potential and ``phi(terminal) = 0``, ``Done`` at the start paid ``+1`` and PPO learned to
+  quit.) Pass the learner's ``gamma``.
 
 Both grid worlds already give ``info["is_success"]`` (a bool at every step, True on ``Done`` in
 a solved state), which SB3's ``Monitor`` logs as the success rate.
@@ -178,19 +181,21 @@ def planes(domain: Domain, task: Task, state: State) -> np.ndarray:
 
 
 def potential(domain: Domain, task: Task, state: State, kind: str) -> float:
-    """``phi(state)``: ``"goals"``, the share of cubes on their goal; ``"cost"``, minus the
-    optimal primitives to go divided by ``2 N + 2`` (both in [-1, 1], 0 or 1 when solved)."""
+    """``phi(state)`` in [0, 1], 1 exactly when solved: ``"goals"``, the share of cubes on
+    their goal; ``"cost"``, ``max(0, 1 - c / (2 N + 2))`` with ``c`` the optimal primitives to
+    go (``2 N + 2`` is the swap's and a full cycle's cost; a table that costs more is at 0)."""
     n = task.n_cubes
     if kind == "goals":
         return sum(at_goal(domain, task, state, i) for i in range(n)) / n
     if kind == "cost":
-        return -optimal_cost(domain, task, state) / (2 * n + 2)
+        return max(0.0, 1.0 - optimal_cost(domain, task, state) / (2 * n + 2))
     raise NeuroplannerError(f"unknown potential {kind!r}: use one of {list(POTENTIALS)}")
 
 
 class PotentialShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Reward plus ``gamma * phi(s') - phi(s)`` (``phi`` of every state, the last included: see
-    the module); the world's own reward stays in ``info["reward_env"]``."""
+    """Reward plus ``gamma * phi(s') - phi(s)``, ``phi(s') = 0`` when the step terminates (see
+    the module); the world's own reward stays in ``info["reward_env"]``. A truncated step keeps
+    ``phi(s')``: the episode was cut, not ended, and the learner bootstraps from ``s'``."""
 
     def __init__(self, env: gym.Env, potential: str = "cost", gamma: float = 0.99) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, potential=potential, gamma=gamma)
@@ -214,7 +219,7 @@ class PotentialShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, r, term, trunc, info = self.env.step(action)
-        phi = self._potential()  # of the state the step ends in, terminal or not (see above)
+        phi = 0.0 if term else self._potential()
         shaped = float(r) + self.gamma * phi - self._phi
         self._phi = phi
         return obs, shaped, term, trunc, {**info, "reward_env": float(r)}
