@@ -36,6 +36,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import neuroplanner
 from neuroplanner.io import write_json
+from neuroplanner.networks.cells import cell_policy
 from neuroplanner.world.rearrange_env import ENV_ID as REARRANGE
 from neuroplanner.world.wrappers import rl_ready
 
@@ -61,70 +62,6 @@ def _cpu_model() -> str:
     except OSError:
         pass
     return platform.processor()
-
-
-class CellNet(torch.nn.Module):
-    """An object-centric actor-critic head over :func:`~neuroplanner.world.wrappers.planes`:
-    one small network shared by every cell (so what is learnt at one cell holds at all), a
-    Pick logit per cube from the embeddings of its cell and its goal cell, one per cell for
-    Place, ``Done`` and the value from the pooled cells. Logits in ``FlatActions`` order."""
-
-    def __init__(self, n: int, g: int, width: int = 64) -> None:
-        super().__init__()
-        self.n, self.g2 = n, g * g
-        self.latent_dim_pi, self.latent_dim_vf = n + g * g + 1, width
-        c = 2 * n + 3 + n + 1  # per cell: the 2N + 3 planes, and the held one-hot everywhere
-        relu = torch.nn.ReLU
-        self.cell = torch.nn.Sequential(
-            torch.nn.Linear(c, width), relu(), torch.nn.Linear(width, width), relu()
-        )
-        self.place = torch.nn.Linear(width, 1)
-        self.pick = torch.nn.Sequential(
-            torch.nn.Linear(3 * width, width), relu(), torch.nn.Linear(width, 1)
-        )
-        self.done = torch.nn.Linear(2 * width, 1)
-        self.value = torch.nn.Sequential(torch.nn.Linear(2 * width, width), relu())
-
-    def _cells(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        n, g2 = self.n, self.g2
-        b = x.shape[0]
-        pos = x[:, : n * g2].reshape(b, n, g2)
-        held = x[:, n * g2 : n * g2 + n + 1]
-        rest = x[:, n * g2 + n + 1 :].reshape(b, n + 3, g2)  # goals, buffer, occupied, held goal
-        planes = torch.cat([pos, rest], 1).transpose(1, 2)  # (B, G2, 2N + 3)
-        feat = torch.cat([planes, held[:, None].expand(b, g2, n + 1)], -1)
-        h = self.cell(feat)  # (B, G2, W)
-        pooled = torch.cat([h.mean(1), h.max(1).values], -1)  # (B, 2W)
-        return h, pooled, pos, rest[:, :n]
-
-    def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
-        h, pooled, pos, goal = self._cells(x)
-        at = pos @ h  # (B, N, W): the embedding of each cube's cell (zeros while held)
-        to = goal @ h  # (B, N, W): of its goal cell
-        mean = h.mean(1, keepdim=True).expand_as(at)
-        pick = self.pick(torch.cat([at, to, mean], -1))[..., 0]  # (B, N)
-        return torch.cat([pick, self.place(h)[..., 0], self.done(pooled)], -1)
-
-    def forward_critic(self, x: torch.Tensor) -> torch.Tensor:
-        return self.value(self._cells(x)[1])
-
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.forward_actor(x), self.forward_critic(x)
-
-
-def cell_policy(base: type, n: int, g: int) -> type:
-    """``base`` (SB3's or sb3-contrib's actor-critic policy) with :class:`CellNet` as its
-    latent network; its action net passes the logits through as they are."""
-
-    class CellPolicy(base):  # type: ignore[misc,valid-type]
-        def _build_mlp_extractor(self) -> None:
-            self.mlp_extractor = CellNet(n, g)
-
-        def _build(self, lr_schedule: Any) -> None:
-            super()._build(lr_schedule)
-            self.action_net = torch.nn.Identity()  # no parameters: the optimizer needs none
-
-    return CellPolicy
 
 
 def success(model: PPO, make: Any, episodes: int) -> float:
