@@ -68,7 +68,7 @@ def cell_policy(base: type, n: int, g: int) -> type:
     with :class:`CellNet` as its latent network, for ``n`` cubes on a ``g`` x ``g`` grid; its
     action net passes the logits through as they are."""
 
-    class CellPolicy(base):  # type: ignore[misc,valid-type]
+    class CellPolicy(base):
         def _build_mlp_extractor(self) -> None:
             self.mlp_extractor = CellNet(n, g)
 
