@@ -205,7 +205,8 @@ def result(
         "policy": a.policy,
         "gamma": gamma,
         "seed": a.seed,
-        "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, else SB3 defaults",
+        "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, batch {a.batch_size}, "
+        f"{a.epochs} epochs, else SB3 defaults",
         "test_episodes": a.episodes,
         "test_seeds_from": TEST_SEED,
         "stop_at": a.stop_at,
@@ -246,6 +247,8 @@ def main() -> None:
         help="SB3's MlpPolicy 256x256, or the object-centric CellNet (one net shared by cells)",
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--batch-size", type=int, default=256, help="PPO minibatch (SB3's: 64)")
+    ap.add_argument("--epochs", type=int, default=4, help="PPO epochs per rollout (SB3's: 10)")
     ap.add_argument(
         "--stop-at",
         type=float,
@@ -287,7 +290,8 @@ def main() -> None:
         inner = make().unwrapped
         n = inner.n_cubes if hasattr(inner, "n_cubes") else 2
         policy, kw = cell_policy(algo.policy_aliases["MlpPolicy"], n, inner.domain.grid), {}
-    model = algo(policy, venv, seed=a.seed, n_steps=256, gamma=gamma, verbose=0, **kw)
+    kw |= {"n_steps": 256, "batch_size": a.batch_size, "n_epochs": a.epochs, "gamma": gamma}
+    model = algo(policy, venv, seed=a.seed, verbose=1, **kw)  # SB3's table: train/ and rollout/
 
     def save(points: list[dict[str, float]]) -> None:
         write_json(a.out, result(a, env_id, kwargs, gamma, points, load0))

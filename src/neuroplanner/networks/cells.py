@@ -66,7 +66,11 @@ class CellNet(nn.Module):
 def cell_policy(base: type, n: int, g: int) -> type:
     """``base`` (SB3's ``ActorCriticPolicy`` or sb3-contrib's ``MaskableActorCriticPolicy``)
     with :class:`CellNet` as its latent network, for ``n`` cubes on a ``g`` x ``g`` grid; its
-    action net passes the logits through as they are."""
+    action net passes the logits through as they are. The layers that give the logits start
+    near zero (orthogonal, gain 0.01: what SB3 gives its own action net), so the first policy
+    is uniform over the applicable actions; with SB3's gain of sqrt 2 for the latent network
+    the goal cell's logit starts several units above or below the other cells' by the draw of
+    the seed, and exploration finds it or never does."""
 
     class CellPolicy(base):
         def _build_mlp_extractor(self) -> None:
@@ -75,5 +79,10 @@ def cell_policy(base: type, n: int, g: int) -> type:
         def _build(self, lr_schedule: Any) -> None:
             super()._build(lr_schedule)
             self.action_net = nn.Identity()  # no parameters: the logits are CellNet's
+            net = self.mlp_extractor
+            for layer in (net.place, net.pick[-1], net.done):
+                nn.init.orthogonal_(layer.weight, gain=0.01)
+                nn.init.zeros_(layer.bias)
+            # the optimizer was built over these very parameters: re-initialized in place
 
     return CellPolicy
