@@ -247,8 +247,8 @@ def main() -> None:
         help="SB3's MlpPolicy 256x256, or the object-centric CellNet (one net shared by cells)",
     )
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--batch-size", type=int, default=256, help="PPO minibatch (SB3's: 64)")
-    ap.add_argument("--epochs", type=int, default=4, help="PPO epochs per rollout (SB3's: 10)")
+    ap.add_argument("--batch-size", type=int, default=64, help="PPO minibatch (SB3's)")
+    ap.add_argument("--epochs", type=int, default=10, help="PPO epochs per rollout (SB3's)")
     ap.add_argument(
         "--stop-at",
         type=float,
