@@ -1,7 +1,7 @@
 """Train PPO (Stable-Baselines3 / sb3-contrib) on the cube swap from reward, then test it.
 
     pip install "neuroplanner[rl]"
-    python examples/sb3_ppo.py            # 200k steps; STEPS=1000000 for the full budget
+    python examples/sb3_ppo.py     # 60,000 steps (98 % in docs/rl.md); STEPS=N for another budget
 
 The world as shipped takes a Dict action and shows the task at reset only; ``rl_ready`` gives
 the flat Discrete action with its mask, the task in every observation and potential-based
@@ -22,7 +22,7 @@ import neuroplanner
 from neuroplanner.networks.cells import cell_policy
 from neuroplanner.world.wrappers import rl_ready
 
-STEPS = int(os.environ.get("STEPS", 200_000))
+STEPS = int(os.environ.get("STEPS", 60_000))
 torch.set_num_threads(1)
 
 
