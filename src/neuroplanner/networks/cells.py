@@ -79,8 +79,10 @@ def cell_policy(base: type, n: int, g: int) -> type:
         def _build(self, lr_schedule: Any) -> None:
             super()._build(lr_schedule)
             self.action_net = nn.Identity()  # no parameters: the logits are CellNet's
-            net = self.mlp_extractor
-            for layer in (net.place, net.pick[-1], net.done):
+            net: CellNet = self.mlp_extractor
+            last = net.pick[-1]
+            assert isinstance(last, nn.Linear)
+            for layer in (net.place, last, net.done):
                 nn.init.orthogonal_(layer.weight, gain=0.01)
                 nn.init.zeros_(layer.bias)
             # the optimizer was built over these very parameters: re-initialized in place
