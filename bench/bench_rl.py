@@ -22,6 +22,7 @@ import argparse
 import os
 import platform
 import resource
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import neuroplanner
 from neuroplanner.io import write_json
+from neuroplanner.networks.cells import cell_policy
 from neuroplanner.world.rearrange_env import ENV_ID as REARRANGE
 from neuroplanner.world.wrappers import rl_ready
 
@@ -62,70 +64,6 @@ def _cpu_model() -> str:
     return platform.processor()
 
 
-class CellNet(torch.nn.Module):
-    """An object-centric actor-critic head over :func:`~neuroplanner.world.wrappers.planes`:
-    one small network shared by every cell (so what is learnt at one cell holds at all), a
-    Pick logit per cube from the embeddings of its cell and its goal cell, one per cell for
-    Place, ``Done`` and the value from the pooled cells. Logits in ``FlatActions`` order."""
-
-    def __init__(self, n: int, g: int, width: int = 64) -> None:
-        super().__init__()
-        self.n, self.g2 = n, g * g
-        self.latent_dim_pi, self.latent_dim_vf = n + g * g + 1, width
-        c = 2 * n + 3 + n + 1  # per cell: the 2N + 3 planes, and the held one-hot everywhere
-        relu = torch.nn.ReLU
-        self.cell = torch.nn.Sequential(
-            torch.nn.Linear(c, width), relu(), torch.nn.Linear(width, width), relu()
-        )
-        self.place = torch.nn.Linear(width, 1)
-        self.pick = torch.nn.Sequential(
-            torch.nn.Linear(3 * width, width), relu(), torch.nn.Linear(width, 1)
-        )
-        self.done = torch.nn.Linear(2 * width, 1)
-        self.value = torch.nn.Sequential(torch.nn.Linear(2 * width, width), relu())
-
-    def _cells(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        n, g2 = self.n, self.g2
-        b = x.shape[0]
-        pos = x[:, : n * g2].reshape(b, n, g2)
-        held = x[:, n * g2 : n * g2 + n + 1]
-        rest = x[:, n * g2 + n + 1 :].reshape(b, n + 3, g2)  # goals, buffer, occupied, held goal
-        planes = torch.cat([pos, rest], 1).transpose(1, 2)  # (B, G2, 2N + 3)
-        feat = torch.cat([planes, held[:, None].expand(b, g2, n + 1)], -1)
-        h = self.cell(feat)  # (B, G2, W)
-        pooled = torch.cat([h.mean(1), h.max(1).values], -1)  # (B, 2W)
-        return h, pooled, pos, rest[:, :n]
-
-    def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
-        h, pooled, pos, goal = self._cells(x)
-        at = pos @ h  # (B, N, W): the embedding of each cube's cell (zeros while held)
-        to = goal @ h  # (B, N, W): of its goal cell
-        mean = h.mean(1, keepdim=True).expand_as(at)
-        pick = self.pick(torch.cat([at, to, mean], -1))[..., 0]  # (B, N)
-        return torch.cat([pick, self.place(h)[..., 0], self.done(pooled)], -1)
-
-    def forward_critic(self, x: torch.Tensor) -> torch.Tensor:
-        return self.value(self._cells(x)[1])
-
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.forward_actor(x), self.forward_critic(x)
-
-
-def cell_policy(base: type, n: int, g: int) -> type:
-    """``base`` (SB3's or sb3-contrib's actor-critic policy) with :class:`CellNet` as its
-    latent network; its action net passes the logits through as they are."""
-
-    class CellPolicy(base):  # type: ignore[misc,valid-type]
-        def _build_mlp_extractor(self) -> None:
-            self.mlp_extractor = CellNet(n, g)
-
-        def _build(self, lr_schedule: Any) -> None:
-            super()._build(lr_schedule)
-            self.action_net = torch.nn.Identity()  # no parameters: the optimizer needs none
-
-    return CellPolicy
-
-
 def success(model: PPO, make: Any, episodes: int) -> float:
     """The greedy policy's success rate on ``episodes`` test episodes."""
     env, solved = make(), 0
@@ -145,9 +83,18 @@ def success(model: PPO, make: Any, episodes: int) -> float:
 class Curve(BaseCallback):
     """Success against environment steps, measured every ``every`` steps."""
 
-    def __init__(self, make: Any, every: int, episodes: int, t0: float) -> None:
+    def __init__(
+        self,
+        make: Any,
+        every: int,
+        episodes: int,
+        t0: float,
+        stop_at: float = 2.0,
+        save: Any = None,
+    ) -> None:
         super().__init__()
         self.make, self.every, self.episodes, self.t0 = make, every, episodes, t0
+        self.stop_at, self.save = stop_at, save
         self.points: list[dict[str, float]] = []
         self.next = every
 
@@ -155,6 +102,9 @@ class Curve(BaseCallback):
         if self.num_timesteps >= self.next:
             self.next += self.every
             self.record()
+            if self.save is not None:
+                self.save(self.points)  # the curve so far survives a run stopped for time
+            return self.points[-1]["success"] < self.stop_at
         return True
 
     def record(self) -> None:
@@ -236,6 +186,39 @@ def imitation(model: PPO, make: Any, steps: int, epochs: int, seed: int) -> dict
     return {"expert_steps": steps, "epochs": epochs, "final_loss": round(loss.item(), 4)}
 
 
+def result(
+    a: argparse.Namespace,
+    env_id: str,
+    kwargs: dict[str, Any],
+    gamma: float,
+    points: list[dict[str, float]],
+    load0: tuple[float, float, float],
+) -> dict[str, Any]:
+    """The run's JSON: its config, the curve so far, the machine and the load."""
+    return {
+        "command": "python bench/bench_rl.py " + " ".join(sys.argv[1:]),
+        "world": a.world,
+        "env": env_id,
+        "kwargs": kwargs,
+        "shaping": a.shaping,
+        "method": "imitation" if a.imitation else a.algo,
+        "policy": a.policy,
+        "gamma": gamma,
+        "seed": a.seed,
+        "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, batch {a.batch_size}, "
+        f"{a.epochs} epochs, else SB3 defaults",
+        "test_episodes": a.episodes,
+        "test_seeds_from": TEST_SEED,
+        "stop_at": a.stop_at,
+        "curve": points,
+        "cpu": _cpu_model(),
+        "torch_threads": 1,
+        "load_start": [round(x, 2) for x in load0],
+        "load_end": [round(x, 2) for x in os.getloadavg()],
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -264,6 +247,15 @@ def main() -> None:
         help="SB3's MlpPolicy 256x256, or the object-centric CellNet (one net shared by cells)",
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--batch-size", type=int, default=64, help="PPO minibatch (SB3's)")
+    ap.add_argument("--epochs", type=int, default=10, help="PPO epochs per rollout (SB3's)")
+    ap.add_argument(
+        "--stop-at",
+        type=float,
+        default=2.0,
+        metavar="RATE",
+        help="end training at the first point whose success rate is at least RATE",
+    )
     ap.add_argument(
         "--imitation",
         type=int,
@@ -298,8 +290,13 @@ def main() -> None:
         inner = make().unwrapped
         n = inner.n_cubes if hasattr(inner, "n_cubes") else 2
         policy, kw = cell_policy(algo.policy_aliases["MlpPolicy"], n, inner.domain.grid), {}
-    model = algo(policy, venv, seed=a.seed, n_steps=256, gamma=gamma, verbose=0, **kw)
-    curve = Curve(make, a.eval_every, a.episodes, t0)
+    kw |= {"n_steps": 256, "batch_size": a.batch_size, "n_epochs": a.epochs, "gamma": gamma}
+    model = algo(policy, venv, seed=a.seed, verbose=1, **kw)  # SB3's table: train/ and rollout/
+
+    def save(points: list[dict[str, float]]) -> None:
+        write_json(a.out, result(a, env_id, kwargs, gamma, points, load0))
+
+    curve = Curve(make, a.eval_every, a.episodes, t0, a.stop_at, save)
     if a.imitation:
         point = imitation(model, make, a.imitation, 20, a.seed)
         point |= {"steps": a.imitation, "success": success(model, make, a.episodes)}
@@ -310,28 +307,7 @@ def main() -> None:
         model.learn(a.steps, callback=curve)
         if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
             curve.record()
-    write_json(
-        a.out,
-        {
-            "world": a.world,
-            "env": env_id,
-            "kwargs": kwargs,
-            "shaping": a.shaping,
-            "method": "imitation" if a.imitation else a.algo,
-            "policy": a.policy,
-            "gamma": gamma,
-            "seed": a.seed,
-            "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, else SB3 defaults",
-            "test_episodes": a.episodes,
-            "test_seeds_from": TEST_SEED,
-            "curve": curve.points,
-            "cpu": _cpu_model(),
-            "torch_threads": 1,
-            "load_start": [round(x, 2) for x in load0],
-            "load_end": [round(x, 2) for x in os.getloadavg()],
-            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        },
-    )
+    save(curve.points)
 
 
 if __name__ == "__main__":
