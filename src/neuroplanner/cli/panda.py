@@ -1,4 +1,4 @@
-"""``neuroplanner panda table|rearrange|offcell|outcomes|demo``: the simulated Franka Panda's
+"""``neuroplanner panda table|rearrange|towers|offcell|outcomes|demo``: the simulated Franka Panda's
 tables, checks and demo (needs pybullet: ``pip install 'neuroplanner[sim]'``)."""
 
 from __future__ import annotations
@@ -9,6 +9,7 @@ import json
 from neuroplanner.cli.flags import add_flags, build
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.panda import PandaRearrangeConfig, PandaTableConfig
+from neuroplanner.evaluation.panda_towers import PandaTowersConfig
 
 HELP = "the planners on a simulated Franka Panda (tables, checks, a demo GIF)"
 
@@ -21,6 +22,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r = sub.add_parser("rearrange", help="the rearrangement task on the Panda (PandaRearrange-v0)")
     add_flags(r, PandaRearrangeConfig)
     r.add_argument("--json", action="store_true", help="print JSON")
+    tw = sub.add_parser(
+        "towers", help="the blocksworld planner's towers on the Panda (PandaStack-v0)"
+    )
+    add_flags(tw, PandaTowersConfig)
+    tw.add_argument("--json", action="store_true", help="print JSON")
     oc = sub.add_parser("offcell", help="the rearrangement planner given a cube on no cell")
     oc.add_argument("--run", default="models/rearrange", help="rearrangement model")
     oc.add_argument("--cubes", default="2,4,8", help="comma list of N (default: 2,4,8)")
@@ -38,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(a: argparse.Namespace) -> int:
     from neuroplanner.evaluation import panda
 
-    if a.panda_verb in ("table", "rearrange", "outcomes") and a.episodes < 1:
+    if a.panda_verb in ("table", "rearrange", "towers", "outcomes") and a.episodes < 1:
         raise NeuroplannerError(f"--episodes must be at least 1, got {a.episodes}")
     if a.panda_verb == "table":
         cfg = build(PandaTableConfig, a)
@@ -47,6 +53,13 @@ def run(a: argparse.Namespace) -> int:
     elif a.panda_verb == "rearrange":
         res = panda.rearrange_table(build(PandaRearrangeConfig, a), progress=True)
         print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
+    elif a.panda_verb == "towers":
+        from neuroplanner.evaluation.panda_towers import towers_table
+
+        res = towers_table(build(PandaTowersConfig, a), progress=True)
+        print(json.dumps(res["rows"], indent=2) if a.json else res["markdown"])
+        if res["gif"]:
+            print(res["gif"])
     elif a.panda_verb == "offcell":
         try:
             cubes = tuple(int(x) for x in a.cubes.split(","))

@@ -20,7 +20,7 @@ from neuroplanner.world.domain import cube_name
 from neuroplanner.world.panda.feasibility import Infeasible, MotionPlanner
 from neuroplanner.world.panda.paths import Carried, PathChecker
 from neuroplanner.world.panda.primitives import MotionConfig, Plan, grid_yaw
-from neuroplanner.world.panda.scene import EE_LINK, Scene
+from neuroplanner.world.panda.scene import EE_LINK, Scene, SceneConfig
 
 TOWER_MOTION = MotionConfig(
     transport_z=0.24,  # the held cube's bottom ~0.22 m up: above a tower of 7 cubes
@@ -30,6 +30,11 @@ TOWER_MOTION = MotionConfig(
 )
 """Motions for towers: transport high enough to pass over any tower, slower descents (the
 descents are up to 0.22 m long)."""
+
+TOWER_SCENE = SceneConfig(substeps=3)
+"""The scene of the other Panda worlds with 3 solver substeps instead of 2: a cube released
+14 cm above a tower's top (a perturbed place) meets it at 1.7 m/s, and with 2 substeps sank up
+to 3.5 mm into the cube below (seed 40001); 3 substeps cost about 50 % more CPU."""
 
 
 @dataclass(frozen=True)

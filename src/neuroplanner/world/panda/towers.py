@@ -1,4 +1,4 @@
-"""``PandaStack``: Blocksworld towers on the simulated Franka Panda (``neuroplanner/PandaStack-v0``).
+"""``PandaStack``: Blocksworld towers on the simulated Franka Panda (``PandaStack-v0``).
 
 The stacking world's task (a :class:`~neuroplanner.world.stacking.state.StackTask`: who stands on
 whom at the start and in the goal, towers of up to ``max_height`` cubes) with 3 cm cubes on the
@@ -66,6 +66,7 @@ from neuroplanner.world.panda.primitives import (
 from neuroplanner.world.panda.scene import Scene, SceneConfig, Snapshot, shared_scene
 from neuroplanner.world.panda.tower_motion import (
     TOWER_MOTION,
+    TOWER_SCENE,
     ContactMonitor,
     SpotConfig,
     check_path,
@@ -182,7 +183,7 @@ class PandaStack(gym.Env):
         self.n, self.p = cubes, p
         self.max_steps = max_steps if max_steps is not None else 20 * cubes + 50
         self.render_mode = render_mode
-        self.cfg = scene or SceneConfig()
+        self.cfg = scene or TOWER_SCENE
         self.motion = motion or TOWER_MOTION
         self.perturb = perturb or PerturbConfig()
         self.tidy, self.probe = tidy, probe
@@ -210,9 +211,7 @@ class PandaStack(gym.Env):
         ``failures`` (a :class:`FailureModel`)."""
         super().reset(seed=seed)
         opts = options or {}
-        task = opts.get("task") or random_tower_task(
-            self.n, self.towers.max_height, self.np_random
-        )
+        task = opts.get("task") or random_tower_task(self.n, self.towers.max_height, self.np_random)
         if task.n != self.n:
             raise NeuroplannerError(f"a task of {task.n} blocks in a tower world of {self.n}")
         if task.init.held is not None:
@@ -367,7 +366,10 @@ class PandaStack(gym.Env):
         info["toppled"] = len(moved)
         self.toppled += bool(moved)
         self.primitive_failures += fail
-        info["failed"], info["outcome"] = fail, outcome + (f", {len(moved)} others moved" * bool(moved))
+        info["failed"], info["outcome"] = (
+            fail,
+            outcome + (f", {len(moved)} others moved" * bool(moved)),
+        )
         if self.tidy:
             info["tidied"] = self._tidy(arm)
         self.lost = any(r.status is Status.OFF_TABLE for r in self.truth)
