@@ -34,6 +34,10 @@ if "neuroplanner/PandaRearrange-v0" not in registry:  # needs pybullet (neuropla
         id="neuroplanner/PandaRearrange-v0",
         entry_point="neuroplanner.world.panda.rearrange_env:PandaRearrange",
     )
+if "neuroplanner/PandaStack-v0" not in registry:  # needs pybullet (neuroplanner[sim])
+    register(
+        id="neuroplanner/PandaStack-v0", entry_point="neuroplanner.world.panda.towers:PandaStack"
+    )
 
 if "neuroplanner/TwoArms-v0" not in registry:  # cap at the N = 64 budget; each env: 20 N + 100
     register(

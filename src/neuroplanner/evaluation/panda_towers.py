@@ -180,7 +180,7 @@ def _goal_text(task: Any) -> str:
 def _record(env: Any, frames: list, label: list[str]) -> None:
     frames.append(_frame(env, label))
     env.monitor.frames = lambda scene: frames.append(_frame(env, label))
-    env.monitor.frame_every = 12  # the monitor runs every 4 steps: a frame per 0.2 s simulated
+    env.monitor.frame_every = 24  # the monitor runs every 4 steps: a frame per 0.4 s simulated
 
 
 def tower_row(name: str, cfg: PandaTowersConfig, recs: list[dict]) -> dict:

@@ -39,6 +39,7 @@ from neuroplanner.experiments.catalogue import (  # noqa: F401 - the catalogue's
     _swap,
 )
 from neuroplanner.experiments.ipc2023 import IPC2023
+from neuroplanner.experiments.panda_towers import PANDA_TOWERS
 from neuroplanner.experiments.published import PUBLISHED, NamedExperiment
 from neuroplanner.io import check_out_dir, write_json, write_text
 from neuroplanner.limits import check_seeds
@@ -46,7 +47,7 @@ from neuroplanner.limits import check_seeds
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND + FOLLOW_UPS}
 # The tables of the other worlds: each an experiment of its own with ``run(out, workers, log)``
 # (experiments/published.py, experiments/ipc2023.py); a new world's module adds its own dict here.
-NAMED: dict[str, NamedExperiment] = {**PUBLISHED, **IPC2023}
+NAMED: dict[str, NamedExperiment] = {**PUBLISHED, **IPC2023, **PANDA_TOWERS}
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
 SECTION_425 = _swap(0.2)  # the dataset whose test split every design is scored on

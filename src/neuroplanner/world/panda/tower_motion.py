@@ -22,14 +22,23 @@ from neuroplanner.world.panda.paths import Carried, PathChecker
 from neuroplanner.world.panda.primitives import MotionConfig, Plan, grid_yaw
 from neuroplanner.world.panda.scene import EE_LINK, Scene, SceneConfig
 
-TOWER_MOTION = MotionConfig(
-    transport_z=0.24,  # the held cube's bottom ~0.22 m up: above a tower of 7 cubes
-    low_approach=(0.2, 0.16, 0.12),
-    descend_s=0.5,
-    lift_s=0.45,
-)
-"""Motions for towers: transport high enough to pass over any tower, slower descents (the
-descents are up to 0.22 m long)."""
+TOWER_MOTION = MotionConfig(descend_s=0.5, lift_s=0.45)
+"""Motions for towers: slower descents and lifts (from above a tower of 5 they are 0.2 m
+long); the transport height is raised above the towers per primitive (``transport_height``)."""
+
+CLEARANCE = 0.03  # m between the held cube's bottom and the tallest top on the way
+
+
+def transport_height(scene: Scene, motion: MotionConfig, held: int | None) -> float:
+    """The grasp target's height in transport: the motion config's, or higher where a tower
+    stands taller, so that the held cube's bottom passes ``CLEARANCE`` over every cube's top.
+    As low as the table allows: a cube the hand lets go of in transport (a perturbed place)
+    falls from there, and from 0.24 m it flies past the tray's rim, out of reach."""
+    half = scene.cfg.cube / 2
+    tops = [scene.cube_pose(i)[0][2] + half for i in range(scene.n_cubes) if i != held]
+    need = max(tops, default=0.0) + 2 * half + motion.grasp_dz + CLEARANCE
+    return max(motion.transport_z, float(need))
+
 
 TOWER_SCENE = SceneConfig(substeps=3)
 """The scene of the other Panda worlds with 3 solver substeps instead of 2: a cube released

@@ -36,7 +36,7 @@ tilted and the hand is empty. A cube off the table ends it unsolved.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -72,6 +72,7 @@ from neuroplanner.world.panda.tower_motion import (
     check_path,
     free_spots,
     plan_put,
+    transport_height,
 )
 from neuroplanner.world.panda.vision import Camera, CameraConfig, on_relations
 from neuroplanner.world.stacking.state import (
@@ -389,7 +390,17 @@ class PandaStack(gym.Env):
 
     def _plan(self, act: StackAction, arm: Arm, pert: Perturbation | None) -> Plan | Infeasible:
         """The motion of ``act`` (perturbed by ``pert``): a grasp, a place on a cube's top, or a
-        place on the free spot nearest the hand."""
+        place on the free spot nearest the hand; the transport above the tallest tower."""
+        mp = self.planner
+        held = None if act.op in (Op.PICKUP, Op.UNSTACK) else act.block
+        z = transport_height(self.scene, self.motion, held)
+        mp.motion = replace(self.motion, transport_z=z, low_approach=(z - 0.025, z - 0.04))
+        try:
+            return self._plan_at(act, arm, pert)
+        finally:
+            mp.motion = self.motion
+
+    def _plan_at(self, act: StackAction, arm: Arm, pert: Perturbation | None) -> Plan | Infeasible:
         s, mp, q = self.scene, self.planner, self.scene.arm_q()
         if act.op in (Op.PICKUP, Op.UNSTACK):
             shift = pert.offset if pert is not None and pert.kind == "offset" else (0.0, 0.0)
@@ -462,67 +473,15 @@ class PandaStack(gym.Env):
         self._snap = self.scene.save()
 
     def unseated(self) -> list[tuple[int, str]]:
-        """Clear cubes the tidy reflex should set down again, and why (see the module)."""
-        s, half, tc = self.state, self.cfg.cube / 2, self.towers
-        spots = self.spots.spots(self.scene)
-        out = []
-        for c in s.tops():
-            r, b = self.reports[c], s.below[c]
-            x, y, z = r.xyz
-            if r.status is Status.OFF_TABLE:
-                continue
-            if r.tilt > TILT_DEG:
-                out.append((c, "tilted"))
-            elif b == TABLE and z > half + 0.008:
-                out.append((c, "not resting flat"))
-            elif b >= 0 and _beside(r, self.reports[b]) > tc.seat_tol:
-                out.append((c, f"off-centre on {cube_name(b)}"))
-            elif b == TABLE and min(math.hypot(x - u, y - v) for u, v in spots) > tc.spot_tol:
-                out.append((c, "off a spot"))
-        return out
+        """Clear cubes the tidy reflex should set down again, and why (``tower_tidy.py``)."""
+        from neuroplanner.world.panda.tower_tidy import unseated
+
+        return unseated(self)
 
     def _tidy(self, arm: Arm) -> list[tuple[int, str, str]]:
-        """Pick up each unseated cube and set it down again, unperturbed (on its support,
-        centred, if it was only off-centre there; else on a free spot); at most
-        ``tidy_rounds`` cubes. Returns (cube, why, what perception saw after)."""
-        done: list[tuple[int, str, str]] = []
-        for _ in range(self.towers.tidy_rounds):
-            messy = self.unseated()
-            if not messy or self.state.held is not None:
-                break
-            c, why = messy[0]
-            name = cube_name(c)
-            support = self.state.below[c]
-            plan = self.planner.plan_pick(self.scene, c, self.scene.arm_q())
-            if isinstance(plan, Plan):
-                plan = check_path(
-                    self.scene, self.planner, self.paths, plan, c, None, self.motion.open_width
-                )
-            if isinstance(plan, Infeasible):
-                done.append((c, why, f"not tidied: {plan}"))
-                break
-            self.phase = f"tidy reflex: picking {name} up ({why})"
-            execute_pick(arm, plan)
-            self._perceive()
-            if self.state.held == c:
-                dest = support if why.startswith("off-centre") else TABLE
-                self.phase = f"tidy reflex: setting {name} down again"
-                act = StackAction(Op.STACK if dest >= 0 else Op.PUTDOWN, c, dest)
-                put = self._plan(act, arm, None)
-                if isinstance(put, Plan):
-                    put = check_path(
-                        self.scene, self.planner, self.paths, put, c, c, self.motion.open_width
-                    )
-                if isinstance(put, Infeasible) and dest >= 0:
-                    put = self._plan(StackAction(Op.PUTDOWN, c), arm, None)
-                if isinstance(put, Plan):
-                    self._run(StackAction(Op.PUTDOWN, c), arm, put, None)
-                self._perceive()
-            self.phase = ""
-            self.grip = arm.finger_target
-            self.tidied += 1
-            done.append((c, why, self._where(c)))
-        return done
+        from neuroplanner.world.panda.tower_tidy import tidy
+
+        return tidy(self, arm)
 
     # --- the client --------------------------------------------------------------------------
     def _restore(self) -> None:
