@@ -394,7 +394,9 @@ class PandaStack(gym.Env):
         mp = self.planner
         held = None if act.op in (Op.PICKUP, Op.UNSTACK) else act.block
         z = transport_height(self.scene, self.motion, held)
-        mp.motion = replace(self.motion, transport_z=z, low_approach=(z - 0.025, z - 0.04))
+        # near the base the hand reaches down only from lower: the usual fallbacks stay
+        low = sorted({z - 0.025, z - 0.04, *self.motion.low_approach}, reverse=True)
+        mp.motion = replace(self.motion, transport_z=z, low_approach=tuple(low))
         try:
             return self._plan_at(act, arm, pert)
         finally:
