@@ -7,7 +7,10 @@ Two kinds of cube are set down again, unperturbed, one at a time (at most
 * **unseated**: a clear cube tilted, not resting flat on the table or on a cube's top, more
   than ``seat_tol`` beside its support's centre, or alone on the table off every spot. An
   off-centre cube goes back on its support, centred (the planner's state does not change);
-  the others go to a free spot (the planner sees them on the table).
+  the others go to a free spot (the planner sees them on the table). With the camera the
+  off-centre check is left out: the camera sees only the sides of a cube under another, so
+  its estimate of that cube leans toward the camera (``vision.on_relations``) and every
+  tower would look off-centre.
 * **in the way**: the top of a tower that the hand would touch grasping a clear cube (a cube
   dropped beside a tower: the hand is 0.2 m long). It goes to a free spot, the planner sees a
   tower one cube lower, and the cube beside it can be grasped.
@@ -49,7 +52,7 @@ def unseated(env: PandaStack) -> list[tuple[int, str]]:
             out.append((c, "tilted"))
         elif b == TABLE and z > half + 0.008:
             out.append((c, "not resting flat"))
-        elif b >= 0 and _beside(env, c, b) > tc.seat_tol:
+        elif b >= 0 and env.camera is None and _beside(env, c, b) > tc.seat_tol:
             out.append((c, f"off-centre on {cube_name(b)}"))
         elif b == TABLE and min(math.hypot(x - u, y - v) for u, v in spots) > tc.spot_tol:
             out.append((c, "off a spot"))
