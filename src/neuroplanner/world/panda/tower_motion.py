@@ -110,8 +110,11 @@ def plan_put(
     pos, orn = scene.cube_pose(cube)
     turn = -grid_yaw(orn, mp.pb)
     d = np.asarray(pos[:2]) - np.asarray(hand_xyz[:2])
-    half = mp.cfg.cube / 2
-    down_z = bottom + half + mp.motion.release_gap + (hand_xyz[2] - pos[2]) + height
+    # the held cube's lowest corner, not its centre, goes to release_gap above the surface: a
+    # cube held askew (after an off-centre grasp) reaches further down than half an edge
+    axes_z = np.asarray(mp.pb.getMatrixFromQuaternion(orn)).reshape(3, 3)[2]
+    reach = mp.cfg.cube / 2 * float(np.abs(axes_z).sum())
+    down_z = bottom + reach + mp.motion.release_gap + (hand_xyz[2] - pos[2]) + height
     plan: Plan | Infeasible = Infeasible("unreachable: no hand orientation tried")
     for alt in (0.0, math.pi / 2, -math.pi / 2):
         r = turn + alt
