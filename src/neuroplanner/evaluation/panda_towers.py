@@ -128,6 +128,13 @@ def run_tower_episode(policy: Any, env: Any, seed: int, frames: list | None = No
         wall_s=round(time.perf_counter() - t0, 3),
         cpu_s=round(time.process_time() - c0, 3),
     )
+    if frames is not None:  # after the record: the arm steps back, the last frame shows all
+        from neuroplanner.world.panda.primitives import Arm
+        from neuroplanner.world.panda.scene import HOME
+
+        Arm(env.scene, env.motion).move(np.asarray(HOME), 1.0)
+        label[:] = [f"{label[0]}: {label[1]}", "after the episode: the arm steps back"]
+        frames += [_frame(env, label)] * 6
     return rec
 
 
@@ -164,13 +171,61 @@ def _verdict(info: dict) -> str:
     return v
 
 
+VIEW = {"target": (0.45, 0.0, 0.3), "distance": 1.45, "yaw": 50.0, "pitch": -28.0, "fov": 50.0}
+"""The viewer's camera for the towers: nearer than the other Panda frames', the arm in view."""
+
+
 def _frame(env: Any, label: list[str]) -> np.ndarray:
-    from neuroplanner.world.panda.camera import Overlay, caption, snapshot
+    from neuroplanner.world.panda.camera import caption
 
     goal = "goal (bottom to top): " + _goal_text(env.task)
     phase = getattr(env, "phase", "")
     lines = [*label, phase] if phase else [*label, ""]
-    return caption(snapshot(env.scene, overlay=Overlay(grid=False)), [*lines, goal])
+    return caption(tower_snapshot(env), [*lines, goal])
+
+
+def tower_snapshot(env: Any, size: tuple[int, int] = (640, 480)) -> np.ndarray:
+    """An (H, W, 3) view of the arm and the towers, each tower labelled once above its top
+    with its cubes' letters bottom to top, each in its cube's colour (cube labels one per cube
+    overlap on a tower)."""
+    from PIL import Image, ImageDraw
+
+    from neuroplanner.world.panda.camera import project
+    from neuroplanner.world.panda.perception import perceive
+    from neuroplanner.world.panda.scene import colour_of
+    from neuroplanner.world.panda.towers import read_towers
+
+    s = env.scene
+    pb, c = s.pb, s.cid
+    w, h = size
+    vm = pb.computeViewMatrixFromYawPitchRoll(
+        VIEW["target"], VIEW["distance"], VIEW["yaw"], VIEW["pitch"], 0, 2, physicsClientId=c
+    )
+    pm = pb.computeProjectionMatrixFOV(VIEW["fov"], w / h, 0.05, 5.0, physicsClientId=c)
+    _, _, rgba, _, _ = pb.getCameraImage(
+        w,
+        h,
+        vm,
+        pm,
+        renderer=pb.ER_TINY_RENDERER,
+        shadow=1,
+        lightDirection=(0.4, -0.6, 1.0),
+        physicsClientId=c,
+    )
+    img = Image.fromarray(np.asarray(rgba, np.uint8).reshape(h, w, 4)[..., :3].copy())
+    draw = ImageDraw.Draw(img)
+    state = read_towers(perceive(s), s.cfg.cube)
+    groups = state.towers() + ([[state.held]] if state.held is not None else [])
+    for t in groups:
+        top = s.cube_pose(t[-1])[0] + (0.0, 0.0, 0.035)
+        x, y = (float(v) for v in project(np.array([top]), vm, pm, size)[0])
+        width = 8 * len(t) + 4
+        draw.rectangle([x - width / 2, y - 14, x + width / 2, y - 1], fill=(0, 0, 0))
+        for k, cube in enumerate(t):
+            draw.text(
+                (x - width / 2 + 3 + 8 * k, y - 13), env.task.blocks[cube], fill=colour_of(cube)
+            )
+    return np.asarray(img)
 
 
 def _goal_text(task: Any) -> str:
