@@ -174,11 +174,12 @@ class PandaStack(gym.Env):
         if not 0.0 <= p < 1.0:
             raise NeuroplannerError(f"p={p}: give 0 <= p < 1")
         self.towers = towers or TowerConfig()
-        if not 1 <= cubes <= 12:
-            raise NeuroplannerError(f"cubes={cubes}: the tower table holds 1 to 12 cubes")
         self.spots = spots or SpotConfig()
-        if cubes > self.spots.per_side**2:
-            raise NeuroplannerError(f"{cubes} cubes need more than {self.spots.per_side}^2 spots")
+        room = self.spots.per_side**2
+        if not 1 <= cubes <= room:
+            raise NeuroplannerError(
+                f"cubes={cubes}: the tower table has {room} spots, give 1 to {room} cubes"
+            )
         if perception not in ("truth", "camera"):
             raise NeuroplannerError(f"unknown perception {perception!r}: use truth or camera")
         self.n, self.p = cubes, p
