@@ -128,3 +128,15 @@ def test_reproduce_panda_towers_tiny(tmp_path) -> None:  # type: ignore[no-untyp
     rec = json.loads((tmp_path / "results-panda-towers.json").read_text())
     (row,) = rec["rows"]
     assert (row["planner"], row["episodes"], row["cubes"], row["p"]) == ("expert", 1, 3, 0.0)
+
+
+def test_more_cubes_than_spots_and_no_episodes_are_one_line_errors(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from neuroplanner.cli import main
+    from neuroplanner.errors import NeuroplannerError
+
+    with pytest.raises(NeuroplannerError, match="9 spots"):
+        PandaStack(cubes=10)
+    assert main(["panda", "towers", "--episodes", "0"]) == 2
+    assert capsys.readouterr().err.strip().count("\n") == 0
