@@ -6,7 +6,8 @@ Runs ``neuroplanner panda towers`` in ``--workers`` processes over consecutive s
 under ``--out/block-K``, then pools them into one row (``--out/results-pooled.json``): success
 with a one-sided 95 % Clopper-Pearson lower bound, refused and sent-infeasible commands,
 topples, tidies, livelocks, the deepest interpenetration, wall and CPU per episode.
-``--pool FILE ...`` pools existing results files instead (blocks run by hand).
+``--pool FILE ...`` pools existing results files instead (blocks run by hand; a ``.jsonl``
+file holds the episode lines a stopped run printed, of the condition the flags give).
 Run: ``nice -n 10 python bench/bench_panda_towers.py --out /tmp/towers``.
 """
 
@@ -25,10 +26,17 @@ from neuroplanner.evaluation.panda_towers import PandaTowersConfig, tower_row, t
 from neuroplanner.io import write_json
 
 
-def pool(files: list[Path]) -> dict:
-    """One row from several results files of the same planner, p and perception."""
+def pool(files: list[Path], given: dict | None = None) -> dict:
+    """One row from several results files of the same planner, p and perception; a ``.jsonl``
+    file is the episode lines a run printed to stderr (a run stopped before its end), its
+    condition ``given``."""
     recs, cfgs = [], []
     for f in files:
+        if f.suffix == ".jsonl":
+            assert given is not None
+            cfgs.append(given)
+            recs += [json.loads(ln) for ln in f.read_text().splitlines() if ln.startswith("{")]
+            continue
         data = json.loads(f.read_text())
         cfgs.append(data["config"])
         recs += data["episodes"]
@@ -79,7 +87,8 @@ def main() -> None:
             files.append(out / "results-panda-towers.json")
         if any(p.wait() != 0 for p in procs):
             raise SystemExit("a block failed")
-    res = pool(files)
+    given = {"run": "blocksworld", "p": a.p, "cubes": 8, "perception": a.perception}
+    res = pool(files, given)
     a.out.mkdir(parents=True, exist_ok=True)
     write_json(a.out / "results-pooled.json", res)
     print(towers_markdown([res["row"]]))
