@@ -43,7 +43,7 @@ def transport_height(scene: Scene, motion: MotionConfig, held: int | None) -> fl
 TOWER_SCENE = SceneConfig(substeps=3)
 """The scene of the other Panda worlds with 3 solver substeps instead of 2: a cube released
 14 cm above a tower's top (a perturbed place) meets it at 1.7 m/s, and with 2 substeps sank up
-to 3.5 mm into the cube below (seed 40001); 3 substeps cost about 50 % more CPU."""
+to 3.5 mm into the cube below (seed 40001); 3 substeps cost 25-57 % more CPU (two seeds)."""
 
 
 @dataclass(frozen=True)
