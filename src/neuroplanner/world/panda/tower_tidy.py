@@ -23,7 +23,7 @@ episode.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any
 
 from neuroplanner.world.domain import cube_name
 from neuroplanner.world.panda.feasibility import Infeasible
@@ -32,8 +32,9 @@ from neuroplanner.world.panda.primitives import Arm, Plan, execute_pick
 from neuroplanner.world.panda.tower_motion import check_path
 from neuroplanner.world.stacking.state import TABLE, Op, StackAction
 
-if TYPE_CHECKING:
-    from neuroplanner.world.panda.towers import PandaStack
+# the env is a ``towers.PandaStack``, which calls these (named loosely: towers.py imports this
+# module, and the layout test forbids import cycles, type-only ones too)
+PandaStack = Any
 
 NEAR = 0.13  # m: half the hand's length and half a cube, and a margin
 

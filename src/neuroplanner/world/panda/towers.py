@@ -74,6 +74,7 @@ from neuroplanner.world.panda.tower_motion import (
     plan_put,
     transport_height,
 )
+from neuroplanner.world.panda.tower_tidy import tidy, unseated
 from neuroplanner.world.panda.vision import Camera, CameraConfig, on_relations
 from neuroplanner.world.stacking.state import (
     HELD,
@@ -477,13 +478,9 @@ class PandaStack(gym.Env):
 
     def unseated(self) -> list[tuple[int, str]]:
         """Clear cubes the tidy reflex should set down again, and why (``tower_tidy.py``)."""
-        from neuroplanner.world.panda.tower_tidy import unseated
-
         return unseated(self)
 
     def _tidy(self, arm: Arm) -> list[tuple[int, str, str]]:
-        from neuroplanner.world.panda.tower_tidy import tidy
-
         return tidy(self, arm)
 
     # --- the client --------------------------------------------------------------------------
