@@ -234,6 +234,24 @@ def _swap_batch_of_two(t: Path) -> object:
     return load_planner("swap-memory").act_batch(np.array([OBS, OBS], dtype=np.float32))
 
 
+def _stack_policy(engine: str) -> object:
+    from neuroplanner.online.stacking import load_stack_policy
+
+    return load_stack_policy("blocksworld", engine=engine)
+
+
+def _unknown_peer(t: Path) -> object:
+    from neuroplanner.experiments.ipc2023_peers import PeerConfig, run_peer
+
+    return run_peer("X", t / "domain.pddl", t / "p01.pddl", PeerConfig(), t)
+
+
+def _not_peers_results(t: Path) -> object:
+    from neuroplanner.experiments.ipc2023_peers import PeerConfig, cached
+
+    return cached(Path("peers.json"), PeerConfig(), [])
+
+
 # --- the rows -------------------------------------------------------------------------------------
 def _restored(t: Path) -> bool:
     from neuroplanner.data.dataset import load
@@ -1103,6 +1121,73 @@ CASES: list[Case] = [
         needs=("header-deep:h_deep.safetensors",),
     ),
     Case(
+        "E106",
+        "+",
+        "`train --task two-arms --layers 2` (a flag the task has no field for)",
+        ("train", "--task", "two-arms", "--out", "ta", "--layers", "2"),
+        match="--layers does not apply to --task two-arms; its flags:",
+    ),
+    Case(
+        "E107",
+        "+",
+        "`train --task blocksworld --grid 6` (a flag of the two-arm task)",
+        ("train", "--task", "blocksworld", "--out", "bw", "--grid", "6"),
+        match="--grid does not apply to --task blocksworld; its flags:",
+    ),
+    Case(
+        "E108",
+        "+",
+        "a two-arm model whose header is of another format",
+        ("rollout", "ta_format", "--world", "two-arms", "--episodes", "1"),
+        match="is not a two-arm model (its header is no neuroplanner-twoarms-2)",
+        needs=("twoarms-format:ta_format",),
+    ),
+    Case(
+        "E109",
+        "+",
+        "a two-arm model whose header gives `hidden` 0",
+        ("rollout", "ta_size", "--world", "two-arms", "--episodes", "1"),
+        match="the header's model.hidden = 0 is no size",
+        needs=("twoarms-size:ta_size",),
+    ),
+    Case(
+        "E110",
+        "+",
+        "a stacking planner on an engine that does not exist",
+        api=lambda t: _stack_policy("X"),
+        rc="raises",
+        match="engine 'X': one of numpy, native, incremental",
+        shown='load_stack_policy("blocksworld", engine="X")',
+    ),
+    Case(
+        "E111",
+        "+",
+        "an IPC peer that does not exist",
+        api=_unknown_peer,
+        rc="raises",
+        match="unknown peer 'X': use one of",
+        shown='run_peer("X", ...)',
+    ),
+    Case(
+        "E112",
+        "+",
+        "a kept peers' run that is no results file (a JSON list)",
+        api=_not_peers_results,
+        rc="raises",
+        match="peers.json: not a peers' results file",
+        shown='cached(Path("peers.json"), ...)',
+        needs=("peers-list:peers.json",),
+    ),
+    Case(
+        "E113",
+        "+",
+        "`panda towers --cubes 12` (refused before the scene is built)",
+        ("panda", "towers", "--cubes", "12", "--episodes", "1"),
+        match="cubes=12: the tower table has 9 spots, give 1 to 9 cubes",
+        isolated=True,
+        needs_module="pybullet",
+    ),
+    Case(
         "ER10",
         "22",
         "swap planner: `act_batch` of 2 rows on a planner of batch 1",
@@ -1159,6 +1244,10 @@ def prepare(t: Path, case: Case) -> list[subprocess.Popen]:
             _bad_model(t / name, kind)
         elif kind.startswith("header-"):  # the swap checkpoint with one header field edited
             _bad_header(t / name, kind.removeprefix("header-"))
+        elif kind.startswith("twoarms-"):  # a two-arm model with one header field wrong
+            _bad_twoarms(t / name, kind.removeprefix("twoarms-"))
+        elif kind == "peers-list":  # a JSON file that is no peers' results
+            (t / name).write_text("[1, 2]\n")
         elif kind == "plot":  # a PNG an earlier `show --plot` wrote
             from neuroplanner.data.summary import show
 
@@ -1224,6 +1313,26 @@ def _bad_header(path: Path, edit: str) -> None:
         head = json.loads((f.metadata() or {})[HEADER])
     HEADER_EDITS[edit](head)
     save_file(load_file(str(src)), str(path), metadata={HEADER: json.dumps(head)})
+
+
+def _bad_twoarms(path: Path, edit: str) -> None:
+    """A two-arm model directory whose header is of another format or gives ``hidden`` 0:
+    both are refused before a tensor is read, so one dummy tensor stands for the weights."""
+    import torch
+    from safetensors.torch import save_file
+
+    from neuroplanner.training.checkpoint import HEADER
+
+    fmt = "neuroplanner-twoarms-9" if edit == "format" else "neuroplanner-twoarms-2"
+    head = {"format": fmt, "family": "two-arms", "train": {}, "model": {}}
+    if edit == "size":
+        head["model"] = {"hidden": 0}
+    path.mkdir()
+    save_file(
+        {"w": torch.zeros(1)},
+        str(path / "weights.safetensors"),
+        metadata={HEADER: json.dumps(head)},
+    )
 
 
 def _cut_run(t: Path) -> None:
