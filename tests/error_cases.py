@@ -252,6 +252,18 @@ def _not_peers_results(t: Path) -> object:
     return cached(Path("peers.json"), PeerConfig(), [])
 
 
+def _tower_held(t: Path) -> object:
+    from neuroplanner.world.panda.towers import PandaStack
+    from neuroplanner.world.stacking.state import HELD, TABLE, StackState, StackTask
+
+    env = PandaStack(cubes=2)
+    try:
+        task = StackTask(("a", "b"), StackState((HELD, TABLE)), (TABLE, TABLE))
+        return env.reset(seed=0, options={"task": task})
+    finally:
+        env.close()
+
+
 # --- the rows -------------------------------------------------------------------------------------
 def _restored(t: Path) -> bool:
     from neuroplanner.data.dataset import load
@@ -1186,6 +1198,16 @@ CASES: list[Case] = [
         match="cubes=12: the tower table has 9 spots, give 1 to 9 cubes",
         isolated=True,
         needs_module="pybullet",
+    ),
+    Case(
+        "E114",
+        "+",
+        "a Panda tower task that starts with a cube in the hand",
+        api=_tower_held,
+        rc="raises",
+        match="a tower task starts with the hand empty",
+        needs_module="pybullet",
+        shown='PandaStack(cubes=2).reset(options={"task": ...})',
     ),
     Case(
         "ER10",
