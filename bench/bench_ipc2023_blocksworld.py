@@ -3,6 +3,8 @@ bound, time per task by size, peers in the same run, closed loop under failures.
 
     PYTHONPATH=src nice -n 10 python bench/bench_ipc2023_blocksworld.py --quick --out /tmp/ipc
     PYTHONPATH=src python bench/bench_ipc2023_blocksworld.py --out runs/ipc2023   # all 90
+    PYTHONPATH=src nice -n 10 python bench/bench_ipc2023_blocksworld.py --policy blocksworld \
+        --loop-only --sets easy,medium --loop-p 0.45 --loop-episodes 10 --out /tmp/loop
 
 Writes OUT/results.json and OUT/results.md; the generated tasks go to OUT/tasks (never into
 the repository). ``neuroplanner reproduce ipc2023-blocksworld`` runs the full default table.
@@ -33,6 +35,8 @@ def main() -> None:
     ap.add_argument("--loop-p", default=None, help="comma list of failure probabilities ('' none)")
     ap.add_argument("--loop-max-blocks", type=int, default=None, help="closed loop up to this size")
     ap.add_argument("--loop-episodes", type=int, default=None, help="episodes per task and p")
+    ap.add_argument("--loop-expert-max-blocks", type=int, default=None, help="expert up to this")
+    ap.add_argument("--loop-only", action="store_true", help="the closed loop alone (no plans)")
     a = ap.parse_args()
     cfg = QUICK if a.quick else IpcConfig()
 
@@ -51,6 +55,8 @@ def main() -> None:
         "closed_loop_p": tup(a.loop_p, float),
         "closed_loop_max_blocks": a.loop_max_blocks,
         "closed_loop_episodes": a.loop_episodes,
+        "closed_loop_expert_max_blocks": a.loop_expert_max_blocks,
+        "closed_loop_only": a.loop_only or None,
     }
     cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
     res = run_table(cfg, a.out, log=lambda m: print(m, flush=True))

@@ -34,3 +34,27 @@ def test_reproduce_dispatches_the_ipc_table(tmp_path: Path, monkeypatch) -> None
     assert seen == [
         tmp_path / "ipc2023-blocksworld" / p for p in ("blocksworld", "expert", "us-greedy")
     ]
+
+
+def test_closed_loop_alone_per_set_with_its_bounds(tmp_path: Path) -> None:
+    cfg = IpcConfig(
+        policy="gn1",
+        sets=("easy",),
+        ids=(1, 3),  # 5 and 6 blocks
+        closed_loop_p=(0.45,),
+        closed_loop_episodes=2,
+        closed_loop_expert_max_blocks=5,
+        closed_loop_only=True,
+    )
+    res = run_table(cfg, tmp_path / "out", log=lambda m: None)
+    assert res["tasks"] == [] and res["big"] == []
+    (c,) = res["closed_loop"]
+    assert (
+        c["set"] == "easy" and c["episodes"] == 4 and [r["episodes"] for r in c["tasks"]] == [2, 2]
+    )
+    # the expert runs on the same seeds, on the one task of <= 5 blocks only
+    assert c["paired_episodes"] == 2 and c["paired_steps"] > 0 and c["expert_steps"] > 0
+    assert [r["expert_steps"] is None for r in c["tasks"]] == [False, True]
+    assert c["paired_steps"] == c["tasks"][0]["steps"] < c["steps"]
+    assert c["success"] == 4 and 0 < c["clopper_pearson_lo"] < 100 * 0.05 ** (1 / 4) + 1e-9
+    assert "| easy | 0.45 |" in markdown(res)

@@ -6,8 +6,9 @@ published costs, Σ cost against Σ of the proven lower bounds, time per task by
 tasks of 1,000 and 2,000 blocks), peers run in the same process tree with a stated per-task
 limit (LAMA's first plan through the Fast Downward of ``up-fast-downward``; pyperplan GBFS
 h_FF), every plan validated by unified-planning; then the closed loop under failures on the
-tasks' initial states (success with its 95 % Wilson lower bound, steps against the expert on
-the same seeds). The policy is pluggable (``expert`` or a learned model).
+tasks' initial states, per set and p (success with its one-sided 95 % Clopper-Pearson and
+its Wilson lower bound, steps against the expert on the same seeds, CPU seconds). The policy
+is pluggable (``expert`` or a learned model).
 """
 
 from __future__ import annotations
@@ -53,8 +54,13 @@ class IpcConfig:
     """closed loop only on tasks up to this many blocks"""
     closed_loop_episodes: int = 1
     """closed-loop episodes per task and failure probability"""
+    closed_loop_expert_max_blocks: int = 500
+    """the expert on the same seeds only on tasks up to this many blocks"""
+    closed_loop_only: bool = False
+    """skip the open-loop plans (and peers, own sizes): the closed loop alone"""
     seed: int = 0
-    """closed-loop seed (episode j of task k uses seed + k * episodes + j)"""
+    """closed-loop seed (episode j of task k, k = 30 * set index + id - 1 over easy, medium,
+    hard, uses seed + k * episodes + j)"""
 
 
 QUICK = IpcConfig(
@@ -111,9 +117,7 @@ def _cost(text: str) -> int:
 def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the table; write ``out/results.json``; return it."""
     from neuroplanner.baselines.stacking import load_policy, policy_plan
-    from neuroplanner.online.harness import run_episode
     from neuroplanner.world.stacking import ipc2023 as ipc
-    from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv
     from neuroplanner.world.stacking.expert import lower_bound
     from neuroplanner.world.stacking.hitting import strong_lower_bound
     from neuroplanner.world.stacking.pddl_io import plan_text, read_task, validate
@@ -126,11 +130,18 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
     policy = load_policy(cfg.policy)
     rows: list[dict[str, Any]] = []
     work = Path(tempfile.mkdtemp(prefix="ipc2023-"))
+    looped: list[tuple[str, int, str, int]] = []  # set, global index, task, blocks
     for s in sets:
         for k, blocks, _seed in s.sizes():
             if cfg.ids and k not in cfg.ids:
                 continue
             name = ipc.task_name(s.folder, k)
+            short = s.folder.split("/")[1]
+            looped.append(
+                (short, 30 * ("easy", "medium", "hard").index(short) + k - 1, name, blocks)
+            )
+            if cfg.closed_loop_only:
+                continue
             prob = tasks_dir / name
             pt = read_task(domain, prob)
             t0 = time.perf_counter()
@@ -168,7 +179,7 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
                 f"known {best}), {secs:.2f} s, valid {row['valid']}"
             )
     big = []
-    for n in cfg.big_sizes:
+    for n in () if cfg.closed_loop_only else cfg.big_sizes:
         text = ipc.problem_text(n, 1, 5000 + n, "own")
         prob = work / f"own-{n}.pddl"
         prob.write_text(text)
@@ -189,43 +200,10 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
         log(f"own {n} blocks: cost {len(plan)}, {secs:.2f} s")
     loops = []
     for p in cfg.closed_loop_p:
-        ok = steps = ex_steps = 0
-        eps = 0
-        for k, row in enumerate(rows):
-            if row["blocks"] > cfg.closed_loop_max_blocks:
-                continue
-            task = read_task(domain, tasks_dir / row["task"]).task
-            for j in range(cfg.closed_loop_episodes):
-                seed = cfg.seed + k * cfg.closed_loop_episodes + j
-                ep = run_episode(StackEnv(task=task, p=p, q=cfg.q), policy, seed)
-                same = getattr(policy, "name", "") == "expert"
-                ex = (
-                    ep
-                    if same
-                    else run_episode(StackEnv(task=task, p=p, q=cfg.q), ExpertPolicy(), seed)
-                )
-                eps += 1
-                ok += ep.success
-                steps += ep.steps
-                ex_steps += ex.steps
-        from neuroplanner.evaluation.rollout import wilson  # (imports torch: only here)
-
-        lo = wilson(ok, eps)[0] if eps else 0.0  # percent
-        loops.append(
-            {
-                "p": p,
-                "q": cfg.q,
-                "episodes": eps,
-                "success": ok,
-                "wilson_lo": lo,
-                "steps": steps,
-                "expert_steps": ex_steps,
-            }
-        )
-        log(
-            f"closed loop p={p} q={cfg.q}: {ok}/{eps} (95 % lower {lo:.2f} %), steps {steps} "
-            f"vs expert {ex_steps}"
-        )
+        for set_name in cfg.sets:
+            runs = [t for t in looped if t[0] == set_name and t[3] <= cfg.closed_loop_max_blocks]
+            if runs:
+                loops.append(_loop(cfg, p, set_name, runs, tasks_dir, policy, log))
     valid = [r for r in rows if r["valid"]]
     summary = {
         "tasks": len(rows),
@@ -255,6 +233,83 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
     return result
 
 
+def _loop(
+    cfg: IpcConfig,
+    p: float,
+    set_name: str,
+    runs: list[tuple[str, int, str, int]],
+    tasks_dir: Path,
+    policy: Any,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """The closed loop on ``runs``' initial states at failure probability ``p``: one row per
+    task (episodes, successes, steps, the expert's steps on the same seeds, CPU seconds)."""
+    from scipy.stats import beta
+
+    from neuroplanner.evaluation.rollout import wilson  # (imports torch: only here)
+    from neuroplanner.online.harness import run_episode
+    from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv
+    from neuroplanner.world.stacking.pddl_io import read_task
+
+    same = getattr(policy, "name", "") == "expert"
+    rows = []
+    for _set, k, name, blocks in runs:
+        task = read_task(tasks_dir / "domain.pddl", tasks_dir / name).task
+        row: dict[str, Any] = {"task": name, "blocks": blocks, "episodes": 0, "success": 0}
+        row |= {"steps": 0, "cpu_s": 0.0, "expert_steps": None, "expert_cpu_s": None}
+        with_expert = same or blocks <= cfg.closed_loop_expert_max_blocks
+        for j in range(cfg.closed_loop_episodes):
+            seed = cfg.seed + k * cfg.closed_loop_episodes + j
+            t0 = time.process_time()
+            ep = run_episode(StackEnv(task=task, p=p, q=cfg.q), policy, seed)
+            row["cpu_s"] += time.process_time() - t0
+            row["episodes"] += 1
+            row["success"] += int(ep.success)
+            row["steps"] += ep.steps
+            if with_expert:
+                t0 = time.process_time()
+                ex = (
+                    ep
+                    if same
+                    else run_episode(StackEnv(task=task, p=p, q=cfg.q), ExpertPolicy(), seed)
+                )
+                row["expert_cpu_s"] = (row["expert_cpu_s"] or 0.0) + time.process_time() - t0
+                row["expert_steps"] = (row["expert_steps"] or 0) + ex.steps
+        row["cpu_s"] = round(row["cpu_s"], 2)
+        if row["expert_cpu_s"] is not None:
+            row["expert_cpu_s"] = round(row["expert_cpu_s"], 2)
+        rows.append(row)
+        log(
+            f"loop p={p} {name}: {row['success']}/{row['episodes']}, steps {row['steps']} "
+            f"(expert {row['expert_steps']}), {row['cpu_s']:.1f} s"
+        )
+    eps = sum(r["episodes"] for r in rows)
+    ok = sum(r["success"] for r in rows)
+    paired = [r for r in rows if r["expert_steps"] is not None]
+    out = {
+        "set": set_name,
+        "p": p,
+        "q": cfg.q,
+        "episodes": eps,
+        "success": ok,
+        "clopper_pearson_lo": 100 * float(beta.ppf(0.05, ok, eps - ok + 1)) if ok else 0.0,
+        "wilson_lo": wilson(ok, eps)[0],
+        "steps": sum(r["steps"] for r in rows),
+        "paired_episodes": sum(r["episodes"] for r in paired),
+        "paired_steps": sum(r["steps"] for r in paired),
+        "expert_steps": sum(r["expert_steps"] for r in paired),
+        "cpu_s": round(sum(r["cpu_s"] for r in rows), 1),
+        "expert_cpu_s": round(sum(r["expert_cpu_s"] for r in paired), 1),
+        "tasks": rows,
+    }
+    log(
+        f"closed loop {set_name} p={p} q={cfg.q}: {ok}/{eps} (one-sided 95 % lower "
+        f"{out['clopper_pearson_lo']:.2f} %), steps {out['paired_steps']} vs expert "
+        f"{out['expert_steps']} on {out['paired_episodes']} paired episodes"
+    )
+    return out
+
+
 def markdown(res: dict[str, Any]) -> str:
     """The table in Markdown."""
     s = res["summary"]
@@ -272,11 +327,19 @@ def markdown(res: dict[str, Any]) -> str:
             f"| {peer} (≤ {res['config']['peer_limit_s']:g} s) | {p['solved']}/"
             f"{p['tried']} | {p['quality']} | |"
         )
+    if res["closed_loop"]:
+        lines += [
+            "",
+            "| set | p | q | episodes | success | 95 % lower (CP) | mean steps | steps / expert "
+            "(paired episodes) | CPU s |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
     for c in res["closed_loop"]:
+        ratio = c["paired_steps"] / c["expert_steps"] if c["expert_steps"] else float("nan")
         lines.append(
-            f"\nclosed loop p={c['p']} q={c['q']}: {c['success']}/{c['episodes']} "
-            f"(95 % lower {c['wilson_lo']:.2f} %), steps {c['steps']} vs expert "
-            f"{c['expert_steps']}"
+            f"| {c['set']} | {c['p']} | {c['q']} | {c['episodes']} | {c['success']} | "
+            f"{c['clopper_pearson_lo']:.2f} % | {c['steps'] / max(c['episodes'], 1):.1f} | "
+            f"{ratio:.3f} ({c['paired_episodes']}) | {c['cpu_s']:.0f} |"
         )
     return "\n".join(lines) + "\n"
 
