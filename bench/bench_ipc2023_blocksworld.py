@@ -36,6 +36,7 @@ def main() -> None:
     ap.add_argument("--loop-max-blocks", type=int, default=None, help="closed loop up to this size")
     ap.add_argument("--loop-episodes", type=int, default=None, help="episodes per task and p")
     ap.add_argument("--loop-expert-max-blocks", type=int, default=None, help="expert up to this")
+    ap.add_argument("--loop-seed", type=int, default=None, help="first closed-loop seed (0)")
     ap.add_argument("--loop-only", action="store_true", help="the closed loop alone (no plans)")
     a = ap.parse_args()
     cfg = QUICK if a.quick else IpcConfig()
@@ -57,6 +58,7 @@ def main() -> None:
         "closed_loop_episodes": a.loop_episodes,
         "closed_loop_expert_max_blocks": a.loop_expert_max_blocks,
         "closed_loop_only": a.loop_only or None,
+        "seed": a.loop_seed,
     }
     cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
     res = run_table(cfg, a.out, log=lambda m: print(m, flush=True))
