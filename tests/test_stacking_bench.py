@@ -57,4 +57,4 @@ def test_closed_loop_alone_per_set_with_its_bounds(tmp_path: Path) -> None:
     assert [r["expert_steps"] is None for r in c["tasks"]] == [False, True]
     assert c["paired_steps"] == c["tasks"][0]["steps"] < c["steps"]
     assert c["success"] == 4 and 0 < c["clopper_pearson_lo"] < 100 * 0.05 ** (1 / 4) + 1e-9
-    assert "| easy | 0.45 |" in markdown(res)
+    assert "| easy | 0.45 |" in markdown(res) and "coverage" not in markdown(res)

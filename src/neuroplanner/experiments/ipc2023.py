@@ -321,7 +321,9 @@ def markdown(res: dict[str, Any]) -> str:
         f"| {res['policy']} | {s['coverage']}/{s['tasks']} | {s['quality']} | "
         f"{s['sum_cost']} / {s['sum_lb']} = {s['sum_cost'] / max(s['sum_lb'], 1):.3f} |",
     ]
-    for peer in res["config"]["peers"]:
+    if not s["tasks"]:  # the closed loop alone
+        lines = [f"IPC 2023 Blocksworld, closed loop only, policy {res['policy']}"]
+    for peer in res["config"]["peers"] if s["tasks"] else ():
         p = s[peer]
         lines.append(
             f"| {peer} (≤ {res['config']['peer_limit_s']:g} s) | {p['solved']}/"
