@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -72,7 +73,11 @@ def main() -> None:
             }
             for n, r in runs.items()
         }
-        write_text(a.json, json.dumps(keep, indent=1) + "\n")
+        text = json.dumps(keep, indent=1)  # then every list of scalars on one line
+        flat = re.sub(
+            r"\[\s+([^\[\]{}]*?)\s+\]", lambda m: "[" + " ".join(m[1].split()) + "]", text
+        )
+        write_text(a.json, flat + "\n")
 
 
 if __name__ == "__main__":
