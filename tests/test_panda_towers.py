@@ -10,7 +10,8 @@ import pytest
 pytest.importorskip("pybullet")
 
 import neuroplanner  # noqa: F401  (registers the envs)
-from neuroplanner.evaluation.panda_towers import clopper_pearson_lower, run_tower_episode
+from neuroplanner.evaluation.panda_towers import run_tower_episode
+from neuroplanner.evaluation.rollout import clopper_pearson_lower
 from neuroplanner.world.panda.perception import CubeReport, Status, perceive
 from neuroplanner.world.panda.towers import (
     ENV_ID,

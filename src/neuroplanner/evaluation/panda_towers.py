@@ -7,7 +7,6 @@ failures. ``neuroplanner panda towers`` and ``neuroplanner reproduce panda-tower
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
@@ -45,23 +44,6 @@ class PandaTowersConfig:
     tower of 3 or more, replayed from its seed"""
     out: str | None = None
     """directory for results-panda-towers.json (every episode) and the table as markdown"""
-
-
-def clopper_pearson_lower(k: int, n: int, alpha: float = 0.05) -> float:
-    """The one-sided (1 - alpha) Clopper-Pearson lower bound on a success rate, in percent:
-    the p at which k or more successes in n have probability alpha (bisection on the exact
-    binomial tail)."""
-    if n <= 0 or k <= 0:
-        return 0.0
-
-    def tail(p: float) -> float:  # P(X >= k | n, p)
-        return sum(math.comb(n, i) * p**i * (1 - p) ** (n - i) for i in range(k, n + 1))
-
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if tail(mid) < alpha else (lo, mid)
-    return 100 * lo
 
 
 def tower_policy(run: str) -> Any:
@@ -240,7 +222,7 @@ def _record(env: Any, frames: list, label: list[str]) -> None:
 
 def tower_row(name: str, cfg: PandaTowersConfig, recs: list[dict]) -> dict:
     """The table's line for one planner and p, from the episode records."""
-    from neuroplanner.evaluation.rollout import wilson
+    from neuroplanner.evaluation.rollout import clopper_pearson_lower, wilson
 
     k, n = sum(r["success"] for r in recs), len(recs)
     lo, hi = wilson(k, n)

@@ -50,6 +50,27 @@ class EpisodeRecord:
     failed: list[bool] = field(default_factory=list)
 
 
+def clopper_pearson_lower(k: int, n: int, alpha: float = 0.05) -> float:
+    """The one-sided (1 - alpha) Clopper-Pearson lower bound on a success rate, in percent:
+    the p at which k or more successes in n have probability alpha (bisection on the exact
+    binomial tail, summed in log space so that n of many thousands does not overflow)."""
+    if n <= 0 or k <= 0:
+        return 0.0
+
+    def tail(p: float) -> float:  # P(X >= k | n, p), 0 < p < 1
+        lp, lq, lg = math.log(p), math.log1p(-p), math.lgamma(n + 1)
+        return sum(
+            math.exp(lg - math.lgamma(i + 1) - math.lgamma(n - i + 1) + i * lp + (n - i) * lq)
+            for i in range(k, n + 1)
+        )
+
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if tail(mid) < alpha else (lo, mid)
+    return 100 * lo
+
+
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """95 % Wilson score interval for k successes in n trials, in percent."""
     if n == 0:

@@ -186,9 +186,10 @@ def _loop(
 ) -> dict[str, Any]:
     """The closed loop on ``runs``' initial states at failure probability ``p``: one row per
     task (episodes, successes, steps, the expert's steps on the same seeds, CPU seconds)."""
-    from scipy.stats import beta
-
-    from neuroplanner.evaluation.rollout import wilson  # (imports torch: only here)
+    from neuroplanner.evaluation.rollout import (  # (imports torch: only here)
+        clopper_pearson_lower,
+        wilson,
+    )
     from neuroplanner.online.harness import run_episode
     from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv
     from neuroplanner.world.stacking.pddl_io import read_task
@@ -234,7 +235,7 @@ def _loop(
         "q": cfg.q,
         "episodes": eps,
         "success": ok,
-        "clopper_pearson_lo": 100 * float(beta.ppf(0.05, ok, eps - ok + 1)) if ok else 0.0,
+        "clopper_pearson_lo": clopper_pearson_lower(ok, eps),
         "wilson_lo": wilson(ok, eps)[0],
         "steps": sum(r["steps"] for r in rows),
         "paired_episodes": sum(r["episodes"] for r in paired),
