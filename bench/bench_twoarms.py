@@ -33,8 +33,8 @@ from neuroplanner.baselines.twoarms import CpSatReplanner, nearest_arm, one_arm_
 from neuroplanner.baselines.twoarms_cpsat import optimal_makespan
 from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.io import write_json
-from neuroplanner.online.harness import run_episode
-from neuroplanner.online.policy import Policy
+from neuroplanner.world.harness import run_episode
+from neuroplanner.world.policy import Policy
 from neuroplanner.world.twoarms import (
     TwoArmExpert,
     TwoArmsEnv,

@@ -10,7 +10,7 @@ import pytest
 
 import neuroplanner  # noqa: F401 - registers the environments
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.online.harness import (
+from neuroplanner.world.harness import (
     Condition,
     EnvRows,
     markdown,

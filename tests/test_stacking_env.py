@@ -7,7 +7,7 @@ import numpy as np
 from gymnasium.utils.env_checker import check_env
 
 import neuroplanner  # noqa: F401  (registers the environments)
-from neuroplanner.online.harness import run_episode
+from neuroplanner.world.harness import run_episode
 from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv, state_of
 from neuroplanner.world.stacking.generate import random_task
 from neuroplanner.world.stacking.state import (

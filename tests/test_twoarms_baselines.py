@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.online.harness import run_episode
+from neuroplanner.world.harness import run_episode
 from neuroplanner.world.twoarms import Op, TwoArmsEnv, initial_state
 
 pytest.importorskip("ortools")

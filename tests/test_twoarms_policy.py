@@ -11,7 +11,6 @@ import torch
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.networks.twoarms import TwoArmNet, decide_joint
-from neuroplanner.online.harness import run_episode
 from neuroplanner.online.twoarms import TwoArmsPlanner, load_twoarms_planner
 from neuroplanner.training.twoarms import (
     CONFIG,
@@ -21,6 +20,7 @@ from neuroplanner.training.twoarms import (
     save,
     train,
 )
+from neuroplanner.world.harness import run_episode
 from neuroplanner.world.rearrange import random_task
 from neuroplanner.world.twoarms import (
     Op,

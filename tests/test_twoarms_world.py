@@ -9,8 +9,8 @@ from gymnasium.utils.env_checker import check_env
 
 import neuroplanner  # noqa: F401 - registers the environments
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.online.harness import run_episode
 from neuroplanner.world.domain import FailureModel, Task
+from neuroplanner.world.harness import run_episode
 from neuroplanner.world.rearrange import random_task
 from neuroplanner.world.twoarms import (
     ENV_ID,

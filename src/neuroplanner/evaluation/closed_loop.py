@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING, Any
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import check_out_file
-from neuroplanner.online.policy import interventions
 from neuroplanner.world.domain import FailureModel, parse_script
+from neuroplanner.world.policy import interventions
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.policies import SwapPolicy

@@ -20,8 +20,8 @@ import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.panda_worlds import world_factory
-from neuroplanner.online.policy import interventions
 from neuroplanner.world.domain import Domain, FailureModel, State
+from neuroplanner.world.policy import interventions
 
 if TYPE_CHECKING:
     pass

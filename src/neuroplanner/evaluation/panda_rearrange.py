@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.online.harness import run_episode
 from neuroplanner.world.domain import Domain, State
+from neuroplanner.world.harness import run_episode
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.rollout_configs import PandaRearrangeRollout
@@ -328,7 +328,7 @@ def run_panda_episode(
     """One episode of a rearrangement ``policy`` (``reset(task)``, ``act(state)``, with
     ``use_feedback`` ``act(state, feedback=info["feedback"])``) on the Panda
     (:class:`~neuroplanner.world.panda.rearrange_env.PandaRearrange`), seeded ``seed``, in the
-    harness's scalar loop (:func:`neuroplanner.online.harness.run_episode`).
+    harness's scalar loop (:func:`neuroplanner.world.harness.run_episode`).
 
     Returns the record: ``success`` (``Done`` on a solved table, nothing lost, no livelock:
     the env's ``is_success``), ``steps``, ``failures`` (primitives that perception judged

@@ -1,4 +1,4 @@
-"""The swap world's batched policies (the :class:`~neuroplanner.online.policy.BatchPolicy`
+"""The swap world's batched policies (the :class:`~neuroplanner.world.policy.BatchPolicy`
 face of the one contract): the trained planner, the expert oracle and any per-row decision
 function (the pyperplan replanner) batched across episodes, so they run through the same
 harness on the same seeds.
@@ -12,10 +12,10 @@ import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.online.planner import Planner
-from neuroplanner.online.policy import BatchPolicy
 from neuroplanner.world.domain import Action, Pos, State, Task, swap_task
 from neuroplanner.world.encoding import Encoding
 from neuroplanner.world.expert import Expert
+from neuroplanner.world.policy import BatchPolicy
 
 SwapPolicy = BatchPolicy[Sequence[Task | None], np.ndarray, list[Action]]
 """What :func:`neuroplanner.evaluation.rollout.run_episodes` drives: the tasks of the batch

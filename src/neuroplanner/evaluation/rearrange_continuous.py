@@ -28,8 +28,8 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.rearrange import check_condition
 from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.online.loop import Episode, run_episode
-from neuroplanner.online.policy import Policy
 from neuroplanner.world.domain import Action, Primitive, State, Task
+from neuroplanner.world.policy import Policy
 from neuroplanner.world.rearrange import is_optimal, step_budget
 from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 

@@ -18,11 +18,11 @@ import numpy as np
 from tqdm import tqdm
 
 from neuroplanner.evaluation.policies import NetworkPolicy, PerRow, SwapPolicy, expert_policy
-from neuroplanner.online.harness import EnvRows, run_vector
 from neuroplanner.online.planner import Planner
 from neuroplanner.world.domain import Action, FailureModel, Primitive
 from neuroplanner.world.env import CubeSwap
 from neuroplanner.world.expert import expected_length
+from neuroplanner.world.harness import EnvRows, run_vector
 from neuroplanner.world.render import listing
 
 STRESS: dict[str, FailureModel] = {
@@ -94,7 +94,7 @@ def run_episodes(
     make_env: Callable[[int], gym.Env] | None = None,
 ) -> list[EpisodeRecord]:
     """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each, in the
-    harness's vector loop (:func:`neuroplanner.online.harness.run_vector`) over ``n`` rows of
+    harness's vector loop (:func:`neuroplanner.world.harness.run_vector`) over ``n`` rows of
     ``CubeSwap``; ``make_env(budget)`` builds another world with CubeSwap's interface (the
     Panda's)."""
     make: Callable[[], gym.Env] = (

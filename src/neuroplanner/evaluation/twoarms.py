@@ -1,5 +1,5 @@
 """``neuroplanner rollout --world two-arms``: a two-arm policy and the expert on the same seeds,
-through the one harness (:mod:`neuroplanner.online.harness`: one :class:`Condition` over
+through the one harness (:mod:`neuroplanner.world.harness`: one :class:`Condition` over
 ``neuroplanner/TwoArms-v0``, the scalar loop, :func:`summary` rows, one markdown table).
 
 Episode ``i`` is seeded ``seed + i``, which fixes its task and its draw streams, so the policy
@@ -16,7 +16,7 @@ from typing import Any
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.evaluation.rollout_configs import TwoArmsRollout
-from neuroplanner.online.harness import Condition, Record, markdown, run, summary
+from neuroplanner.world.harness import Condition, Record, markdown, run, summary
 from neuroplanner.world.twoarms import ENV_ID, TwoArmDomain, TwoArmExpert
 
 COLUMNS: tuple[str, ...] = ("planner", "condition", "episodes", "success", "ci_low", "ci_high")

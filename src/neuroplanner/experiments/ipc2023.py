@@ -190,7 +190,7 @@ def _loop(
         clopper_pearson_lower,
         wilson,
     )
-    from neuroplanner.online.harness import run_episode
+    from neuroplanner.world.harness import run_episode
     from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv
     from neuroplanner.world.stacking.pddl_io import read_task
 

@@ -36,7 +36,7 @@ MODELS: dict[str, Callable[..., Any]] = {
     "two-arms": load_twoarms_planner,  # weights.safetensors (the option scorer): domain=
 }
 """Model family -> its loader ``(path, **options) -> policy`` (a policy of
-:mod:`neuroplanner.online.policy`)."""
+:mod:`neuroplanner.world.policy`)."""
 
 
 def load_policy(path_or_name: Path | str, **options: Any) -> Any:

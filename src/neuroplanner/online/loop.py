@@ -1,8 +1,8 @@
 """The rearrangement's episode record over the harness's scalar loop.
 
-Any policy of the one contract (:class:`~neuroplanner.online.policy.Policy`: ``reset(task)``,
+Any policy of the one contract (:class:`~neuroplanner.world.policy.Policy`: ``reset(task)``,
 then ``act(state)``) runs through :class:`~neuroplanner.world.rearrange_env.RearrangeEnv` (grid
-or continuous) in :func:`neuroplanner.online.harness.run_episode` until it says ``Done`` or the
+or continuous) in :func:`neuroplanner.world.harness.run_episode` until it says ``Done`` or the
 step budget ends the episode; :func:`run_episode` reads the record as an :class:`Episode`
 (every state, action, failure and disturbance). The batched harness
 (:func:`neuroplanner.evaluation.rearrange.run_tasks`) must reproduce its records exactly; the
@@ -14,9 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from neuroplanner.online import harness
-from neuroplanner.online.policy import Policy
+from neuroplanner.world import harness
 from neuroplanner.world.domain import Action, State, Task
+from neuroplanner.world.policy import Policy
 from neuroplanner.world.rearrange import optimal_cost
 from neuroplanner.world.rearrange_env import RearrangeEnv
 
@@ -51,7 +51,7 @@ def run_episode(
     task: Task | None = None,
 ) -> Episode:
     """Run ``policy`` in ``env`` (seeded ``seed``) until ``Done`` or the step budget: the
-    harness's scalar loop (:func:`neuroplanner.online.harness.run_episode`), the policy shown
+    harness's scalar loop (:func:`neuroplanner.world.harness.run_episode`), the policy shown
     the world's :class:`State`, its record read as an :class:`Episode`."""
     rec = harness.run_episode(env, policy, seed, task=task, view=_state, keep=True)
     moved = [i["disturbed"] for i in rec.infos]  # the moved cube; -1 (Rearrange-v0) or None

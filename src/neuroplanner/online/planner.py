@@ -68,7 +68,7 @@ class Planner:
 
     def reset(self, task: Task | None = None) -> None:
         """Start a new episode (all rows). ``task`` is accepted for the one policy contract
-        (:mod:`neuroplanner.online.policy`) and not needed: a swap episode's first observation
+        (:mod:`neuroplanner.world.policy`) and not needed: a swap episode's first observation
         shows the whole task (both cubes and the temp cell)."""
         self.state = self.net.initial_state(self.batch)
         if self.npi is not None:

@@ -38,7 +38,7 @@ from neuroplanner.world.rearrange import (
 Net = RearrangeNet | FlatNet | ContinuousNet
 Rule = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
 """A batched decision rule of the DAgger recipe: rows of (task, spec, state) -> one action
-each. Not a policy of the one contract (:mod:`neuroplanner.online.policy`): it sees the task
+each. Not a policy of the one contract (:mod:`neuroplanner.world.policy`): it sees the task
 with every row, as a labeller does."""
 CHUNK = 128  # rows per torch call when deciding a continuous batch
 E = TypeVar("E")  # a labelled decision of either domain (Example, CExample)

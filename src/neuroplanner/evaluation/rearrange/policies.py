@@ -1,5 +1,5 @@
 """The rearrangement harness's batched policies (the ``BatchPolicy`` face of
-:mod:`neuroplanner.online.policy`): the vectorised expert, per-episode planners driven row by
+:mod:`neuroplanner.world.policy`): the vectorised expert, per-episode planners driven row by
 row, a yardstick that never parks, and a learned planner."""
 
 from __future__ import annotations
@@ -19,17 +19,17 @@ from neuroplanner.evaluation.rearrange.batch import (
     occupancy,
 )
 from neuroplanner.evaluation.rearrange.expert import batch_structure, expert_batch
-from neuroplanner.online.policy import BatchPolicy, Policy
 from neuroplanner.world.domain import (
     Action,
     Domain,
     State,
     Task,
 )
+from neuroplanner.world.policy import BatchPolicy, Policy
 
 # --- policies --------------------------------------------------------------------------------
 RearrangePolicy = BatchPolicy[TaskBatch, StateBatch, ActionBatch]
-"""What the harness drives (the batched face of :mod:`neuroplanner.online.policy`): the task
+"""What the harness drives (the batched face of :mod:`neuroplanner.world.policy`): the task
 specifications at ``reset_batch`` only, then ``act_batch(states, rows)`` with the current states
 of episodes ``rows`` (indices into the reset batch). Nothing that the world derives from the
 goal is passed after reset."""

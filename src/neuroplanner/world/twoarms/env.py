@@ -288,7 +288,7 @@ def _arm_action(a: Any) -> ArmAction:
     raise NeuroplannerError(f"arm primitive {kind} out of range: 0 Wait, 1 Pick, 2 Place")
 
 
-# --- the expert as a policy (the loop is neuroplanner.online.harness.run_episode) ---------
+# --- the expert as a policy (the loop is neuroplanner.world.harness.run_episode) ---------
 @dataclass
 class TwoArmExpert:
     """The greedy-parallel expert as a policy; ``concurrent`` and ``assign`` give the

@@ -2,11 +2,11 @@
 
 Every closed loop of the project runs through one of two loops here:
 
-* :func:`run_episode` — the scalar loop: one :class:`~neuroplanner.online.policy.Policy` in one
+* :func:`run_episode` — the scalar loop: one :class:`~neuroplanner.world.policy.Policy` in one
   Gymnasium env (any registered id, or an env object): ``reset(seed=, options=)``, the task
   told once (``info["task"]``, else the env's ``task``), then ``act(obs)`` and ``step`` until
   ``terminated`` or ``truncated``.
-* :func:`run_vector` — the vector loop: one :class:`~neuroplanner.online.policy.BatchPolicy`
+* :func:`run_vector` — the vector loop: one :class:`~neuroplanner.world.policy.BatchPolicy`
   over a ``gymnasium.vector.VectorEnv`` (one episode per row): ``reset_batch(tasks)``, then
   ``act_batch(obs[rows], rows)`` for the live rows only; a row whose episode ended is stepped
   with its last action and its autoreset ignored (Gymnasium's ``NEXT_STEP`` mode), so its record
@@ -19,8 +19,9 @@ after every step). A :class:`Condition` names a registered world id, its ``kwarg
 ``q``, cubes, ...), reset options and seeds; :func:`run` drives a policy over one, and
 :func:`markdown` formats rows of :func:`summary` as a table.
 
-The loops sit beside the policy contract they drive, in ``online/``, so that ``baselines/`` and
-``evaluation/`` (which come after it) both use them. The per-world adapters
+The loops sit beside the policy contract they drive, in ``world/``, the first stage, so that
+every stage after it (the data collectors, the trainers' DAgger loops, ``baselines/``,
+``evaluation/``) can run its episodes through them. The per-world adapters
 (``online.loop.run_episode`` for the rearrangement, ``evaluation.rollout.run_episodes`` for the
 swap) only turn a record into the world's richer episode type.
 """
@@ -38,7 +39,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import concatenate
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.online.policy import BatchPolicy, Policy
+from neuroplanner.world.policy import BatchPolicy, Policy
 
 View = Callable[[gym.Env, Any, dict[str, Any]], Any]  # (env, obs, its info) -> the policy's view
 

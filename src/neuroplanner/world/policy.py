@@ -11,7 +11,7 @@ A policy that decides for many episodes at once (a network batching its forward 
 vectorised expert) also has the batched face, the way Gymnasium's ``VectorEnv`` is the batched
 face of ``Env``: ``reset_batch(tasks)`` starts one episode per row of ``tasks`` and
 ``act_batch(obs, rows)`` decides for the live episodes ``rows`` (indices into that batch; the
-vector loop :func:`neuroplanner.online.harness.run_vector` drops an episode's row when it
+vector loop :func:`neuroplanner.world.harness.run_vector` drops an episode's row when it
 ends), ``obs[i]`` being the observation of episode ``rows[i]``. The batch types are the
 world's own: lists of tasks and a stack of observations for the swap,
 :class:`~neuroplanner.evaluation.batch.TaskBatch` /
@@ -22,7 +22,7 @@ Both are structural (``typing.Protocol``): a policy meets the contract by its sh
 no import of this module. What meets it: the trained planners (``online.planner.Planner``,
 ``online.rearrange.RearrangePlanner``), the experts (``world.expert.Expert``,
 ``world.rearrange_env.ExpertPolicy``), the replanners in ``baselines/``, NPI, and the
-yardsticks of the harness. The two loops that drive them are :mod:`neuroplanner.online.harness`.
+yardsticks of the harness. The two loops that drive them are :mod:`neuroplanner.world.harness`.
 """
 
 from __future__ import annotations
