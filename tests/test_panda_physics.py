@@ -215,3 +215,16 @@ def test_retrying_a_pick_that_perturbations_keep_missing_is_no_livelock() -> Non
         *_, term, _, info = env.step(pick(0))
         assert info["perturbation"] == "offset" and info["outcome"] == "missed"
         assert info["livelock"] is None and not term
+
+
+def test_the_contact_table_names_its_deepest_contact() -> None:
+    from neuroplanner.evaluation.panda_contact import ContactConfig, contact_table
+    from neuroplanner.experiments.registry import NAMED
+
+    e = NAMED["panda-contact"]  # the README's row: N 4, p 0.45, 10 episodes from 30,000
+    assert (e.cubes, e.p, e.episodes, e.seed, e.legacy) == (4, 0.45, 10, 30_000, True)  # type: ignore[attr-defined]
+    res = contact_table(ContactConfig(cubes=2, p=0.0, episodes=1, seed=30_000))
+    (row,) = res["rows"]
+    assert row["seeds"] == "30000-30000" and row["solved"] == 1
+    assert 0.0 < row["deepest_mm"] <= 3.0 and row["deepest_where"].startswith("seed 30000: ")
+    assert res["markdown"].splitlines()[2].startswith("| default | 2 | 0.0 | 1 (30000-30000) | 1 |")

@@ -39,15 +39,25 @@ from neuroplanner.experiments.catalogue import (  # noqa: F401 - the catalogue's
     _swap,
 )
 from neuroplanner.experiments.ipc2023 import IPC2023
+from neuroplanner.experiments.ipc2023_loop import IPC2023_LOOP
+from neuroplanner.experiments.panda_contact import PANDA_CONTACT
 from neuroplanner.experiments.panda_towers import PANDA_TOWERS
 from neuroplanner.experiments.published import PUBLISHED, NamedExperiment
+from neuroplanner.experiments.twoarms import TWO_ARMS
 from neuroplanner.io import check_out_dir, write_json, write_text
 from neuroplanner.limits import check_seeds
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in THESIS + BEYOND + FOLLOW_UPS}
 # The tables of the other worlds: each an experiment of its own with ``run(out, workers, log)``
 # (experiments/published.py, experiments/ipc2023.py); a new world's module adds its own dict here.
-NAMED: dict[str, NamedExperiment] = {**PUBLISHED, **IPC2023, **PANDA_TOWERS}
+NAMED: dict[str, NamedExperiment] = {
+    **PUBLISHED,
+    **IPC2023,
+    **IPC2023_LOOP,
+    **PANDA_TOWERS,
+    **PANDA_CONTACT,
+    **TWO_ARMS,
+}
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
 SECTION_425 = _swap(0.2)  # the dataset whose test split every design is scored on

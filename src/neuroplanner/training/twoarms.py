@@ -24,7 +24,7 @@ from safetensors.torch import save_file
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, check_out_dir, write_json
 from neuroplanner.networks.twoarms import TwoArmNet, TwoArmNetConfig, decide_joint
-from neuroplanner.training.checkpoint import HEADER, checked_weights, read_header
+from neuroplanner.training.checkpoint import HEADER, checked_weights, locate, read_header
 from neuroplanner.world.twoarms.env import TwoArmsEnv
 from neuroplanner.world.twoarms.expert import expert_joint
 from neuroplanner.world.twoarms.features import N_FEATURES, decision_order, equivalent, options
@@ -201,8 +201,8 @@ def load(path: Path | str) -> tuple[TwoArmNet, dict]:
     """A saved two-arm policy network and its header, each tensor read through
     :func:`~neuroplanner.training.checkpoint.checked_weights` (names and shapes against the
     header's config, finite in float32). A model of format 1 (weights without a header, its
-    ``config.json`` beside) still loads."""
-    path = Path(path)
+    ``config.json`` beside) still loads. A bare name (``two-arms``) is the shipped model."""
+    path = locate(path)
     file = path / WEIGHTS if path.is_dir() else path
     if not file.is_file():
         raise NeuroplannerError(
