@@ -8,7 +8,7 @@ Parts (each can be skipped; every number goes to stdout and to ``--out``/bench.j
 splits), ``replan`` (the CP-SAT replanner beside the expert). ``--model`` (a folder or a
 shipped name, e.g. ``two-arms``) runs the learned policy in every part beside the others.
 
-Run: python bench/bench_twoarms.py --out out/twoarms [--tasks 10] [--episodes 100] [--model two-arms]
+Run: python bench/bench_twoarms.py --out out/twoarms [--tasks 10] [--model two-arms]
 """
 
 from __future__ import annotations
