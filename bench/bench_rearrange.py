@@ -38,6 +38,7 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation import rearrange as R
 from neuroplanner.experiments.published import CROWDED  # the crowded tables' N/G
 from neuroplanner.io import write_json, write_text
+from neuroplanner.world.harness import Condition as HarnessCondition
 
 REPLAN_PQ = ((0.2, 0.05), (0.45, 0.05))  # the replanners' conditions (they are slow)
 
@@ -122,7 +123,7 @@ def _replanner(name: str) -> R.RowPolicy:
     return R.RowPolicy(f"{name}-replan", make)
 
 
-def _condition_rows(plan: Plan, cond: R.Condition, only: str | None = None) -> list[dict]:
+def _condition_rows(plan: Plan, cond: HarnessCondition, only: str | None = None) -> list[dict]:
     """The rows of ``cond`` for every planner but the replanners, or (``only``) for one of
     them: the replanners are slow, so they run as jobs of their own beside the rest."""
     replan = {f"{nm}-replan" for nm in plan.replanners}
@@ -136,9 +137,15 @@ def _condition_rows(plan: Plan, cond: R.Condition, only: str | None = None) -> l
                 rows += R.build_table([ent], [cond])
             except Exception as e:
                 rows.append(
-                    {**cond.row(ent.name), "skipped": True, "error": f"{type(e).__name__}: {e}"}
+                    {
+                        **R.condition_row(cond, ent.name),
+                        "skipped": True,
+                        "error": f"{type(e).__name__}: {e}",
+                    }
                 )
-    print(f"[{os.getpid()}] {cond.name} {only or ''}: done", file=sys.stderr, flush=True)
+    print(
+        f"[{os.getpid()}] {R.condition_name(cond)} {only or ''}: done", file=sys.stderr, flush=True
+    )
     return rows
 
 
@@ -150,7 +157,7 @@ def _scan(plan: Plan, who: str, n: int, g: int, states: int) -> dict:
     return rec
 
 
-def _cost(c: R.Condition, only: str | None = None) -> float:
+def _cost(c: HarnessCondition, only: str | None = None) -> float:
     """Rough work of a job, to start the longest first (a replanner decision costs about
     10^4 times a learned one)."""
     if only:
@@ -158,7 +165,7 @@ def _cost(c: R.Condition, only: str | None = None) -> float:
     return c.episodes * c.n_cubes * (1.0 / (1.0 - c.p))
 
 
-def _replan_jobs(plan: Plan, conds: list[R.Condition]) -> list[tuple[int, str]]:
+def _replan_jobs(plan: Plan, conds: list[HarnessCondition]) -> list[tuple[int, str]]:
     """(condition index, replanner name) for every condition a replanner runs on."""
     out = []
     for name in plan.replanners:
@@ -305,7 +312,12 @@ def main() -> None:
             R.Condition(n, g, p, q, a.episodes) for n, g in CROWDED for p in (0.2, 0.45) for q in qs
         ]
     if a.big_episodes:  # the machine is shared: fewer episodes where N is large, as stated
-        conds = [replace(c, episodes=a.big_episodes) if c.n_cubes >= 64 else c for c in conds]
+        conds = [
+            replace(c, seeds=tuple(range(c.seed, c.seed + a.big_episodes)))
+            if c.n_cubes >= 64
+            else c
+            for c in conds
+        ]
     t0, load0, cpu0 = time.time(), os.getloadavg(), _cpu_seconds()
     names = [e.name for e in entries(plan)]
     who = ([model] if model else []) + ["expert"]

@@ -42,7 +42,7 @@ def main() -> None:
                 rec = R.summarize(ep)
                 recs[name] = {k: v for k, v in rec.items() if "seconds" not in k}
         row = {
-            "condition": cond.name,
+            "condition": R.condition_name(cond),
             "episodes": e,
             "runs": a.runs,
             "load": [load0, os.getloadavg()[0]],

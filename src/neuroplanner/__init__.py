@@ -25,6 +25,11 @@ if "neuroplanner/Rearrange-v0" not in registry:
     register(
         id="neuroplanner/Rearrange-v0", entry_point="neuroplanner.world.rearrange_env:RearrangeEnv"
     )
+if "neuroplanner/RearrangeVector-v0" not in registry:  # the grid, as arrays over episodes
+    register(
+        id="neuroplanner/RearrangeVector-v0",
+        vector_entry_point="neuroplanner.world.rearrange_vector:RearrangeVectorEnv",
+    )
 if "neuroplanner/Stack-v0" not in registry:
     register(id="neuroplanner/Stack-v0", entry_point="neuroplanner.world.stacking.env:StackEnv")
 if "neuroplanner/PandaSwap-v0" not in registry:  # needs pybullet (neuroplanner[sim])

@@ -10,7 +10,9 @@ Every closed loop of the project runs through one of two loops here:
   over a ``gymnasium.vector.VectorEnv`` (one episode per row): ``reset_batch(tasks)``, then
   ``act_batch(obs[rows], rows)`` for the live rows only; a row whose episode ended is stepped
   with its last action and its autoreset ignored (Gymnasium's ``NEXT_STEP`` mode), so its record
-  is that of its first episode.
+  is that of its first episode. A world of arrays
+  (:class:`~neuroplanner.world.rearrange_vector.RearrangeVectorEnv`) takes one batch action
+  whose ended rows take no step, and counts its rows itself (``row_actions``, ``tally_rows``).
 
 Both return :class:`Record`: seed, success (``info["is_success"]`` of the last step, the
 Gymnasium convention every world of the project follows), steps, return, and the world's own
@@ -56,6 +58,23 @@ class Condition:
     """One episode per seed, in order."""
     options: Mapping[str, Any] = field(default_factory=dict)
     """Options passed to every ``reset`` (a task, a failure model, ...)."""
+
+    @property
+    def episodes(self) -> int:
+        """One episode per seed."""
+        return len(self.seeds)
+
+    @property
+    def seed(self) -> int:
+        """The first episode's seed."""
+        return self.seeds[0]
+
+    def __getattr__(self, key: str) -> Any:
+        """A setting read as an attribute: ``cond.p`` is ``cond.kwargs["p"]``."""
+        kwargs = self.__dict__.get("kwargs")
+        if key.startswith("_") or kwargs is None or key not in kwargs:
+            raise AttributeError(f"{type(self).__name__} has no setting {key!r}")
+        return kwargs[key]
 
     @property
     def label(self) -> str:
@@ -183,11 +202,14 @@ class EnvRows(SyncVectorEnv):
 
 
 def _take(obs: Any, rows: np.ndarray) -> Any:
-    """The live rows of a batched observation (an array, or a dict of arrays)."""
+    """The live rows of a batched observation (an array, a dict of arrays, or a batch type
+    with its own ``take(rows)``)."""
     if isinstance(obs, Mapping):
         return {k: _take(v, rows) for k, v in obs.items()}
     if isinstance(obs, tuple):
         return tuple(_take(v, rows) for v in obs)
+    if not isinstance(obs, np.ndarray) and hasattr(obs, "take"):
+        return obs.take(rows)
     return obs[rows]
 
 
@@ -208,7 +230,13 @@ def run_vector(
     """The vector loop: one episode per row of ``venv``, row ``i`` seeded ``seeds[i]``;
     ``policy.act_batch(_take(obs, rows), rows)`` decides for the live rows until each has ended
     (``on_done(row)`` is told when one does). The rows' tasks are read from their envs
-    (``get_attr("task")``) and given once to ``reset_batch``."""
+    (``get_attr("task")``) and given once to ``reset_batch``.
+
+    A world of arrays (a ``VectorEnv`` that is not a row of env objects) takes its actions as
+    one batch and counts its own rows: it has ``row_actions(rows, actions)`` (the batch action
+    over every row, no step for the others), ``task`` (every row's task as one batch, what
+    ``reset_batch`` is told; its records' ``task`` is None) and ``tally_rows(extras, infos,
+    rows)`` (adds one step's counts to per-row arrays, the records' ``extras``)."""
     n = venv.num_envs
     if len(seeds) != n:
         raise NeuroplannerError(
@@ -217,43 +245,66 @@ def run_vector(
     opts = dict(options) if options else None
     obs, _ = venv.reset(seed=list(seeds), options=opts)  # type: ignore[arg-type]  # one per row
     envs: list[gym.Env] = list(getattr(venv, "envs", ()))
-    if envs:
-        tasks = [getattr(e.unwrapped, "task", None) for e in envs]
+    batch = getattr(venv, "row_actions", None)  # a world of arrays: one batch action per step
+    tally_rows = getattr(venv, "tally_rows", None)
+    if batch is not None:
+        tasks: Any = venv.unwrapped.task  # type: ignore[attr-defined]
+        recs = [Record(int(s)) for s in seeds]
     else:
-        tasks = list(venv.get_attr("task"))  # type: ignore[attr-defined]  # Sync and Async
+        if envs:
+            tasks = [getattr(e.unwrapped, "task", None) for e in envs]
+        else:
+            tasks = list(venv.get_attr("task"))  # type: ignore[attr-defined]  # Sync and Async
+        recs = [Record(int(s), t) for s, t in zip(seeds, tasks, strict=True)]
     idle = isinstance(venv, EnvRows)
-    recs = [Record(int(s), t) for s, t in zip(seeds, tasks, strict=True)]
     policy.reset_batch(tasks)
     live = np.ones(n, dtype=bool)
+    steps = np.zeros(n, np.int64)
+    ret = np.zeros(n, np.float64)
+    extras: dict[str, np.ndarray] = {}
     last: list[Any] = [None] * n
     while live.any():
         rows = np.flatnonzero(live)
         if keep and envs:
             for r in rows:
                 recs[r].states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
-        acts: list[Any] = [None] * n if idle else list(last)
-        for r, act in zip(rows, policy.act_batch(_take(obs, rows), rows), strict=True):
-            last[r] = acts[r] = act
+        chosen = policy.act_batch(_take(obs, rows), rows)
+        if batch is not None:
+            acts: Any = batch(rows, chosen)
+        else:
+            acts = [None] * n if idle else list(last)
+            for r, act in zip(rows, chosen, strict=True):
+                last[r] = acts[r] = act
         obs, rewards, terms, truncs, infos = venv.step(acts)
-        for r in rows:
-            info = venv.row_infos[r] if isinstance(venv, EnvRows) else _row(infos, int(r))
+        steps[rows] += 1
+        ret[rows] += rewards[rows]
+        if tally_rows is not None:
+            tally_rows(extras, infos, rows)
+        if envs or keep:  # row by row: the envs' own tallies, the kept actions and infos
+            for j, r in enumerate(rows):
+                info = venv.row_infos[r] if isinstance(venv, EnvRows) else _row(infos, int(r))
+                if envs:
+                    tally = getattr(envs[r].unwrapped, "tally", None)
+                    if tally is not None:
+                        tally(recs[r].extras, info)
+                if keep:
+                    recs[r].actions.append(
+                        last[r] if batch is None else _take(chosen, np.array([j]))
+                    )
+                    recs[r].infos.append(info)
+        for r in rows[terms[rows] | truncs[rows]]:
+            live[r] = False
             rec = recs[r]
-            rec.steps += 1
-            rec.ret += float(rewards[r])
-            if envs:
-                tally = getattr(envs[r].unwrapped, "tally", None)
-                if tally is not None:
-                    tally(rec.extras, info)
-            if keep:
-                rec.actions.append(last[r])
-                rec.infos.append(info)
-            if terms[r] or truncs[r]:
-                live[r] = False
-                rec.success = bool(info.get("is_success", False))
-                if keep and envs:
-                    rec.states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
-                if on_done is not None:
-                    on_done(int(r))
+            info = venv.row_infos[r] if isinstance(venv, EnvRows) else _row(infos, int(r))
+            rec.success = bool(info.get("is_success", False))
+            if keep and envs:
+                rec.states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
+            if on_done is not None:
+                on_done(int(r))
+    for i, rec in enumerate(recs):
+        rec.steps, rec.ret = int(steps[i]), float(ret[i])
+        for k, v in extras.items():
+            rec.extras[k] = float(v[i])
     return recs
 
 

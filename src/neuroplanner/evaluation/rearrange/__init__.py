@@ -1,54 +1,32 @@
 """Closed-loop evaluation of rearrangement planners, in one folder of one purpose a module:
 
-- ``batch``: batched tasks, states and actions (arrays over episodes) and the condition's tasks;
-- ``expert``: the optimal expert's reasoning batched, and the one batched applicability;
 - ``policies``: the harness's batched policies (expert, per-row planners, learned planners);
-- ``loop``: the seeded draws, the batched closed loop and its record;
+- ``loop``: the condition (the harness's, checked), the harness's vector loop over
+  :class:`~neuroplanner.world.rearrange_vector.RearrangeVectorEnv` and its record;
 - ``table``: conditions x planners and their markdown;
 - ``scan``: the Done scan, batch-1 latency and the sweep plot;
 - ``entry``: what ``neuroplanner rollout`` calls.
 
-Every name is importable from here (``from neuroplanner.evaluation import rearrange as R``).
+The batch types (``world/rearrange_batch.py``), the batched expert and applicability
+(``world/rearrange_batch_expert.py``) and the vector world with its draws
+(``world/rearrange_vector.py``) live in ``world/``, the first stage. Every name is importable
+from here (``from neuroplanner.evaluation import rearrange as R``).
 """
 
-from neuroplanner.evaluation.rearrange.batch import (
-    EVAL_SEED,
-    PICK,
-    PLACE,
-    STOP,
-    ActionBatch,
-    StateBatch,
-    TaskBatch,
-    cell_pos,
-    make_tasks,
-    occupancy,
-    pos_cell,
-    tasks_from,
-)
 from neuroplanner.evaluation.rearrange.entry import (
     harness_policy,
     rollout,
     sweep_cubes,
 )
-from neuroplanner.evaluation.rearrange.expert import (
-    BatchStructure,
-    applicable,
-    batch_optimal_cost,
-    batch_structure,
-    chain_heads,
-    expert_batch,
-    optimal_mask,
-    structure_cost,
-)
 from neuroplanner.evaluation.rearrange.loop import (
     Condition,
     Episodes,
-    _World,
     check_condition,
+    condition_name,
+    condition_row,
     run_condition,
     run_tasks,
     summarize,
-    uniform,
 )
 from neuroplanner.evaluation.rearrange.policies import (
     ExpertPolicy,
@@ -82,6 +60,32 @@ from neuroplanner.evaluation.rearrange.table import (
     table_markdown,
 )
 from neuroplanner.world.rearrange import random_task, step_budget
+from neuroplanner.world.rearrange_batch import (
+    EVAL_SEED,
+    PICK,
+    PLACE,
+    STOP,
+    ActionBatch,
+    StateBatch,
+    TaskBatch,
+    cell_pos,
+    make_tasks,
+    occupancy,
+    pos_cell,
+    tasks_from,
+)
+from neuroplanner.world.rearrange_batch_expert import (
+    BatchStructure,
+    applicable,
+    batch_optimal_cost,
+    batch_structure,
+    chain_heads,
+    expert_batch,
+    optimal_mask,
+    structure_cost,
+)
+from neuroplanner.world.rearrange_vector import BatchWorld as _World
+from neuroplanner.world.rearrange_vector import RearrangeVectorEnv, uniform
 
 __all__ = [
     "applicable",
@@ -97,6 +101,7 @@ __all__ = [
     "PLACE",
     "PlannerPolicy",
     "RearrangePolicy",
+    "RearrangeVectorEnv",
     "RowPolicy",
     "SCAN_SIZES",
     "SEEN",
@@ -121,6 +126,7 @@ __all__ = [
     "harness_policy",
     "latency_sweep",
     "make_tasks",
+    "condition_name",
     "occupancy",
     "optimal_mask",
     "pos_cell",
@@ -128,6 +134,7 @@ __all__ = [
     "random_task",
     "random_tasks",
     "rollout",
+    "condition_row",
     "run_condition",
     "run_tasks",
     "scan_markdown",

@@ -7,10 +7,16 @@ from collections.abc import Sequence
 from typing import Any
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.evaluation.rearrange.loop import Condition, run_condition, summarize
+from neuroplanner.evaluation.rearrange.loop import (
+    Condition,
+    condition_name,
+    run_condition,
+    summarize,
+)
 from neuroplanner.evaluation.rearrange.policies import ExpertPolicy, PlannerPolicy, RearrangePolicy
 from neuroplanner.evaluation.rearrange.scan import latency_sweep, sweep_plot
 from neuroplanner.evaluation.rearrange.table import SEEN, UNSEEN
+from neuroplanner.world.harness import Condition as HarnessCondition
 from neuroplanner.world.rearrange_env import ExpertPolicy as ExpertStep
 
 
@@ -30,7 +36,7 @@ def harness_policy(run: str) -> tuple[RearrangePolicy, Any]:
     return PlannerPolicy(planner, str(run)), planner
 
 
-def rollout(run: str, cond: Condition, traces: int = 3) -> dict:
+def rollout(run: str, cond: HarnessCondition, traces: int = 3) -> dict:
     """``neuroplanner rollout RUN --cubes N --grid G --p P --disturb Q``: the record of one
     condition, with the expert on the same episodes for ``steps_over_expert``."""
     pol, _ = harness_policy(run)
@@ -38,7 +44,7 @@ def rollout(run: str, cond: Condition, traces: int = 3) -> dict:
     ep = ex if run == "expert" else run_condition(pol, cond, traces)
     return {
         "planner": run,
-        "condition": cond.name,
+        "condition": condition_name(cond),
         "n_cubes": cond.n_cubes,
         "grid": cond.grid,
         "p": cond.p,

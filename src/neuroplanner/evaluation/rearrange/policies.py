@@ -9,7 +9,14 @@ from typing import Any
 
 import numpy as np
 
-from neuroplanner.evaluation.rearrange.batch import (
+from neuroplanner.world.domain import (
+    Action,
+    Domain,
+    State,
+    Task,
+)
+from neuroplanner.world.policy import BatchPolicy, Policy
+from neuroplanner.world.rearrange_batch import (
     PICK,
     PLACE,
     STOP,
@@ -18,14 +25,7 @@ from neuroplanner.evaluation.rearrange.batch import (
     TaskBatch,
     occupancy,
 )
-from neuroplanner.evaluation.rearrange.expert import batch_structure, expert_batch
-from neuroplanner.world.domain import (
-    Action,
-    Domain,
-    State,
-    Task,
-)
-from neuroplanner.world.policy import BatchPolicy, Policy
+from neuroplanner.world.rearrange_batch_expert import batch_structure, expert_batch
 
 # --- policies --------------------------------------------------------------------------------
 RearrangePolicy = BatchPolicy[TaskBatch, StateBatch, ActionBatch]

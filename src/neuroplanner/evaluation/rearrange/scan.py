@@ -9,14 +9,6 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.evaluation.rearrange.batch import (
-    EVAL_SEED,
-    STOP,
-    StateBatch,
-    TaskBatch,
-    occupancy,
-)
-from neuroplanner.evaluation.rearrange.expert import applicable, optimal_mask
 from neuroplanner.evaluation.rearrange.policies import RearrangePolicy, StepPolicy
 from neuroplanner.evaluation.rearrange.table import SEEN, UNSEEN
 from neuroplanner.world.domain import (
@@ -26,6 +18,14 @@ from neuroplanner.world.domain import (
     Task,
 )
 from neuroplanner.world.rearrange import random_task
+from neuroplanner.world.rearrange_batch import (
+    EVAL_SEED,
+    STOP,
+    StateBatch,
+    TaskBatch,
+    occupancy,
+)
+from neuroplanner.world.rearrange_batch_expert import applicable, optimal_mask
 
 
 # --- the Done scan: any legal state, not only the ones an expert visits ----------------------

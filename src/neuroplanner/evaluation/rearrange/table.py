@@ -5,8 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
-from neuroplanner.evaluation.rearrange.loop import Condition, Episodes, run_condition, summarize
+from neuroplanner.evaluation.rearrange.loop import (
+    Condition,
+    Episodes,
+    condition_name,
+    condition_row,
+    run_condition,
+    summarize,
+)
 from neuroplanner.evaluation.rearrange.policies import ExpertPolicy, RearrangePolicy
+from neuroplanner.world.harness import Condition as HarnessCondition
 
 # --- the table ---------------------------------------------------------------------------------
 SEEN = ((2, 10), (4, 10))
@@ -21,7 +29,7 @@ def table_conditions(
     qs: Sequence[float] = TABLE_Q,
     episodes: int = 1000,
     swap_episodes: int = 10_000,
-) -> list[Condition]:
+) -> list[HarnessCondition]:
     """The issue's table: every size at every p and q, then the thesis's swap at p 0.6."""
     out = [Condition(n, g, p, q, episodes) for n, g in sizes for p in ps for q in qs]
     if swap_episodes:
@@ -36,7 +44,7 @@ class Entry:
     ``max_cubes`` skips sizes they cannot finish."""
 
     name: str
-    make: Callable[[Condition], RearrangePolicy | None]
+    make: Callable[[HarnessCondition], RearrangePolicy | None]
     max_episodes: int | None = None
     max_cubes: int | None = None
     interventions: Callable[[RearrangePolicy], int] = lambda _pol: 0
@@ -45,7 +53,7 @@ class Entry:
 
 def build_table(
     entries: Sequence[Entry],
-    conditions: Sequence[Condition],
+    conditions: Sequence[HarnessCondition],
     progress: Callable[[str], None] | None = None,
 ) -> list[dict]:
     """One row per (condition, planner), all on the same seeds; the expert runs on each
@@ -54,25 +62,26 @@ def build_table(
     for cond in conditions:
         experts: dict[int, Episodes] = {}
         for ent in entries:
-            row = cond.row(ent.name)
+            head = condition_row(cond, ent.name)
             pol = None if ent.max_cubes and cond.n_cubes > ent.max_cubes else ent.make(cond)
             if pol is None:
                 if not ent.hide_skipped:
-                    rows.append({**row, "episodes": 0, "skipped": True})
+                    rows.append({**head, "episodes": 0, "skipped": True})
                 continue
             c = (
                 cond
                 if not ent.max_episodes
-                else replace(cond, episodes=min(cond.episodes, ent.max_episodes))
+                else replace(cond, seeds=cond.seeds[: ent.max_episodes])
             )
             if c.episodes not in experts:
                 experts[c.episodes] = run_condition(ExpertPolicy(), c, traces=0)
             ep = run_condition(pol, c)
-            rows.append({**row, **summarize(ep, experts[c.episodes], ent.interventions(pol))})
+            rows.append({**head, **summarize(ep, experts[c.episodes], ent.interventions(pol))})
             if progress:
                 r = rows[-1]
                 progress(
-                    f"{cond.name} {ent.name}: {r['success']} % ({r['ci_low']}) in {r['seconds']} s"
+                    f"{condition_name(cond)} {ent.name}: {r['success']} % ({r['ci_low']}) "
+                    f"in {r['seconds']} s"
                 )
     return rows
 

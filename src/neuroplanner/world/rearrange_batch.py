@@ -100,6 +100,9 @@ class ActionBatch:
         cell = np.array([pos_cell(a.target, grid) for a in actions], dtype=np.int64)
         return ActionBatch(kind, cube, cell)
 
+    def take(self, rows: np.ndarray) -> ActionBatch:
+        return ActionBatch(self.kind[rows], self.cube[rows], self.cell[rows])
+
     def action(self, b: int, grid: int) -> Action:
         k = int(self.kind[b])
         if k == PICK:
@@ -138,12 +141,17 @@ def make_tasks(
 ) -> TaskBatch:
     """Episode ``e`` is :func:`random_task` (or the thesis's swap) drawn with seed ``seed + e``,
     so any other harness that seeds the same way meets the same tasks."""
+    return tasks_for(n_cubes, grid, seed + np.arange(episodes, dtype=np.int64), kind)
+
+
+def tasks_for(n_cubes: int, grid: int, seeds: np.ndarray, kind: str = "rearrange") -> TaskBatch:
+    """Row ``e`` is :func:`random_task` (or the thesis's swap) drawn with seed ``seeds[e]``."""
     dom = Domain(grid)
     if kind not in ("rearrange", "swap"):
         raise NeuroplannerError(f"unknown task kind {kind!r}: use rearrange or swap")
     if kind == "swap" and n_cubes != 2:
         raise NeuroplannerError("the swap task has exactly 2 cubes")
-    seeds = seed + np.arange(episodes, dtype=np.int64)
+    episodes = len(seeds)
     start = np.empty((episodes, n_cubes), np.int64)
     goal = np.empty((episodes, n_cubes), np.int64)
     buffer = np.empty(episodes, np.int64)
@@ -153,7 +161,7 @@ def make_tasks(
         start[e] = [pos_cell(p, grid) for p in t.start]
         goal[e] = [pos_cell(p, grid) for p in t.goal]
         buffer[e] = pos_cell(t.temp, grid)
-    return TaskBatch(grid, start, goal, buffer, seeds)
+    return TaskBatch(grid, start, goal, buffer, np.asarray(seeds, np.int64))
 
 
 def tasks_from(tasks: Sequence[Task], grid: int, seeds: np.ndarray | None = None) -> TaskBatch:

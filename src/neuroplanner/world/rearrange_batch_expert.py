@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplanner.evaluation.rearrange.batch import (
+from neuroplanner.world.rearrange_batch import (
     PICK,
     PLACE,
     STOP,
