@@ -127,7 +127,7 @@ def panda_rearrange_rollout(run: str, cfg: PandaRearrangeRollout) -> dict:
     Panda with the motion planner's feedback as its input (``model+feedback``; ``expert``
     alone for ``run == "expert"``), and the baselines on the same seeds. Returns the record
     (``rows`` as :func:`rearrange_table`'s, with the rollout report's keys)."""
-    from neuroplanner.evaluation.rearrange_run import model_dir
+    from neuroplanner.evaluation.rearrange.entry import model_dir
 
     if cfg.world not in REARRANGE_WORLDS:
         raise NeuroplannerError(

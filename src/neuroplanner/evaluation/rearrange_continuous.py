@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,12 +29,13 @@ from neuroplanner.evaluation.rearrange import check_condition
 from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.online.loop import Episode, run_episode
 from neuroplanner.world.domain import Action, Primitive, State, Task
+from neuroplanner.world.harness import Condition
 from neuroplanner.world.policy import Policy
 from neuroplanner.world.rearrange import is_optimal, step_budget
-from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
+from neuroplanner.world.rearrange_env import ENV_ID, ExpertPolicy, RearrangeEnv
 
 if TYPE_CHECKING:
-    from neuroplanner.evaluation.rearrange_run import RearrangeReport
+    from neuroplanner.evaluation.rearrange.entry import RearrangeReport
     from neuroplanner.evaluation.rollout_configs import ContinuousRollout
 
 EVAL_SEED = 8_000_000  # episode e of a condition is seeded EVAL_SEED + e (training seeds < 2**63
@@ -44,37 +45,36 @@ TABLE_P = (0.2, 0.45)
 TABLE_Q = (0.0, 0.05)
 
 
-@dataclass(frozen=True)
-class CCondition:
-    """One continuous condition: N cubes, cell width 1/G, failure p, disturbance q."""
+def CCondition(  # a builder of the one Condition type, the harness's
+    n_cubes: int,
+    grid: int = 10,
+    p: float = 0.0,
+    q: float = 0.0,
+    episodes: int = 1000,
+    seed: int = EVAL_SEED,
+) -> Condition:
+    """One continuous condition as the harness's: ``RearrangeEnv(continuous=True)`` of N
+    cubes, cell width 1/G, failure p, disturbance q, the step budget 20 N + 100, ``episodes``
+    seeded ``seed + i``; the user errors first."""
+    check_condition(n_cubes, p, q, episodes)
+    kwargs = {
+        "cubes": n_cubes,
+        "grid": grid,
+        "p": p,
+        "q": q,
+        "continuous": True,
+        "max_steps": step_budget(n_cubes),
+    }
+    return Condition(ENV_ID, kwargs, tuple(range(seed, seed + episodes)))
 
-    n_cubes: int
-    grid: int = 10
-    p: float = 0.0
-    q: float = 0.0
-    episodes: int = 1000
-    seed: int = EVAL_SEED
 
-    def __post_init__(self) -> None:
-        check_condition(self.n_cubes, self.p, self.q, self.episodes)
+def condition_name(cond: Condition) -> str:
+    """The condition in a table: ``continuous N=4 G=10 p=0.2 q=0.0``."""
+    return f"continuous N={cond.cubes} G={cond.grid} p={cond.p} q={cond.q}"
 
-    @property
-    def budget(self) -> int:
-        return step_budget(self.n_cubes)
 
-    @property
-    def name(self) -> str:
-        return f"continuous N={self.n_cubes} G={self.grid} p={self.p} q={self.q}"
-
-    def env(self) -> RearrangeEnv:
-        return RearrangeEnv(
-            cubes=self.n_cubes,
-            grid=self.grid,
-            p=self.p,
-            q=self.q,
-            continuous=True,
-            max_steps=self.budget,
-        )
+def _env(cond: Condition) -> RearrangeEnv:
+    return RearrangeEnv(**cond.kwargs)
 
 
 @dataclass
@@ -135,11 +135,11 @@ class _BlockOnly:
 
 
 def run_condition(
-    policy: Policy[Task, State, Action], cond: CCondition, check: bool = True, traces: int = 3
+    policy: Policy[Task, State, Action], cond: Condition, check: bool = True, traces: int = 3
 ) -> CEpisodes:
     """Every episode of ``cond`` through the environment (episode e seeded ``cond.seed + e``);
     ``check`` counts the decisions the expert's rule does not accept."""
-    env = cond.env()
+    env = _env(cond)
     e = cond.episodes
     z = lambda: np.zeros(e, np.int64)  # noqa: E731
     out = CEpisodes(np.zeros(e, bool), z(), z(), z(), z(), z(), z(), np.zeros(e, bool), 0.0, {})
@@ -213,7 +213,7 @@ def summarize(ep: CEpisodes, expert: CEpisodes | None = None) -> dict[str, Any]:
 
 
 def rollout(
-    run: str, cond: CCondition, traces: int = 3, check: bool = True, any_design: bool = False
+    run: str, cond: Condition, traces: int = 3, check: bool = True, any_design: bool = False
 ) -> dict[str, Any]:
     """One condition's record for ``run`` with the expert on the same episodes and draws
     (``any_design``: see :func:`make_policy`)."""
@@ -225,17 +225,22 @@ def rollout(
     )
     return {
         "planner": run,
-        "condition": cond.name,
+        "condition": condition_name(cond),
         "domain": "continuous",
-        **{k: v for k, v in asdict(cond).items()},
-        "budget": cond.budget,
+        "n_cubes": cond.cubes,
+        "grid": cond.grid,
+        "p": cond.p,
+        "q": cond.q,
+        "episodes": cond.episodes,
+        "seed": cond.seed,
+        "budget": cond.max_steps,
         "expert_success": round(100 * float(ex.success.mean()), 3),
         "expert_mean_steps": round(float(ex.steps.mean()), 3),
         **summarize(ep, ex),
     }
 
 
-def _rollout_job(args: tuple[str, CCondition, bool, bool]) -> dict[str, Any]:
+def _rollout_job(args: tuple[str, Condition, bool, bool]) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
@@ -287,7 +292,7 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
 # --- the rollout verb ------------------------------------------------------------------------
 def is_continuous_model(run: str) -> bool:
     """Whether ``run`` names a continuous-design rearrangement model directory."""
-    from neuroplanner.evaluation.rearrange_run import model_dir
+    from neuroplanner.evaluation.rearrange.entry import model_dir
     from neuroplanner.training.checkpoint import read_header
 
     path = model_dir(run)
@@ -307,7 +312,7 @@ def closed_loop(
     """``neuroplanner rollout RUN --continuous``: one continuous condition from the verb's
     flags (``--cubes``, ``--grid`` for the cell width, ``--p``, ``--disturb``, ``--episodes``,
     ``--seed``), with the expert on the same episodes; ``--gif`` writes episode 0."""
-    from neuroplanner.evaluation.rearrange_run import RearrangeReport
+    from neuroplanner.evaluation.rearrange.entry import RearrangeReport
     from neuroplanner.io import check_out_file
 
     if plot is not None:
@@ -329,7 +334,7 @@ def closed_loop(
     if gif is not None:
         from neuroplanner.world.render import episode_gif
 
-        env = cond.env()
+        env = _env(cond)
         ep = run_episode(make_policy(run, cond.grid), env, seed=cond.seed)
         episode_gif(gif, env.domain, ep.task, ep.states, ep.actions, ep.failed, ep.disturbed)
         report.written.append(f"wrote {gif} ({len(ep.states)} frames)")
@@ -346,7 +351,7 @@ def latency(
 
     rows = []
     for n in sizes:
-        env = CCondition(n, grid, 0.2).env()
+        env = _env(CCondition(n, grid, 0.2))
         rows_st: list[tuple[Task, State]] = []
         seed = 0
         while len(rows_st) < decisions:

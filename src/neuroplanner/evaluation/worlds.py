@@ -6,7 +6,7 @@ its own defaults (the rearrangement harness seeds episode 0 at its ``EVAL_SEED``
 
 - ``swap`` (``--world grid``, or a Panda swap world):
   :class:`~neuroplanner.evaluation.closed_loop.RolloutConfig`, run by ``closed_loop``;
-- ``rearrange``: :class:`RearrangeRollout`, run by ``rearrange_run.rearrange_closed_loop``;
+- ``rearrange``: :class:`RearrangeRollout`, run by ``rearrange.entry.rearrange_closed_loop``;
 - ``rearrange-continuous``: :class:`ContinuousRollout`, run by
   ``rearrange_continuous.closed_loop``;
 - ``panda-rearrange`` (a Panda world with a rearrangement model):
@@ -67,7 +67,7 @@ def _swap(run: str, cfg: Any, gif: Path | None, plot: Path | None, progress: boo
 
 
 def _rearrange(run: str, cfg: Any, gif: Path | None, plot: Path | None, progress: bool) -> Any:
-    from neuroplanner.evaluation.rearrange_run import rearrange_closed_loop
+    from neuroplanner.evaluation.rearrange.entry import rearrange_closed_loop
 
     return rearrange_closed_loop(run, cfg, gif=gif, plot=plot)
 
@@ -82,7 +82,7 @@ def _panda_rearrange(
     run: str, cfg: Any, gif: Path | None, plot: Path | None, progress: bool
 ) -> Any:
     from neuroplanner.evaluation.panda_rearrange import panda_rearrange_rollout
-    from neuroplanner.evaluation.rearrange_run import RearrangeReport
+    from neuroplanner.evaluation.rearrange.entry import RearrangeReport
 
     return RearrangeReport(panda_rearrange_rollout(run, cfg))
 

@@ -298,13 +298,15 @@ def run_vector(
             info = venv.row_infos[r] if isinstance(venv, EnvRows) else _row(infos, int(r))
             rec.success = bool(info.get("is_success", False))
             if keep and envs:
-                rec.states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
+                rec.states.append(envs[r].unwrapped.state)
             if on_done is not None:
                 on_done(int(r))
-    for i, rec in enumerate(recs):
-        rec.steps, rec.ret = int(steps[i]), float(ret[i])
-        for k, v in extras.items():
-            rec.extras[k] = float(v[i])
+    cols = {k: v.tolist() for k, v in extras.items()}
+    for rec, n_steps, total in zip(recs, steps.tolist(), ret.tolist(), strict=True):
+        rec.steps, rec.ret = n_steps, total
+    for k, col in cols.items():
+        for rec, v in zip(recs, col, strict=True):
+            rec.extras[k] = float(v)
     return recs
 
 

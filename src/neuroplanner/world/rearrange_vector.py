@@ -228,7 +228,7 @@ TALLY = (
 )
 
 
-class RearrangeVectorEnv(VectorEnv):  # type: ignore[type-arg]
+class RearrangeVectorEnv(VectorEnv):
     """``num_envs`` grid rearrangements of ``cubes`` cubes on ``grid`` x ``grid``, failure
     ``p`` per attempt, disturbance ``q`` per step, ``max_steps`` per episode (default 20 N +
     100); ``task`` ``"rearrange"`` (random tasks) or ``"swap"`` (the thesis's, 2 cubes).
