@@ -84,7 +84,8 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
-        super().__init__(cubes, grid, p, q, False, max_steps, None)
+        super().__init__(cubes, grid, 0.0, q, False, max_steps, None)
+        self.default_failures = FailureModel(p)  # the Panda's own: its executive draws them
         self.render_mode = render_mode
         self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
         self.with_feedback = feedback
