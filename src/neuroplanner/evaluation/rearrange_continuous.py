@@ -25,14 +25,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.evaluation.rearrange import check_condition
 from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.online.loop import Episode, run_episode
 from neuroplanner.world.domain import Action, Primitive, State, Task
 from neuroplanner.world.harness import Condition
 from neuroplanner.world.policy import Policy
 from neuroplanner.world.rearrange import is_optimal, step_budget
-from neuroplanner.world.rearrange_env import ENV_ID, ExpertPolicy, RearrangeEnv
+from neuroplanner.world.rearrange_env import ENV_ID, ExpertPolicy, RearrangeEnv, check_condition
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.rearrange.entry import RearrangeReport

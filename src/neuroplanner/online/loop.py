@@ -4,9 +4,11 @@ Any policy of the one contract (:class:`~neuroplanner.world.policy.Policy`: ``re
 then ``act(state)``) runs through :class:`~neuroplanner.world.rearrange_env.RearrangeEnv` (grid
 or continuous) in :func:`neuroplanner.world.harness.run_episode` until it says ``Done`` or the
 step budget ends the episode; :func:`run_episode` reads the record as an :class:`Episode`
-(every state, action, failure and disturbance). The batched harness
-(:func:`neuroplanner.evaluation.rearrange.run_tasks`) must reproduce its records exactly; the
-replay tests in ``tests/test_rearrange_eval.py`` hold it to that.
+(every state, action, failure and disturbance). The batched grid world
+(:class:`~neuroplanner.world.rearrange_vector.RearrangeVectorEnv`, in the harness's vector
+loop) draws its failures from the episode seed instead, and meets the same tasks and, without
+failures, takes the same steps: ``tests/test_rearrange_vector.py`` holds it to that, row by
+row, and ``tests/test_rearrange_eval.py`` to the scalar expert.
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ face of ``Env``: ``reset_batch(tasks)`` starts one episode per row of ``tasks`` 
 vector loop :func:`neuroplanner.world.harness.run_vector` drops an episode's row when it
 ends), ``obs[i]`` being the observation of episode ``rows[i]``. The batch types are the
 world's own: lists of tasks and a stack of observations for the swap,
-:class:`~neuroplanner.evaluation.batch.TaskBatch` /
-:class:`~neuroplanner.evaluation.batch.StateBatch` / ``ActionBatch`` arrays for the grid
+:class:`~neuroplanner.world.rearrange_batch.TaskBatch` /
+:class:`~neuroplanner.world.rearrange_batch.StateBatch` / ``ActionBatch`` arrays for the grid
 rearrangement.
 
 Both are structural (``typing.Protocol``): a policy meets the contract by its shape and needs

@@ -58,6 +58,29 @@ HELD = -1.0  # a held cube's position, and any task field after the first observ
 NO_CUBE = -1  # ``held`` with an empty hand; ``info["disturbed"]`` when no cube was moved
 
 
+# --- the checks of a rearrangement condition (grid or continuous), as user errors ----------
+def check_condition(n_cubes: int, p: float, q: float, episodes: int) -> None:
+    """What a cell of any rearrangement table (grid or continuous) must hold, as user errors."""
+    if not 0.0 <= p < 1.0 or not 0.0 <= q < 1.0:
+        raise NeuroplannerError(f"p {p} and q {q} must lie in [0, 1)")
+    if n_cubes < 1:
+        raise NeuroplannerError(f"a rearrangement needs at least one cube, got {n_cubes}")
+    if episodes < 1:
+        raise NeuroplannerError(f"episodes must be at least 1, got {episodes}")
+
+
+def check_settings(cubes: int, grid: int, p: float, q: float, max_steps: int | None) -> None:
+    """What a grid rearrangement's settings must hold, as user errors."""
+    if not 0.0 <= p < 1.0 or not 0.0 <= q < 1.0:
+        raise NeuroplannerError(f"p {p} and q {q} must lie in [0, 1)")
+    if cubes < 1:
+        raise NeuroplannerError(f"a rearrangement needs at least one cube, got {cubes}")
+    if max_steps is not None and not 1 <= max_steps <= 1_000_000:
+        raise NeuroplannerError(f"--budget must be in 1..1000000, got {max_steps}")
+    if cubes > grid**2 - 1:
+        raise NeuroplannerError(f"{cubes} cubes do not fit a {grid}x{grid} grid with a buffer")
+
+
 class RearrangeEnv(gym.Env):
     """Rearrange ``cubes`` cubes on a ``grid`` x ``grid`` table (or [0,1]^2 if ``continuous``).
 

@@ -55,6 +55,7 @@ from neuroplanner.world.rearrange_batch_expert import (
     optimal_mask,
     structure_cost,
 )
+from neuroplanner.world.rearrange_env import check_settings
 
 # --- the draws: pure functions of (episode seed, index) --------------------------------------
 _FAIL, _DROP, _DIST, _DIST_CUBE, _DIST_CELL = range(5)
@@ -81,18 +82,6 @@ def _kth_true(mask: np.ndarray, u: np.ndarray) -> np.ndarray:
     k = np.minimum((u * count).astype(np.int64), np.maximum(count - 1, 0))
     csum = np.cumsum(mask, 1)
     return (csum > k[:, None]).argmax(1)
-
-
-def check_settings(cubes: int, grid: int, p: float, q: float, max_steps: int | None) -> None:
-    """What a grid rearrangement's settings must hold, as user errors."""
-    if not 0.0 <= p < 1.0 or not 0.0 <= q < 1.0:
-        raise NeuroplannerError(f"p {p} and q {q} must lie in [0, 1)")
-    if cubes < 1:
-        raise NeuroplannerError(f"a rearrangement needs at least one cube, got {cubes}")
-    if max_steps is not None and not 1 <= max_steps <= 1_000_000:
-        raise NeuroplannerError(f"--budget must be in 1..1000000, got {max_steps}")
-    if cubes > grid**2 - 1:
-        raise NeuroplannerError(f"{cubes} cubes do not fit a {grid}x{grid} grid with a buffer")
 
 
 # --- the world's arrays ------------------------------------------------------------------------

@@ -39,22 +39,13 @@ from neuroplanner.world.rearrange_batch import (
     occupancy,
 )
 from neuroplanner.world.rearrange_batch_expert import batch_optimal_cost
-from neuroplanner.world.rearrange_vector import Counts, RearrangeVectorEnv, check_settings
+from neuroplanner.world.rearrange_env import check_condition, check_settings
+from neuroplanner.world.rearrange_vector import Counts, RearrangeVectorEnv
 
 VECTOR_ID = "neuroplanner/RearrangeVector-v0"
 
 
 # --- the condition: the harness's, built and checked here -------------------------------------
-def check_condition(n_cubes: int, p: float, q: float, episodes: int) -> None:
-    """What a cell of any rearrangement table (grid or continuous) must hold, as user errors."""
-    if not 0.0 <= p < 1.0 or not 0.0 <= q < 1.0:
-        raise NeuroplannerError(f"p {p} and q {q} must lie in [0, 1)")
-    if n_cubes < 1:
-        raise NeuroplannerError(f"a rearrangement needs at least one cube, got {n_cubes}")
-    if episodes < 1:
-        raise NeuroplannerError(f"episodes must be at least 1, got {episodes}")
-
-
 def Condition(
     n_cubes: int,
     grid: int,
