@@ -218,6 +218,15 @@ def _row(infos: Mapping[str, Any], i: int) -> dict[str, Any]:
     return {k: v[i] for k, v in infos.items() if not k.startswith("_") and infos[f"_{k}"][i]}
 
 
+def _successes(venv: VectorEnv, infos: Mapping[str, Any], rows: np.ndarray) -> list[bool]:
+    """``info["is_success"]`` of each of ``rows`` (False where a row's info has none)."""
+    if isinstance(venv, EnvRows):
+        return [bool(venv.row_infos[r].get("is_success", False)) for r in rows]
+    if "is_success" not in infos:
+        return [False] * len(rows)
+    return (np.asarray(infos["is_success"])[rows] & infos["_is_success"][rows]).tolist()
+
+
 def run_vector(
     venv: VectorEnv,
     policy: BatchPolicy[Any, Any, Any],
@@ -292,15 +301,16 @@ def run_vector(
                         last[r] if batch is None else _take(chosen, np.array([j]))
                     )
                     recs[r].infos.append(info)
-        for r in rows[terms[rows] | truncs[rows]]:
-            live[r] = False
-            rec = recs[r]
-            info = venv.row_infos[r] if isinstance(venv, EnvRows) else _row(infos, int(r))
-            rec.success = bool(info.get("is_success", False))
+        ended = rows[terms[rows] | truncs[rows]]
+        if not len(ended):
+            continue
+        live[ended] = False
+        for r, ok in zip(ended.tolist(), _successes(venv, infos, ended), strict=True):
+            recs[r].success = ok
             if keep and envs:
-                rec.states.append(envs[r].unwrapped.state)
+                recs[r].states.append(envs[r].unwrapped.state)
             if on_done is not None:
-                on_done(int(r))
+                on_done(r)
     cols = {k: v.tolist() for k, v in extras.items()}
     for rec, n_steps, total in zip(recs, steps.tolist(), ret.tolist(), strict=True):
         rec.steps, rec.ret = n_steps, total
