@@ -12,7 +12,11 @@ fresh policy (``load_stack_policy(model, engine=...)``); the plan must be the fi
 action for action (the run stops with an error otherwise). Time is the plan's wall clock
 (``policy_plan``: every decision, graph, readout and guard), process CPU beside it. With
 ``--validate`` every plan is checked by the world's independent validator (unified-planning),
-outside the timing. ``--profile`` writes a cProfile of each task's first engine to OUT's
+outside the timing. ``--bound`` adds the expert's plan cost and the proven lower bound
+(:func:`~neuroplanner.world.stacking.expert.lower_bound`, the packing bound; with
+``--lb-rounds R`` > 0 also the LP hitting-set bound of ``R`` separation rounds, the IPC table's
+``lb_strong``: ~50 s of CPU at 1,000 blocks, over 9 minutes at 2,000), outside the timing, and
+each engine's cost over them. ``--profile`` writes a cProfile of each task's first engine to OUT's
 folder. ``--spread K,...`` runs only :func:`spread` on the first task.
 """
 
@@ -21,6 +25,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import json
+import os
 import pstats
 import tempfile
 import time
@@ -33,6 +38,8 @@ from neuroplanner.networks.atoms_stacking import stack_graph
 from neuroplanner.online.atoms_native import Atoms
 from neuroplanner.online.stacking import ENGINES, load_stack_policy
 from neuroplanner.world.stacking import ipc2023 as ipc
+from neuroplanner.world.stacking.expert import expert_plan, lower_bound
+from neuroplanner.world.stacking.hitting import strong_lower_bound
 from neuroplanner.world.stacking.pddl_io import plan_text, read_task, validate
 from neuroplanner.world.stacking.state import StackTask, apply
 
@@ -45,6 +52,23 @@ def _tasks(ids: list[int], sizes: list[int], seed: int, work: Path) -> list[tupl
         path = work / f"own-{n}.pddl"
         path.write_text(ipc.problem_text(n, 1, seed + n, "own"))
         out.append((f"own-{n} (seed {seed + n})", path))
+    return out
+
+
+def bounds(task: StackTask, lb_rounds: int) -> dict:
+    """The expert's plan cost and the proven lower bound (the LP one where ``lb_rounds`` > 0,
+    else the packing one, as ``bound``), with the CPU seconds each took."""
+    c0 = time.process_time()
+    out: dict = {"expert_cost": len(expert_plan(task, task.init))}
+    c1 = time.process_time()
+    out["lb_packing"] = lower_bound(task, task.init)
+    c2 = time.process_time()
+    out["bound"] = out["lb_packing"]
+    if lb_rounds > 0:
+        out["lb_strong"] = out["bound"] = strong_lower_bound(task, task.init, lb_rounds)
+    out["cpu_seconds"] = {"expert": round(c1 - c0, 2), "lb_packing": round(c2 - c1, 2),
+                          "lb_strong": round(time.process_time() - c2, 2)}  # fmt: skip
+    out["expert/bound"] = round(out["expert_cost"] / max(out["bound"], 1), 4)
     return out
 
 
@@ -89,6 +113,8 @@ def main() -> None:
     ap.add_argument("--sizes", default="1000,2000", help="own sizes ('' for none)")
     ap.add_argument("--seed", type=int, default=10_000, help="own task of n blocks: seed + n")
     ap.add_argument("--validate", action="store_true", help="validate every plan")
+    ap.add_argument("--bound", action="store_true", help="expert cost and lower bound per task")
+    ap.add_argument("--lb-rounds", type=int, default=0, help="LP bound rounds (0: none)")
     ap.add_argument("--profile", action="store_true", help="cProfile each task's first engine")
     ap.add_argument("--spread", default="", help="decisions of the first task to run spread at")
     ap.add_argument("--out", type=Path, default=None, help="results JSON")
@@ -108,9 +134,12 @@ def main() -> None:
         if a.out is not None:
             a.out.write_text(json.dumps(res) + "\n")
         return
+    load = [round(x, 2) for x in os.getloadavg()]
     for name, path in tasks:
         pt = read_task(work / "domain.pddl", path)
         row: dict = {"task": name, "blocks": pt.task.n}
+        if a.bound:
+            row.update(bounds(pt.task, a.lb_rounds))
         ref = None
         for k, engine in enumerate(engines):
             pol = load_stack_policy(a.model, engine=engine)
@@ -130,6 +159,9 @@ def main() -> None:
                            "cost": len(plan), "loop_guard": pol.avoided,
                            "rechecked": pol.rechecked, "overruled": pol.overruled,
                            "recheck_logit_diff": pol.recheck_diff}  # fmt: skip
+            if a.bound:
+                row[engine]["cost/bound"] = round(len(plan) / max(row["bound"], 1), 4)
+                row[engine]["cost/expert"] = round(len(plan) / max(row["expert_cost"], 1), 4)
             if engine == "incremental" and pol._inc is not None:
                 row[engine]["recomputed"] = round(pol._inc.computed / max(pol._inc.full, 1), 4)
             if a.validate:
@@ -141,12 +173,14 @@ def main() -> None:
         row["decisions"] = len(ref or []) + 1
         for e in engines[1:]:
             row[f"{engines[0]}/{e}"] = round(row[engines[0]]["seconds"] / row[e]["seconds"], 2)
+        row["load_after"] = [round(x, 2) for x in os.getloadavg()]
         print(json.dumps(row), flush=True)
         rows.append(row)
-    if a.out is not None:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        res = {"model": a.model, "engines": engines, "seed": a.seed, "tasks": rows}
-        a.out.write_text(json.dumps(res, indent=1) + "\n")
+        if a.out is not None:  # after every task: a long run keeps what it finished
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            res = {"model": a.model, "engines": engines, "seed": a.seed, "load_before": load,
+                   "tasks": rows}  # fmt: skip
+            a.out.write_text(json.dumps(res, indent=1) + "\n")
 
 
 if __name__ == "__main__":

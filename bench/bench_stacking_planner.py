@@ -15,7 +15,10 @@ sizes above 30 were never trained on. Parts:
   the network and the expert on the same episode seeds.
 * ``scan``: random legal states (a random task's goal, a random state, half of them holding a
   block); counts the unsolved ones where the network alone would say done (its done logit at
-  least its best action's) — the policy's shield replaces those, this counts the network.
+  least its best action's, numpy's logits on a C engine's near tie, as the planner decides) —
+  the policy's shield replaces those, this counts the network. Batched on the C engines
+  (:mod:`neuroplanner.online.stacking_scan`); ``--scan-states 1000000,1000000,20000`` is the
+  issue's 10⁶ at 10 and 100 blocks.
 * ``towers``: one tower of N blocks under a goal that is the same tower with one more block
   ``z`` on top; in ``ok`` the tower stands right (the expert picks up ``z``), in ``swapped``
   its two bottom blocks are swapped, so every block is misplaced and the right move is to
@@ -34,10 +37,11 @@ from pathlib import Path
 import numpy as np
 
 from neuroplanner.networks.atoms_stacking import stack_graph
+from neuroplanner.online import stacking_scan
 from neuroplanner.online.stacking import ENGINES, StackPolicy, load_stack_policy
 from neuroplanner.training.stacking import step_with_failures, tower_probe
 from neuroplanner.world.stacking.expert import expert_action, expert_plan, lower_bound
-from neuroplanner.world.stacking.generate import random_state, random_task
+from neuroplanner.world.stacking.generate import random_task
 from neuroplanner.world.stacking.state import (
     Op,
     StackAction,
@@ -163,22 +167,11 @@ def failures(pol: StackPolicy, sizes: list[int], episodes: int, seed: int, q: fl
 
 
 def scan(pol: StackPolicy, sizes: list[int], states: int, seed: int) -> list[dict]:
+    """The done scan (:func:`neuroplanner.online.stacking_scan.scan`: batched on the C
+    engines, the planner's own decision per state)."""
     out = []
     for n in sizes:
-        rng = np.random.default_rng(seed + n)
-        raw = unsolved = 0
-        t0 = time.perf_counter()
-        for _ in range(states):
-            task = random_task(n, rng)
-            s = random_state(n, rng, held=bool(rng.random() < 0.5))
-            if is_goal(task, s):
-                continue
-            unsolved += 1
-            pol.reset(task)
-            _acts, lg, done = pol.scores(s)
-            raw += bool(done >= lg.max())
-        row = {"n": n, "unsolved_states": unsolved, "network_done": raw,
-               "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
+        row = stacking_scan.scan(pol, n, states, seed)
         print(row, flush=True)
         out.append(row)
     return out

@@ -179,16 +179,21 @@ class StackPolicy:
         return self.net.embed(g, rounds)
 
     def scores(
-        self, s: StackState, rounds: int | None = None
+        self,
+        s: StackState,
+        rounds: int | None = None,
+        given: tuple[AtomGraph, np.ndarray] | None = None,
     ) -> tuple[list[StackAction], np.ndarray, float]:
-        """The applicable actions of ``s``, their logits, and the done logit."""
+        """The applicable actions of ``s``, their logits, and the done logit (``given``: the
+        state's graph and its embeddings, computed elsewhere by this policy's engine: the
+        batched done scan, :mod:`neuroplanner.online.stacking_scan`)."""
         if self.task is None:
             raise NeuroplannerError("act() before reset(task)")
         acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
-        g = stack_graph(self.net.cfg, self.task, s, self.goal)
+        g = stack_graph(self.net.cfg, self.task, s, self.goal) if given is None else given[0]
         schema, args = self._cands(acts)
         self._last = (g, schema, args)
-        h, used = self.embed(g, rounds)
+        h, used = self.embed(g, rounds) if given is None else (given[1], g.rounds)
         self._h = h if self.warm is not None else None
         self.rounds_run += used
         lg, done = self.net.readout_arrays(h, g, schema, args)
@@ -207,7 +212,25 @@ class StackPolicy:
         if self._expect is not None and s.below != self._expect:
             self._seen = set()  # a failure or a disturbance: a retry is no loop
         self._seen.add(s.below)
-        acts, lg, done = self.scores(s)
+        acts, lg, done, rank = self.decide(s)
+        if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
+            return StackAction(Op.DONE)
+        if done >= lg.max():
+            self.vetoed += 1
+        order, used = rank
+        pick = acts[int(order[used])]
+        self.avoided += used > 0
+        self._expect = apply(s, pick).below
+        return pick
+
+    def decide(
+        self, s: StackState, given: tuple[AtomGraph, np.ndarray] | None = None
+    ) -> tuple[list[StackAction], np.ndarray, float, tuple[np.ndarray, int]]:
+        """The network's decision on ``s`` before the shield: the actions, the logits and the
+        done logit that decide (numpy's on a C engine's near tie), and the loop guard's ranks
+        (``given``: see :meth:`scores`). The network says done where the done logit is at least
+        the best action's."""
+        acts, lg, done = self.scores(s, given=given)
         rank = self._rank(s, acts, lg)
         if self._native is not None and acts and self._near_tie(lg, done, rank):
             self.rechecked += 1  # the definition's logits decide (numpy, as the model is held)
@@ -219,15 +242,7 @@ class StackPolicy:
             self.recheck_diff = max(self.recheck_diff, diff)
             was, rank = rank, self._rank(s, acts, lg)
             self.overruled += int(was[0][was[1]]) != int(rank[0][rank[1]])
-        if not acts or (done >= lg.max() and self.task is not None and is_goal(self.task, s)):
-            return StackAction(Op.DONE)
-        if done >= lg.max():
-            self.vetoed += 1
-        order, used = rank
-        pick = acts[int(order[used])]
-        self.avoided += used > 0
-        self._expect = apply(s, pick).below
-        return pick
+        return acts, lg, done, rank
 
     def _rank(
         self, s: StackState, acts: list[StackAction], lg: np.ndarray
