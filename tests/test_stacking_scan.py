@@ -13,7 +13,14 @@ from neuroplanner.online import atoms_native
 from neuroplanner.online.stacking import StackPolicy, load_stack_policy
 from neuroplanner.online.stacking_scan import embed_many, says_done, scan, union
 from neuroplanner.world.stacking.generate import random_state, random_task
-from neuroplanner.world.stacking.state import StackState, StackTask
+from neuroplanner.world.stacking.state import (
+    HELD,
+    Op,
+    StackState,
+    StackTask,
+    applicable_actions,
+    block_names,
+)
 
 pytestmark = pytest.mark.skipif(not atoms_native.available(), reason="no C compiler")
 
@@ -62,7 +69,61 @@ def test_union_refuses_graphs_of_different_rounds() -> None:
         union([g1, g2])
 
 
-def test_scan_counts_the_states_it_draws() -> None:
-    row = scan(load_stack_policy("blocksworld", engine="incremental"), 6, 50, 0, chunk=16)
-    assert row["states"] == 50 and 40 <= row["unsolved_states"] <= 50
-    assert row["network_done"] == 0
+def test_drawn_states_are_legal_and_the_graphs_are_stack_graphs() -> None:
+    from neuroplanner.online.stacking_scan import _candidates, draw, graphs_of, rounds_of
+
+    net = _untrained(3)
+    pol = StackPolicy(net, {}, engine="native")
+    goal, below = draw(7, 300, np.random.default_rng(0))
+    held = (below == HELD).any(1)
+    assert not (goal == HELD).any() and 100 < held.sum() < 200
+    for hand in (False, True):
+        rows = np.flatnonzero(held == hand)[:25]
+        g, rounds = graphs_of(net.cfg, goal[rows], below[rows])
+        schema, args, who = _candidates(pol._ix, below[rows])
+        assert (rounds == rounds_of(net.cfg, goal[rows], below[rows])).all()
+        for k, r in enumerate(rows.tolist()):
+            gk = tuple(goal[r].tolist())
+            task = StackTask(block_names(7), StackState(gk), gk)
+            s = StackState(tuple(below[r].tolist()))  # legal, or this raises
+            want = stack_graph(net.cfg, task, s, GoalArrays(task))
+            assert want.rounds == rounds[k]
+            lo = 7 * k
+            for (ws, wd), (gs, gd) in zip(want.edges, g.edges, strict=True):
+                mine = (gs >= lo) & (gs < lo + 7)
+                assert (gs[mine] - lo).tolist() == ws.tolist()
+                assert (gd[mine] - lo).tolist() == wd.tolist()
+            assert (g.unary[lo : lo + 7] == want.unary).all()
+            assert g.nullary.tolist() == want.nullary.tolist()
+            mine_a = args[who == k]
+            acts = {(int(sc), int(a) - lo, int(b) - lo if b >= 0 else -1)
+                    for sc, (a, b) in zip(schema[who == k], mine_a, strict=True)}  # fmt: skip
+            schema_w, args_w = pol._cands([a for a in applicable_actions(s) if a.op != Op.DONE])
+            assert acts == {
+                (int(sc), int(a), int(b)) for sc, (a, b) in zip(schema_w, args_w, strict=True)
+            }
+
+
+def test_batched_scan_counts_what_the_per_state_scan_counts() -> None:
+    net = _untrained(5)
+    fast = scan(StackPolicy(net, {}, engine="incremental"), 6, 250, 0, chunk=100)
+    slow = scan(StackPolicy(net, {}, engine="numpy"), 6, 250, 0, chunk=100)
+    assert fast["unsolved_states"] == slow["unsolved_states"] > 200
+    assert fast["network_done"] == slow["network_done"] > 0
+    shipped = scan(load_stack_policy("blocksworld", engine="incremental"), 6, 200, 0)
+    assert shipped["network_done"] == 0
+    assert shipped["decided_alone"] < shipped["unsolved_states"]  # the screen decided some
+
+
+def test_batched_readout_is_the_per_state_readout_to_float_rounding() -> None:
+    from neuroplanner.online.stacking_scan import _margins
+
+    pol = StackPolicy(_untrained(6), {}, engine="native")
+    items = _items(30, 5)
+    graphs = [stack_graph(pol.net.cfg, t, s, GoalArrays(t)) for t, s in items]
+    hs = embed_many(pol, graphs)
+    got = _margins(pol, items, graphs, hs)
+    for k, ((task, s), g, h) in enumerate(zip(items, graphs, hs, strict=True)):
+        pol.reset(task)
+        _acts, lg, done = pol.scores(s, given=(g, h))
+        assert abs(got[k] - (lg.max() - done)) < 1e-4

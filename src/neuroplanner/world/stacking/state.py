@@ -50,16 +50,20 @@ def _check_below(below: Sequence[int]) -> None:
         if below[b] == HELD:
             raise StackError(f"block {i} stands on block {b}, which is held")
         on[b] = i
-    # every chain must reach the table (no cycles)
+    # every chain must reach the table (no cycles); a block once seen to reach it is not
+    # walked again (linear in n, however tall the towers)
+    grounded = [False] * n
     for i in range(n):
-        j, steps = i, 0
-        while below[j] >= 0:
+        j, path = i, []
+        while below[j] >= 0 and not grounded[j]:
+            path.append(j)
             j = below[j]
-            steps += 1
-            if steps > n:
+            if len(path) > n:
                 raise StackError(
                     f"block {i} stands on a cycle of blocks; towers must reach the table"
                 )
+        for k in path:
+            grounded[k] = True
 
 
 @dataclass(frozen=True)
