@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from neuroplanner.baselines.stacking import policy_plan
-from neuroplanner.networks.atoms_stacking import stack_graph
+from neuroplanner.networks.atoms_stacking import GoalArrays, stack_graph
 from neuroplanner.online.atoms_native import Atoms
 from neuroplanner.online.stacking import ENGINES, load_stack_policy
 from neuroplanner.world.stacking import ipc2023 as ipc
@@ -138,6 +138,10 @@ def main() -> None:
     for name, path in tasks:
         pt = read_task(work / "domain.pddl", path)
         row: dict = {"task": name, "blocks": pt.task.n}
+        row["initial_rounds"] = stack_graph(
+            load_stack_policy(a.model, engine="numpy").net.cfg, pt.task, pt.task.init,
+            GoalArrays(pt.task),
+        ).rounds  # fmt: skip
         if a.bound:
             row.update(bounds(pt.task, a.lb_rounds))
         ref = None
