@@ -15,9 +15,9 @@ action for action (the run stops with an error otherwise). Time is the plan's wa
 outside the timing. ``--bound`` adds the expert's plan cost and the proven lower bound
 (:func:`~neuroplanner.world.stacking.expert.lower_bound`, the packing bound; with
 ``--lb-rounds R`` > 0 also the LP hitting-set bound of ``R`` separation rounds, the IPC table's
-``lb_strong``: ~50 s of CPU at 1,000 blocks, over 9 minutes at 2,000), outside the timing, and
-each engine's cost over them. ``--profile`` writes a cProfile of each task's first engine to OUT's
-folder. ``--spread K,...`` runs only :func:`spread` on the first task.
+``lb_strong``: ~50 s of CPU at 1,000 blocks, not done in 9 minutes at 2,000), outside the
+timing, and each engine's cost over them. ``--profile`` writes a cProfile of each task's first
+engine to OUT's folder. ``--spread K,...`` runs only :func:`spread` on the first task.
 """
 
 from __future__ import annotations
