@@ -36,7 +36,8 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import neuroplanner
 from neuroplanner.io import write_json
-from neuroplanner.networks.cells import cell_policy
+from neuroplanner.networks.cells import cell_policy, relcell_policy
+from neuroplanner.world.cell_wrappers import CHANNELS, rl_cells
 from neuroplanner.world.rearrange_env import ENV_ID as REARRANGE
 from neuroplanner.world.wrappers import rl_ready
 
@@ -44,7 +45,9 @@ WORLDS: dict[str, tuple[str, dict[str, Any]]] = {
     "swap": (neuroplanner.ENV_ID, {"max_steps": 60}),
     "rearrange2": (REARRANGE, {"cubes": 2}),
     "rearrange4": (REARRANGE, {"cubes": 4}),
+    "mix": (REARRANGE, {"cubes": 4}),  # sub-envs at N 2, 3, 4 (MIX); tested at N 4
 }
+MIX = (2, 2, 3, 3, 4, 4, 4, 4)  # the cube count of each of the 8 sub-envs of ``--world mix``
 TEST_SEED = 1_000_000
 NET = {"net_arch": [256, 256]}  # SB3's default 64 x 64 is narrow for 100 place cells
 
@@ -242,9 +245,18 @@ def main() -> None:
     )
     ap.add_argument(
         "--policy",
-        choices=["mlp", "cells"],
+        choices=["mlp", "cells", "relcells"],
         default="mlp",
-        help="SB3's MlpPolicy 256x256, or the object-centric CellNet (one net shared by cells)",
+        help="SB3's MlpPolicy 256x256, the object-centric CellNet (one net shared by cells), "
+        "or the size-independent RelCellNet on the cell wrappers (world.cell_wrappers)",
+    )
+    ap.add_argument(
+        "--save",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="after training write the RelCellNet to DIR (net.safetensors, config.json), "
+        "for bench/rl_sizes.py",
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch-size", type=int, default=64, help="PPO minibatch (SB3's)")
@@ -274,11 +286,23 @@ def main() -> None:
     shaping = None if a.shaping == "none" else a.shaping
     gamma = 0.99
 
-    def make() -> gym.Env:
-        return rl_ready(gym.make(env_id, **kwargs), shaping=shaping, gamma=gamma)
+    wrap = rl_cells if a.policy == "relcells" else rl_ready
+    if a.world == "mix" and a.policy != "relcells":
+        raise SystemExit("--world mix needs --policy relcells (the one size-independent policy)")
+
+    def make(cubes: int | None = None) -> gym.Env:
+        kw = kwargs if cubes is None else {**kwargs, "cubes": cubes}
+        return wrap(gym.make(env_id, **kw), shaping=shaping, gamma=gamma)
 
     load0, t0 = os.getloadavg(), time.time()
-    venv = make_vec_env(make, n_envs=8, seed=a.seed)
+    if a.world == "mix":
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        venv: Any = DummyVecEnv([lambda n=n: Monitor(make(n)) for n in MIX])
+        venv.seed(a.seed)
+    else:
+        venv = make_vec_env(make, n_envs=8, seed=a.seed)
     algo: Any = PPO
     if a.algo == "maskable":
         from sb3_contrib import MaskablePPO
@@ -290,11 +314,16 @@ def main() -> None:
         inner = make().unwrapped
         n = inner.n_cubes if hasattr(inner, "n_cubes") else 2
         policy, kw = cell_policy(algo.policy_aliases["MlpPolicy"], n, inner.domain.grid), {}
+    if a.policy == "relcells":
+        g = make().unwrapped.domain.grid
+        policy, kw = relcell_policy(algo.policy_aliases["MlpPolicy"], g, len(CHANNELS)), {}
     kw |= {"n_steps": 256, "batch_size": a.batch_size, "n_epochs": a.epochs, "gamma": gamma}
     model = algo(policy, venv, seed=a.seed, verbose=1, **kw)  # SB3's table: train/ and rollout/
 
     def save(points: list[dict[str, float]]) -> None:
         write_json(a.out, result(a, env_id, kwargs, gamma, points, load0))
+        if a.save is not None:  # the net of every point: a run stopped for time keeps it
+            save_net(a.save, model, result(a, env_id, kwargs, gamma, points, load0))
 
     curve = Curve(make, a.eval_every, a.episodes, t0, a.stop_at, save)
     if a.imitation:
@@ -308,6 +337,20 @@ def main() -> None:
         if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
             curve.record()
     save(curve.points)
+
+
+def save_net(out: Path, model: Any, config: dict[str, Any]) -> None:
+    """The trained RelCellNet (safetensors) and the run's config and curve (JSON) in ``out``."""
+    from safetensors.torch import save_file
+
+    from neuroplanner.io import atomic_path
+
+    net = model.policy.mlp_extractor
+    out.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().contiguous() for k, v in net.state_dict().items()}
+    with atomic_path(out / "net.safetensors") as tmp:
+        save_file(tensors, str(tmp))
+    write_json(out / "config.json", {**config, "channels": list(CHANNELS), "width": 64})
 
 
 if __name__ == "__main__":

@@ -88,3 +88,66 @@ def cell_policy(base: type, n: int, g: int) -> type:
             # the optimizer was built over these very parameters: re-initialized in place
 
     return CellPolicy
+
+
+class RelCellNet(nn.Module):
+    """The size-independent cell network over ``world.cell_wrappers.CellObservation``: one
+    network per cell (its :data:`~neuroplanner.world.cell_wrappers.CHANNELS`), a context
+    max-pooled over the cells and given back to each, then a Pick and a Place logit per cell
+    and ``Done`` from the pooled cells. No weight depends on the cube count or the grid: the
+    net trained at N 4 on a 10 x 10 grid runs as is at N 64 on 16 x 16 (``g`` only sets the
+    logit count SB3 reads). The actor pools by max only (a mean would shift with the density of
+    the table); the critic also gets the mean."""
+
+    def __init__(self, g: int, channels: int, width: int = 64) -> None:
+        super().__init__()
+        self.channels = channels
+        self.latent_dim_pi, self.latent_dim_vf = 2 * g * g + 1, width  # what SB3 reads
+        self.cell = nn.Sequential(
+            nn.Linear(channels, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU()
+        )
+        self.context = nn.Sequential(nn.Linear(width, width), nn.ReLU())
+        self.mix = nn.Sequential(nn.Linear(2 * width, width), nn.ReLU())
+        self.pick, self.place = nn.Linear(width, 1), nn.Linear(width, 1)
+        self.done = nn.Linear(width, 1)
+        self.value = nn.Sequential(nn.Linear(2 * width, width), nn.ReLU())
+
+    def _cells(self, x: torch.Tensor) -> torch.Tensor:
+        b = x.shape[0]
+        f = x.reshape(b, self.channels, -1).transpose(1, 2)  # (B, G2, C)
+        h = self.cell(f)
+        ctx = self.context(h.max(1).values)  # (B, W)
+        return self.mix(torch.cat([h, ctx[:, None].expand_as(h)], -1))  # (B, G2, W)
+
+    def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 2 G2 + 1) logits in ``CellActions`` order: Pick per cell, Place per cell, Done."""
+        z = self._cells(x)
+        done = self.done(z.max(1).values)
+        return torch.cat([self.pick(z)[..., 0], self.place(z)[..., 0], done], -1)
+
+    def forward_critic(self, x: torch.Tensor) -> torch.Tensor:
+        z = self._cells(x)
+        return self.value(torch.cat([z.max(1).values, z.mean(1)], -1))
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.forward_actor(x), self.forward_critic(x)
+
+
+def relcell_policy(base: type, g: int, channels: int) -> type:
+    """``base`` (SB3's or sb3-contrib's actor-critic policy) with :class:`RelCellNet` as its
+    latent network for a ``g`` x ``g`` grid; logits passed through, logit layers started near
+    zero as in :func:`cell_policy`."""
+
+    class RelCellPolicy(base):
+        def _build_mlp_extractor(self) -> None:
+            self.mlp_extractor = RelCellNet(g, channels)
+
+        def _build(self, lr_schedule: Any) -> None:
+            super()._build(lr_schedule)
+            self.action_net = nn.Identity()
+            net: RelCellNet = self.mlp_extractor
+            for layer in (net.pick, net.place, net.done):
+                nn.init.orthogonal_(layer.weight, gain=0.01)
+                nn.init.zeros_(layer.bias)
+
+    return RelCellPolicy

@@ -19,7 +19,7 @@ Three small wrappers, composable and each optional, give what they take::
 - :class:`PotentialShaping`: adds ``F = gamma * phi(s') - phi(s)`` to the reward, with
   ``phi(terminal) = 0`` (Ng, Harada and Russell, 1999: that keeps the optimal policy). Two
   potentials, both in [0, 1] and 1 exactly on a solved table: ``"cost"``
-  (``max(0, 1 - c / (2 N + 2))``, ``c`` the optimal expert's primitives to go) and ``"goals"``
+  (``1 - c / (3 N)``, ``c`` the optimal expert's primitives to go, at most ``3 N``) and ``"goals"``
   (the share of cubes on their goal). The sign matters to PPO, not to the optimum: with
   ``phi >= 0`` a step that changes nothing pays ``(gamma - 1) phi <= 0`` and ``Done`` on an
   unsolved table pays ``-phi <= 0`` (it gives back the progress), so neither stalling nor
@@ -182,13 +182,14 @@ def planes(domain: Domain, task: Task, state: State) -> np.ndarray:
 
 def potential(domain: Domain, task: Task, state: State, kind: str) -> float:
     """``phi(state)`` in [0, 1], 1 exactly when solved: ``"goals"``, the share of cubes on
-    their goal; ``"cost"``, ``max(0, 1 - c / (2 N + 2))`` with ``c`` the optimal primitives to
-    go (``2 N + 2`` is the swap's and a full cycle's cost; a table that costs more is at 0)."""
+    their goal; ``"cost"``, ``1 - c / (3 N)`` with ``c`` the optimal primitives to go. ``3 N``
+    bounds ``c`` (two per misplaced cube, two per cycle of two or more, three for a held cube
+    whose goal is taken), so nothing is clipped; at N = 2 it is the ``2 N + 2`` used before."""
     n = task.n_cubes
     if kind == "goals":
         return sum(at_goal(domain, task, state, i) for i in range(n)) / n
     if kind == "cost":
-        return max(0.0, 1.0 - optimal_cost(domain, task, state) / (2 * n + 2))
+        return max(0.0, 1.0 - optimal_cost(domain, task, state) / (3 * n))
     raise NeuroplannerError(f"unknown potential {kind!r}: use one of {list(POTENTIALS)}")
 
 
