@@ -2,6 +2,9 @@
 
 Run:  python bench/plot_rl.py docs/rl-results/swap-*.json --out docs/rl-curve.png
 Each JSON is one line, labelled ``world, method, policy`` unless ``--labels`` names them.
+``--shipped DIR`` adds the shipped imitation model's point (``models/rearrange``: expert and
+DAgger decisions in all, from its ``config.json``, against its recorded success at N 4, G 10,
+p 0.2, q 0 in ``metrics.json``): its x is expert-labelled decisions, not environment steps.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ def main() -> None:
     ap.add_argument("runs", type=Path, nargs="+")
     ap.add_argument("--labels", nargs="+", help="one legend label per run, in order")
     ap.add_argument("--title", default="CubeSwap p 0.2, shaping cost, one seed")
+    ap.add_argument("--shipped", type=Path, default=None, metavar="DIR")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     plt = _plt()
@@ -29,7 +33,18 @@ def main() -> None:
         success = [100 * p["success"] for p in run["curve"]]
         label = given or f"{run['world']}, {run['method']}, {run['policy']}"
         ax.plot(steps, success, marker="o" if len(steps) < 3 else ".", label=label)
-    ax.set_xlabel("environment steps")
+    if a.shipped is not None:
+        config = json.loads((a.shipped / "config.json").read_text())
+        cells = json.loads((a.shipped / "metrics.json").read_text())["cells"]
+        cell = next(c for c in cells if (c["n"], c["grid"], c["p"], c["q"]) == (4, 10, 0.2, 0))
+        phases = config["record"]["phases"]
+        x = phases[-1]["decisions"]
+        label = (
+            f"rearrange N 4: imitation + {len(phases) - 1} DAgger rounds "
+            f"(shipped, x = {x:,} expert-labelled decisions)"
+        )
+        ax.plot([x], [100 * cell["success"]], marker="*", markersize=12, ls="", label=label)
+    ax.set_xlabel("environment steps (imitation: expert-labelled decisions)")
     ax.set_ylabel("greedy success on test episodes (%)")
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)

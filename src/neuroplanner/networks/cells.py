@@ -119,18 +119,24 @@ class RelCellNet(nn.Module):
         ctx = self.context(h.max(1).values)  # (B, W)
         return self.mix(torch.cat([h, ctx[:, None].expand_as(h)], -1))  # (B, G2, W)
 
-    def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 2 G2 + 1) logits in ``CellActions`` order: Pick per cell, Place per cell, Done."""
-        z = self._cells(x)
+    def _actor(self, z: torch.Tensor) -> torch.Tensor:
         done = self.done(z.max(1).values)
         return torch.cat([self.pick(z)[..., 0], self.place(z)[..., 0], done], -1)
 
-    def forward_critic(self, x: torch.Tensor) -> torch.Tensor:
-        z = self._cells(x)
+    def _critic(self, z: torch.Tensor) -> torch.Tensor:
         return self.value(torch.cat([z.max(1).values, z.mean(1)], -1))
 
+    def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 2 G2 + 1) logits in ``CellActions`` order: Pick per cell, Place per cell, Done."""
+        return self._actor(self._cells(x))
+
+    def forward_critic(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, W): the value latent SB3's value head reads."""
+        return self._critic(self._cells(x))
+
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.forward_actor(x), self.forward_critic(x)
+        z = self._cells(x)  # once for both heads: SB3 calls this in training
+        return self._actor(z), self._critic(z)
 
 
 def relcell_policy(base: type, g: int, channels: int) -> type:
