@@ -146,3 +146,12 @@ def test_relcell_policy_trains_on_mixed_cube_counts() -> None:
     obs, info = env.reset(seed=0)
     a, _ = model.predict(obs, action_masks=info["action_mask"], deterministic=True)
     assert info["action_mask"][int(a)]
+
+
+def test_make_vec_with_rl_cells_steps_and_closes() -> None:
+    envs = gym.make_vec(REARRANGE, num_envs=2, cubes=3, grid=5, q=0.05, wrappers=[rl_cells])
+    envs.reset(seed=0)
+    envs.action_space.seed(0)
+    for _ in range(100):  # random indices: most are inapplicable, and change nothing
+        envs.step(envs.action_space.sample())
+    envs.close()
