@@ -6,7 +6,10 @@ plays ``--episodes`` test episodes greedily (seeds from 1,000,000 on, disjoint f
 and records the success rate, the environment steps and the wall and CPU seconds so far.
 
 Worlds: ``swap`` (CubeSwap-v0, G 10, at most 60 primitives per episode), ``rearrange2`` and
-``rearrange4`` (Rearrange-v0, N 2 or 4, G 10, budget 20 N + 100). ``--p`` sets the failure
+``rearrange4`` (Rearrange-v0, N 2 or 4, G 10, budget 20 N + 100), ``mix`` (8 sub-envs at N 2,
+2, 3, 3, 4, 4, 4, 4, tested at N 4; only with ``--policy relcells``, the size-independent
+RelCellNet on ``world.cell_wrappers.rl_cells``; ``--save DIR`` keeps its net for
+``bench/rl_sizes.py``). ``--p`` sets the failure
 probability (default 0.2), ``--shaping`` the potential (``cost``, ``goals`` or ``none``).
 
 Run:  nice -n 10 python bench/bench_rl.py --world swap --steps 1000000 --out out/rl-swap.json
