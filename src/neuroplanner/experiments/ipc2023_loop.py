@@ -26,8 +26,8 @@ from neuroplanner.io import write_text
 
 KEYS = ("episodes", "success", "steps", "paired_episodes", "paired_steps", "expert_steps")
 SUMS = (*KEYS, "cpu_s", "expert_cpu_s")
-COLUMNS = ("task", "blocks", "episodes", "success", "steps", "cpu_s", "expert_steps")
-COLUMNS += ("expert_cpu_s",)
+COLUMNS: tuple[str, ...] = ("task", "blocks", "episodes", "success", "steps", "cpu_s")
+COLUMNS += ("expert_steps", "expert_cpu_s")
 
 
 def _run(sets: tuple[str, ...], p: float, episodes: int, seed: int) -> IpcConfig:
