@@ -45,6 +45,12 @@ if "neuroplanner/TwoArms-v0" not in registry:  # cap at the N = 64 budget; each 
         entry_point="neuroplanner.world.twoarms.env:TwoArmsEnv",
         max_episode_steps=1380,
     )
+if "neuroplanner/TwoPandas-v0" not in registry:  # needs pybullet (neuroplanner[sim])
+    register(
+        id="neuroplanner/TwoPandas-v0",
+        entry_point="neuroplanner.world.twopandas.env:TwoPandas",
+        max_episode_steps=1380,
+    )
 
 
 def load_planner(path: str | Path, shield: bool = True, batch: int = 1) -> Planner:

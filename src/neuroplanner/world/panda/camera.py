@@ -63,11 +63,15 @@ def project(points: np.ndarray, vm: Sequence[float], pm: Sequence[float], size: 
 
 
 def snapshot(
-    scene: Scene, size: tuple[int, int] | None = None, overlay: Overlay | None = None
+    scene: Scene,
+    size: tuple[int, int] | None = None,
+    overlay: Overlay | None = None,
+    view: View | None = None,
 ) -> np.ndarray:
     """An (H, W, 3) uint8 view of the arm and the table, with ``overlay`` drawn on it (the
-    grid, goals and cube labels by default)."""
-    view = View() if size is None else View(size=size)
+    grid, goals and cube labels by default); ``view`` another camera."""
+    if view is None:
+        view = View() if size is None else View(size=size)
     overlay = Overlay() if overlay is None else overlay
     pb, c = scene.pb, scene.cid
     vm, pm = _matrices(scene, view)

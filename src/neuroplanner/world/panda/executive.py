@@ -251,35 +251,7 @@ class PandaExecutive:
         self.lost = any(r.status is Status.OFF_TABLE for r in self.truth)
 
     def _path(self, plan: Plan, cube: int | None, arm: Arm) -> Plan | Infeasible:
-        """Check the primitive's whole motion, not only its waypoints (``paths.py``): the
-        transport to above the cell (with the held cube carried, if any), the descent and the
-        way back up; a transport that would collide gets an RRT-Connect path (``via``)."""
-        s, mp = self.scene, self.planner
-        held = self.state.held
-        pc = self.paths
-        q = s.arm_q()
-        carried = None
-        if held is not None:
-            st = s.pb.getLinkState(s.robot, EE_LINK, physicsClientId=s.cid)
-            carried = pc.carried(s, held, st[4], st[5])
-        w = self.motion.open_width
-        mp.sync(s)
-        restore = lambda: mp.sync(s)  # noqa: E731  (a carried cube moves in the mirror)
-        way = pc.path(q, plan.above, w, set(), carried, restore)
-        if isinstance(way, str):
-            return Infeasible(way)
-        legs: list[tuple[np.ndarray, np.ndarray, set[int], Carried | None]]
-        if held is None:  # a pick: down open around the cube, up with it (ignored)
-            assert cube is not None
-            legs = [(plan.above, plan.down, {cube}, None), (plan.down, plan.above, {cube}, None)]
-        else:  # a place: down with the cube carried, up with the hand open
-            legs = [(plan.above, plan.down, set(), carried), (plan.down, plan.above, {held}, None)]
-        for a, b, ignore, c in legs:
-            hit = pc.segment(a, b, w, ignore, c)
-            restore()
-            if hit:
-                return Infeasible(f"collision: on the way the arm would touch {hit}")
-        return replace(plan, via=tuple(way)) if len(way) > 1 else plan
+        return checked_path(self.paths, self.scene, plan, cube, self.state.held, arm)
 
     def _tidy(self, arm: Arm) -> list[tuple[int, str, str]]:
         """The executive's reflex below the task planner: a cube that perception finds not
@@ -349,24 +321,7 @@ class PandaExecutive:
         self.state = to_state(self.reports)
 
     def _plan(self, act: Any, arm: Arm, pert: Perturbation | None) -> Plan | Infeasible:
-        s, mp, q = self.scene, self.planner, self.scene.arm_q()
-        if act.kind is Primitive.PICK:
-            shift = pert.offset if pert is not None and pert.kind == "offset" else (0.0, 0.0)
-            plan = mp.plan_pick(s, act.cube, q)
-            if isinstance(plan, Plan) and shift != (0.0, 0.0):
-                # feasible as commanded; the perturbed motion aims beside the cube
-                off = mp.plan_pick(s, act.cube, q, shift=shift)
-                plan = off if isinstance(off, Plan) else plan
-            return plan
-        held = self.state.held
-        assert held is not None and act.target is not None
-        plan = mp.plan_place(s, held, act.target, arm.ee(), arm.hand_yaw(), q)
-        if isinstance(plan, Plan) and pert is not None and pert.kind == "high":
-            high = mp.plan_place(
-                s, held, act.target, arm.ee(), arm.hand_yaw(), q, height=pert.release_height
-            )
-            plan = high if isinstance(high, Plan) else plan
-        return plan
+        return plan_primitive(self.planner, self.scene, act, self.state.held, arm, pert)
 
     def _judge(self, act: Any, before: State) -> tuple[bool, str]:
         """Did the primitive do what was asked? And what did perception see after it?"""
@@ -388,16 +343,7 @@ class PandaExecutive:
         return True, f"dropped, {where}"
 
     def _draw(self, kind: Primitive) -> Perturbation:
-        rng, pc = self.np_random, self.perturb
-        kinds = pc.pick_kinds if kind is Primitive.PICK else pc.place_kinds
-        k = kinds[int(rng.integers(len(kinds)))]
-        if k == "offset":
-            ang = rng.uniform(0, 2 * np.pi)
-            mag = rng.uniform(*pc.offset)
-            return Perturbation("offset", offset=(mag * np.cos(ang), mag * np.sin(ang)))
-        if k == "drop":
-            return Perturbation("drop", drop_at=float(rng.uniform(*pc.drop_at)))
-        return Perturbation("high", release_height=float(rng.uniform(*pc.release_height)))
+        return draw_perturbation(self.np_random, self.perturb, kind)
 
     def _save(self) -> None:
         self._snap = self.scene.save()
@@ -484,3 +430,72 @@ def _percept_key(r: CubeReport) -> tuple[tuple[int, int], bool, bool]:
 def _cell_hits(env: PandaExecutive, cell: Pos) -> list[str]:
     env.planner.sync(env.scene)
     return env.planner.free_cell(env.scene.cell_xy(cell), ignore=None)
+
+
+def plan_primitive(
+    mp: Any, s: Scene, act: Any, held: int | None, arm: Arm, pert: Perturbation | None
+) -> Plan | Infeasible:
+    """The waypoints of ``act`` (a Pick or a Place; ``held``: the cube in ``arm``'s hand) for
+    ``arm`` on its motion planner ``mp``, perturbed as ``pert`` says where that is feasible."""
+    q = arm.q()
+    if act.kind is Primitive.PICK:
+        shift = pert.offset if pert is not None and pert.kind == "offset" else (0.0, 0.0)
+        plan = mp.plan_pick(s, act.cube, q)
+        if isinstance(plan, Plan) and shift != (0.0, 0.0):
+            # feasible as commanded; the perturbed motion aims beside the cube
+            off = mp.plan_pick(s, act.cube, q, shift=shift)
+            plan = off if isinstance(off, Plan) else plan
+        return plan
+    assert held is not None and act.target is not None
+    plan = mp.plan_place(s, held, act.target, arm.ee(), arm.hand_yaw(), q)
+    if isinstance(plan, Plan) and pert is not None and pert.kind == "high":
+        high = mp.plan_place(
+            s, held, act.target, arm.ee(), arm.hand_yaw(), q, height=pert.release_height
+        )
+        plan = high if isinstance(high, Plan) else plan
+    return plan
+
+
+def checked_path(
+    pc: PathChecker, s: Scene, plan: Plan, cube: int | None, held: int | None, arm: Arm
+) -> Plan | Infeasible:
+    """Check the primitive's whole motion, not only its waypoints (``paths.py``): the
+    transport to above the cell (with the held cube carried, if any), the descent and the
+    way back up; a transport that would collide gets an RRT-Connect path (``via``)."""
+    mp = pc.mp
+    q = arm.q()
+    carried = None
+    if held is not None:
+        st = s.pb.getLinkState(arm.robot, EE_LINK, physicsClientId=s.cid)
+        carried = pc.carried(s, held, st[4], st[5])
+    w = arm.motion.open_width
+    mp.sync(s)
+    restore = lambda: mp.sync(s)  # noqa: E731  (a carried cube moves in the mirror)
+    way = pc.path(q, plan.above, w, set(), carried, restore)
+    if isinstance(way, str):
+        return Infeasible(way)
+    legs: list[tuple[np.ndarray, np.ndarray, set[int], Carried | None]]
+    if held is None:  # a pick: down open around the cube, up with it (ignored)
+        assert cube is not None
+        legs = [(plan.above, plan.down, {cube}, None), (plan.down, plan.above, {cube}, None)]
+    else:  # a place: down with the cube carried, up with the hand open
+        legs = [(plan.above, plan.down, set(), carried), (plan.down, plan.above, {held}, None)]
+    for a, b, ignore, c in legs:
+        hit = pc.segment(a, b, w, ignore, c)
+        restore()
+        if hit:
+            return Infeasible(f"collision: on the way the arm would touch {hit}")
+    return replace(plan, via=tuple(way)) if len(way) > 1 else plan
+
+
+def draw_perturbation(rng: np.random.Generator, pc: PerturbConfig, kind: Primitive) -> Perturbation:
+    """One perturbation of a ``kind`` primitive, its kind and size drawn from ``rng``."""
+    kinds = pc.pick_kinds if kind is Primitive.PICK else pc.place_kinds
+    k = kinds[int(rng.integers(len(kinds)))]
+    if k == "offset":
+        ang = rng.uniform(0, 2 * np.pi)
+        mag = rng.uniform(*pc.offset)
+        return Perturbation("offset", offset=(mag * np.cos(ang), mag * np.sin(ang)))
+    if k == "drop":
+        return Perturbation("drop", drop_at=float(rng.uniform(*pc.drop_at)))
+    return Perturbation("high", release_height=float(rng.uniform(*pc.release_height)))

@@ -70,15 +70,31 @@ class MotionPlanner:
         n_cubes: int,
         motion: MotionConfig | None = None,
         check: CheckConfig | None = None,
+        arm: int = 0,
     ) -> None:
         import pybullet as pb
         import pybullet_data
 
-        self.pb, self.cfg = pb, cfg
+        self.pb, self.cfg, self.arm = pb, cfg, arm
         self.motion, self.check = motion or MotionConfig(), check or CheckConfig()
         self.cid = c = pb.connect(pb.DIRECT)
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
-        self.robot = pb.loadURDF(PANDA_URDF, useFixedBase=True, physicsClientId=c)
+        # every Panda of the scene; this mirror plans for ``cfg.bases[arm]``, the others are
+        # bodies to keep clear of, posed as the simulation's (``sync``, ``pose_other``)
+        robots = [
+            pb.loadURDF(
+                PANDA_URDF,
+                (bx, by, 0),
+                pb.getQuaternionFromEuler((0, 0, byaw)),
+                useFixedBase=True,
+                physicsClientId=c,
+            )
+            for bx, by, byaw in cfg.bases
+        ]
+        self.robot = robots[arm]
+        self.others = [r for k, r in enumerate(robots) if k != arm]
+        self.base_xy = (cfg.bases[arm][0], cfg.bases[arm][1])
+        self.base_yaw = cfg.bases[arm][2]  # a top-down grasp turned half round is the same
         info = [pb.getJointInfo(self.robot, j, physicsClientId=c) for j in ARM]
         self.lower = np.array([i[8] for i in info])
         self.upper = np.array([i[9] for i in info])
@@ -108,6 +124,17 @@ class MotionPlanner:
         ):
             pos, orn = pb.getBasePositionAndOrientation(src, physicsClientId=scene.cid)
             pb.resetBasePositionAndOrientation(dst, pos, orn, physicsClientId=self.cid)
+        mine = scene.robots[self.arm]
+        for src, dst in zip([r for r in scene.robots if r != mine], self.others, strict=True):
+            self.pose_other(dst, scene.arm_q(src), scene.finger_q(src))
+
+    def pose_other(self, robot: int, q: np.ndarray, fingers: float) -> None:
+        """Pose another arm of the mirror (one of ``others``)."""
+        pb, c = self.pb, self.cid
+        for j, v in zip(ARM, q, strict=True):
+            pb.resetJointState(robot, j, float(v), physicsClientId=c)
+        for j in FINGERS:
+            pb.resetJointState(robot, j, fingers, physicsClientId=c)
 
     def _set(self, q: np.ndarray, fingers: float | None = None) -> None:
         """Pose the mirror arm. The fingers are always set too: pybullet's IK iterates over
@@ -184,6 +211,7 @@ class MotionPlanner:
         named = [(f"cube {cube_name(i)}", b) for i, b in enumerate(self.cubes) if i != ignore]
         named += [(f"obstacle {k}", b) for k, b in enumerate(self.obstacles)]
         named += [("the rim", b) for b in self.rims]
+        named += [("the other arm", b) for b in self.others]
         return [n for n, b in named if pb.getClosestPoints(self.robot, b, m, physicsClientId=c)]
 
     def free_cell(self, xy: tuple[float, float], ignore: int | None) -> list[str]:
@@ -246,6 +274,7 @@ class MotionPlanner:
             return Infeasible("unreachable: the cube is off the table")
         base = grid_yaw(orn, self.pb)
         yaws = [base, base + (math.pi / 2 if base <= 0 else -math.pi / 2)]
+        yaws = [w + self.base_yaw for w in yaws]  # as the arm faces (its wrist's range)
         # a tilted cube is held by the pair of faces that stay upright: the fingers close
         # along its most nearly horizontal axis (for a cube flat on the table both pairs are
         # upright and the order stays as it was)
@@ -279,10 +308,11 @@ class MotionPlanner:
         """A grasp of a cube just past the hand's reach, off its centre toward the base by
         one of ``reach_shifts``, with the fingers closing across that direction (so the pads
         stay on the faces and closing moves nothing); ``None`` if none is feasible."""
-        r = math.hypot(*xy)
+        dx, dy = xy[0] - self.base_xy[0], xy[1] - self.base_xy[1]
+        r = math.hypot(dx, dy)
         if r == 0.0:
             return None
-        ux, uy = xy[0] / r, xy[1] / r
+        ux, uy = dx / r, dy / r
         # fingers close along (-sin yaw, cos yaw): the yaw most nearly across the radius
         yaw = min(yaws, key=lambda w: abs(-math.sin(w) * ux + math.cos(w) * uy))
         for d in self.check.reach_shifts:
@@ -365,10 +395,14 @@ _PLANNERS: dict[tuple, MotionPlanner] = {}
 
 
 def motion_planner(
-    cfg: SceneConfig, n_cubes: int, motion: MotionConfig, check: CheckConfig = CheckConfig()
+    cfg: SceneConfig,
+    n_cubes: int,
+    motion: MotionConfig,
+    check: CheckConfig = CheckConfig(),
+    arm: int = 0,
 ) -> MotionPlanner:
-    """The process's mirror for a scene and motion configuration."""
-    key = (cfg, n_cubes, motion, check)
+    """The process's mirror for a scene and motion configuration (planning for arm ``arm``)."""
+    key = (cfg, n_cubes, motion, check, arm)
     if key not in _PLANNERS:
-        _PLANNERS[key] = MotionPlanner(cfg, n_cubes, motion, check)
+        _PLANNERS[key] = MotionPlanner(cfg, n_cubes, motion, check, arm)
     return _PLANNERS[key]

@@ -73,6 +73,7 @@ class PathChecker:
         named = [(f"cube {cube_name(i)}", b) for i, b in enumerate(mp.cubes) if i not in skip]
         named += [(f"obstacle {k}", b) for k, b in enumerate(mp.obstacles)]
         named += [("the rim", b) for b in mp.rims]
+        named += [("the other arm", b) for b in mp.others]
         for n, b in named:
             if pb.getClosestPoints(mp.robot, b, m, physicsClientId=c):
                 return n

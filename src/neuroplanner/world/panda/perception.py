@@ -52,13 +52,13 @@ def tilt_deg(orn: np.ndarray, pb) -> float:
     return math.degrees(math.acos(min(1.0, float(np.abs(m[2]).max()))))
 
 
-def held_by_hand(scene: Scene, cube: int) -> bool:
-    """Both fingers touch the cube and it is off the table."""
+def held_by_hand(scene: Scene, cube: int, robot: int | None = None) -> bool:
+    """Both fingers (of ``robot``, default the scene's first) touch the cube and it is off
+    the table."""
     pb, c = scene.pb, scene.cid
     body = scene.cubes[cube]
-    touching = all(
-        pb.getContactPoints(scene.robot, body, linkIndexA=f, physicsClientId=c) for f in FINGERS
-    )
+    r = scene.robot if robot is None else robot
+    touching = all(pb.getContactPoints(r, body, linkIndexA=f, physicsClientId=c) for f in FINGERS)
     z = scene.cube_pose(cube)[0][2]
     return touching and z > scene.cfg.cube * 0.5 + 0.01
 
@@ -76,7 +76,7 @@ def report(scene: Scene, cube: int, tol: float | None = None) -> CubeReport:
     off = max(abs(x - cx), abs(y - cy))
     tilt = tilt_deg(orn, scene.pb)
     half = cfg.cube / 2
-    if held_by_hand(scene, cube):
+    if any(held_by_hand(scene, cube, r) for r in scene.robots):
         status = Status.HELD
     elif z < -0.01 or not scene.on_table(x, y):
         status = Status.OFF_TABLE

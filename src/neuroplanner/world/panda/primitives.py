@@ -12,7 +12,9 @@ decides what follows; nothing here says whether the primitive "failed" (percepti
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -70,22 +72,45 @@ def grid_yaw(orn: np.ndarray, pb) -> float:
     return (yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
 
 
-class Arm:
-    """Joint position control of the simulated Panda, one target per control period."""
+Steps = Generator[int, None, Any]
+"""A motion as a generator: it commands the arm, then yields how many simulator steps to take
+before it commands again; its return value is the motion's. :func:`drive` steps one motion
+alone; ``world/twopandas`` steps two arms' motions in the same physics steps."""
 
-    def __init__(self, scene: Scene, motion: MotionConfig = MotionConfig()) -> None:
+
+def drive(scene: Scene, steps: Steps) -> Any:
+    """Run one motion alone: take the simulator steps it asks for; return what it returns."""
+    while True:
+        try:
+            n = next(steps)
+        except StopIteration as done:
+            return done.value
+        scene.step(n)
+
+
+class Arm:
+    """Joint position control of one simulated Panda (``robot``, default the scene's first),
+    one target per control period."""
+
+    def __init__(
+        self, scene: Scene, motion: MotionConfig = MotionConfig(), robot: int | None = None
+    ) -> None:
         self.scene, self.motion, self.pb = scene, motion, scene.pb
+        self.robot = scene.robot if robot is None else robot
         self.finger_target = motion.open_width
+
+    def q(self) -> np.ndarray:
+        return self.scene.arm_q(self.robot)
 
     def hold(self) -> None:
         """Command the arm to stay where it is (motor targets are not part of a saved state)."""
-        self._command(self.scene.arm_q())
+        self._command(self.q())
         self._fingers(self.finger_target)
 
     def _command(self, q: np.ndarray) -> None:
         pb, s = self.pb, self.scene
         pb.setJointMotorControlArray(
-            s.robot,
+            self.robot,
             ARM,
             pb.POSITION_CONTROL,
             targetPositions=list(q),
@@ -98,7 +123,7 @@ class Arm:
         pb, s, f = self.pb, self.scene, self.motion.grip_force
         self.finger_target = width
         pb.setJointMotorControlArray(
-            s.robot,
+            self.robot,
             FINGERS,
             pb.POSITION_CONTROL,
             targetPositions=[width, width],
@@ -113,13 +138,24 @@ class Arm:
         open_at: float | None = None,
         guard: int | None | bool = False,
     ) -> bool:
+        """Follow the joint-space line to ``q_goal`` in ``duration`` s (see :meth:`moving`).
+        Returns whether a guard stopped it."""
+        return bool(drive(self.scene, self.moving(q_goal, duration, open_at, guard)))
+
+    def moving(
+        self,
+        q_goal: np.ndarray,
+        duration: float,
+        open_at: float | None = None,
+        guard: int | None | bool = False,
+    ) -> Steps:
         """Follow the joint-space line to ``q_goal`` in ``duration`` s; with ``open_at`` the
         hand opens when that fraction of the motion is done (a transport drop). With
         ``guard`` (the cube in the hand, or ``None`` for none; ``False``: no guard) the
         motion stops, and the arm holds where it is, as soon as the hand or that cube
         presses on something harder than ``contact_limit``. Returns whether it stopped."""
         m, dt = self.motion, self.scene.cfg.timestep
-        q0 = self.scene.arm_q()
+        q0 = self.q()
         n = max(1, round(duration / dt / m.control_every))
         for k in range(1, n + 1):
             s = k / n
@@ -128,18 +164,22 @@ class Arm:
                 open_at = None
             self._command(q0 + (q_goal - q0) * (3 * s * s - 2 * s * s * s))
             if guard is False or m.contact_limit <= 0:
-                self.scene.step(m.control_every)
+                yield m.control_every
                 continue
             for _ in range(m.control_every):  # the guard looks at every simulator step
-                self.scene.step()
-                if pressing(self.scene, guard) > m.contact_limit:
+                yield 1
+                if pressing(self.scene, guard, self.robot) > m.contact_limit:
                     back = max(0.0, (k - m.backoff_steps) / n)
                     self._command(q0 + (q_goal - q0) * (3 * back * back - 2 * back**3))
-                    self.scene.step(m.backoff_steps * m.control_every)
+                    yield m.backoff_steps * m.control_every
                     return True
         return False
 
     def grip(self, width: float, duration: float, guard: bool = False) -> None:
+        """Drive the fingers to ``width`` for ``duration`` s (see :meth:`gripping`)."""
+        drive(self.scene, self.gripping(width, duration, guard))
+
+    def gripping(self, width: float, duration: float, guard: bool = False) -> Steps:
         """Drive the fingers to ``width`` for ``duration`` s; with ``guard`` they stop
         closing (and hold their width) once a cube presses on the table or another body
         harder than ``squeeze_limit`` (fingers closing on a cube's top edge would push it
@@ -147,49 +187,51 @@ class Arm:
         self._fingers(width)
         n = max(1, round(duration / self.scene.cfg.timestep))
         for _ in range(n):
-            self.scene.step()
+            yield 1
             if (
                 guard
                 and self.motion.squeeze_limit > 0
                 and squeezed(self.scene) > (self.motion.squeeze_limit)
             ):
-                self._fingers(self.scene.finger_q())
-                self.scene.step(n // 4)
+                self._fingers(self.scene.finger_q(self.robot))
+                yield n // 4
                 return
 
     def ee(self) -> np.ndarray:
-        st = self.pb.getLinkState(self.scene.robot, EE_LINK, physicsClientId=self.scene.cid)
+        st = self.pb.getLinkState(self.robot, EE_LINK, physicsClientId=self.scene.cid)
         return np.asarray(st[4])
 
     def hand_yaw(self) -> float:
-        st = self.pb.getLinkState(self.scene.robot, EE_LINK, physicsClientId=self.scene.cid)
+        st = self.pb.getLinkState(self.robot, EE_LINK, physicsClientId=self.scene.cid)
         return float(self.pb.getEulerFromQuaternion(st[5])[2])
 
 
-def gripped(scene: Scene, cube: int) -> bool:
-    """Both fingers touch the cube."""
+def gripped(scene: Scene, cube: int, robot: int | None = None) -> bool:
+    """Both fingers (of ``robot``, default the scene's first) touch the cube."""
     pb, c = scene.pb, scene.cid
+    r = scene.robot if robot is None else robot
     return all(
-        pb.getContactPoints(scene.robot, scene.cubes[cube], linkIndexA=f, physicsClientId=c)
-        for f in FINGERS
+        pb.getContactPoints(r, scene.cubes[cube], linkIndexA=f, physicsClientId=c) for f in FINGERS
     )
 
 
 def squeezed(scene: Scene) -> float:
-    """The largest normal force (N) on a cube from anything but the hand."""
-    pb, c, robot = scene.pb, scene.cid, scene.robot
+    """The largest normal force (N) on a cube from anything but a hand."""
+    pb, c, robots = scene.pb, scene.cid, scene.robots
     force = 0.0
     for body in scene.cubes:
         for pt in pb.getContactPoints(bodyA=body, physicsClientId=c):
-            if pt[2] != robot:
+            if pt[2] not in robots:
                 force = max(force, pt[9])
     return force
 
 
-def pressing(scene: Scene, held: int | None) -> float:
-    """The largest normal force (N) of a contact of the hand with anything but the cube
-    ``held`` between its fingers, or of that cube with anything but the hand."""
-    pb, c, robot = scene.pb, scene.cid, scene.robot
+def pressing(scene: Scene, held: int | None, robot: int | None = None) -> float:
+    """The largest normal force (N) of a contact of the hand (of ``robot``, default the
+    scene's first) with anything but the cube ``held`` between its fingers (the other arm
+    included), or of that cube with anything but the hand."""
+    pb, c = scene.pb, scene.cid
+    robot = scene.robot if robot is None else robot
     force = 0.0
     for pt in pb.getContactPoints(bodyA=robot, physicsClientId=c):
         if held is None or pt[2] != scene.cubes[held]:
@@ -215,46 +257,60 @@ class Plan:
 
 
 def transport(arm: Arm, plan: Plan, open_at: float | None = None) -> None:
+    drive(arm.scene, transporting(arm, plan, open_at))
+
+
+def transporting(arm: Arm, plan: Plan, open_at: float | None = None) -> Steps:
     """To ``plan.above``: the straight joint-space line, or through ``plan.via`` (each leg
     timed by its share of the joint motion; a drop opens the hand on the last leg)."""
     m = arm.motion
     legs = [*plan.via[:-1], plan.above] if plan.via else [plan.above]
     if len(legs) == 1:
-        arm.move(plan.above, m.move_s, open_at=open_at)
+        yield from arm.moving(plan.above, m.move_s, open_at=open_at)
         return
-    q, span = arm.scene.arm_q(), []
+    q, span = arm.q(), []
     for w in legs:
         span.append(float(np.abs(w - q).max()))
         q = w
     total = max(sum(span), 1e-9)
     for k, w in enumerate(legs):
         last = k == len(legs) - 1
-        arm.move(w, max(0.25, 1.5 * m.move_s * span[k] / total), open_at if last else None)
+        yield from arm.moving(
+            w, max(0.25, 1.5 * m.move_s * span[k] / total), open_at if last else None
+        )
 
 
 def execute_pick(arm: Arm, plan: Plan) -> None:
+    drive(arm.scene, picking(arm, plan))
+
+
+def picking(arm: Arm, plan: Plan) -> Steps:
     """Open, move above, descend, close, lift (a lateral-offset perturbation is a plan made
     for a shifted grasp point, see ``feasibility.py``)."""
     m = arm.motion
-    arm.grip(m.open_width, 0.0)
-    transport(arm, plan)
-    arm.move(plan.down, m.descend_s, guard=None)
-    arm.grip(0.0, m.grip_s, guard=True)
-    arm.move(plan.above, m.lift_s)
+    yield from arm.gripping(m.open_width, 0.0)
+    yield from transporting(arm, plan)
+    yield from arm.moving(plan.down, m.descend_s, guard=None)
+    yield from arm.gripping(0.0, m.grip_s, guard=True)
+    yield from arm.moving(plan.above, m.lift_s)
 
 
 def execute_place(arm: Arm, plan: Plan, drop_at: float | None = None) -> None:
+    drive(arm.scene, placing(arm, plan, drop_at))
+
+
+def placing(arm: Arm, plan: Plan, drop_at: float | None = None) -> Steps:
     """Move above the cell, descend, open, retreat. With ``drop_at`` the hand opens during
     the transport move, at that fraction of it, and the cube falls where it falls (the
     descent is then made with an open hand). A release too high is a plan whose ``down``
     waypoint is high. The descent stops on contact (of the hand with anything but the cube
     it holds, or of that cube with anything; after a drop the hand holds nothing)."""
     m = arm.motion
-    held = next((i for i in range(arm.scene.n_cubes) if gripped(arm.scene, i)), None)
+    held = next((i for i in range(arm.scene.n_cubes) if gripped(arm.scene, i, arm.robot)), None)
     if drop_at is not None:
         held = None
-    transport(arm, plan, open_at=drop_at)
-    arm.move(plan.down, m.descend_s, guard=held)
-    arm.grip(m.open_width, m.grip_s / 2)
-    arm.move(plan.above, m.lift_s)
-    arm.scene.step(max(1, round(m.settle_s / arm.scene.cfg.timestep)))
+    yield from transporting(arm, plan, open_at=drop_at)
+    yield from arm.moving(plan.down, m.descend_s, guard=held)
+    yield from arm.gripping(m.open_width, m.grip_s / 2)
+    yield from arm.moving(plan.above, m.lift_s)
+    yield max(1, round(m.settle_s / arm.scene.cfg.timestep))

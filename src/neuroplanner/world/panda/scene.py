@@ -90,10 +90,15 @@ class SceneConfig:
     substeps: int = 2  # solver substeps per simulator step
     contact_erp: float = 0.5  # share of a contact's penetration the solver removes per step
     friction: float = 1.0
+    # one Panda per entry, its base at (x, y) on the table turned by yaw (rad) about z; the
+    # first is ``Scene.robot`` (two Pandas facing each other: ``world/twopandas``)
+    bases: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),)
+    table_x0: float = -0.2  # the table's near edge (x)
+    home: tuple[float, ...] = HOME  # every arm's joint angles when an episode starts
 
     @property
     def table_x(self) -> tuple[float, float]:
-        return (-0.2, -0.2 + self.table[0])
+        return (self.table_x0, self.table_x0 + self.table[0])
 
     @property
     def table_y(self) -> tuple[float, float]:
@@ -129,24 +134,30 @@ class Scene:
             (0.75, 0.65, 0.5, 1),
         )
         self.rims = self._rims()
-        self.robot = pb.loadURDF(
-            PANDA_URDF,
-            (0, 0, 0),
-            useFixedBase=True,
-            flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
-            physicsClientId=c,
-        )
-        for j in (*ARM, *FINGERS):
-            pb.changeDynamics(self.robot, j, linearDamping=0, angularDamping=0, physicsClientId=c)
-        for j in FINGERS:
-            pb.changeDynamics(self.robot, j, lateralFriction=cfg.friction, physicsClientId=c)
-        if not cfg.arm_collisions:
-            # the base and the seven arm links stay high above the cubes and obstacles (the
-            # motion planner checks the whole arm on its mirror); bench_panda.py times the
-            # difference (it is small: the step's cost is the solver, not contact detection)
-            for link in range(-1, 8):
-                pb.setCollisionFilterGroupMask(self.robot, link, 0, 0, physicsClientId=c)
-        self.gear: int | None = None
+        self.robots = [
+            pb.loadURDF(
+                PANDA_URDF,
+                (bx, by, 0),
+                pb.getQuaternionFromEuler((0, 0, byaw)),
+                useFixedBase=True,
+                flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
+                physicsClientId=c,
+            )
+            for bx, by, byaw in cfg.bases
+        ]
+        self.robot = self.robots[0]
+        for robot in self.robots:
+            for j in (*ARM, *FINGERS):
+                pb.changeDynamics(robot, j, linearDamping=0, angularDamping=0, physicsClientId=c)
+            for j in FINGERS:
+                pb.changeDynamics(robot, j, lateralFriction=cfg.friction, physicsClientId=c)
+            if not cfg.arm_collisions:
+                # the base and the seven arm links stay high above the cubes and obstacles
+                # (the motion planner checks the whole arm on its mirror); bench_panda.py
+                # times the difference (small: the step's cost is the solver, not contacts)
+                for link in range(-1, 8):
+                    pb.setCollisionFilterGroupMask(robot, link, 0, 0, physicsClientId=c)
+        self.gears: list[int] = []
         self._gear()
         h = cfg.cube / 2
         self.cubes = [
@@ -179,20 +190,23 @@ class Scene:
         cube. Made afresh on every restore: a constraint's solver state is not part of a
         saved state, and would carry one episode's history into the next."""
         pb, c = self.pb, self.cid
-        if self.gear is not None:
-            pb.removeConstraint(self.gear, physicsClientId=c)
-        self.gear = pb.createConstraint(
-            self.robot,
-            FINGERS[0],
-            self.robot,
-            FINGERS[1],
-            pb.JOINT_GEAR,
-            (1, 0, 0),
-            (0, 0, 0),
-            (0, 0, 0),
-            physicsClientId=c,
-        )
-        pb.changeConstraint(self.gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=c)
+        for gear in self.gears:
+            pb.removeConstraint(gear, physicsClientId=c)
+        self.gears = []
+        for robot in self.robots:
+            gear = pb.createConstraint(
+                robot,
+                FINGERS[0],
+                robot,
+                FINGERS[1],
+                pb.JOINT_GEAR,
+                (1, 0, 0),
+                (0, 0, 0),
+                (0, 0, 0),
+                physicsClientId=c,
+            )
+            pb.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=c)
+            self.gears.append(gear)
 
     def _rims(self) -> list[int]:
         grey = (0.55, 0.45, 0.35, 1)
@@ -261,10 +275,11 @@ class Scene:
                 pos = park(self.n_cubes + k)
             pb.resetBasePositionAndOrientation(body, pos, (0, 0, 0, 1), physicsClientId=c)
         self.obstacle_cells = tuple((int(a), int(b)) for a, b in obstacles)
-        for j, q in zip(ARM, HOME, strict=True):
-            pb.resetJointState(self.robot, j, q, 0.0, physicsClientId=c)
-        for j in FINGERS:
-            pb.resetJointState(self.robot, j, 0.04, 0.0, physicsClientId=c)
+        for robot in self.robots:
+            for j, q in zip(ARM, cfg.home, strict=True):
+                pb.resetJointState(robot, j, q, 0.0, physicsClientId=c)
+            for j in FINGERS:
+                pb.resetJointState(robot, j, 0.04, 0.0, physicsClientId=c)
 
     def step(self, n: int = 1) -> None:
         for _ in range(n):
@@ -288,20 +303,22 @@ class Scene:
         for k, body in enumerate(self.cubes):
             for pt in pb.getContactPoints(bodyA=body, physicsClientId=c):
                 other = pt[2]
-                if other == self.robot or other not in names or -pt[8] <= deepest:
+                if other in self.robots or other not in names or -pt[8] <= deepest:
                     continue
                 deepest, where = -pt[8], f"cube {k} into {names[other]}"
         return deepest, where
 
     def save(self) -> Snapshot:
-        """The bodies' poses and velocities and the arm's joint states, as plain data.
+        """The bodies' poses and velocities and the arms' joint states, as plain data.
 
         Not ``saveState``: in pybullet 3.2.7 a state id handed out after a ``removeState``
         restores another state, and keeping every state costs 0.26 MB each.
         """
         pb, c = self.pb, self.cid
         joints = tuple(
-            tuple(pb.getJointState(self.robot, j, physicsClientId=c)[:2]) for j in (*ARM, *FINGERS)
+            tuple(pb.getJointState(r, j, physicsClientId=c)[:2])
+            for r in self.robots
+            for j in (*ARM, *FINGERS)
         )
         bodies = tuple(
             (
@@ -328,8 +345,9 @@ class Scene:
         an episode's physics depends only on its own history."""
         pb, c = self.pb, self.cid
         self._clean()
-        for j, (q, v) in zip((*ARM, *FINGERS), snap.joints, strict=True):
-            pb.resetJointState(self.robot, j, q, v, physicsClientId=c)
+        rj = [(r, j) for r in self.robots for j in (*ARM, *FINGERS)]
+        for (r, j), (q, v) in zip(rj, snap.joints, strict=True):
+            pb.resetJointState(r, j, q, v, physicsClientId=c)
         for b, (pos, orn, lin, ang) in zip(
             (*self.cubes, *self.obstacles), snap.bodies, strict=True
         ):
@@ -342,12 +360,15 @@ class Scene:
         pos, orn = self.pb.getBasePositionAndOrientation(self.cubes[i], physicsClientId=self.cid)
         return np.asarray(pos), np.asarray(orn)
 
-    def arm_q(self) -> np.ndarray:
-        states = self.pb.getJointStates(self.robot, ARM, physicsClientId=self.cid)
+    def arm_q(self, robot: int | None = None) -> np.ndarray:
+        """The arm's joint angles (``robot``: a body id of ``robots``, default the first)."""
+        r = self.robot if robot is None else robot
+        states = self.pb.getJointStates(r, ARM, physicsClientId=self.cid)
         return np.array([s[0] for s in states])
 
-    def finger_q(self) -> float:
-        return float(self.pb.getJointState(self.robot, FINGERS[0], physicsClientId=self.cid)[0])
+    def finger_q(self, robot: int | None = None) -> float:
+        r = self.robot if robot is None else robot
+        return float(self.pb.getJointState(r, FINGERS[0], physicsClientId=self.cid)[0])
 
     def close(self) -> None:
         if self.pb.isConnected(self.cid):
