@@ -13,7 +13,7 @@ PANDA_REARRANGE += ("panda-obstacles", "panda-obstacles-cycle", "panda-unspaced"
 PANDA_REARRANGE += ("panda-pushed", "panda-random", "panda-camera-random")
 WORLD_NAMES = tuple(
     dict.fromkeys((*SWAP_WORLDS, *PANDA_REARRANGE, "rearrange", "rearrange-continuous", "two-arms"))
-)
+) + ("two-pandas",)
 
 
 @dataclass(frozen=True)

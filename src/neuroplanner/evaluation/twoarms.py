@@ -38,8 +38,9 @@ class TwoArmsReport:
         return markdown(self.rows, COLUMNS).rstrip("\n")
 
 
-def condition(cfg: TwoArmsRollout) -> Condition:
-    """The harness's condition of ``cfg``: the registered id, the env's keywords, the seeds."""
+def condition(cfg: TwoArmsRollout, world: str = ENV_ID) -> Condition:
+    """The harness's condition of ``cfg``: the registered id (``TwoArms-v0``, or
+    ``TwoPandas-v0`` for the two Pandas), the env's keywords, the seeds."""
     kwargs: dict[str, Any] = {"cubes": cfg.cubes, "grid": cfg.grid, "split": cfg.split}
     kwargs.update(p=cfg.p, q=cfg.disturb)
     if cfg.budget is not None:
@@ -48,15 +49,16 @@ def condition(cfg: TwoArmsRollout) -> Condition:
         raise NeuroplannerError(f"--episodes must be at least 1, got {cfg.episodes}")
     if cfg.seed < 0:
         raise NeuroplannerError(f"--seed must be at least 0, got {cfg.seed}")
-    return Condition(ENV_ID, kwargs, tuple(range(cfg.seed, cfg.seed + cfg.episodes)))
+    return Condition(world, kwargs, tuple(range(cfg.seed, cfg.seed + cfg.episodes)))
 
 
-def twoarms_rollout(model: str, cfg: TwoArmsRollout) -> TwoArmsReport:
-    """``model`` (a two-arm model, a bare name, or ``expert``) and the expert on ``cfg``."""
+def twoarms_rollout(model: str, cfg: TwoArmsRollout, world: str = ENV_ID) -> TwoArmsReport:
+    """``model`` (a two-arm model, a bare name, or ``expert``) and the expert on ``cfg``, in
+    ``world`` (a registered two-arm world id)."""
     from neuroplanner.online.loader import load_policy
     from neuroplanner.training.checkpoint import family
 
-    cond = condition(cfg)
+    cond = condition(cfg, world)
     domain = TwoArmDomain(cfg.grid, cfg.split)
     expert = run(cond, TwoArmExpert(domain))
     if model == "expert":

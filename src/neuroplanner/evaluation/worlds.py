@@ -11,7 +11,8 @@ its own defaults (the rearrangement harness seeds episode 0 at its ``EVAL_SEED``
   ``rearrange_continuous.closed_loop``;
 - ``panda-rearrange`` (a Panda world with a rearrangement model):
   :class:`PandaRearrangeRollout`, run by ``panda_rearrange.panda_rearrange_rollout``;
-- ``two-arms``: :class:`TwoArmsRollout`, run by ``twoarms.twoarms_rollout`` (the harness).
+- ``two-arms``: :class:`TwoArmsRollout`, run by ``twoarms.twoarms_rollout`` (the harness);
+- ``two-pandas``: the same config and runner on ``neuroplanner/TwoPandas-v0`` (two Pandas).
 
 Each is one :class:`World` entry of :data:`WORLDS` (its config, its runner, the ``--world``
 values that pick it, the model family it runs), as ``online.loader.MODELS`` holds the loaders:
@@ -93,6 +94,13 @@ def _twoarms(run: str, cfg: Any, gif: Path | None, plot: Path | None, progress: 
     return twoarms_rollout(run, cfg)
 
 
+def _twopandas(run: str, cfg: Any, gif: Path | None, plot: Path | None, progress: bool) -> Any:
+    from neuroplanner.evaluation.twoarms import twoarms_rollout
+    from neuroplanner.world.twopandas import ENV_ID
+
+    return twoarms_rollout(run, cfg, world=ENV_ID)
+
+
 @dataclass(frozen=True)
 class World:
     """One world of ``neuroplanner rollout``: its config, its runner, and which runs it takes."""
@@ -138,6 +146,9 @@ WORLDS: dict[str, World] = {
         views=False,
     ),
     "two-arms": World(TwoArmsRollout, _twoarms, ("two-arms",), "two-arms", views=False),
+    "two-pandas": World(
+        TwoArmsRollout, _twopandas, ("two-pandas",), "two-arms", own=False, views=False
+    ),
 }
 """World -> its config, runner and runs: a new world is one entry here (``docs/architecture.md``,
 "How to add a world")."""

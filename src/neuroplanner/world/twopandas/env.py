@@ -21,7 +21,8 @@ between cells is tidied by the arm that reaches it, as the one-arm executive's r
 ``feedback`` (per arm, a :class:`~neuroplanner.world.feedback.Feedback`: the cubes it cannot
 grasp now, or the cells near bodies where it cannot set its cube down), ``staggered``,
 ``arm_contacts`` (simulator steps so far with a contact between the two robots), ``tidied``,
-``lost`` and ``livelock``. No disturbances (``q`` must be 0).
+``lost`` (a cube off the table, or off the grid where no arm's grasp reaches it: the episode
+ends, failed) and ``livelock``. No disturbances (``q`` must be 0).
 """
 
 from __future__ import annotations
@@ -263,7 +264,10 @@ class TwoPandas(TwoArmsEnv):
             self.primitive_failures += fail
             info["failed"][arm], info["outcome"][arm] = fail, outcome
         info["tidied"] = self._tidy()
-        self.lost = any(r.status is Status.OFF_TABLE for r in self.truth)
+        # lost: a cube fell off the table, or lies where no arm's grasp reaches (flung over
+        # the rim toward a base): the task can no longer be done
+        out = {c for c, _, after in info["tidied"] if after.startswith("not tidied: unreach")}
+        self.lost = bool(out) or any(r.status is Status.OFF_TABLE for r in self.truth)
 
     def _refuse(self, arm: int, att: Any, why: str, info: dict[str, Any]) -> None:
         info["infeasible"][arm] = why
