@@ -12,19 +12,22 @@ import numpy as np
 from neuroplanner.world.panda.camera import Overlay, View, caption, snapshot
 from neuroplanner.world.panda.movie import write_gif
 
-VIEW = View(size=(480, 360), target=(0.0, 0.0, 0.15), distance=1.6, yaw=0.0, pitch=-48.0)
+VIEW = View(size=(480, 360), target=(0.0, 0.05, 0.12), distance=1.3, yaw=0.0, pitch=-45.0)
 """From the table's long side: the left arm on the left of the picture, the right on the right."""
 
 
-def episode_gif(env: Any, policy: Any, seed: int, path: Path | str, fps: float = 6.0) -> dict:
+def episode_gif(
+    env: Any, policy: Any, seed: int, path: Path | str, fps: float = 6.0, task: Any = None
+) -> dict:
     """Run ``policy`` in ``env`` (a :class:`~neuroplanner.world.twopandas.env.TwoPandas`) from
-    ``reset(seed)`` and write the GIF; returns the episode's summary (ticks, success, frames,
+    ``reset(seed)`` (on ``task``, else a random one) and write the GIF, a frame every
+    ``1/fps`` simulated seconds; returns the episode's summary (ticks, success, frames,
     handovers: cubes placed by one arm and picked by the other)."""
     from neuroplanner.world.twoarms.rules import Op
 
     base = env.unwrapped
     scene = base.scene
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options={"task": task} if task is not None else None)
     policy.reset(base.task)
     overlay = Overlay(goals=tuple(base.task.goal), buffer=None)
     frames: list[np.ndarray] = []
