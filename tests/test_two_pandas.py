@@ -125,3 +125,19 @@ def test_clash_sees_two_arms_meeting_and_not_two_arms_at_rest() -> None:
     both = [[(rest, w), (meet[0], w)], [(rest, w), (meet[1], w)]]
     assert clash(mp.cid, robots, both, (0, 0), cfg) is not None
     assert two_panda_scene(10).bases[1][2] == pytest.approx(math.pi)
+
+
+def test_rollout_in_the_two_panda_world_through_the_cli(capsys: pytest.CaptureFixture) -> None:
+    import json
+
+    from neuroplanner.cli import main
+
+    argv = ["rollout", "expert", "--world", "two-pandas", "--cubes", "2", "--episodes", "1"]
+    rc = main([*argv, "--p", "0", "--json"])
+    out, _ = capsys.readouterr()
+    rows = json.loads(out)["rows"]
+    assert rc == 0 and rows[0]["planner"] == "expert" and "TwoPandas-v0" in rows[0]["condition"]
+    assert rows[0]["success"] == 100.0 and rows[0]["arm_contacts"] == 0
+    rc = main([*argv, "--disturb", "0.1"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "no disturbances" in err

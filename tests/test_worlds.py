@@ -67,4 +67,5 @@ def test_a_world_without_views_refuses_them_before_running() -> None:
             continue
         with pytest.raises(NeuroplannerError, match=f"--gif is not available in the {kind}"):
             worlds.run_world(kind, "expert", None, gif=Path("x.gif"), plot=None, progress=False)
-    assert {k for k, w in worlds.WORLDS.items() if not w.views} == {"panda-rearrange", "two-arms"}
+    no_views = {"panda-rearrange", "two-arms", "two-pandas"}
+    assert {k for k, w in worlds.WORLDS.items() if not w.views} == no_views
