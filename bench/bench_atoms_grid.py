@@ -32,6 +32,7 @@ from neuroplanner.online.rearrange import load_rearrange_planner
 from neuroplanner.training.atoms_grid import AtomsGridConfig, train_to
 from neuroplanner.world import harness
 from neuroplanner.world.domain import Action, Domain, State, Task
+from neuroplanner.world.rearrange import is_optimal, random_state, random_task
 from neuroplanner.world.rearrange_env import ExpertPolicy, RearrangeEnv
 
 MODELS = Path(__file__).resolve().parents[1] / "src" / "neuroplanner" / "models"
@@ -101,6 +102,29 @@ def run_cell(
     return out
 
 
+def probe(policies: dict[str, Any], n: int, grid: int, k: int, seed: int) -> dict:
+    """Open loop: ``k`` uniformly random legal states (half holding a cube), each design's one
+    decision checked by the world's ``is_optimal``; states where the held cube must park
+    (its goal taken) counted apart."""
+    d = Domain(grid)
+    rng = np.random.default_rng(seed)
+    out: dict[str, Any] = {"n": n, "grid": grid, "states": k}
+    draws = []
+    for _ in range(k):
+        t = random_task(d, n, rng)
+        draws.append((t, random_state(d, n, rng)))
+    park = [s.held is not None and any(p == t.goal[s.held] for p in s.positions) for t, s in draws]
+    out["park_states"] = int(sum(park))
+    for name, pol in policies.items():
+        pol.domain = d
+        ok = np.zeros(k, bool)
+        for i, (t, s) in enumerate(draws):
+            pol.reset(t)
+            ok[i] = is_optimal(d, t, s, pol.act(s))
+        out[name] = {"optimal": int(ok.sum()), "park_optimal": int(ok[np.array(park)].sum())}
+    return out
+
+
 def table(rows: list[dict]) -> str:
     """The docs page's table: per cell, each design beside the other (and the expert's steps)."""
     head = (
@@ -137,6 +161,8 @@ def main() -> None:
         "--train", default=None, help="train the atoms model into this new dir and stop"
     )
     ap.add_argument("--table", default=None, help="print the markdown table of this JSON and stop")
+    ap.add_argument("--probe", default=None, help="N:G,... for the open-loop optimality probe")
+    ap.add_argument("--probe-states", type=int, default=2000, help="states per probe cell")
     a = ap.parse_args()
     torch.set_num_threads(1)
     if a.table:
@@ -147,6 +173,16 @@ def main() -> None:
         return
     relational = load_rearrange_planner(a.relational, grid=10)
     atoms: AtomsGridPolicy = load_atoms_grid_policy(a.atoms, grid=10)
+    if a.probe:
+        found = []
+        for spec in a.probe.split(","):
+            n, g = (int(v) for v in spec.split(":"))
+            pols = {"relational": relational, "atoms": atoms}
+            found.append(probe(pols, n, g, a.probe_states, a.seed + n * 1000 + g))
+            print(json.dumps(found[-1]), flush=True)
+            if a.out:
+                Path(a.out).write_text(json.dumps({"probe": found}, indent=2) + "\n")
+        return
     rows = []
     for spec in a.cells.split(","):
         n, g = (int(v) for v in spec.split(":"))
