@@ -138,3 +138,15 @@ def test_policy_meets_the_contract_on_any_grid() -> None:
 def test_loader_refuses_a_folder_without_a_model(tmp_path: Path) -> None:
     with pytest.raises(NeuroplannerError):
         load_atoms_grid_policy(tmp_path)
+
+
+def test_the_shipped_model_loads_by_name_and_solves_a_small_table() -> None:
+    from neuroplanner.online.loader import load_policy
+    from neuroplanner.world import harness
+    from neuroplanner.world.rearrange_env import RearrangeEnv
+
+    pol = load_policy("rearrange-atoms", grid=5)
+    assert isinstance(pol, AtomsGridPolicy) and pol.domain.grid == 5
+    env = RearrangeEnv(cubes=3, grid=5, p=0.2)
+    rec = harness.run_episode(env, pol, 7, view=lambda e, o, i: e.unwrapped.state)
+    assert rec.success

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.online.atoms_grid import load_atoms_grid_policy
 from neuroplanner.online.planner import load_planner
 from neuroplanner.online.rearrange import load_rearrange_planner
 from neuroplanner.online.stacking import load_stack_policy
@@ -32,6 +33,7 @@ from neuroplanner.training.checkpoint import family, locate, shipped_names
 MODELS: dict[str, Callable[..., Any]] = {
     "swap": load_planner,  # best.safetensors (neuroplanner-checkpoint-1): shield=, batch=
     "rearrange": load_rearrange_planner,  # weights.safetensors: grid=, continuous=
+    "rearrange-atoms": load_atoms_grid_policy,  # weights.safetensors (the atoms encoder): grid=
     "blocksworld": load_stack_policy,  # weights.safetensors (the atoms encoder): warm=
     "two-arms": load_twoarms_planner,  # weights.safetensors (the option scorer): domain=
 }

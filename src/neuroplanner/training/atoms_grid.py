@@ -258,7 +258,7 @@ def save(out: Path | str, net: AtomNet, cfg: AtomsGridConfig, record: dict) -> N
             raise NeuroplannerError(f"refusing to save {out}: tensor {k} holds NaN or inf")
     meta = {
         "format": FORMAT,
-        "family": "rearrange",
+        "family": "rearrange-atoms",
         "design": net.cfg.design,
         "model": net.cfg.to_dict(),
         "train": cfg.to_dict(),
