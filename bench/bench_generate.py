@@ -20,9 +20,16 @@ import numpy as np
 from neuroplanner.data.dataset import episodes_to_arrays
 from neuroplanner.data.simulate import simulate_swap
 from neuroplanner.timing import Timing, claim, describe, machine
-from neuroplanner.world.domain import Domain, FailureModel, random_swap_task
+from neuroplanner.world.domain import (
+    AttemptTracker,
+    Domain,
+    FailureModel,
+    Primitive,
+    Task,
+    random_swap_task,
+)
 from neuroplanner.world.encoding import Encoding
-from neuroplanner.world.expert import run_expert
+from neuroplanner.world.expert import Episode, Expert
 
 
 def vectorised(n: int, seed: int) -> tuple[int, float]:
@@ -31,11 +38,38 @@ def vectorised(n: int, seed: int) -> tuple[int, float]:
     return int(out["mask"].sum()), time.perf_counter() - t
 
 
+def _loop_episode(
+    dom: Domain, task: Task, failures: FailureModel, rng: np.random.Generator, max_steps: int
+) -> Episode:
+    """The plain per-step Python loop the figure was measured against: the scalar expert and
+    domain, nothing else (``run_expert`` makes the same episode through the harness's loop and
+    the Gymnasium env, with its checks and observations; ``tests/test_expert.py`` holds the
+    two equal)."""
+    expert = Expert(dom)
+    expert.reset(task)
+    state, tracker = task.initial_state, AttemptTracker()
+    ep = Episode(task, [], [], [], [])
+    for t in range(max_steps):
+        action = expert.act(state)
+        ep.states.append(state)
+        ep.actions.append(action)
+        ep.moves.append(expert.move)
+        if action.kind is Primitive.DONE:
+            ep.failed.append(False)
+            break
+        att = tracker.next(t, action)
+        fail = failures.fails(att, rng)
+        tracker.record(att, fail)
+        ep.failed.append(fail)
+        state = dom.apply_failed(state, action, rng) if fail else dom.apply(state, action)
+    return ep
+
+
 def plain_loop(n: int, seed: int) -> tuple[int, float]:
     dom, rng = Domain(10), np.random.default_rng(seed)
     t = time.perf_counter()
     eps = [
-        run_expert(dom, random_swap_task(dom, rng), FailureModel(0.2), rng, 30) for _ in range(n)
+        _loop_episode(dom, random_swap_task(dom, rng), FailureModel(0.2), rng, 30) for _ in range(n)
     ]
     out = episodes_to_arrays(eps, Encoding(dom), 30)
     return int(out["mask"].sum()), time.perf_counter() - t

@@ -108,8 +108,12 @@ class CubeSwap(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
         """Options: ``task`` (a :class:`Task` of two cubes, checked as the rearrangement checks
-        its tasks), ``failures`` (a :class:`FailureModel`). The first observation is checked
-        by the same rules the planner's ``act`` applies (:func:`check_row`)."""
+        its tasks), ``failures`` (a :class:`FailureModel`), ``rng`` (a
+        ``numpy.random.Generator`` the episode draws from instead of the seeded
+        ``np_random``: its task when none is given, its failures, the cells failed places drop
+        on; a collector whose episodes share one stream, as the swap dataset's limit cases do,
+        passes it). The first observation is checked by the same rules the planner's ``act``
+        applies (:func:`check_row`)."""
         self._begin(seed, options)
         self.state = self._task.initial_state
         return self._obs(first=True), self._info(self.state)
@@ -120,6 +124,13 @@ class CubeSwap(gym.Env):
         zero. Returns the options, for what a subclass reads from them."""
         super().reset(seed=seed)
         options = options or {}
+        rng = options.get("rng")
+        if rng is not None:
+            if not isinstance(rng, np.random.Generator):
+                raise NeuroplannerError(
+                    f"reset option rng must be a numpy.random.Generator, got {rng!r}"
+                )
+            self.np_random = rng
         task = options.get("task")
         if task is not None:
             check_task(self.domain, task, self.encoding.n_cubes)

@@ -1,4 +1,4 @@
-"""The expert policy (thesis §4.2.1, Listing 4.2) and a plain step-by-step episode runner.
+"""The expert policy (thesis §4.2.1, Listing 4.2) and its episodes in the swap world.
 
 The expert turns a task into a list of moves, MOVE(cube, target), and at each step looks at the
 state: holding a cube means place it at the current move's target; a cube already at its target
@@ -9,13 +9,14 @@ place leads to a re-pick, because the next decision is read off the world, not o
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from neuroplanner.world.domain import (
     DONE,
     Action,
-    AttemptTracker,
     Domain,
     FailureModel,
     Pos,
@@ -25,6 +26,8 @@ from neuroplanner.world.domain import (
     pick,
     place,
 )
+from neuroplanner.world.env import CubeSwap
+from neuroplanner.world.harness import run_episode
 
 Move = tuple[int, Pos]  # (cube, target)
 
@@ -56,6 +59,7 @@ class Expert:
     domain: Domain
     moves: list[Move] = field(default_factory=list)
     move: int = 0
+    name: str = "expert"
 
     def reset(self, task: Task) -> None:
         self.moves = plan_moves(task, self.domain)
@@ -100,26 +104,42 @@ def run_expert(
     rng: np.random.Generator,
     max_steps: int = 10_000,
 ) -> Episode:
-    """The expert drives the world until ``Done`` or ``max_steps``: the plain per-step loop."""
-    expert = Expert(domain)
-    expert.reset(task)
-    state = task.initial_state
-    tracker = AttemptTracker()
-    ep = Episode(task, [], [], [], [])
-    for t in range(max_steps):
-        action = expert.act(state)
-        ep.states.append(state)
-        ep.actions.append(action)
-        ep.moves.append(expert.move)
-        if action.kind is Primitive.DONE:
-            ep.failed.append(False)
-            break
-        att = tracker.next(t, action)
-        fail = failures.fails(att, rng)
-        tracker.record(att, fail)
-        ep.failed.append(fail)
-        state = domain.apply_failed(state, action, rng) if fail else domain.apply(state, action)
-    return ep
+    """The expert drives the swap world (``task`` of two cubes) until ``Done`` or
+    ``max_steps``: the harness's scalar loop (:func:`neuroplanner.world.harness.run_episode`)
+    on :class:`~neuroplanner.world.env.CubeSwap`, its failures and dropped cubes drawn from
+    ``rng`` (the collector's one stream, passed as the reset option ``rng``), the record read
+    as an :class:`Episode`."""
+    env = CubeSwap(domain.grid, domain.continuous, max_steps=max_steps)
+    expert = _Counting(Expert(env.domain))
+    options = {"failures": failures, "rng": rng}
+    rec = run_episode(env, expert, None, task=task, options=options, view=_state, keep=True)
+    n = len(rec.actions)
+    failed = [bool(i["failed"]) for i in rec.infos]
+    return Episode(rec.task, rec.states[:n], rec.actions, failed, expert.moves)
+
+
+@dataclass
+class _Counting:
+    """The expert, noting its MOVE index after every decision (an :class:`Episode`'s
+    ``moves``)."""
+
+    expert: Expert
+    name: str = "expert"
+    moves: list[int] = field(default_factory=list)
+
+    def reset(self, task: Task) -> None:
+        self.expert.reset(task)
+        self.moves = []
+
+    def act(self, state: State) -> Action:
+        action = self.expert.act(state)
+        self.moves.append(self.expert.move)
+        return action
+
+
+def _state(env: gym.Env, obs: Any, info: Any) -> State:
+    """What the expert decides from: the world's state (the observation is its encoding)."""
+    return env.unwrapped.state  # type: ignore[attr-defined]
 
 
 def expected_length(failed: list[bool], actions: list[Action]) -> int:

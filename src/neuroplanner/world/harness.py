@@ -70,7 +70,7 @@ class Record:
     """One episode's record. ``states`` (the world's state before each action, then the last),
     ``actions`` and ``infos`` (one per step) are kept only when asked for (``keep=True``)."""
 
-    seed: int
+    seed: int | None
     task: Any = None
     success: bool = False
     steps: int = 0
@@ -96,15 +96,16 @@ def _task(env: gym.Env, info: Mapping[str, Any]) -> Any:
 def run_episode(
     env: gym.Env | str,
     policy: Policy[Any, Any, Any],
-    seed: int,
+    seed: int | None,
     *,
     task: Any = None,
     options: Mapping[str, Any] | None = None,
     view: View | None = None,
     keep: bool = False,
 ) -> Record:
-    """The scalar loop: ``policy`` in ``env`` (an env or a registered id), seeded ``seed``,
-    until ``terminated`` or ``truncated``. ``task`` goes into the reset options; ``view(env,
+    """The scalar loop: ``policy`` in ``env`` (an env or a registered id), seeded ``seed``
+    (``None``: the env's generator as it stands, Gymnasium's convention), until ``terminated``
+    or ``truncated``. ``task`` goes into the reset options; ``view(env,
     obs, info)`` is what the policy is shown (default the observation itself; ``info`` is the
     reset's, then the last step's). An episode whose
     reset already reports ``is_success`` (a table solved from the start) has no step."""
