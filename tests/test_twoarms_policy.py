@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.networks.twoarms import TwoArmNet, decide_joint
+from neuroplanner.networks.twoarms import TwoArmNet, TwoArmNetConfig, decide_joint
 from neuroplanner.online.twoarms import TwoArmsPlanner, load_twoarms_planner
 from neuroplanner.training.twoarms import (
     CONFIG,
@@ -117,3 +117,48 @@ def test_training_refuses_an_out_folder_holding_another_config(
     assert main(["train", "--task", "two-arms", "--out", str(tmp_path), "--episodes", "1"]) == 2
     assert "not a two-arm model" in capsys.readouterr().err
     assert (tmp_path / CONFIG).read_text() == '{"format": "someone-else"}'
+
+
+def _plain_collect(cfg: TwoArmTrainConfig, rnd: int, net: TwoArmNet | None) -> list:
+    """The per-tick loop ``collect`` was before it ran through the harness's scalar loop."""
+    from neuroplanner.training.twoarms import TRAIN_SEED_BASE
+    from neuroplanner.world.twoarms.expert import expert_joint
+
+    rng = np.random.default_rng([cfg.seed, rnd])
+    data: list = []
+    for i in range(cfg.episodes):
+        n = int(rng.choice(cfg.cubes))
+        split = float(rng.choice(cfg.splits))
+        p = float(rng.choice(cfg.failures))
+        env = TwoArmsEnv(cubes=n, grid=cfg.grid, split=split, p=p, q=cfg.disturb)
+        env.reset(seed=TRAIN_SEED_BASE + cfg.seed * 100_000 + rnd * 10_000 + i)
+        assert env.task is not None
+        dom, task = env.domain, env.task
+        for _ in range(env.max_steps):
+            data += label_tick(dom, task, env.state)
+            joint = (
+                expert_joint(dom, task, env.state)
+                if net is None
+                else decide_joint(net, dom, task, env.state)
+            )
+            _, _, term, trunc, _ = env.step(joint)
+            if term or trunc:
+                break
+    return data
+
+
+def test_collect_labels_the_ticks_the_plain_loop_labelled() -> None:
+    """The DAgger data through the harness are the plain loop's, decision for decision,
+    tables solved from the start (one cube on a 4x4 table: some) and a network's episodes
+    included."""
+    from neuroplanner.training.twoarms import collect
+
+    cfg = replace(TINY, cubes=(1, 2), disturb=0.1)
+    torch.manual_seed(0)
+    net = TwoArmNet(TwoArmNetConfig(hidden=8))
+    for rnd, policy, episodes in ((0, None, 40), (1, net, 3)):
+        c = replace(cfg, episodes=episodes)
+        got, want = collect(c, rnd, policy), _plain_collect(c, rnd, policy)
+        assert len(got) == len(want) > 0
+        for (f, g), (f2, g2) in zip(got, want, strict=True):
+            assert np.array_equal(f, f2) and np.array_equal(g, g2)

@@ -16,7 +16,9 @@ import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from safetensors.torch import save_file
@@ -25,10 +27,12 @@ from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import atomic_path, check_out_dir, write_json
 from neuroplanner.networks.twoarms import TwoArmNet, TwoArmNetConfig, decide_joint
 from neuroplanner.training.checkpoint import HEADER, checked_weights, read_header
+from neuroplanner.world.domain import Task
+from neuroplanner.world.harness import run_episode
 from neuroplanner.world.twoarms.env import TwoArmsEnv
 from neuroplanner.world.twoarms.expert import expert_joint
 from neuroplanner.world.twoarms.features import N_FEATURES, decision_order, equivalent, options
-from neuroplanner.world.twoarms.rules import TwoArmDomain, TwoArmState
+from neuroplanner.world.twoarms.rules import JointAction, TwoArmDomain, TwoArmState
 
 WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-twoarms-2"
 OLD_FORMAT = "neuroplanner-twoarms-1"  # weights without a header, config.json beside them
@@ -85,7 +89,8 @@ def label_tick(dom: TwoArmDomain, task: object, state: TwoArmState) -> list[Deci
 
 
 def collect(cfg: TwoArmTrainConfig, rnd: int, net: TwoArmNet | None) -> list[Decision]:
-    """One round's decisions: episodes run by the expert (``net`` None) or by ``net``."""
+    """One round's decisions: episodes run by the expert (``net`` None) or by ``net`` through
+    the harness's scalar loop, every tick labelled by the expert before it is acted on."""
     rng = np.random.default_rng([cfg.seed, rnd])
     data: list[Decision] = []
     for i in range(cfg.episodes):
@@ -93,20 +98,40 @@ def collect(cfg: TwoArmTrainConfig, rnd: int, net: TwoArmNet | None) -> list[Dec
         split = float(rng.choice(cfg.splits))
         p = float(rng.choice(cfg.failures))
         env = TwoArmsEnv(cubes=n, grid=cfg.grid, split=split, p=p, q=cfg.disturb)
-        env.reset(seed=TRAIN_SEED_BASE + cfg.seed * 100_000 + rnd * 10_000 + i)
-        assert env.task is not None
-        dom, task = env.domain, env.task
-        for _ in range(env.max_steps):
-            data += label_tick(dom, task, env.state)
-            joint = (
-                expert_joint(dom, task, env.state)
-                if net is None
-                else decide_joint(net, dom, task, env.state)
-            )
-            _, _, term, trunc, _ = env.step(joint)
-            if term or trunc:
-                break
+        labeller = _Labelling(env.domain, net, data)
+        seed = TRAIN_SEED_BASE + cfg.seed * 100_000 + rnd * 10_000 + i
+        rec = run_episode(env, labeller, seed, view=_state)
+        if rec.steps == 0:  # a table solved from the start: its one tick is labelled too
+            data += label_tick(env.domain, rec.task, env.state)
     return data
+
+
+@dataclass
+class _Labelling:
+    """The expert's (or ``net``'s) joint action at each tick, the expert's labels of it
+    appended to ``data`` first: DAgger's labeller as a policy of the one contract."""
+
+    domain: TwoArmDomain
+    net: TwoArmNet | None
+    data: list[Decision]
+    name: str = "labelling"
+    task: Task | None = None
+
+    def reset(self, task: Task) -> None:
+        self.task = task
+
+    def act(self, state: TwoArmState) -> JointAction:
+        assert self.task is not None, "call reset(task) first"
+        dom, task = self.domain, self.task
+        self.data += label_tick(dom, task, state)
+        if self.net is None:
+            return expert_joint(dom, task, state)
+        return decide_joint(self.net, dom, task, state)
+
+
+def _state(env: gym.Env, obs: Any, info: Any) -> TwoArmState:
+    """What the labeller decides from: the world's state."""
+    return env.unwrapped.state  # type: ignore[attr-defined]
 
 
 def _batches(
