@@ -7,15 +7,16 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
+from functools import partial
 from typing import TypeVar
 
+import gymnasium as gym
 import numpy as np
 import torch
 
 from neuroplanner.data.rearrange import (
     Spec,
     action_of,
-    advance,
     flat_rows,
     output_index,
     pack,
@@ -28,12 +29,10 @@ from neuroplanner.networks.relational import RearrangeNet, RelConfig, first_best
 from neuroplanner.networks.relational_continuous import ContConfig, ContinuousNet
 from neuroplanner.training.rearrange_config import RearrangeConfig
 from neuroplanner.world.domain import Action, Domain, Primitive, State, Task
-from neuroplanner.world.rearrange import (
-    Disturbance,
-    expert_action,
-    solved,
-    step_budget,
-)
+from neuroplanner.world.harness import EnvRows, run_vector
+from neuroplanner.world.rearrange import expert_action
+from neuroplanner.world.rearrange_env import RearrangeEnv
+from neuroplanner.world.rows import AsObjects, EndOnInapplicable, Preset
 
 Net = RearrangeNet | FlatNet | ContinuousNet
 Rule = Callable[[Sequence[Task], Sequence[Spec], Sequence[State]], list[Action]]
@@ -169,35 +168,68 @@ def rollout(
     keep_states: bool = False,
 ) -> list[Episode]:
     """Run every task in lockstep until Done, an inapplicable action or the step budget
-    (default ``20 N + 100``). Episode ``i`` draws its failures and disturbances from
-    ``rngs[i]`` only, so two policies that act alike see the same draws; ``p`` is one failure
-    probability or one per task."""
-    disturb = Disturbance(q)
-    eps = [Episode(t) for t in tasks]
-    specs = [spec_of(domain, t) for t in tasks]
-    states = [t.initial_state for t in tasks]
-    limits = [budget if budget is not None else step_budget(t.n_cubes) for t in tasks]
+    (default ``20 N + 100``): the harness's vector loop over one
+    :class:`~neuroplanner.world.rearrange_env.RearrangeEnv` row per task. Episode ``i`` draws
+    its failures and disturbances from ``rngs[i]`` only (its reset option ``rng``), so two
+    policies that act alike see the same draws; ``p`` is one failure probability or one per
+    task."""
     ps = [float(p)] * len(tasks) if isinstance(p, float | int) else [float(v) for v in p]
-    live = list(range(len(tasks)))
-    while live:
-        acts = policy([tasks[i] for i in live], [specs[i] for i in live], [states[i] for i in live])
-        still: list[int] = []
-        for i, a in zip(live, acts, strict=True):
-            ep = eps[i]
-            if keep_states:
-                ep.states.append(states[i])
-            if a.kind is Primitive.DONE:
-                ep.success, ep.ended = solved(domain, tasks[i], states[i]), True
-                continue
-            nxt = advance(domain, states[i], a, ps[i], rngs[i])
-            ep.steps += 1
-            if nxt is None or ep.steps >= limits[i]:
-                ep.ended = nxt is None
-                continue
-            states[i] = disturb.apply(domain, nxt, rngs[i])
-            still.append(i)
-        live = still
+    rows = [
+        partial(_row, domain, t, pi, q, budget, rng)
+        for t, pi, rng in zip(tasks, ps, rngs, strict=True)
+    ]
+    if not rows:
+        return []
+    venv, lockstep = EnvRows(rows), _Lockstep(domain, policy)
+    recs = run_vector(venv, lockstep, [None] * len(rows), keep=keep_states)
+    venv.close()
+    eps = []
+    for t, rec, last in zip(tasks, recs, lockstep.last, strict=True):
+        done = last is not None and last.kind is Primitive.DONE  # Done is no primitive step
+        ended = done or rec.extras["inapplicable"] > 0  # not cut by the budget
+        eps.append(Episode(t, rec.success, rec.steps - done, ended, rec.states[: rec.steps]))
     return eps
+
+
+def _row(
+    domain: Domain,
+    task: Task,
+    p: float,
+    q: float,
+    budget: int | None,
+    rng: np.random.Generator,
+) -> gym.Env:
+    """One task's row: the world with its task, ``p``, ``q`` and stream preset, showing its
+    state, ending on an inapplicable action."""
+    env = RearrangeEnv(
+        task.n_cubes, domain.grid, p=p, q=q, continuous=domain.continuous, max_steps=budget
+    )
+    return EndOnInapplicable(AsObjects(Preset(env, {"task": task, "rng": rng}), State, Action))
+
+
+@dataclass
+class _Lockstep:
+    """A :data:`Rule` as a batch policy of the one contract: the live rows' tasks, specs
+    and states (the rows' observations) in one call; ``last`` is each row's latest action."""
+
+    domain: Domain
+    rule: Rule
+    name: str = "rule"
+    tasks: list[Task] = field(default_factory=list)
+    specs: list[Spec] = field(default_factory=list)
+    last: list[Action | None] = field(default_factory=list)
+
+    def reset_batch(self, tasks: Sequence[Task]) -> None:
+        self.tasks = list(tasks)
+        self.specs = [spec_of(self.domain, t) for t in tasks]
+        self.last = [None] * len(tasks)
+
+    def act_batch(self, states: np.ndarray, rows: np.ndarray) -> list[Action]:
+        live = rows.tolist()
+        acts = self.rule([self.tasks[i] for i in live], [self.specs[i] for i in live], list(states))
+        for i, a in zip(live, acts, strict=True):
+            self.last[i] = a
+        return acts
 
 
 def visited(

@@ -79,6 +79,11 @@ class State:
     def hand_empty(self) -> bool:
         return self.held is None
 
+    def __deepcopy__(self, memo: dict[int, object]) -> State:
+        """A state is an immutable value, so its copy is itself (a vector env copies the
+        observations of its rows at every step)."""
+        return self
+
 
 @dataclass(frozen=True)
 class Domain:

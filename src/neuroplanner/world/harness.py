@@ -200,13 +200,14 @@ def _row(infos: Mapping[str, Any], i: int) -> dict[str, Any]:
 def run_vector(
     venv: VectorEnv,
     policy: BatchPolicy[Any, Any, Any],
-    seeds: Sequence[int],
+    seeds: Sequence[int | None],
     *,
     options: Mapping[str, Any] | None = None,
     keep: bool = False,
     on_done: Callable[[int], None] | None = None,
 ) -> list[Record]:
-    """The vector loop: one episode per row of ``venv``, row ``i`` seeded ``seeds[i]``;
+    """The vector loop: one episode per row of ``venv``, row ``i`` seeded ``seeds[i]`` (``None``:
+    its generator as it stands);
     ``policy.act_batch(_take(obs, rows), rows)`` decides for the live rows until each has ended
     (``on_done(row)`` is told when one does). The rows' tasks are read from their envs
     (``get_attr("task")``) and given once to ``reset_batch``."""
@@ -223,7 +224,7 @@ def run_vector(
     else:
         tasks = list(venv.get_attr("task"))  # type: ignore[attr-defined]  # Sync and Async
     idle = isinstance(venv, EnvRows)
-    recs = [Record(int(s), t) for s, t in zip(seeds, tasks, strict=True)]
+    recs = [Record(None if s is None else int(s), t) for s, t in zip(seeds, tasks, strict=True)]
     policy.reset_batch(tasks)
     live = np.ones(n, dtype=bool)
     last: list[Any] = [None] * n

@@ -130,14 +130,22 @@ class RearrangeEnv(gym.Env):
     ) -> tuple[dict[str, Any], dict]:
         """Options: ``task`` (a :class:`Task` of this env's size), ``state`` (a legal start
         state other than the task's), ``p`` / ``failures`` (a :class:`FailureModel`), ``q`` /
-        ``disturbance`` (a :class:`Disturbance`)."""
+        ``disturbance`` (a :class:`Disturbance`), ``rng`` (one ``numpy.random.Generator`` the
+        episode's failures, drops and disturbances all draw from, in the order they happen,
+        instead of the three streams spawned from ``np_random``: a collector that holds one
+        stream per episode, as the DAgger recipe does, passes it)."""
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"task", "state", "p", "failures", "q", "disturbance"}
+        unknown = set(options) - {"task", "state", "p", "failures", "q", "disturbance", "rng"}
         if unknown:
             raise NeuroplannerError(
                 f"unknown reset options {sorted(map(str, unknown))}: use task, state, p, "
-                "failures, q, disturbance"
+                "failures, q, disturbance, rng"
+            )
+        rng = options.get("rng")
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise NeuroplannerError(
+                f"reset option rng must be a numpy.random.Generator, got {rng!r}"
             )
         task = options.get("task")
         if task is None:
@@ -155,8 +163,12 @@ class RearrangeEnv(gym.Env):
         state = options.get("state")
         state = task.initial_state if state is None else read_state(self.domain, task, state)
         self.task = task
-        seeds = self.np_random.integers(0, 2**63, size=3)
-        self.fail_rng, self.drop_rng, self.disturb_rng = (np.random.default_rng(s) for s in seeds)
+        if rng is None:
+            seeds = self.np_random.integers(0, 2**63, size=3)
+            rng_of = (np.random.default_rng(s) for s in seeds)
+            self.fail_rng, self.drop_rng, self.disturb_rng = rng_of
+        else:
+            self.fail_rng = self.drop_rng = self.disturb_rng = rng
         self.state = state
         self.tracker = AttemptTracker()
         self.t = 0
