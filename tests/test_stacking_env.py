@@ -71,3 +71,54 @@ def test_same_seed_same_episode() -> None:
     a = run_episode(StackEnv(task=task, p=0.3, q=0.1), ExpertPolicy(), 42)
     b = run_episode(StackEnv(task=task, p=0.3, q=0.1), ExpertPolicy(), 42)
     assert a == b
+
+
+def _plain_episode_states(cfg, task, rng, choose):  # type: ignore[no-untyped-def]
+    """The loop the stacking recipe's episodes ran before the harness ran them."""
+    from neuroplanner.training.stacking import step_with_failures
+    from neuroplanner.world.stacking.state import is_goal
+
+    p = float(rng.choice(cfg.p_fail))
+    q = cfg.q_disturb if p > 0 else 0.0
+    s, out = task.init, []
+    for _ in range(cfg.max_steps_factor * task.init.n + 20):
+        out.append(s)
+        if is_goal(task, s):
+            break
+        a = choose(task, s)
+        if a.op == Op.DONE:
+            break
+        s = step_with_failures(s, a, p, q, rng)
+    return out
+
+
+def test_recipe_episodes_are_the_plain_loops_with_the_same_draws() -> None:
+    """The stacking recipe's episodes through the harness visit the states the plain loop
+    with ``step_with_failures`` visited, and leave the trainer's stream where it left it:
+    the expert, a chooser that says Done early and one that wanders (the step cap), under
+    heavy failures and disturbances (blocks on the table drawing the table: idle moves)."""
+    from dataclasses import replace
+
+    from neuroplanner.training.stacking import StackTrainConfig, _draw_task, _episode_states
+    from neuroplanner.world.stacking.expert import expert_action
+    from neuroplanner.world.stacking.state import applicable_actions
+
+    cfg = replace(StackTrainConfig(max_blocks=7), p_fail=(0.0, 0.3, 0.6), q_disturb=0.5)
+
+    def early(task: StackTask, s: StackState) -> StackAction:
+        a = expert_action(task, s)
+        return StackAction(Op.DONE) if sum(s.below) % 5 == 0 else a
+
+    def wander(task: StackTask, s: StackState) -> StackAction:
+        acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
+        return acts[sum(s.below) % len(acts)]
+
+    for choose in (expert_action, early, wander):
+        a, b = np.random.default_rng(9), np.random.default_rng(9)
+        for _ in range(15):
+            task = _draw_task(cfg, a)
+            assert task == _draw_task(cfg, b)
+            assert _episode_states(cfg, task, a, choose) == _plain_episode_states(
+                cfg, task, b, choose
+            )
+        assert a.random() == b.random()

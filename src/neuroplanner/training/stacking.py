@@ -23,7 +23,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from safetensors import SafetensorError, safe_open
@@ -40,9 +42,12 @@ from neuroplanner.io import (
 )
 from neuroplanner.networks.atoms import AtomConfig, AtomGraph, AtomNet, NumpyAtomNet, pack
 from neuroplanner.networks.atoms_stacking import GoalArrays, encode, schema_of, stack_graph
+from neuroplanner.world.harness import run_episode
+from neuroplanner.world.stacking.env import StackEnv
 from neuroplanner.world.stacking.expert import expert_action, expert_plan
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (
+    DONE,
     HELD,
     TABLE,
     Op,
@@ -249,18 +254,39 @@ def _episode_states(
     rng: np.random.Generator,
     choose: Callable[[StackTask, StackState], StackAction],
 ) -> list[StackState]:
+    """The states of one episode of ``choose`` on ``task`` under failures p (drawn from
+    ``cfg.p_fail``) and disturbances, until the goal, Done or the step cap: the harness's
+    scalar loop on :class:`~neuroplanner.world.stacking.env.StackEnv`, every draw from the
+    trainer's ``rng`` (the reset option ``rng``), the disturbances drawn as this recipe has
+    always drawn them (``idle_disturbance``)."""
     p = float(rng.choice(cfg.p_fail))
     q = cfg.q_disturb if p > 0 else 0.0
-    s, out = task.init, []
-    for _ in range(cfg.max_steps_factor * task.init.n + 20):
-        out.append(s)
-        if is_goal(task, s):
-            break
-        a = choose(task, s)
-        if a.op == Op.DONE:
-            break
-        s = step_with_failures(s, a, p, q, rng)
-    return out
+    cap = cfg.max_steps_factor * task.init.n + 20
+    env = StackEnv(task=task, p=p, q=q, max_steps=cap, idle_disturbance=True)
+    rec = run_episode(env, _Choosing(choose), None, options={"rng": rng}, view=_state, keep=True)
+    return rec.states[: rec.steps]  # the state of each decision (at the goal: Done)
+
+
+@dataclass
+class _Choosing:
+    """``choose`` as a policy of the one contract; at the goal it says Done without being
+    asked, as the recipe's episodes stop there."""
+
+    choose: Callable[[StackTask, StackState], StackAction]
+    name: str = "choosing"
+    task: StackTask | None = None
+
+    def reset(self, task: StackTask) -> None:
+        self.task = task
+
+    def act(self, s: StackState) -> StackAction:
+        assert self.task is not None, "call reset(task) first"
+        return DONE if is_goal(self.task, s) else self.choose(self.task, s)
+
+
+def _state(env: gym.Env, obs: Any, info: Any) -> StackState:
+    """What the recipe's policies decide from: the world's state."""
+    return env.unwrapped.state  # type: ignore[attr-defined]
 
 
 def _random_state(task: StackTask, rng: np.random.Generator) -> StackState:

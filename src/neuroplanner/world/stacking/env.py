@@ -75,7 +75,12 @@ class StackEnv(gym.Env):
         q: float = 0.0,
         max_steps: int | None = None,
         render_mode: str | None = None,
+        idle_disturbance: bool = False,
     ) -> None:
+        """``idle_disturbance``: a disturbance draws its destination among the table and the
+        other clear blocks even for a block on the table already (drawing the table then moves
+        nothing), as the stacking recipe's episodes draw it (``training.stacking``); by
+        default such a block is only ever moved onto another block."""
         if not (0.0 <= p < 1.0 and 0.0 <= q <= 1.0):
             raise NeuroplannerError(f"p={p} and q={q}: give 0 <= p < 1 and 0 <= q <= 1")
         self.n = task.n if task is not None else n
@@ -83,6 +88,7 @@ class StackEnv(gym.Env):
             raise NeuroplannerError(f"n={n}: a stacking world needs at least one block")
         self.fixed_task = task
         self.p, self.q = p, q
+        self.idle_disturbance = idle_disturbance
         self.max_steps = max_steps if max_steps is not None else 20 * self.n + 50
         self.render_mode = render_mode
         n_ = self.n
@@ -100,7 +106,10 @@ class StackEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
         """``options``: ``task`` (a :class:`StackTask` for this episode) and/or ``state``
-        (start there instead of the task's start)."""
+        (start there instead of the task's start), ``rng`` (one ``numpy.random.Generator``
+        the episode's failures and disturbances both draw from, in the order they happen,
+        instead of the two streams spawned from ``np_random``: a collector whose episodes
+        share one stream, as the stacking recipe's do, passes it)."""
         super().reset(seed=seed)
         opts = options or {}
         task = opts.get("task") or self.fixed_task or random_task(self.n, self.np_random)
@@ -108,9 +117,17 @@ class StackEnv(gym.Env):
             raise NeuroplannerError(f"a task of {task.n} blocks in an environment of {self.n}")
         self.task: StackTask = task
         self.state: StackState = opts.get("state") or task.init
-        seeds = self.np_random.integers(0, 2**63 - 1, 2)
-        self._fail = np.random.default_rng(int(seeds[0]))
-        self._disturb = np.random.default_rng(int(seeds[1]))
+        rng = opts.get("rng")
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise NeuroplannerError(
+                f"reset option rng must be a numpy.random.Generator, got {rng!r}"
+            )
+        if rng is None:
+            seeds = self.np_random.integers(0, 2**63 - 1, 2)
+            self._fail = np.random.default_rng(int(seeds[0]))
+            self._disturb = np.random.default_rng(int(seeds[1]))
+        else:
+            self._fail = self._disturb = rng
         self._index = {b: i for i, b in enumerate(task.blocks)}
         self._goal = encode_atoms(goal_atoms(task), self._index, 2 * self.n)
         self._goal_below = np.array([NO_GOAL if g is None else g for g in task.goal], np.int64)
@@ -147,7 +164,8 @@ class StackEnv(gym.Env):
         if not tops:
             return
         x = tops[int(self._disturb.integers(len(tops)))]
-        dests = ([TABLE] if s.below[x] != TABLE else []) + [y for y in tops if y != x]
+        table = [TABLE] if s.below[x] != TABLE or self.idle_disturbance else []
+        dests = table + [y for y in tops if y != x]
         if not dests:
             return
         d = dests[int(self._disturb.integers(len(dests)))]
