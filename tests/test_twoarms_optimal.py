@@ -63,3 +63,26 @@ def test_model_cells_keep_goals_and_occupied_cells_and_n_spares_per_reach_class(
     assert {(g[0], g[1]) for g in (*task.goal, *task.start)} <= set(cells)
     spare = [c for c in cells if c not in {*task.goal, *task.start}]
     assert len(spare) == 3 * 3  # three classes: left only, band, right only
+
+
+def test_the_experts_plan_through_the_harness_is_the_successor_loops() -> None:
+    """The expert's failure-free plan and makespan (the search's cap, its fallback plan) are
+    those of the plain loop over ``TwoArmDomain.successor`` they were computed by before, from
+    start and random states, solved ones included; and a short limit caps the makespan."""
+    from neuroplanner.baselines.twoarms_cpsat import _expert_plan
+    from neuroplanner.world.twoarms.expert import expert_joint
+    from neuroplanner.world.twoarms.rules import solved
+
+    rng = np.random.default_rng(4)
+    for grid, split, n in [(4, 0.6, 1), (6, 0.6, 3), (10, 0.5, 6), (10, 0.7, 5)]:
+        dom = TwoArmDomain(grid, split)
+        for k in range(6):
+            task = random_task(dom.table, n, rng)
+            state = initial_state(task) if k % 2 else random_state(dom, n, rng)
+            want, s = [], state
+            while not solved(task, s):
+                want.append(expert_joint(dom, task, s))
+                s = dom.successor(s, want[-1])
+            assert _expert_plan(dom, task, state) == tuple(want)
+            assert expert_makespan(dom, task, state) == len(want)
+            assert expert_makespan(dom, task, state, limit=1) == min(len(want), 2)

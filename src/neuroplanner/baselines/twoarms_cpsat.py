@@ -27,10 +27,15 @@ import time
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import Pos, Task
-from neuroplanner.world.twoarms.expert import expert_joint, makespan_lower_bound
+from neuroplanner.world.harness import Record, run_episode
+from neuroplanner.world.twoarms.env import TwoArmExpert, TwoArmsEnv
+from neuroplanner.world.twoarms.expert import makespan_lower_bound
 from neuroplanner.world.twoarms.rules import (
     LEFT,
     RIGHT,
@@ -47,11 +52,22 @@ from neuroplanner.world.twoarms.rules import (
 
 def expert_makespan(dom: TwoArmDomain, task: Task, state: TwoArmState, limit: int = 10_000) -> int:
     """The expert's makespan without failures (``limit`` + 1 if it does not finish)."""
-    t = 0
-    while not solved(task, state) and t <= limit:
-        state = dom.successor(state, expert_joint(dom, task, state))
-        t += 1
-    return t
+    return _expert_run(dom, task, state, limit + 1).steps
+
+
+def _expert_run(dom: TwoArmDomain, task: Task, state: TwoArmState, budget: int) -> Record:
+    """The expert's failure-free episode from ``state``, at most ``budget`` ticks: the
+    harness's scalar loop on :class:`~neuroplanner.world.twoarms.env.TwoArmsEnv` (no failures,
+    no disturbances, so nothing is drawn), its joint actions kept."""
+    env = TwoArmsEnv(task.n_cubes, dom.grid, dom.split, max_steps=budget)
+    if env.domain != dom:
+        raise NeuroplannerError(f"{dom} is no two-arm world of a grid and a split")
+    options = {"task": task, "state": state}
+    return run_episode(env, TwoArmExpert(dom), None, options=options, view=_state, keep=True)
+
+
+def _state(env: gym.Env, obs: Any, info: Any) -> TwoArmState:
+    return env.unwrapped.state  # type: ignore[attr-defined]
 
 
 # --- breadth-first search over joint actions ---------------------------------------------------
@@ -156,11 +172,10 @@ def optimal_makespan(
 
 
 def _expert_plan(dom: TwoArmDomain, task: Task, state: TwoArmState) -> tuple[JointAction, ...]:
-    plan = []
-    while not solved(task, state):
-        plan.append(expert_joint(dom, task, state))
-        state = dom.successor(state, plan[-1])
-    return tuple(plan)
+    rec = _expert_run(dom, task, state, 10_001)
+    if not rec.success and rec.steps:
+        raise NeuroplannerError(f"the expert did not solve the table in {rec.steps} ticks")
+    return tuple(rec.actions)
 
 
 def _solve(
