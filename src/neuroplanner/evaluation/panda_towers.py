@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
@@ -58,32 +59,20 @@ def tower_policy(run: str) -> Any:
 
 
 def run_tower_episode(policy: Any, env: Any, seed: int, frames: list | None = None) -> dict:
-    """One episode of ``policy`` (``reset(task)``, ``act(state)``) in a ``PandaStack``; with
-    ``frames`` a list, captioned 640 x 480 frames are appended to it. Returns the record."""
+    """One episode of ``policy`` (``reset(task)``, ``act(state)``) in a ``PandaStack``: the
+    harness's scalar loop (:func:`neuroplanner.world.harness.run_episode`) through
+    :class:`_Filmed`, which notes each step's action and verdict; with ``frames`` a list,
+    captioned 640 x 480 frames are appended to it. Returns the record."""
     from neuroplanner.world.domain import cube_name
+    from neuroplanner.world.harness import run_episode
 
     t0, c0 = time.perf_counter(), time.process_time()
     s0 = env.scene.steps
-    env.reset(seed=seed)
-    policy.reset(env.task)
-    label = ["step 0: start", ""]
-    if frames is not None:
-        _record(env, frames, label)
-    rec: dict[str, Any] = {"seed": seed, "actions": [], "outcomes": []}
-    names = env.task.blocks
-    while True:
-        act = policy.act(env.state)
-        text = _say(act, names)
-        label[:] = [f"step {env.t + 1}: {text}", "executing ..."]
-        _, _, term, trunc, info = env.step(act)
-        rec["actions"].append(text)
-        rec["outcomes"].append(_verdict(info))
-        label[:] = [f"step {env.t}: {text}", _verdict(info)]
-        if frames is not None:
-            frames.append(_frame(env, label))
-            frames.append(frames[-1])
-        if term or trunc:
-            break
+    film = _Filmed(env, frames)
+    run_episode(film, policy, seed, view=_perceived)
+    label, info = film.label, film.info
+    term, trunc = film.ended
+    rec: dict[str, Any] = {"seed": seed, "actions": film.actions, "outcomes": film.outcomes}
     env.monitor.frames = None
     deep, where = env.scene.deepest
     goal_towers = _goal_towers(env.task)
@@ -218,6 +207,47 @@ def _record(env: Any, frames: list, label: list[str]) -> None:
     frames.append(_frame(env, label))
     env.monitor.frames = lambda scene: frames.append(_frame(env, label))
     env.monitor.frame_every = 24  # the monitor runs every 4 steps: a frame per 0.4 s simulated
+
+
+def _perceived(env: gym.Env, obs: Any, info: Any) -> Any:
+    """What the planner decides from: the towers as perception reads them (``env.state``)."""
+    return env.unwrapped.state  # type: ignore[attr-defined]
+
+
+class _Filmed(gym.Wrapper[Any, Any, Any, Any]):
+    """A ``PandaStack`` that notes each step's action (as words) and verdict, its last info
+    and how it ended, and with ``frames`` a list films the episode into it: a frame at the
+    start, frames during every motion captioned with the step and primitive, and the
+    verdict's frame twice after each step."""
+
+    def __init__(self, env: Any, frames: list | None) -> None:
+        super().__init__(env)
+        self.frames = frames
+        self.label = ["step 0: start", ""]
+        self.actions: list[str] = []
+        self.outcomes: list[str] = []
+        self.info: dict[str, Any] = {}
+        self.ended = (False, False)
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        out = self.env.reset(**kwargs)
+        if self.frames is not None:
+            _record(self.env.unwrapped, self.frames, self.label)
+        return out
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        env = self.env.unwrapped
+        text = _say(action, env.task.blocks)  # type: ignore[attr-defined]
+        self.label[:] = [f"step {env.t + 1}: {text}", "executing ..."]  # type: ignore[attr-defined]
+        obs, reward, term, trunc, info = self.env.step(action)
+        self.actions.append(text)
+        self.outcomes.append(_verdict(info))
+        self.label[:] = [f"step {env.t}: {text}", _verdict(info)]  # type: ignore[attr-defined]
+        if self.frames is not None:
+            self.frames.append(_frame(env, self.label))
+            self.frames.append(self.frames[-1])
+        self.info, self.ended = info, (term, trunc)
+        return obs, reward, term, trunc, info
 
 
 def tower_row(name: str, cfg: PandaTowersConfig, recs: list[dict]) -> dict:
