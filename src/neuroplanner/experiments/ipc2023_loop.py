@@ -26,7 +26,15 @@ from neuroplanner.io import write_text
 
 KEYS = ("episodes", "success", "steps", "paired_episodes", "paired_steps", "expert_steps")
 SUMS = (*KEYS, "cpu_s", "expert_cpu_s")
-COLUMNS = ("task", "blocks", "episodes", "success", "steps", "cpu_s", "expert_steps")
+COLUMNS: tuple[str, ...] = (
+    "task",
+    "blocks",
+    "episodes",
+    "success",
+    "steps",
+    "cpu_s",
+    "expert_steps",
+)
 COLUMNS += ("expert_cpu_s",)
 
 
