@@ -35,7 +35,7 @@ import numpy as np
 
 from neuroplanner.networks.atoms_stacking import stack_graph
 from neuroplanner.online.stacking import ENGINES, StackPolicy, load_stack_policy
-from neuroplanner.training.stacking import step_with_failures, tower_probe
+from neuroplanner.training.stacking_tasks import step_with_failures, tower_probe
 from neuroplanner.world.stacking.expert import expert_action, expert_plan, lower_bound
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (

@@ -13,7 +13,7 @@ from neuroplanner.networks.atoms import AtomConfig, AtomNet, NumpyAtomNet
 from neuroplanner.networks.atoms_stacking import GoalArrays, stack_graph
 from neuroplanner.online import atoms_native
 from neuroplanner.online.stacking import StackPolicy, load_stack_policy
-from neuroplanner.training.stacking import step_with_failures, tower_task
+from neuroplanner.training.stacking_tasks import step_with_failures, tower_task
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import Op, StackState, StackTask, is_goal
 

@@ -75,7 +75,7 @@ def test_same_seed_same_episode() -> None:
 
 def _plain_episode_states(cfg, task, rng, choose):  # type: ignore[no-untyped-def]
     """The loop the stacking recipe's episodes ran before the harness ran them."""
-    from neuroplanner.training.stacking import step_with_failures
+    from neuroplanner.training.stacking_tasks import step_with_failures
     from neuroplanner.world.stacking.state import is_goal
 
     p = float(rng.choice(cfg.p_fail))

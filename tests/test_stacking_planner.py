@@ -208,7 +208,7 @@ def test_shipped_model_solves_unseen_sizes_like_the_expert() -> None:
 
 
 def test_tower_tasks_are_tall_and_legal() -> None:
-    from neuroplanner.training.stacking import tower_task
+    from neuroplanner.training.stacking_tasks import tower_task
 
     rng = np.random.default_rng(7)
     for _ in range(20):
