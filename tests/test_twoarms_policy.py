@@ -149,15 +149,19 @@ def _plain_collect(cfg: TwoArmTrainConfig, rnd: int, net: TwoArmNet | None) -> l
 
 def test_collect_labels_the_ticks_the_plain_loop_labelled() -> None:
     """The DAgger data through the harness are the plain loop's, decision for decision,
-    tables solved from the start (one cube on a 4x4 table: some) and a network's episodes
-    included."""
+    tables solved from the start included (one cube on a 3x3 table, q 0.9: a disturbance in
+    the first tick's wait makes the episode longer) and a network's episodes."""
     from neuroplanner.training.twoarms import collect
 
-    cfg = replace(TINY, cubes=(1, 2), disturb=0.1)
+    cfg = replace(TINY, cubes=(1, 2), disturb=0.45)
     torch.manual_seed(0)
     net = TwoArmNet(TwoArmNetConfig(hidden=8))
-    for rnd, policy, episodes in ((0, None, 40), (1, net, 3)):
-        c = replace(cfg, episodes=episodes)
+    solved_start = replace(cfg, episodes=60, cubes=(1,), grid=3, disturb=0.9)  # 1 in 8 solved
+    for c, rnd, policy in (
+        (solved_start, 0, None),
+        (replace(cfg, episodes=20), 0, None),
+        (replace(cfg, episodes=3), 1, net),
+    ):
         got, want = collect(c, rnd, policy), _plain_collect(c, rnd, policy)
         assert len(got) == len(want) > 0
         for (f, g), (f2, g2) in zip(got, want, strict=True):

@@ -100,10 +100,18 @@ def collect(cfg: TwoArmTrainConfig, rnd: int, net: TwoArmNet | None) -> list[Dec
         env = TwoArmsEnv(cubes=n, grid=cfg.grid, split=split, p=p, q=cfg.disturb)
         labeller = _Labelling(env.domain, net, data)
         seed = TRAIN_SEED_BASE + cfg.seed * 100_000 + rnd * 10_000 + i
-        rec = run_episode(env, labeller, seed, view=_state)
-        if rec.steps == 0:  # a table solved from the start: its one tick is labelled too
-            data += label_tick(env.domain, rec.task, env.state)
+        run_episode(_FromTheFirstTick(env), labeller, seed, view=_state)
     return data
+
+
+class _FromTheFirstTick(gym.Wrapper[Any, Any, Any, Any]):
+    """The env with its reset's ``is_success`` withheld, so an episode on a table solved from
+    the start runs too (the harness would end it at once): the recipe's episodes always ran
+    their first tick, whose wait a disturbance may turn into a longer episode."""
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        return obs, {k: v for k, v in info.items() if k != "is_success"}
 
 
 @dataclass
