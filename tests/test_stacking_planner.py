@@ -27,9 +27,9 @@ from neuroplanner.training.stacking import (
     StackTrainConfig,
     load,
     save,
-    tower_probe,
     train,
 )
+from neuroplanner.training.stacking_tasks import tower_probe
 from neuroplanner.world.stacking.expert import expert_plan
 from neuroplanner.world.stacking.generate import random_state, random_task
 from neuroplanner.world.stacking.state import (
