@@ -22,6 +22,7 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -144,6 +145,10 @@ def twoarms(out: Out) -> None:
     net, _ = ttrain(cfg, log=False)
     out["twoarms train"] = _weights(net)
     out["twoarms collect net"] = _h([(f.tobytes(), g.tobytes()) for f, g in collect(cfg, 1, net)])
+    solved = replace(cfg, episodes=60, cubes=(1,), grid=3, disturb=0.9)  # tables solved at start
+    out["twoarms collect solved"] = _h(
+        [(f.tobytes(), g.tobytes()) for f, g in collect(solved, 0, None)]
+    )
 
 
 def cpsat(out: Out) -> None:
