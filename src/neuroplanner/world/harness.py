@@ -89,7 +89,7 @@ class Record:
     """One episode's record. ``states`` (the world's state before each action, then the last),
     ``actions`` and ``infos`` (one per step) are kept only when asked for (``keep=True``)."""
 
-    seed: int
+    seed: int | None
     task: Any = None
     success: bool = False
     steps: int = 0
@@ -115,15 +115,16 @@ def _task(env: gym.Env, info: Mapping[str, Any]) -> Any:
 def run_episode(
     env: gym.Env | str,
     policy: Policy[Any, Any, Any],
-    seed: int,
+    seed: int | None,
     *,
     task: Any = None,
     options: Mapping[str, Any] | None = None,
     view: View | None = None,
     keep: bool = False,
 ) -> Record:
-    """The scalar loop: ``policy`` in ``env`` (an env or a registered id), seeded ``seed``,
-    until ``terminated`` or ``truncated``. ``task`` goes into the reset options; ``view(env,
+    """The scalar loop: ``policy`` in ``env`` (an env or a registered id), seeded ``seed``
+    (``None``: the env's generator as it stands, Gymnasium's convention), until ``terminated``
+    or ``truncated``. ``task`` goes into the reset options; ``view(env,
     obs, info)`` is what the policy is shown (default the observation itself; ``info`` is the
     reset's, then the last step's). An episode whose
     reset already reports ``is_success`` (a table solved from the start) has no step."""
@@ -230,13 +231,14 @@ def _successes(venv: VectorEnv, infos: Mapping[str, Any], rows: np.ndarray) -> l
 def run_vector(
     venv: VectorEnv,
     policy: BatchPolicy[Any, Any, Any],
-    seeds: Sequence[int],
+    seeds: Sequence[int | None],
     *,
     options: Mapping[str, Any] | None = None,
     keep: bool = False,
     on_done: Callable[[int], None] | None = None,
 ) -> list[Record]:
-    """The vector loop: one episode per row of ``venv``, row ``i`` seeded ``seeds[i]``;
+    """The vector loop: one episode per row of ``venv``, row ``i`` seeded ``seeds[i]`` (``None``:
+    its generator as it stands);
     ``policy.act_batch(_take(obs, rows), rows)`` decides for the live rows until each has ended
     (``on_done(row)`` is told when one does). The rows' tasks are read from their envs
     (``get_attr("task")``) and given once to ``reset_batch``.
@@ -258,13 +260,13 @@ def run_vector(
     tally_rows = getattr(venv, "tally_rows", None)
     if batch is not None:
         tasks: Any = venv.unwrapped.task  # type: ignore[attr-defined]
-        recs = [Record(int(s)) for s in seeds]
+        recs = [Record(None if s is None else int(s)) for s in seeds]
     else:
         if envs:
             tasks = [getattr(e.unwrapped, "task", None) for e in envs]
         else:
             tasks = list(venv.get_attr("task"))  # type: ignore[attr-defined]  # Sync and Async
-        recs = [Record(int(s), t) for s, t in zip(seeds, tasks, strict=True)]
+        recs = [Record(None if s is None else int(s), t) for s, t in zip(seeds, tasks, strict=True)]
     idle = isinstance(venv, EnvRows)
     policy.reset_batch(tasks)
     live = np.ones(n, dtype=bool)
