@@ -15,14 +15,15 @@ def test_problem_export_names_every_fact() -> None:
 def test_pyperplan_replanner_solves_a_swap_with_failures() -> None:
     pytest.importorskip("pyperplan")  # the PDDL export above does not need it
     from neuroplanner.baselines.replan import ReplanPolicy
-    from neuroplanner.evaluation.rollout import PerRow, run_episodes
+    from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
+    from neuroplanner.evaluation.rollout import PerRow
     from neuroplanner.world.domain import FailureModel
     from neuroplanner.world.encoding import Encoding
 
     dom = Domain(4)
     rp = ReplanPolicy(dom)
     pol = PerRow(rp.name, rp.decide, rp.reset, Encoding(dom))
-    recs = run_episodes(pol, 2, FailureModel(0.3), budget=40, seed=1, grid=4)
+    recs = run_episodes(pol, swap_condition(FailureModel(0.3), 2, seed=1, budget=40, grid=4))
     assert all(r.success for r in recs)
     assert sum(r.failures for r in recs) > 0  # it did recover from failures
     assert [r.steps for r in recs] == [r.expert_steps for r in recs]  # as fast as the expert

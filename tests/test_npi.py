@@ -75,7 +75,8 @@ def test_call_pushes_and_return_restores_the_callers_state() -> None:
 def test_a_trained_tiny_npi_drives_the_world(tmp_path: Path) -> None:
     from neuroplanner.data.dataset import save
     from neuroplanner.data.spec import TaskSpec
-    from neuroplanner.evaluation.rollout import NetworkPolicy, run_episodes
+    from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
+    from neuroplanner.evaluation.rollout import NetworkPolicy
     from neuroplanner.networks.config import Architecture
     from neuroplanner.networks.model import ModelConfig
     from neuroplanner.online.planner import load_planner
@@ -93,5 +94,7 @@ def test_a_trained_tiny_npi_drives_the_world(tmp_path: Path) -> None:
     )
     planner = load_planner(tmp_path / "r", batch=8)
     assert planner.npi is not None
-    recs = run_episodes(NetworkPolicy(planner), 8, FailureModel(0.2), budget=30, seed=0)
+    recs = run_episodes(
+        NetworkPolicy(planner), swap_condition(FailureModel(0.2), 8, seed=0, budget=30)
+    )
     assert sum(r.inapplicable for r in recs) == 0  # the shield holds for the NPI too

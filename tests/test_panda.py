@@ -94,9 +94,9 @@ def test_an_infeasible_place_is_not_executed_and_comes_back_as_feedback() -> Non
 
 
 def test_feedback_moves_the_temp_cell_off_an_obstacle() -> None:
-    from neuroplanner.world.panda.env import FeedbackTemp, PandaSwap
+    from neuroplanner.world.panda.env import PandaSwap
 
-    env = FeedbackTemp(PandaSwap(p=0.0, obstacle_on_temp=True))
+    env = PandaSwap(p=0.0, obstacle_on_temp=True, feedback=True)
     obs, info = env.reset(seed=3)
     task = env.unwrapped.task
     old, new = info["temp_moved"]
@@ -143,30 +143,27 @@ def test_episodes_are_deterministic_whatever_ran_before() -> None:
 
 
 def test_expert_and_network_swap_on_the_panda_headless() -> None:
-    from neuroplanner.evaluation.panda import world_factory
+    from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
     from neuroplanner.evaluation.policies import NetworkPolicy, expert_policy
-    from neuroplanner.evaluation.rollout import run_episodes
     from neuroplanner.online.planner import load_planner
     from neuroplanner.world.domain import Domain
     from neuroplanner.world.encoding import Encoding
 
-    make = world_factory("panda")
-    recs = run_episodes(
-        expert_policy(Encoding(Domain())), 2, FailureModel(0.2), 60, 7, make_env=make
-    )
+    cond = swap_condition(FailureModel(0.2), 2, 7, 60, world="panda")
+    recs = run_episodes(expert_policy(Encoding(Domain())), cond)
     assert all(r.success for r in recs)
     net = NetworkPolicy(load_planner("models/swap-memory", shield=False, batch=2))
-    recs = run_episodes(net, 2, FailureModel(0.2), 60, 7, make_env=make)
+    recs = run_episodes(net, cond)
     assert all(r.success for r in recs)
 
 
 def test_world_panda_without_pybullet_says_how_to_install(monkeypatch) -> None:
-    from neuroplanner.evaluation.panda import world_factory
+    from neuroplanner.evaluation.panda_worlds import swap_env
 
     monkeypatch.setitem(sys.modules, "pybullet", None)
     with pytest.raises(NeuroplannerError, match=r"pip install 'neuroplanner\[sim\]'"):
-        world_factory("panda")
-    assert world_factory("grid") is None
+        swap_env("panda")
+    assert swap_env("grid") == ("neuroplanner/CubeSwap-v0", {})
 
 
 def test_perturbed_place_drop_lets_the_cube_fall_where_it_falls() -> None:

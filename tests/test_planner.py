@@ -5,10 +5,10 @@ import pytest
 
 import neuroplanner
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
 from neuroplanner.evaluation.rollout import (
     NetworkPolicy,
     expert_policy,
-    run_episodes,
     summarize_rollouts,
     wilson,
 )
@@ -19,10 +19,10 @@ from neuroplanner.world.env import CubeSwap
 
 def test_shield_never_emits_an_inapplicable_action(tiny_run: Path) -> None:
     planner = load_planner(tiny_run, shield=True, batch=50)  # a barely trained network
-    recs = run_episodes(NetworkPolicy(planner), 50, FailureModel(0.3), budget=40, seed=0)
+    recs = run_episodes(NetworkPolicy(planner), swap_condition(FailureModel(0.3), 50, 0, budget=40))
     assert sum(r.inapplicable for r in recs) == 0
     raw = load_planner(tiny_run, shield=False, batch=50)
-    recs_raw = run_episodes(NetworkPolicy(raw), 50, FailureModel(0.3), budget=40, seed=0)
+    recs_raw = run_episodes(NetworkPolicy(raw), swap_condition(FailureModel(0.3), 50, 0, budget=40))
     assert sum(r.inapplicable for r in recs_raw) > 0  # so the shield had work to do
     assert planner.interventions > 0
 
@@ -69,7 +69,9 @@ def test_expert_oracle_always_succeeds_in_the_harness() -> None:
     from neuroplanner.world.domain import Domain
     from neuroplanner.world.encoding import Encoding
 
-    recs = run_episodes(expert_policy(Encoding(Domain())), 200, FailureModel(0.45), 1000, seed=5)
+    recs = run_episodes(
+        expert_policy(Encoding(Domain())), swap_condition(FailureModel(0.45), 200, 5)
+    )
     s = summarize_rollouts(recs, 0)
     assert s["success"] == 100.0 and s["steps_over_expert"] == 1.0
     assert s["failures_recovered"] == s["failures_total"] > 0

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
 from neuroplanner.evaluation.policies import NetworkPolicy
-from neuroplanner.evaluation.rollout import run_episodes
 from neuroplanner.online.planner import load_planner
 from neuroplanner.training.checkpoint import shipped
 from neuroplanner.world.domain import FailureModel
@@ -33,7 +33,7 @@ def test_its_fast_path_decides_as_its_batch_path() -> None:
 
 def test_it_completes_every_swap_of_a_few_hundred_at_p_045() -> None:
     planner = load_planner(SHIPPED, shield=False, batch=300)
-    recs = run_episodes(NetworkPolicy(planner), 300, FailureModel(0.45), budget=1000, seed=10_000)
+    recs = run_episodes(NetworkPolicy(planner), swap_condition(FailureModel(0.45), 300, 10_000))
     assert sum(r.failures for r in recs) > 300  # the failures were real
     assert all(r.success for r in recs)
     assert all(r.steps == r.expert_steps for r in recs)  # in exactly the expert's steps

@@ -1,28 +1,41 @@
-"""Closed-loop experiments as one call: every condition x every policy through the harness.
+"""The swap world's closed loop as one call: every condition x every policy through the harness.
 
 ``neuroplanner rollout`` and ``reproduce`` both come here: :func:`closed_loop` builds the
-failure conditions of a :class:`RolloutConfig` (one p, a script, a p sweep, stress patterns),
-the policies (the trained planner, and the expert / pyperplan baselines beside it), runs each
-pair on the same seeds with :func:`neuroplanner.evaluation.rollout.run_episodes`, and returns a
-:class:`ClosedLoopReport` that renders the table, the failing traces or JSON; optionally it
-writes episode 0 as a GIF and the success-against-p plot.
+failure conditions of a :class:`RolloutConfig` (one p, a script, a p sweep, stress patterns) as
+the harness's :class:`~neuroplanner.world.harness.Condition` (:func:`swap_condition`: the
+world's registered id and kwargs, the failure model as every reset's option ``failures``, the
+seeds), the policies (the trained planner, and the expert / pyperplan baselines beside it),
+runs each pair on the same seeds in the harness's vector loop (:func:`run_episodes`), and
+returns a :class:`ClosedLoopReport` that renders the table, the failing traces or JSON;
+optionally it writes episode 0 as a GIF and the success-against-p plot.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import gymnasium as gym
+from tqdm import tqdm
+
 from neuroplanner.errors import NeuroplannerError
+from neuroplanner.evaluation.panda_worlds import GRID_ID, swap_env
+from neuroplanner.evaluation.rollout import (
+    STRESS,
+    SWEEP_P,
+    EpisodeRecord,
+    episode_records,
+    summarize_rollouts,
+)
 from neuroplanner.io import check_out_file
 from neuroplanner.world.domain import FailureModel, parse_script
+from neuroplanner.world.harness import Condition, EnvRows, make, run_vector
 from neuroplanner.world.policy import interventions
 
 if TYPE_CHECKING:
     from neuroplanner.evaluation.policies import SwapPolicy
-    from neuroplanner.evaluation.rollout import EpisodeRecord
     from neuroplanner.world.encoding import Encoding
 
 BASELINES = ("expert", "pyperplan")
@@ -76,6 +89,10 @@ class RolloutConfig:
                 f"seed must be in 0..{2**32 - 1 - self.episodes} (episode i is seeded seed + i), "
                 f"got {self.seed}"
             )
+        if self.stress is not None and self.stress not in ("all", "suite", *STRESS):
+            raise NeuroplannerError(
+                f"unknown stress {self.stress!r}: use all, suite or {list(STRESS)}"
+            )
         unknown = set(self.baseline) - set(BASELINES)
         if unknown:
             raise NeuroplannerError(
@@ -86,15 +103,6 @@ class RolloutConfig:
     def budgets(self) -> tuple[int, ...]:
         """The budgets success is also counted within (a sweep only)."""
         return tuple(sorted({*SWEEP_BUDGETS, self.budget})) if self.sweep else ()
-
-
-@dataclass(frozen=True)
-class Condition:
-    """One failure condition: its name in tables, its p, and the failure model."""
-
-    name: str
-    p: float
-    failures: FailureModel
 
 
 @dataclass
@@ -128,23 +136,89 @@ class ClosedLoopReport:
         return "\n".join(parts)
 
 
-def conditions(cfg: RolloutConfig) -> list[Condition]:
-    """The failure conditions ``cfg`` asks for."""
-    from neuroplanner.evaluation.rollout import STRESS, SWEEP_P
+def swap_condition(
+    failures: FailureModel,
+    episodes: int,
+    seed: int = 10_000,
+    budget: int = 1000,
+    *,
+    world: str = "grid",
+    grid: int = 10,
+    continuous: bool = False,
+    name: str = "",
+) -> Condition:
+    """The harness's condition of ``episodes`` swap episodes in ``world`` (``grid``, or a Panda
+    swap world of :data:`~neuroplanner.evaluation.panda_worlds.SWAP_ENVS`) under ``failures``:
+    its registered id, the env's kwargs (the G x G grid, at most ``budget`` steps), episode
+    ``i`` seeded ``seed + i``, and ``failures`` the option of every reset."""
+    if episodes < 1 or budget < 1:
+        raise NeuroplannerError("episodes and budget must be at least 1")
+    if not isinstance(failures, FailureModel):
+        raise NeuroplannerError(f"failures must be a FailureModel, got {failures!r}")
+    env_id, kwargs = swap_env(world)
+    return Condition(
+        env_id,
+        {"grid": grid, "continuous": continuous, "max_steps": budget, **kwargs},
+        tuple(range(seed, seed + episodes)),
+        {"failures": failures},
+        name,
+    )
 
+
+def conditions(cfg: RolloutConfig, grid: int = 10, continuous: bool = False) -> list[Condition]:
+    """The failure conditions ``cfg`` asks for, ``cfg.episodes`` each on the G x G grid (or
+    in its Panda world), named as in its table (a Panda world's name added)."""
+    cfg.validate()
+    if cfg.stress == "suite":
+        raise NeuroplannerError("--stress suite is one summary of a run (stress_suite)")
     if cfg.stress is not None:
-        if cfg.stress == "all":
-            return [Condition(k, 0.0, v) for k, v in STRESS.items()]
-        if cfg.stress not in STRESS:
-            raise NeuroplannerError(
-                f"unknown stress {cfg.stress!r}: use all, suite or {list(STRESS)}"
-            )
-        return [Condition(cfg.stress, 0.0, STRESS[cfg.stress])]
-    if cfg.sweep:
-        return [Condition(f"p={p}", p, FailureModel(p)) for p in SWEEP_P]
-    script = parse_script(cfg.script) if cfg.script else None
-    name = f"script {cfg.script}, then p={cfg.p}" if script else f"p={cfg.p}"
-    return [Condition(name, cfg.p, FailureModel(cfg.p, script=script))]
+        named = list(STRESS.items()) if cfg.stress == "all" else [(cfg.stress, STRESS[cfg.stress])]
+    elif cfg.sweep:
+        named = [(f"p={p}", FailureModel(p)) for p in SWEEP_P]
+    else:
+        script = parse_script(cfg.script) if cfg.script else None
+        name = f"script {cfg.script}, then p={cfg.p}" if script else f"p={cfg.p}"
+        named = [(name, FailureModel(cfg.p, script=script))]
+    where = "" if cfg.world == "grid" else f" {cfg.world}"
+    return [
+        swap_condition(
+            fm,
+            cfg.episodes,
+            cfg.seed,
+            cfg.budget,
+            world=cfg.world,
+            grid=grid,
+            continuous=continuous,
+            name=name + where,
+        )
+        for name, fm in named
+    ]
+
+
+def run_episodes(
+    policy: SwapPolicy,
+    cond: Condition,
+    *,
+    progress: bool = False,
+    made: list[gym.Env] | None = None,
+) -> list[EpisodeRecord]:
+    """``policy`` over the swap condition ``cond`` (:func:`swap_condition`), one row of the
+    harness's vector loop (:func:`~neuroplanner.world.harness.run_vector`) per episode; every
+    env it built is appended to ``made`` (the Panda tables read their counters)."""
+    venv = EnvRows.of(cond)
+    bar = tqdm(total=len(cond.seeds), desc=policy.name, disable=not progress, unit="ep")
+    runs = run_vector(
+        venv,
+        policy,
+        cond.seeds,
+        options=cond.options,
+        keep=True,
+        on_done=lambda _row: bar.update(1),
+    )
+    bar.close()
+    if made is not None:
+        made.extend(venv.envs)
+    return episode_records(runs)
 
 
 def policies(run: str, cfg: RolloutConfig) -> tuple[list[tuple[SwapPolicy, int]], Encoding]:
@@ -189,8 +263,6 @@ def closed_loop(
     ``gif``: episode 0 of the first policy and condition as an animated GIF; ``plot`` (with a
     sweep): success against p.
     """
-    from neuroplanner.evaluation.rollout import run_episodes, stress_suite, summarize_rollouts
-
     cfg.validate()
     for path, flag in ((gif, "--gif"), (plot, "--plot")):
         if path is not None:  # before the work, not after it
@@ -199,37 +271,20 @@ def closed_loop(
         if run == "expert":
             raise NeuroplannerError("--stress suite scores a trained planner, not the expert")
         return ClosedLoopReport(suite=stress_suite(run, episodes=cfg.episodes))
-    from neuroplanner.evaluation.panda_worlds import world_factory
-
-    make_env = world_factory(cfg.world)
-    conds = conditions(cfg)
+    swap_env(cfg.world)  # an unknown world, or the Panda without pybullet, before the planner
     pols, enc = policies(run, cfg)
+    grid, continuous = enc.domain.grid, enc.domain.continuous
     report = ClosedLoopReport(budgets=cfg.budgets)
-    for ci, cond in enumerate(conds):
+    for ci, cond in enumerate(conditions(cfg, grid, continuous)):
+        failures: FailureModel = cond.options["failures"]
+        p = 0.0 if cfg.stress is not None else failures.p  # a stress pattern's row: p 0
         for pi, (pol, n) in enumerate(pols):
-            recs = run_episodes(
-                pol,
-                n,
-                cond.failures,
-                cfg.budget,
-                cfg.seed,
-                enc.domain.grid,
-                enc.domain.continuous,
-                progress=progress,
-                make_env=make_env,
-            )
+            seeds = tuple(range(cfg.seed, cfg.seed + n))  # pyperplan: --baseline-episodes
+            recs = run_episodes(pol, replace(cond, seeds=seeds), progress=progress)
             s = summarize_rollouts(recs, interventions(pol), report.budgets, cfg.traces)
-            name = cond.name if cfg.world == "grid" else f"{cond.name} {cfg.world}"
-            report.rows.append({"planner": pol.name, "condition": name, "p": cond.p, **s})
-            if gif is not None and ci == 0 and pi == 0 and make_env is not None:
-                from neuroplanner.world.panda.movie import write_panda_gif
-
-                frames = write_panda_gif(
-                    recs[0].actions, cfg.seed, cond.failures, gif, make_env(cfg.budget)
-                )
-                report.written.append(f"wrote {gif} ({frames} frames)")
-            elif gif is not None and ci == 0 and pi == 0:
-                frames = write_gif(recs[0], cfg.seed, cond.failures, enc, gif)
+            report.rows.append({"planner": pol.name, "condition": cond.name, "p": p, **s})
+            if gif is not None and ci == 0 and pi == 0:
+                frames = write_gif(recs[0], cond, enc, gif)
                 report.written.append(f"wrote {gif} ({frames} frames)")
     if plot is not None and cfg.sweep:
         from neuroplanner.plots import success_vs_p
@@ -237,6 +292,35 @@ def closed_loop(
         success_vs_p(report.rows, plot)
         report.written.append(f"wrote {plot}")
     return report
+
+
+def stress_suite(run: Path | str, episodes: int = 100, seed: int = 50_000) -> dict:
+    """Every named stress pattern, plus the first pick failing k times for every k in 1..200;
+    shield off. Returns the overall success and each condition's."""
+    from neuroplanner.evaluation.policies import NetworkPolicy
+    from neuroplanner.online.planner import load_planner
+
+    conds = {
+        **STRESS,
+        **{f"first-pick-k{k}": FailureModel(rule="first-pick", k=k) for k in range(1, 201)},
+    }
+    per: dict[str, float] = {}
+    ok = total = 0
+    for name, fm in conds.items():
+        n = episodes if name in STRESS else 5
+        planner = load_planner(run, shield=False, batch=n)
+        recs = run_episodes(NetworkPolicy(planner), swap_condition(fm, n, seed, budget=1000))
+        k = sum(r.success for r in recs)
+        per[name] = round(100 * k / n, 3)
+        ok, total = ok + k, total + n
+    worst = min(per, key=lambda k: per[k])
+    return {
+        "success": round(100 * ok / total, 3),
+        "episodes": total,
+        "worst": worst,
+        "worst_success": per[worst],
+        "conditions": per,
+    }
 
 
 def format_table(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> str:
@@ -263,23 +347,26 @@ def _clip(text: str, n: int = 40) -> str:
     return "\n".join(lines[:n] + ([f"... {len(lines) - n} more"] if len(lines) > n else []))
 
 
-def write_gif(
-    rec: EpisodeRecord, seed: int, failures: FailureModel, enc: Encoding, path: Path
-) -> int:
-    """Replay an episode's actions in a fresh env of the same seed and save it as an animated
-    GIF: cubes labelled, goals outlined in each cube's colour, the temp cell marked, and a
-    caption with the step, the action and whether it failed. Returns the number of frames."""
-    from neuroplanner.world import render
-    from neuroplanner.world.env import CubeSwap
+def write_gif(rec: EpisodeRecord, cond: Condition, enc: Encoding, path: Path) -> int:
+    """Replay an episode's actions in a fresh env of ``cond``'s world, seeded as its first
+    episode, and save it as an animated GIF. The grid: cubes labelled, goals outlined in each
+    cube's colour, the temp cell marked, a caption with the step, the action and whether it
+    failed; a Panda world: the simulator's camera (``world/panda/movie.py``). Returns the
+    number of frames."""
+    env = make(cond.world, **cond.kwargs)
+    if cond.world != GRID_ID:
+        from neuroplanner.world.panda.movie import write_panda_gif
 
-    env = CubeSwap(enc.domain.grid, enc.domain.continuous)
-    env.reset(seed=seed, options={"failures": failures})
-    assert env.task is not None
-    states, failed = [env.state], []
+        return write_panda_gif(rec.actions, cond.seeds[0], cond.options["failures"], path, env)
+    from neuroplanner.world import render
+
+    env.reset(seed=cond.seeds[0], options=dict(cond.options))
+    base: Any = env.unwrapped
+    states, failed = [base.state], []
     for act in rec.actions:
         _, _, _, _, info = env.step(act)
-        states.append(env.state)
+        states.append(base.state)
         failed.append(bool(info.get("failed", False)))
-    frames = render.episode_frames(env.domain, env.task, states, rec.actions, failed)
+    frames = render.episode_frames(base.domain, base.task, states, rec.actions, failed)
     render.write_gif(frames, path)
     return len(frames)

@@ -3,8 +3,8 @@ the same seeds), the physics failure statistics and the demo GIF (the rearrangem
 Panda: :mod:`neuroplanner.evaluation.panda_rearrange`).
 
 The Panda world lives in ``world/panda`` (no torch); this module runs planners in it, so it
-sits in ``evaluation`` beside the harness it feeds (``rollout.run_episodes`` with
-``make_env``).
+sits in ``evaluation`` beside the swap's closed loop it calls (``closed_loop.run_episodes`` on
+a ``swap_condition`` of a Panda world).
 """
 
 from __future__ import annotations
@@ -13,18 +13,15 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.evaluation.panda_worlds import world_factory
 from neuroplanner.world.domain import Domain, FailureModel, State
 from neuroplanner.world.policy import interventions
-
-if TYPE_CHECKING:
-    pass
 
 
 @dataclass(frozen=True)
@@ -80,8 +77,13 @@ def rearrange_swap_policy(run: str, domain: Domain) -> Any:
 
 def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = False) -> dict:
     """Every planner x world x p on the same seeds; returns ``rows`` and ``markdown``."""
-    from neuroplanner.evaluation.closed_loop import RolloutConfig, policies
-    from neuroplanner.evaluation.rollout import run_episodes, summarize_rollouts
+    from neuroplanner.evaluation.closed_loop import (
+        RolloutConfig,
+        policies,
+        run_episodes,
+        swap_condition,
+    )
+    from neuroplanner.evaluation.rollout import summarize_rollouts
 
     rc = RolloutConfig(
         episodes=cfg.episodes,
@@ -100,16 +102,10 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
             for pol, n in pols:
                 made: list[gym.Env] = []
                 t0 = time.perf_counter()
-                recs = run_episodes(
-                    pol,
-                    n,
-                    FailureModel(p),
-                    cfg.budget,
-                    cfg.seed,
-                    enc.domain.grid,
-                    progress=progress,
-                    make_env=world_factory(world, made),
+                cond = swap_condition(
+                    FailureModel(p), n, cfg.seed, cfg.budget, world=world, grid=enc.domain.grid
                 )
+                recs = run_episodes(pol, cond, progress=progress, made=made)
                 wall = time.perf_counter() - t0
                 s = summarize_rollouts(recs, interventions(pol), (), 1)
                 envs = [e.unwrapped for e in made]
@@ -152,20 +148,14 @@ def outcome_stats(
     """The expert drives ``episodes`` Panda episodes at ``p``; per primitive and perturbation
     kind, the rate of each outcome perception saw; and where dropped cubes landed, against
     the abstract failure model's uniformly random free cell."""
+    from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
     from neuroplanner.evaluation.policies import expert_policy
-    from neuroplanner.evaluation.rollout import run_episodes
     from neuroplanner.world.encoding import Encoding
 
     made: list[gym.Env] = []
     enc = Encoding(Domain())
-    run_episodes(
-        expert_policy(enc),
-        episodes,
-        FailureModel(p),
-        1000,
-        seed,
-        make_env=world_factory(world, made),
-    )
+    cond = swap_condition(FailureModel(p), episodes, seed, 1000, world=world)
+    run_episodes(expert_policy(enc), cond, made=made)
     counts: Counter[tuple[str, str, str]] = Counter()
     dist: list[float] = []
     off_grid = 0
@@ -231,15 +221,20 @@ def panda_demo(
 ) -> str:
     """One episode of ``run`` (a model, or ``expert``) on the Panda, written as a captioned
     GIF from the simulator's camera; for ``make demo``. Returns a one-line summary."""
-    from neuroplanner.evaluation.closed_loop import RolloutConfig, policies
-    from neuroplanner.evaluation.rollout import run_episodes
-    from neuroplanner.world.panda.movie import write_panda_gif
+    from neuroplanner.evaluation.closed_loop import (
+        RolloutConfig,
+        policies,
+        run_episodes,
+        swap_condition,
+        write_gif,
+    )
 
     pol, enc = policies(run, RolloutConfig(episodes=1, shield=False))
-    make = world_factory(world)
-    assert make is not None
-    rec = run_episodes(pol[0][0], 1, FailureModel(p), 200, seed, enc.domain.grid, make_env=make)[0]
-    frames = write_panda_gif(rec.actions, seed, FailureModel(p), path, make(200))
+    if world == "grid":
+        raise NeuroplannerError("the Panda demo runs in a Panda world, not the grid")
+    cond = swap_condition(FailureModel(p), 1, seed, 200, world=world, grid=enc.domain.grid)
+    rec = run_episodes(pol[0][0], cond)[0]
+    frames = write_gif(rec, cond, enc, Path(path))
     return (
         f"wrote {path} ({frames} frames): {pol[0][0].name} on the Panda, {rec.steps} steps, "
         f"{rec.failures} failed primitives, {'solved' if rec.success else 'NOT solved'}"

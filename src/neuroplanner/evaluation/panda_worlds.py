@@ -1,46 +1,36 @@
-"""The swap worlds a rollout can run in: the abstract grid and the simulated Panda's variants
-(needs pybullet), by name. The harness (``closed_loop``) and the Panda tables (``panda``) build
-their envs here."""
+"""The swap worlds a rollout can run in, by name: the abstract grid and the simulated Panda's
+variants (need pybullet), each a registered Gymnasium id and the kwargs of its variant (as
+Gymnasium registers ``LunarLanderContinuous``). The swap's closed loop (``closed_loop``) and
+the Panda tables (``panda``) build their conditions from here."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
-
-import gymnasium as gym
 
 from neuroplanner.errors import NeuroplannerError
 
-WORLDS: dict[str, dict[str, Any]] = {
-    "grid": {},  # the abstract world (CubeSwap)
-    "panda": {"panda": {}},
-    "panda-notidy": {"panda": {"tidy": False}},
-    "panda-obstacles": {"panda": {"obstacles": 2, "obstacle_on_temp": True}, "feedback": True},
-    "panda-obstacles-nofeedback": {"panda": {"obstacles": 2, "obstacle_on_temp": True}},
+GRID_ID = "neuroplanner/CubeSwap-v0"
+PANDA_ID = "neuroplanner/PandaSwap-v0"
+
+SWAP_ENVS: dict[str, tuple[str, dict[str, Any]]] = {
+    "grid": (GRID_ID, {}),  # the abstract world (CubeSwap)
+    "panda": (PANDA_ID, {}),
+    "panda-notidy": (PANDA_ID, {"tidy": False}),
+    "panda-obstacles": (PANDA_ID, {"obstacles": 2, "obstacle_on_temp": True, "feedback": True}),
+    "panda-obstacles-nofeedback": (PANDA_ID, {"obstacles": 2, "obstacle_on_temp": True}),
 }
-"""World name -> how to build it: ``panda`` holds :class:`PandaSwap` keyword arguments,
-``feedback`` wraps it in :class:`FeedbackTemp` (the motion planner re-chooses the buffer)."""
+"""World name -> its registered id and the kwargs of the variant (``PandaSwap``'s
+``feedback=True``: the motion planner re-chooses the buffer)."""
 
 
-def world_factory(name: str, made: list[gym.Env] | None = None) -> Callable[[int], gym.Env] | None:
-    """``make_env(budget)`` for :func:`~neuroplanner.evaluation.rollout.run_episodes`, or
-    ``None`` for the abstract grid; every env it builds is appended to ``made``."""
-    if name not in WORLDS:
-        raise NeuroplannerError(f"unknown world {name!r}: use one of {', '.join(WORLDS)}")
-    spec = WORLDS[name]
-    if "panda" not in spec:
-        return None
-    from neuroplanner.world.panda import require_pybullet
+def swap_env(name: str) -> tuple[str, dict[str, Any]]:
+    """The registered id and kwargs of swap world ``name``; a Panda world checks that pybullet
+    is there (one line saying how to install it)."""
+    if name not in SWAP_ENVS:
+        raise NeuroplannerError(f"unknown world {name!r}: use one of {', '.join(SWAP_ENVS)}")
+    env_id, kwargs = SWAP_ENVS[name]
+    if env_id == PANDA_ID:
+        from neuroplanner.world.panda import require_pybullet
 
-    require_pybullet()
-    from neuroplanner.world.panda.env import FeedbackTemp, PandaSwap
-
-    def make(budget: int) -> gym.Env:
-        env: gym.Env = PandaSwap(max_steps=budget, **spec["panda"])
-        if spec.get("feedback"):
-            env = FeedbackTemp(env)  # type: ignore[arg-type]
-        if made is not None:
-            made.append(env)
-        return env
-
-    return make
+        require_pybullet()
+    return env_id, dict(kwargs)

@@ -1,28 +1,29 @@
-"""Closed-loop evaluation: planners drive ``CubeSwap`` environments until Done or the budget.
+"""The swap world's episode records and their statistics.
 
-Every planner (the network, the expert oracle, the pyperplan replanner) runs through the same
-harness on the same seeds, so episode ``i`` sees the same world and the same failure draws for
-as long as two planners take the same actions. Network decisions are batched across episodes.
+:func:`episode_records` reads the harness's records of a swap rollout
+(:func:`neuroplanner.evaluation.closed_loop.run_episodes`, which drives every planner through
+the harness's vector loop on the same seeds) as :class:`EpisodeRecord` (steps against the
+expert's, failures, inapplicable choices, the trace); :func:`summarize_rollouts` makes a table
+row of them, with the 95 % Wilson interval (:func:`wilson`) or the one-sided Clopper-Pearson
+bound (:func:`clopper_pearson_lower`) that the other worlds' tables use too. The named stress
+patterns (:data:`STRESS`) and the sweep's p values (:data:`SWEEP_P`) are the swap's failure
+conditions.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from tqdm import tqdm
 
 from neuroplanner.evaluation.policies import NetworkPolicy, PerRow, SwapPolicy, expert_policy
 from neuroplanner.online.planner import Planner
 from neuroplanner.world.domain import Action, FailureModel, Primitive
-from neuroplanner.world.env import CubeSwap
 from neuroplanner.world.expert import expected_length
-from neuroplanner.world.harness import EnvRows, run_vector
+from neuroplanner.world.harness import Record
 from neuroplanner.world.render import listing
 
 STRESS: dict[str, FailureModel] = {
@@ -82,37 +83,10 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (100 * max(0.0, c - h), 100 * min(1.0, c + h))
 
 
-def run_episodes(
-    policy: SwapPolicy,
-    n: int,
-    failures: FailureModel,
-    budget: int,
-    seed: int,
-    grid: int = 10,
-    continuous: bool = False,
-    progress: bool = False,
-    make_env: Callable[[int], gym.Env] | None = None,
-) -> list[EpisodeRecord]:
-    """``n`` episodes, episode ``i`` seeded ``seed + i``, at most ``budget`` steps each, in the
-    harness's vector loop (:func:`neuroplanner.world.harness.run_vector`) over ``n`` rows of
-    ``CubeSwap``; ``make_env(budget)`` builds another world with CubeSwap's interface (the
-    Panda's)."""
-    make: Callable[[], gym.Env] = (
-        (lambda: CubeSwap(grid, continuous, max_steps=budget))
-        if make_env is None
-        else (lambda: make_env(budget))
-    )
-    venv = EnvRows([make] * n)
-    bar = tqdm(total=n, desc=policy.name, disable=not progress, unit="ep")
-    runs = run_vector(
-        venv,
-        policy,
-        [seed + i for i in range(n)],
-        options={"failures": failures},
-        keep=True,
-        on_done=lambda _row: bar.update(1),
-    )
-    bar.close()
+def episode_records(runs: Sequence[Record]) -> list[EpisodeRecord]:
+    """The harness's records of swap episodes (kept with ``keep=True``: their actions and
+    infos) as :class:`EpisodeRecord`: the expert's steps for the same failures, the failed and
+    inapplicable primitives, the trace."""
     recs = []
     for run in runs:
         failed = [bool(i["failed"]) for i in run.infos]
@@ -197,34 +171,6 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
     }
 
 
-def stress_suite(run: Path | str, episodes: int = 100, seed: int = 50_000) -> dict:
-    """Every named stress pattern, plus the first pick failing k times for every k in 1..200;
-    shield off. Returns the overall success and each condition's."""
-    from neuroplanner.online.planner import load_planner
-
-    conds = {
-        **STRESS,
-        **{f"first-pick-k{k}": FailureModel(rule="first-pick", k=k) for k in range(1, 201)},
-    }
-    per: dict[str, float] = {}
-    ok = total = 0
-    for name, fm in conds.items():
-        n = episodes if name in STRESS else 5
-        planner = load_planner(run, shield=False, batch=n)
-        recs = run_episodes(NetworkPolicy(planner), n, fm, budget=1000, seed=seed)
-        k = sum(r.success for r in recs)
-        per[name] = round(100 * k / n, 3)
-        ok, total = ok + k, total + n
-    worst = min(per, key=lambda k: per[k])
-    return {
-        "success": round(100 * ok / total, 3),
-        "episodes": total,
-        "worst": worst,
-        "worst_success": per[worst],
-        "conditions": per,
-    }
-
-
 __all__ = [
     "STRESS",
     "SWEEP_P",
@@ -233,9 +179,8 @@ __all__ = [
     "PerRow",
     "SwapPolicy",
     "expert_policy",
-    "run_episodes",
+    "episode_records",
     "stepwise_accuracy",
-    "stress_suite",
     "summarize_rollouts",
     "wilson",
 ]

@@ -153,9 +153,9 @@ def _run_one(job: tuple[str, Experiment, int]) -> dict:
 
 def _online(run: Path, out: Path, e: Experiment) -> dict:
     """Closed-loop success (shield off), stepwise accuracy through the planner API, stress."""
-    from neuroplanner.evaluation.closed_loop import RolloutConfig, closed_loop
+    from neuroplanner.evaluation.closed_loop import RolloutConfig, closed_loop, stress_suite
     from neuroplanner.evaluation.metrics import long_set_config
-    from neuroplanner.evaluation.rollout import stepwise_accuracy, stress_suite
+    from neuroplanner.evaluation.rollout import stepwise_accuracy
     from neuroplanner.online.planner import load_planner
 
     res: dict = {}

@@ -9,8 +9,9 @@ task of the thesis (§4.2) is one constructor among possibly many.
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -330,6 +331,19 @@ class FailureModel:
 
     def with_p(self, p: float) -> FailureModel:
         return replace(self, p=p)
+
+    @staticmethod
+    def option(options: Mapping[str, Any], default: FailureModel) -> FailureModel:
+        """A swap world's reset option ``failures`` (checked to be a model), else ``default``
+        (the env's own, from its ``p``): one check for ``CubeSwap`` and ``PandaSwap``."""
+        failures = options.get("failures")
+        if failures is None:
+            return default
+        if not isinstance(failures, FailureModel):
+            raise NeuroplannerError(
+                f"reset option failures must be a FailureModel, got {failures!r}"
+            )
+        return failures
 
 
 def _first_pick(att: Attempt, k: int) -> bool | None:

@@ -110,31 +110,24 @@ class CubeSwap(gym.Env):
         """Options: ``task`` (a :class:`Task` of two cubes, checked as the rearrangement checks
         its tasks), ``failures`` (a :class:`FailureModel`). The first observation is checked
         by the same rules the planner's ``act`` applies (:func:`check_row`)."""
-        self._begin(seed, options)
+        options = options or {}
+        self._begin(seed, options.get("task"))
+        self.failures = FailureModel.option(options, self.default_failures)
         self.state = self._task.initial_state
         return self._obs(first=True), self._info(self.state)
 
-    def _begin(self, seed: int | None, options: dict[str, Any] | None) -> dict[str, Any]:
+    def _begin(self, seed: int | None, task: Task | None) -> None:
         """What every swap episode starts with, here and on the Panda: the env seeded, the
-        task (``options["task"]`` or :meth:`_random_task`) and failure model, the counters at
-        zero. Returns the options, for what a subclass reads from them."""
+        task (the reset option ``task``, else :meth:`_random_task`), the counters at zero.
+        Each env then keeps its own failure model (:meth:`FailureModel.option`)."""
         super().reset(seed=seed)
-        options = options or {}
-        task = options.get("task")
         if task is not None:
             check_task(self.domain, task, self.encoding.n_cubes)
-        failures = options.get("failures")
-        if failures is not None and not isinstance(failures, FailureModel):
-            raise NeuroplannerError(
-                f"reset option failures must be a FailureModel, got {failures!r}"
-            )
         self.task = task or self._random_task()
         check_row(self.encoding, self.encoding.compact_obs(self.task.initial_state, self.task.temp))
-        self.failures = failures or self.default_failures
         self.tracker = AttemptTracker()
         self.t = 0
         self.primitive_failures = 0
-        return options
 
     def _random_task(self) -> Task:
         return random_swap_task(self.domain, self.np_random)

@@ -35,6 +35,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.registration import load_env_creator
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import concatenate
 
@@ -56,10 +58,16 @@ class Condition:
     """One episode per seed, in order."""
     options: Mapping[str, Any] = field(default_factory=dict)
     """Options passed to every ``reset`` (a task, a failure model, ...)."""
+    name: str = ""
+    """Its name in tables, where a world names its conditions itself (``p=0.2``, a stress
+    pattern); empty: :attr:`label` is made from the id and the kwargs."""
 
     @property
     def label(self) -> str:
-        """The condition in a table: the id without its namespace, then its settings."""
+        """The condition in a table: its ``name``, else the id without its namespace, then its
+        settings."""
+        if self.name:
+            return self.name
         name = self.world.split("/")[-1]
         args = ", ".join(f"{k}={v}" for k, v in self.kwargs.items())
         return f"{name} ({args})" if args else name
@@ -135,18 +143,64 @@ def run_episode(
             return rec
 
 
+def make(world: str, **kwargs: Any) -> gym.Env:
+    """The env a registered id names, built by the id's entry point with its registered kwargs
+    and ``kwargs`` over them: what ``gym.make`` builds, without the wrappers it puts around it
+    (the order and step-budget checks; the loops here reset before they step, and every world
+    of the project truncates its own episodes at its ``max_steps``)."""
+    spec = gym.spec(world)
+    entry = spec.entry_point
+    if entry is None:
+        raise NeuroplannerError(f"{world} has no entry point to make it from")
+    creator: Callable[..., Any] = load_env_creator(entry) if isinstance(entry, str) else entry
+    env: gym.Env = creator(**{**spec.kwargs, **kwargs})
+    return env
+
+
 class EnvRows(SyncVectorEnv):
     """A ``SyncVectorEnv`` whose actions are one world action per row (a sequence, not a
     batched space sample): the worlds' actions are objects (``Action``, ``StackAction``), as
     their ``step`` accepts them. Steps, autoreset (``NEXT_STEP``) and info batching are
     Gymnasium's; ``envs[i]`` is row ``i``'s env. A row given ``None`` is left as it is (no step,
     its last results repeated, no info): :func:`run_vector` so waits an ended episode out
-    instead of stepping its world on, and every world steps exactly as long as its episode."""
+    instead of stepping its world on, and every world steps exactly as long as its episode.
 
-    def __init__(self, make_envs: Sequence[Callable[[], gym.Env]]) -> None:
-        super().__init__(list(make_envs), autoreset_mode=AutoresetMode.NEXT_STEP)
+    ``lean=True`` (the rows of one :class:`Condition`, :meth:`of`) leaves out what
+    :func:`run_vector` does not read, the per-step work of a thousand rows: the batched infos of
+    ``reset`` and ``step`` stay empty (each row's own info is in :attr:`row_infos`), the
+    observation batch is returned itself, not a copy (Gymnasium's ``copy=False``), a ``Box``
+    batch is updated in the rows that stepped instead of stacked anew, and the rows' spaces,
+    made alike, are checked by shape and dtype (``observation_mode="different"``)."""
+
+    def __init__(self, make_envs: Sequence[Callable[[], gym.Env]], *, lean: bool = False) -> None:
+        super().__init__(
+            list(make_envs),
+            copy=not lean,
+            observation_mode="different" if lean else "same",
+            autoreset_mode=AutoresetMode.NEXT_STEP,
+        )
+        self.lean = lean
+        self._in_place = lean and isinstance(self.single_observation_space, spaces.Box)
         self.row_infos: list[dict[str, Any]] = [{} for _ in self.envs]
         """Each row's own info of the last step it took, as its env returned it (unbatched)."""
+
+    @classmethod
+    def of(cls, cond: Condition) -> EnvRows:
+        """One row per seed of ``cond``, each its world made from the id and the kwargs
+        (:func:`make`), lean (what :func:`run_vector` reads only)."""
+        kwargs = dict(cond.kwargs)
+
+        def make_env() -> gym.Env:
+            return make(cond.world, **kwargs)
+
+        return cls([make_env] * len(cond.seeds), lean=True)
+
+    def _add_info(
+        self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int
+    ) -> dict[str, Any]:
+        if self.lean:
+            return vector_infos
+        return super()._add_info(vector_infos, env_info, env_num)
 
     def step(self, actions: Any) -> Any:
         # Gymnasium's SyncVectorEnv.step, with the rows' actions taken as given.
@@ -167,14 +221,17 @@ class EnvRows(SyncVectorEnv):
                     self._truncations[i],
                     env_info,
                 ) = self.envs[i].step(action)
+            if self._in_place:
+                self._observations[i] = self._env_obs[i]
             self.row_infos[i] = env_info
             infos = self._add_info(infos, env_info, i)
-        self._observations = concatenate(
-            self.single_observation_space, self._env_obs, self._observations
-        )
+        if not self._in_place:
+            self._observations = concatenate(
+                self.single_observation_space, self._env_obs, self._observations
+            )
         self._autoreset_envs = np.logical_or(self._terminations, self._truncations)
         return (
-            deepcopy(self._observations),
+            deepcopy(self._observations) if self.copy else self._observations,
             np.copy(self._rewards),
             np.copy(self._terminations),
             np.copy(self._truncations),
@@ -221,39 +278,43 @@ def run_vector(
         tasks = [getattr(e.unwrapped, "task", None) for e in envs]
     else:
         tasks = list(venv.get_attr("task"))  # type: ignore[attr-defined]  # Sync and Async
-    idle = isinstance(venv, EnvRows)
+    row_infos = venv.row_infos if isinstance(venv, EnvRows) else None
+    bases: list[Any] = [e.unwrapped for e in envs]
+    tallies = [getattr(b, "tally", None) for b in bases] or [None] * n
     recs = [Record(int(s), t) for s, t in zip(seeds, tasks, strict=True)]
     policy.reset_batch(tasks)
     live = np.ones(n, dtype=bool)
     last: list[Any] = [None] * n
     while live.any():
         rows = np.flatnonzero(live)
-        if keep and envs:
-            for r in rows:
-                recs[r].states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
-        acts: list[Any] = [None] * n if idle else list(last)
-        for r, act in zip(rows, policy.act_batch(_take(obs, rows), rows), strict=True):
+        ids: list[int] = rows.tolist()  # plain ints: the per-row work below is Python's
+        if keep and bases:
+            for r in ids:
+                recs[r].states.append(bases[r].state)
+        acts: list[Any] = [None] * n if row_infos is not None else list(last)
+        for r, act in zip(ids, policy.act_batch(_take(obs, rows), rows), strict=True):
             last[r] = acts[r] = act
         obs, rewards, terms, truncs, infos = venv.step(acts)
-        for r in rows:
-            info = venv.row_infos[r] if isinstance(venv, EnvRows) else _row(infos, int(r))
+        rew: list[float] = np.asarray(rewards, dtype=float).tolist()
+        ended: list[bool] = np.logical_or(terms, truncs).tolist()
+        for r in ids:
+            info = row_infos[r] if row_infos is not None else _row(infos, r)
             rec = recs[r]
             rec.steps += 1
-            rec.ret += float(rewards[r])
-            if envs:
-                tally = getattr(envs[r].unwrapped, "tally", None)
-                if tally is not None:
-                    tally(rec.extras, info)
+            rec.ret += rew[r]
+            tally = tallies[r]
+            if tally is not None:
+                tally(rec.extras, info)
             if keep:
                 rec.actions.append(last[r])
                 rec.infos.append(info)
-            if terms[r] or truncs[r]:
+            if ended[r]:
                 live[r] = False
                 rec.success = bool(info.get("is_success", False))
-                if keep and envs:
-                    rec.states.append(envs[r].unwrapped.state)  # type: ignore[attr-defined]
+                if keep and bases:
+                    rec.states.append(bases[r].state)
                 if on_done is not None:
-                    on_done(int(r))
+                    on_done(r)
     return recs
 
 

@@ -3,26 +3,28 @@
 Same observation (the compact vector of cube cells, gripper bit, temp cell at reset) and
 action (primitive class plus target cell) as :class:`~neuroplanner.world.env.CubeSwap`, so
 every planner and baseline drives it unchanged; what differs is what happens in between.
-A primitive is executed as arm motions in PyBullet (``primitives.py``), and the next
-observation is what perception reads back (``perception.py``). The failure model decides only
-*whether* a primitive is perturbed (``p``, or any script or stress rule); the physics decides
-the outcome: a pick with a lateral offset may still grasp, slip or miss; a cube dropped in
-transport lands where it lands; a place released too high may bounce off its cell.
+A primitive is executed as arm motions in PyBullet (``primitives.py``, through the executive
+``executive.py``), and the next observation is what perception reads back (``perception.py``).
+The env's failure model (``p``, or the reset option ``failures``: any script or stress rule)
+decides only *whether* a primitive is perturbed, here in :meth:`PandaSwap.step`; the physics
+decides the outcome: a pick with a lateral offset may still grasp, slip or miss; a cube dropped
+in transport lands where it lands; a place released too high may bounce off its cell.
 
 Before executing, the motion planner checks the command (``feasibility.py``); an infeasible
 command is not executed and comes back in ``info["infeasible"]``. A cube that falls off the
-table ends the episode (``terminated``, not solved): nothing can pick it up again.
+table ends the episode (``terminated``, not solved): nothing can pick it up again. With
+``feedback=True`` the motion planner re-chooses the temporary cell at reset
+(:meth:`PandaSwap._feedback_temp`).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import Primitive, Task, random_swap_task
+from neuroplanner.world.domain import FailureModel, Primitive, Task, random_swap_task
 from neuroplanner.world.env import CubeSwap
 from neuroplanner.world.panda.executive import (
     FULL_OPEN,
@@ -37,7 +39,6 @@ from neuroplanner.world.panda.scene import SceneConfig
 __all__ = [
     "FULL_OPEN",
     "TIDY",
-    "FeedbackTemp",
     "PandaExecutive",
     "PandaSwap",
     "PerturbConfig",
@@ -52,7 +53,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
     (its kind, or ``None``), ``infeasible`` (the motion planner's reason, or ``None``),
     ``reports`` (per-cube :class:`CubeReport`), ``tidied`` (what the executive's reflex
     did, see :meth:`_tidy`; ``tidy=False`` turns it off) and ``lost`` (a cube fell off the
-    table).
+    table); with ``feedback=True`` the reset's info adds ``temp_moved``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
@@ -72,11 +73,13 @@ class PandaSwap(PandaExecutive, CubeSwap):
         perturb: PerturbConfig | None = None,
         tidy: bool = True,
         tidy_rounds: int = 3,
+        feedback: bool = False,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
         super().__init__(grid, False, p, max_steps, None, strict)
         self.render_mode = render_mode
+        self.feedback = feedback
         self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
         self._configure(
             grid, 2, scene, motion, perturb, obstacles + obstacle_on_temp, tidy, tidy_rounds
@@ -86,7 +89,9 @@ class PandaSwap(PandaExecutive, CubeSwap):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
         """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells)."""
-        options = self._begin(seed, options)
+        options = options or {}
+        self._begin(seed, options.get("task"))
+        self.failures = FailureModel.option(options, self.default_failures)
         task = self._task
         self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(task))
         self._lay_out(task.start)
@@ -96,6 +101,8 @@ class PandaSwap(PandaExecutive, CubeSwap):
             "is_success": False,
             "obstacles": self.obstacles,
         }
+        if self.feedback:
+            return self._feedback_temp(self._obs(first=True), info)
         return self._obs(first=True), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -116,7 +123,8 @@ class PandaSwap(PandaExecutive, CubeSwap):
                 self.domain.check(self.state, act)
             info["inapplicable"] = why
         else:
-            self._execute(act, info)
+            att = self.tracker.next(self.t, act)
+            self._execute(act, info, att, self.failures.fails(att, self.np_random))
             terminated = self.lost
             self.log.append(self._log_entry(act, info))
         self.t += 1
@@ -154,36 +162,28 @@ class PandaSwap(PandaExecutive, CubeSwap):
             cells.append(free[int(k)])
         return cells
 
+    def _feedback_temp(self, obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray, dict]:
+        """Motion-planner feedback for planners without an input for it (the shipped swap
+        model), ``feedback=True``.
 
-class FeedbackTemp(gym.Wrapper):
-    """Motion-planner feedback for planners without an input for it (the shipped swap model).
-
-    The swap model's only free argument is the temporary cell, read off the first
-    observation (every other place target is a cell a cube started on, which is feasible by
-    construction). At reset this wrapper asks the motion planner whether a cube can be set on
-    the temp cell; if not (an obstacle on it, out of reach, the hand would collide), it
-    rewrites the temp cell in the first observation to the nearest feasible free cell, so the
-    planner chooses another buffer. ``info["temp_moved"]`` says from where to where.
-    """
-
-    def __init__(self, env: PandaSwap) -> None:
-        super().__init__(env)
-
-    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
-        obs, info = self.env.reset(**kwargs)
-        env: PandaSwap = self.env  # type: ignore[assignment]
-        assert env.task is not None
-        temp = env.task.temp
+        The swap model's only free argument is the temporary cell, read off the first
+        observation (every other place target is a cell a cube started on, which is feasible
+        by construction). At reset the env asks the motion planner whether a cube can be set
+        on the temp cell; if not (an obstacle on it, out of reach, the hand would collide), it
+        rewrites the temp cell in the first observation to the nearest feasible free cell, so
+        the planner chooses another buffer. ``info["temp_moved"]`` says from where to where.
+        """
+        temp = self._task.temp
         info["temp_moved"] = None
-        if env.place_feasible(temp) is None:
+        if self.place_feasible(temp) is None:
             return obs, info
-        g = env.domain.grid
+        g = self.domain.grid
         cells = sorted(
             ((float(i), float(j)) for i in range(g) for j in range(g)),
             key=lambda c: ((c[0] - temp[0]) ** 2 + (c[1] - temp[1]) ** 2, c),
         )
         for c in cells:
-            if env.domain.is_free(env.state, c) and env.place_feasible(c) is None:
+            if self.domain.is_free(self.state, c) and self.place_feasible(c) is None:
                 obs = obs.copy()
                 obs[-2:] = c
                 info["temp_moved"] = (temp, c)

@@ -14,6 +14,7 @@ import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import (
+    Attempt,
     AttemptTracker,
     Pos,
     Primitive,
@@ -79,15 +80,15 @@ class PandaExecutive:
     execute a primitive as arm motions, judge it by perception, tidy what perception finds
     not flat on a cell, save and restore the scene, answer feasibility queries.
 
-    A host env provides ``domain``, ``task``, ``state``, ``failures``, ``tracker``, ``t``,
-    ``np_random``, ``scene``, ``planner``, ``cfg``, ``motion``, ``perturb``, ``tidy``,
-    ``tidy_rounds``, ``grip``, ``reports``, ``obstacles``, ``primitive_failures``,
-    ``infeasible_commands``, ``lost`` and ``_snap`` (see :class:`PandaSwap`)."""
+    A host env draws whether a primitive is perturbed (its failure model) and provides
+    ``domain``, ``task``, ``state``, ``tracker``, ``t``, ``np_random``, ``scene``, ``planner``,
+    ``cfg``, ``motion``, ``perturb``, ``tidy``, ``tidy_rounds``, ``grip``, ``reports``,
+    ``obstacles``, ``primitive_failures``, ``infeasible_commands``, ``lost`` and ``_snap`` (see
+    :class:`PandaSwap`)."""
 
     domain: Any
     task: Any
     state: State
-    failures: Any
     tracker: AttemptTracker
     t: int
     np_random: np.random.Generator
@@ -205,10 +206,11 @@ class PandaExecutive:
     def close(self) -> None:
         self._snap = None
 
-    def _execute(self, act: Any, info: dict[str, Any]) -> None:
+    def _execute(self, act: Any, info: dict[str, Any], att: Attempt, perturbed: bool) -> None:
+        """Execute attempt ``att`` of ``act`` (the host env's tracker numbered it), perturbed
+        if the host's failure model said so (``perturbed``): the motions, their judgement, the
+        tidy reflex; what happened goes into ``info``."""
         self._placed = None
-        att = self.tracker.next(self.t, act)
-        perturbed = self.failures.fails(att, self.np_random)
         pert = self._draw(act.kind) if perturbed else None
         info["perturbation"] = pert.kind if pert else None
         before = self.state

@@ -193,7 +193,8 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             if (why := self.domain.inapplicable(self.state, act)) is not None:
                 info["inapplicable"] = why
             else:
-                self._execute(act, info)
+                att = self.tracker.next(self.t, act)
+                self._execute(act, info, att, self.failures.fails(att, self.np_random))
                 terminated = self.lost
                 self.log.append(self._log_entry(act, info))
                 if info["infeasible"] is None:
