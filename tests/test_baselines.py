@@ -16,7 +16,7 @@ def test_pyperplan_replanner_solves_a_swap_with_failures() -> None:
     pytest.importorskip("pyperplan")  # the PDDL export above does not need it
     from neuroplanner.baselines.replan import ReplanPolicy
     from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
-    from neuroplanner.evaluation.rollout import PerRow
+    from neuroplanner.evaluation.policies import PerRow
     from neuroplanner.world.domain import FailureModel
     from neuroplanner.world.encoding import Encoding
 

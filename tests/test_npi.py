@@ -76,7 +76,7 @@ def test_a_trained_tiny_npi_drives_the_world(tmp_path: Path) -> None:
     from neuroplanner.data.dataset import save
     from neuroplanner.data.spec import TaskSpec
     from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
-    from neuroplanner.evaluation.rollout import NetworkPolicy
+    from neuroplanner.evaluation.policies import NetworkPolicy
     from neuroplanner.networks.config import Architecture
     from neuroplanner.networks.model import ModelConfig
     from neuroplanner.online.planner import load_planner

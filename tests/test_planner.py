@@ -6,12 +6,8 @@ import pytest
 import neuroplanner
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.closed_loop import run_episodes, swap_condition
-from neuroplanner.evaluation.rollout import (
-    NetworkPolicy,
-    expert_policy,
-    summarize_rollouts,
-    wilson,
-)
+from neuroplanner.evaluation.policies import NetworkPolicy, expert_policy
+from neuroplanner.evaluation.rollout import summarize_rollouts, wilson
 from neuroplanner.online.planner import load_planner
 from neuroplanner.world.domain import FailureModel, Primitive
 from neuroplanner.world.env import CubeSwap

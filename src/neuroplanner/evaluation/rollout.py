@@ -15,16 +15,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from neuroplanner.evaluation.policies import NetworkPolicy, PerRow, SwapPolicy, expert_policy
-from neuroplanner.online.planner import Planner
 from neuroplanner.world.domain import Action, FailureModel, Primitive
 from neuroplanner.world.expert import expected_length
 from neuroplanner.world.harness import Record
 from neuroplanner.world.render import listing
+
+if TYPE_CHECKING:
+    from neuroplanner.online.planner import Planner
 
 STRESS: dict[str, FailureModel] = {
     **{
@@ -147,6 +148,8 @@ def stepwise_accuracy(planner: Planner, arrays: dict) -> dict:
     obs, act, args = (np.asarray(arrays[k]) for k in ("obs", "action", "args"))
     lengths = np.asarray(arrays["length"]).astype(int)
     n = len(lengths)
+    from neuroplanner.online.planner import Planner  # torch, only here
+
     big = Planner(planner.model, planner.meta, shield=planner.shield, batch=n)
     ok_a = np.zeros(obs.shape[:2], bool)
     ok_s = np.zeros(obs.shape[:2], bool)
@@ -175,10 +178,6 @@ __all__ = [
     "STRESS",
     "SWEEP_P",
     "EpisodeRecord",
-    "NetworkPolicy",
-    "PerRow",
-    "SwapPolicy",
-    "expert_policy",
     "episode_records",
     "stepwise_accuracy",
     "summarize_rollouts",
