@@ -18,7 +18,7 @@ from neuroplanner.world.expert import Expert
 from neuroplanner.world.policy import BatchPolicy
 
 SwapPolicy = BatchPolicy[Sequence[Task | None], np.ndarray, list[Action]]
-"""What :func:`neuroplanner.evaluation.rollout.run_episodes` drives: the tasks of the batch
+"""What :func:`neuroplanner.evaluation.closed_loop.run_episodes` drives: the tasks of the batch
 (None where a world does not say), then the compact observations of the live rows."""
 
 

@@ -16,14 +16,15 @@ Both return :class:`Record`: seed, success (``info["is_success"]`` of the last s
 Gymnasium convention every world of the project follows), steps, return, and the world's own
 counts in ``extras`` (a world adds them by a ``tally(extras, info)`` method on its env, called
 after every step). A :class:`Condition` names a registered world id, its ``kwargs`` (``p``,
-``q``, cubes, ...), reset options and seeds; :func:`run` drives a policy over one, and
-:func:`markdown` formats rows of :func:`summary` as a table.
+``q``, cubes, ...), reset options and seeds; :func:`run` drives a policy over one (an env made
+by ``gym.make``), ``run_vector(EnvRows.of(cond), ...)`` a batch policy (one row per seed, each
+made by :func:`make`), and :func:`markdown` formats rows of :func:`summary` as a table.
 
 The loops sit beside the policy contract they drive, in ``world/``, the first stage, so that
 every stage after it (the data collectors, the trainers' DAgger loops, ``baselines/``,
 ``evaluation/``) can run its episodes through them. The per-world adapters
-(``online.loop.run_episode`` for the rearrangement, ``evaluation.rollout.run_episodes`` for the
-swap) only turn a record into the world's richer episode type.
+(``online.loop.run_episode`` for the rearrangement, ``evaluation.closed_loop.run_episodes`` for
+the swap) only turn a record into the world's richer episode type.
 """
 
 from __future__ import annotations
@@ -148,13 +149,23 @@ def make(world: str, **kwargs: Any) -> gym.Env:
     and ``kwargs`` over them: what ``gym.make`` builds, without the wrappers it puts around it
     (the order and step-budget checks; the loops here reset before they step, and every world
     of the project truncates its own episodes at its ``max_steps``)."""
+    return _maker(world, kwargs)()
+
+
+def _maker(world: str, kwargs: Mapping[str, Any]) -> Callable[[], gym.Env]:
+    """:func:`make` of ``world`` and ``kwargs``, the id looked up once."""
     spec = gym.spec(world)
     entry = spec.entry_point
     if entry is None:
         raise NeuroplannerError(f"{world} has no entry point to make it from")
     creator: Callable[..., Any] = load_env_creator(entry) if isinstance(entry, str) else entry
-    env: gym.Env = creator(**{**spec.kwargs, **kwargs})
-    return env
+    args = {**spec.kwargs, **kwargs}
+
+    def build() -> gym.Env:
+        env: gym.Env = creator(**args)
+        return env
+
+    return build
 
 
 class EnvRows(SyncVectorEnv):
@@ -188,12 +199,7 @@ class EnvRows(SyncVectorEnv):
     def of(cls, cond: Condition) -> EnvRows:
         """One row per seed of ``cond``, each its world made from the id and the kwargs
         (:func:`make`), lean (what :func:`run_vector` reads only)."""
-        kwargs = dict(cond.kwargs)
-
-        def make_env() -> gym.Env:
-            return make(cond.world, **kwargs)
-
-        return cls([make_env] * len(cond.seeds), lean=True)
+        return cls([_maker(cond.world, cond.kwargs)] * len(cond.seeds), lean=True)
 
     def _add_info(
         self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int
