@@ -18,14 +18,15 @@ Both return :class:`Record`: seed, success (``info["is_success"]`` of the last s
 Gymnasium convention every world of the project follows), steps, return, and the world's own
 counts in ``extras`` (a world adds them by a ``tally(extras, info)`` method on its env, called
 after every step). A :class:`Condition` names a registered world id, its ``kwargs`` (``p``,
-``q``, cubes, ...), reset options and seeds; :func:`run` drives a policy over one, and
-:func:`markdown` formats rows of :func:`summary` as a table.
+``q``, cubes, ...), reset options and seeds; :func:`run` drives a policy over one (an env made
+by ``gym.make``), ``run_vector(EnvRows.of(cond), ...)`` a batch policy (one row per seed, each
+made by :func:`make`), and :func:`markdown` formats rows of :func:`summary` as a table.
 
 The loops sit beside the policy contract they drive, in ``world/``, the first stage, so that
 every stage after it (the data collectors, the trainers' DAgger loops, ``baselines/``,
 ``evaluation/``) can run its episodes through them. The per-world adapters
-(``online.loop.run_episode`` for the rearrangement, ``evaluation.rollout.run_episodes`` for the
-swap) only turn a record into the world's richer episode type.
+(``online.loop.run_episode`` for the rearrangement, ``evaluation.closed_loop.run_episodes`` for
+the swap) only turn a record into the world's richer episode type.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.registration import load_env_creator
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import concatenate
 
@@ -58,6 +61,9 @@ class Condition:
     """One episode per seed, in order."""
     options: Mapping[str, Any] = field(default_factory=dict)
     """Options passed to every ``reset`` (a task, a failure model, ...)."""
+    name: str = ""
+    """Its name in tables, where a world names its conditions itself (``p=0.2``, a stress
+    pattern); empty: :attr:`label` is made from the id and the kwargs."""
 
     @property
     def episodes(self) -> int:
@@ -78,7 +84,10 @@ class Condition:
 
     @property
     def label(self) -> str:
-        """The condition in a table: the id without its namespace, then its settings."""
+        """The condition in a table: its ``name``, else the id without its namespace, then its
+        settings."""
+        if self.name:
+            return self.name
         name = self.world.split("/")[-1]
         args = ", ".join(f"{k}={v}" for k, v in self.kwargs.items())
         return f"{name} ({args})" if args else name
@@ -155,18 +164,69 @@ def run_episode(
             return rec
 
 
+def make(world: str, **kwargs: Any) -> gym.Env:
+    """The env a registered id names, built by the id's entry point with its registered kwargs
+    and ``kwargs`` over them: what ``gym.make`` builds, without the wrappers it puts around it
+    (the order and step-budget checks; the loops here reset before they step, and every world
+    of the project truncates its own episodes at its ``max_steps``)."""
+    return _maker(world, kwargs)()
+
+
+def _maker(world: str, kwargs: Mapping[str, Any]) -> Callable[[], gym.Env]:
+    """:func:`make` of ``world`` and ``kwargs``, the id looked up once."""
+    spec = gym.spec(world)
+    entry = spec.entry_point
+    if entry is None:
+        raise NeuroplannerError(f"{world} has no entry point to make it from")
+    creator: Callable[..., Any] = load_env_creator(entry) if isinstance(entry, str) else entry
+    args = {**spec.kwargs, **kwargs}
+
+    def build() -> gym.Env:
+        env: gym.Env = creator(**args)
+        return env
+
+    return build
+
+
 class EnvRows(SyncVectorEnv):
     """A ``SyncVectorEnv`` whose actions are one world action per row (a sequence, not a
     batched space sample): the worlds' actions are objects (``Action``, ``StackAction``), as
     their ``step`` accepts them. Steps, autoreset (``NEXT_STEP``) and info batching are
     Gymnasium's; ``envs[i]`` is row ``i``'s env. A row given ``None`` is left as it is (no step,
     its last results repeated, no info): :func:`run_vector` so waits an ended episode out
-    instead of stepping its world on, and every world steps exactly as long as its episode."""
+    instead of stepping its world on, and every world steps exactly as long as its episode.
 
-    def __init__(self, make_envs: Sequence[Callable[[], gym.Env]]) -> None:
-        super().__init__(list(make_envs), autoreset_mode=AutoresetMode.NEXT_STEP)
+    ``lean=True`` (the rows of one :class:`Condition`, :meth:`of`) leaves out what
+    :func:`run_vector` does not read, the per-step work of a thousand rows: the batched infos of
+    ``reset`` and ``step`` stay empty (each row's own info is in :attr:`row_infos`), the
+    observation batch is returned itself, not a copy (Gymnasium's ``copy=False``), a ``Box``
+    batch is updated in the rows that stepped instead of stacked anew, and the rows' spaces,
+    made alike, are checked by shape and dtype (``observation_mode="different"``)."""
+
+    def __init__(self, make_envs: Sequence[Callable[[], gym.Env]], *, lean: bool = False) -> None:
+        super().__init__(
+            list(make_envs),
+            copy=not lean,
+            observation_mode="different" if lean else "same",
+            autoreset_mode=AutoresetMode.NEXT_STEP,
+        )
+        self.lean = lean
+        self._in_place = lean and isinstance(self.single_observation_space, spaces.Box)
         self.row_infos: list[dict[str, Any]] = [{} for _ in self.envs]
         """Each row's own info of the last step it took, as its env returned it (unbatched)."""
+
+    @classmethod
+    def of(cls, cond: Condition) -> EnvRows:
+        """One row per seed of ``cond``, each its world made from the id and the kwargs
+        (:func:`make`), lean (what :func:`run_vector` reads only)."""
+        return cls([_maker(cond.world, cond.kwargs)] * len(cond.seeds), lean=True)
+
+    def _add_info(
+        self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int
+    ) -> dict[str, Any]:
+        if self.lean:
+            return vector_infos
+        return super()._add_info(vector_infos, env_info, env_num)
 
     def step(self, actions: Any) -> Any:
         # Gymnasium's SyncVectorEnv.step, with the rows' actions taken as given.
@@ -187,14 +247,17 @@ class EnvRows(SyncVectorEnv):
                     self._truncations[i],
                     env_info,
                 ) = self.envs[i].step(action)
+            if self._in_place:
+                self._observations[i] = self._env_obs[i]
             self.row_infos[i] = env_info
             infos = self._add_info(infos, env_info, i)
-        self._observations = concatenate(
-            self.single_observation_space, self._env_obs, self._observations
-        )
+        if not self._in_place:
+            self._observations = concatenate(
+                self.single_observation_space, self._env_obs, self._observations
+            )
         self._autoreset_envs = np.logical_or(self._terminations, self._truncations)
         return (
-            deepcopy(self._observations),
+            deepcopy(self._observations) if self.copy else self._observations,
             np.copy(self._rewards),
             np.copy(self._terminations),
             np.copy(self._truncations),

@@ -85,7 +85,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
         super().__init__(cubes, grid, 0.0, q, False, max_steps, None)
-        self.default_failures = FailureModel(p)  # the Panda's own: its executive draws them
+        self.default_failures = FailureModel(p)  # the Panda's own: its step draws them
         self.render_mode = render_mode
         self.n_obstacles, self.obstacle_on_buffer = obstacles, obstacle_on_buffer
         self.with_feedback = feedback
@@ -194,7 +194,8 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             if (why := self.domain.inapplicable(self.state, act)) is not None:
                 info["inapplicable"] = why
             else:
-                self._execute(act, info)
+                att = self.tracker.next(self.t, act)
+                self._execute(act, info, att, self.failures.fails(att, self.np_random))
                 terminated = self.lost
                 self.log.append(self._log_entry(act, info))
                 if info["infeasible"] is None:
