@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.stacking.env import ExpertPolicy
+from neuroplanner.world.harness import run_episode
+from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv
 from neuroplanner.world.stacking.expert import us_plan
 from neuroplanner.world.stacking.state import (
     DONE,
@@ -26,7 +27,6 @@ from neuroplanner.world.stacking.state import (
     StackTask,
     apply,
     inapplicable,
-    is_goal,
 )
 
 
@@ -99,23 +99,45 @@ def load_policy(name_or_path: str | None) -> Any:
 
 
 def policy_plan(policy: Any, task: StackTask, max_steps: int | None = None) -> list[StackAction]:
-    """Run ``policy`` on the deterministic task until it says done; the plan it took."""
-    policy.reset(task)
-    s = task.init
-    plan: list[StackAction] = []
+    """Run ``policy`` on the deterministic task until it says done (the harness's scalar loop
+    on a failure-free ``StackEnv`` that shows the policy the state itself); the plan it took.
+    A Done on an unsolved state, an inapplicable action or no Done within the budget is an
+    error naming the policy."""
     budget = max_steps if max_steps is not None else 8 * task.n + 16
-    for _ in range(budget):
-        act = policy.act(s)
+    env = StackEnv(task=task, max_steps=budget, state_obs=True)
+    checked = _Checked(policy)
+    rec = run_episode(env, checked, seed=0)
+    if rec.success:
+        return checked.plan
+    if checked.done:
+        raise NeuroplannerError(f"policy {policy.name} said done on an unsolved state")
+    raise NeuroplannerError(f"policy {policy.name} did not finish within {budget} actions")
+
+
+class _Checked:
+    """``policy`` with each of its actions checked applicable, and its actions kept (the plan):
+    an open-loop plan has no failures to recover from, so an inapplicable action is an error."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+        self.name: str = policy.name
+        self.plan: list[StackAction] = []
+        self.done = False
+
+    def reset(self, task: StackTask) -> None:
+        self.policy.reset(task)
+        self.plan, self.done = [], False
+
+    def act(self, s: StackState) -> StackAction:
+        act = self.policy.act(s)
         if act == DONE or act.op.name == "DONE":
-            if not is_goal(task, s):
-                raise NeuroplannerError(f"policy {policy.name} said done on an unsolved state")
-            return plan
+            self.done = True
+            return DONE
         why = inapplicable(s, act)
         if why is not None:
-            raise NeuroplannerError(f"policy {policy.name} chose {act}: ({why}) fails")
-        s = apply(s, act)
-        plan.append(act)
-    raise NeuroplannerError(f"policy {policy.name} did not finish within {budget} actions")
+            raise NeuroplannerError(f"policy {self.name} chose {act}: ({why}) fails")
+        self.plan.append(act)
+        return act
 
 
 @dataclass(frozen=True)

@@ -76,11 +76,15 @@ class StackEnv(gym.Env):
         max_steps: int | None = None,
         render_mode: str | None = None,
         idle_disturbance: bool = False,
+        state_obs: bool = False,
     ) -> None:
         """``idle_disturbance``: a disturbance draws its destination among the table and the
         other clear blocks even for a block on the table already (drawing the table then moves
         nothing), as the stacking recipe's episodes draw it (``training.stacking``); by
-        default such a block is only ever moved onto another block."""
+        default such a block is only ever moved onto another block. ``state_obs``: the
+        observation is the :class:`StackState` itself, no atom rows built (for a planner that
+        reads the state, as :func:`~neuroplanner.baselines.stacking.policy_plan`'s do; outside
+        the observation space, so not for RL users)."""
         if not (0.0 <= p < 1.0 and 0.0 <= q <= 1.0):
             raise NeuroplannerError(f"p={p} and q={q}: give 0 <= p < 1 and 0 <= q <= 1")
         self.n = task.n if task is not None else n
@@ -89,6 +93,7 @@ class StackEnv(gym.Env):
         self.fixed_task = task
         self.p, self.q = p, q
         self.idle_disturbance = idle_disturbance
+        self.state_obs = state_obs
         self.max_steps = max_steps if max_steps is not None else 20 * self.n + 50
         self.render_mode = render_mode
         n_ = self.n
@@ -174,8 +179,10 @@ class StackEnv(gym.Env):
         self.state = StackState(tuple(below))
         self.disturbances += 1
 
-    def _obs(self) -> dict[str, Any]:
+    def _obs(self) -> Any:
         s = self.state
+        if self.state_obs:
+            return s
         return {
             "below": np.array(s.below, np.int64),
             "atoms": encode_atoms(atoms(s, self.task.blocks), self._index, 2 * self.n + 1),

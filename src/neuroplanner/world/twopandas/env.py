@@ -107,7 +107,10 @@ class TwoPandas(TwoArmsEnv):
         livelock: int = LIVELOCK,
     ) -> None:
         require_pybullet()
-        super().__init__(cubes, grid, split, p, q, max_steps, None)
+        # the abstract twin's table, budget and spaces; the failure model is this env's own (its
+        # reset reads it and its tick draws it), as each Panda env keeps its own
+        super().__init__(cubes, grid, split, 0.0, q, max_steps, None)
+        self.default_p = FailureModel(p).p
         if self.default_q > 0:
             raise NeuroplannerError("the two-Panda world has no disturbances: use q 0")
         self.render_mode = render_mode
