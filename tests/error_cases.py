@@ -252,6 +252,18 @@ def _not_peers_results(t: Path) -> object:
     return cached(Path("peers.json"), PeerConfig(), [])
 
 
+def _rng_not_generator(t: Path) -> object:
+    from neuroplanner.world.env import CubeSwap
+
+    return CubeSwap().reset(seed=0, options={"rng": 7})
+
+
+def _two_pandas_pushes(t: Path) -> object:
+    from neuroplanner.world.twopandas.env import TwoPandas
+
+    return TwoPandas(cubes=2, q=0.05)
+
+
 def _tower_held(t: Path) -> object:
     from neuroplanner.world.panda.towers import PandaStack
     from neuroplanner.world.stacking.state import HELD, TABLE, StackState, StackTask
@@ -1208,6 +1220,25 @@ CASES: list[Case] = [
         match="a tower task starts with the hand empty",
         needs_module="pybullet",
         shown='PandaStack(cubes=2).reset(options={"task": ...})',
+    ),
+    Case(
+        "E115",
+        "+",
+        "a collector's stream given as the reset option `rng` is no numpy Generator",
+        api=_rng_not_generator,
+        rc="raises",
+        match="reset option rng must be a numpy.random.Generator, got 7",
+        shown='CubeSwap().reset(options={"rng": 7})',
+    ),
+    Case(
+        "E116",
+        "+",
+        "disturbances asked of the two-Panda world",
+        api=_two_pandas_pushes,
+        rc="raises",
+        match="the two-Panda world has no disturbances: use q 0",
+        needs_module="pybullet",
+        shown="TwoPandas(cubes=2, q=0.05)",
     ),
     Case(
         "ER10",
