@@ -25,6 +25,7 @@ from neuroplanner.data.dataset import (
 )
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.experiments.backends import Backend
+from neuroplanner.experiments.bench_runs import BENCH_RUNS
 from neuroplanner.experiments.catalogue import (  # noqa: F401 - the catalogue's names, from here too
     ACT,
     ARGS,
@@ -57,6 +58,7 @@ NAMED: dict[str, NamedExperiment] = {
     **PANDA_TOWERS,
     **PANDA_CONTACT,
     **TWO_ARMS,
+    **BENCH_RUNS,
 }
 GROUPS = {"thesis": [e.name for e in THESIS], "beyond": [e.name for e in BEYOND]}
 DEFAULT_TRAIN = {"epochs": 100, "patience": 10, "batch_size": 4}
