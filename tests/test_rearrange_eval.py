@@ -18,6 +18,7 @@ from neuroplanner.world.rearrange import (
     structure,
 )
 from neuroplanner.world.rearrange_env import ExpertPolicy
+from neuroplanner.world.rearrange_vector import BatchWorld
 
 
 def _random_cases(count: int, seed: int) -> list[tuple[int, object, State]]:
@@ -194,7 +195,7 @@ def test_world_failures_follow_the_domain_rules() -> None:
     tasks = R.make_tasks(6, 4, 300, seed=3)
     pos, held = tasks.start.copy(), np.full(300, -1)
     occ = R.occupancy(pos, 16)
-    world = R._World(tasks, pos, held, occ)
+    world = BatchWorld(tasks, pos, held, occ)
     out = R.Episodes.empty(300)
     rows = np.arange(300)
     cost = R.batch_optimal_cost(tasks.goal, pos, held, occ)

@@ -84,7 +84,6 @@ from neuroplanner.world.rearrange_batch_expert import (
     optimal_mask,
     structure_cost,
 )
-from neuroplanner.world.rearrange_vector import BatchWorld as _World
 from neuroplanner.world.rearrange_vector import RearrangeVectorEnv, uniform
 
 __all__ = [
@@ -113,7 +112,6 @@ __all__ = [
     "TABLE_Q",
     "TaskBatch",
     "UNSEEN",
-    "_World",
     "batch_optimal_cost",
     "batch_structure",
     "build_table",
