@@ -309,7 +309,10 @@ def main() -> None:
     conds = R.table_conditions(sizes, ps, qs, a.episodes, a.swap_episodes)
     if a.crowded:  # outside the buffer block's reach: online.crowded decides the parking
         conds += [
-            R.Condition(n, g, p, q, a.episodes) for n, g in CROWDED for p in (0.2, 0.45) for q in qs
+            R.grid_condition(n, g, p, q, a.episodes)
+            for n, g in CROWDED
+            for p in (0.2, 0.45)
+            for q in qs
         ]
     if a.big_episodes:  # the machine is shared: fewer episodes where N is large, as stated
         conds = [

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from neuroplanner.cli import main
-from neuroplanner.evaluation.rearrange import Condition, rollout
+from neuroplanner.evaluation.rearrange import grid_condition, rollout
 
 TINY = (
     "--random-states",
@@ -39,7 +39,7 @@ def test_rollout_json_is_the_library_record(capsys: pytest.CaptureFixture) -> No
     )
     assert rc == 0
     rec = json.loads(out)
-    want = rollout("models/rearrange", Condition(16, 8, 0.45, 0.05, 6))
+    want = rollout("models/rearrange", grid_condition(16, 8, 0.45, 0.05, 6))
     for k in ("success", "ci_low", "steps_over_expert", "failures_total", "disturbances_total"):
         assert rec[k] == want[k]
     assert rec["n_cubes"] == 16 and rec["grid"] == 8 and rec["q"] == 0.05
@@ -52,7 +52,9 @@ def test_a_rearrangement_rollout_takes_any_seed_and_budget(capsys: pytest.Captur
     rc, out, _ = run(capsys, *argv, "--seed", "10000", "--json")
     rec = json.loads(out)
     assert rc == 0 and rec["seed"] == 10_000
-    assert rec["success"] == rollout("expert", Condition(4, 10, 0.2, 0.0, 3, 10_000))["success"]
+    assert (
+        rec["success"] == rollout("expert", grid_condition(4, 10, 0.2, 0.0, 3, 10_000))["success"]
+    )
     rc, out, _ = run(capsys, *argv, "--json")
     assert rc == 0 and json.loads(out)["seed"] == 7_000_000  # the harness's own EVAL_SEED
     rc, out, _ = run(capsys, *argv, "--budget", "5", "--p", "0", "--json")

@@ -70,10 +70,12 @@ def test_a_small_table_is_the_same_through_every_path(shipped_model):
         pytest.skip("no model")
     pl = load_rearrange_planner(MODEL) if shipped_model else _planner(3)
     conds = [  # an untrained net runs to the step budget: fewer, smaller episodes
-        R.Condition(2, 10, 0.45, 0.05, 12 if shipped_model else 6),
-        R.Condition(8, 10, 0.2, 0.05, 6) if shipped_model else R.Condition(4, 10, 0.2, 0.05, 3),
-        R.Condition(7, 3, 0.45, 0.05, 6 if shipped_model else 2),
-        *([R.Condition(15, 4, 0.2, 0.0, 4)] if shipped_model else []),
+        R.grid_condition(2, 10, 0.45, 0.05, 12 if shipped_model else 6),
+        R.grid_condition(8, 10, 0.2, 0.05, 6)
+        if shipped_model
+        else R.grid_condition(4, 10, 0.2, 0.05, 3),
+        R.grid_condition(7, 3, 0.45, 0.05, 6 if shipped_model else 2),
+        *([R.grid_condition(15, 4, 0.2, 0.0, 4)] if shipped_model else []),
     ]
     paths = {
         "table": lambda c: R.PlannerPolicy(pl, "t"),

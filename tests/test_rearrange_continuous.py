@@ -131,7 +131,7 @@ def test_bad_input_is_a_clear_error():
     with pytest.raises(NeuroplannerError, match="grid model"):
         C.make_policy("models/rearrange", 10)
     with pytest.raises(NeuroplannerError, match="episodes"):
-        C.CCondition(4, episodes=0)
+        C.continuous_condition(4, episodes=0)
     net, meta = load(MODEL)
     assert meta["model"]["design"] == "continuous" and meta["train"]["grid"] == 10
 

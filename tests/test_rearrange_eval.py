@@ -94,7 +94,7 @@ def test_draws_are_a_function_of_seed_and_index_only() -> None:
 def test_the_expert_always_succeeds_in_exactly_the_optimal_steps(
     n: int, g: int, p: float, q: float
 ) -> None:
-    ep = R.run_condition(R.ExpertPolicy(), R.Condition(n, g, p, q, episodes=60))
+    ep = R.run_condition(R.ExpertPolicy(), R.grid_condition(n, g, p, q, episodes=60))
     assert ep.success.all() and not ep.truncated.any()
     assert (ep.steps == ep.optimal_ref).all()  # optimal cost + what each failure/disturbance added
     assert ep.suboptimal.sum() == 0 and ep.inapplicable.sum() == 0
@@ -105,7 +105,7 @@ def test_the_expert_always_succeeds_in_exactly_the_optimal_steps(
 
 
 def test_scalar_expert_through_the_row_adapter_meets_the_same_draws() -> None:
-    cond = R.Condition(5, 6, 0.45, 0.1, episodes=25)
+    cond = R.grid_condition(5, 6, 0.45, 0.1, episodes=25)
     vec = R.run_condition(R.ExpertPolicy(), cond)
     row = R.run_condition(R.RowPolicy("scalar-expert", ExpertPolicy), cond)
     for f in ("success", "steps", "failures", "disturbances", "optimal_ref"):
@@ -136,7 +136,7 @@ class _Detour:
 
 
 def test_a_wasted_move_shows_in_steps_over_expert_and_optimal() -> None:
-    cond = R.Condition(4, 10, 0.0, 0.0, episodes=50)
+    cond = R.grid_condition(4, 10, 0.0, 0.0, episodes=50)
     ex = R.run_condition(R.ExpertPolicy(), cond)
     ep = R.run_condition(_Detour(), cond)
     rec = R.summarize(ep, ex)
@@ -149,7 +149,7 @@ def test_a_wasted_move_shows_in_steps_over_expert_and_optimal() -> None:
 
 
 def test_a_planner_that_never_parks_fails_exactly_on_the_cycles() -> None:
-    cond = R.Condition(4, 3, 0.0, 0.0, episodes=200)
+    cond = R.grid_condition(4, 3, 0.0, 0.0, episodes=200)
     ep = R.run_condition(R.GreedyPolicy(), cond)
     dom = Domain(3)
     tasks = R.make_tasks(4, 3, 200, cond.seed)
@@ -184,7 +184,7 @@ class _Stuck:
 
 
 def test_the_step_budget_is_20n_plus_100_and_ends_as_a_failure() -> None:
-    cond = R.Condition(3, 5, 0.2, 0.0, episodes=4)
+    cond = R.grid_condition(3, 5, 0.2, 0.0, episodes=4)
     ep = R.run_condition(_Stuck(), cond)
     assert cond.budget == 160
     assert (ep.steps == 160).all() and ep.truncated.all() and not ep.success.any()
@@ -233,7 +233,7 @@ def test_world_failures_follow_the_domain_rules() -> None:
 
 
 def test_same_seed_gives_the_same_record_and_the_record_keeps_rollout_keys() -> None:
-    cond = R.Condition(8, 10, 0.2, 0.05, episodes=30)
+    cond = R.grid_condition(8, 10, 0.2, 0.05, episodes=30)
     ex = R.run_condition(R.ExpertPolicy(), cond)
     a = R.summarize(R.run_condition(R.GreedyPolicy(), cond), ex)
     b = R.summarize(R.run_condition(R.GreedyPolicy(), cond), ex)
@@ -249,7 +249,7 @@ def test_same_seed_gives_the_same_record_and_the_record_keeps_rollout_keys() -> 
 def test_swap_condition_uses_the_thesis_task() -> None:
     tasks = R.make_tasks(2, 10, 20, R.EVAL_SEED, kind="swap")
     assert (tasks.goal == tasks.start[:, ::-1]).all()
-    ep = R.run_condition(R.ExpertPolicy(), R.Condition(2, 10, 0.6, 0.0, 200, task="swap"))
+    ep = R.run_condition(R.ExpertPolicy(), R.grid_condition(2, 10, 0.6, 0.0, 200, task="swap"))
     assert ep.success.all()
     with pytest.raises(NeuroplannerError):
         R.make_tasks(3, 10, 2, 0, kind="swap")
@@ -257,11 +257,11 @@ def test_swap_condition_uses_the_thesis_task() -> None:
 
 def test_bad_conditions_are_user_errors() -> None:
     with pytest.raises(NeuroplannerError):
-        R.Condition(4, 10, p=1.0)
+        R.grid_condition(4, 10, p=1.0)
     with pytest.raises(NeuroplannerError):
-        R.Condition(9, 3)
+        R.grid_condition(9, 3)
     with pytest.raises(NeuroplannerError):
-        R.Condition(0, 10)
+        R.grid_condition(0, 10)
 
 
 def test_done_scan_counts_premature_dones() -> None:
@@ -315,7 +315,7 @@ def test_latency_sweep_records_median_and_range_over_runs() -> None:
 
 
 def test_rollout_record_and_sweep_for_the_expert(tmp_path) -> None:
-    rec = R.rollout("expert", R.Condition(8, 10, 0.45, 0.05, episodes=20))
+    rec = R.rollout("expert", R.grid_condition(8, 10, 0.45, 0.05, episodes=20))
     assert rec["success"] == 100.0 and rec["steps_over_expert"] == 1.0 and rec["budget"] == 260
     out = R.sweep_cubes(
         "expert", tmp_path / "s.png", ((2, 10), (4, 10)), episodes=20, latency_sizes=(2, 8)

@@ -86,7 +86,7 @@ def test_a_row_without_an_action_stays_and_an_ended_row_takes_none() -> None:
 def test_the_registered_id_makes_the_vector_world_and_the_condition_reads_its_settings() -> None:
     venv = gym.make_vec("neuroplanner/RearrangeVector-v0", num_envs=3, cubes=4, p=0.2)
     assert isinstance(venv, RearrangeVectorEnv) and venv.num_envs == 3 and venv.p == 0.2
-    cond = R.Condition(4, 10, 0.2, 0.05, episodes=3, seed=9)
+    cond = R.grid_condition(4, 10, 0.2, 0.05, episodes=3, seed=9)
     assert (cond.p, cond.budget, cond.seed, cond.episodes) == (0.2, 180, 9, 3)
     assert cond.seeds == (9, 10, 11) and cond.world == "neuroplanner/RearrangeVector-v0"
     with pytest.raises(AttributeError):

@@ -47,7 +47,7 @@ for n, g in CROWDED:
         for q in (0.0, 0.05):
             cnt.update(spill=0, rule=0)
             ep = R.run_condition(
-                R.PlannerPolicy(pl, "x"), R.Condition(n, g, p, q, args.episodes), traces=0
+                R.PlannerPolicy(pl, "x"), R.grid_condition(n, g, p, q, args.episodes), traces=0
             )
             s = R.summarize(ep)
             print(

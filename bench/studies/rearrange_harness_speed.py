@@ -30,7 +30,7 @@ def main() -> None:
     a = ap.parse_args()
     pl = load_rearrange_planner(a.model)
     for n, g, p, q, e in CONDS:
-        cond = R.Condition(n, g, p, q, e)
+        cond = R.grid_condition(n, g, p, q, e)
         t: dict[str, list[tuple[float, float]]] = {"table": [], "decide_cells": []}
         recs: dict[str, dict] = {}
         load0 = os.getloadavg()[0]

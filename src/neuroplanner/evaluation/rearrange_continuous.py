@@ -44,7 +44,7 @@ TABLE_P = (0.2, 0.45)
 TABLE_Q = (0.0, 0.05)
 
 
-def CCondition(  # a builder of the one Condition type, the harness's
+def continuous_condition(  # a builder of the one Condition type, the harness's
     n_cubes: int,
     grid: int = 10,
     p: float = 0.0,
@@ -259,7 +259,7 @@ def table(
     any_design: bool = False,
 ) -> list[dict[str, Any]]:
     """Every (N, p, q) condition's record, in worker processes when ``workers`` > 1."""
-    conds = [CCondition(n, grid, p, q, episodes) for n in sizes for p in ps for q in qs]
+    conds = [continuous_condition(n, grid, p, q, episodes) for n in sizes for p in ps for q in qs]
     jobs = [(run, c, check, any_design) for c in conds]
     if workers <= 1:
         return [_rollout_job(j) for j in jobs]
@@ -328,7 +328,7 @@ def closed_loop(
         )
     if gif is not None:
         check_out_file(gif, "--gif")
-    cond = CCondition(cfg.cubes, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, cfg.seed)
+    cond = continuous_condition(cfg.cubes, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, cfg.seed)
     report = RearrangeReport(rollout(run, cond, traces=cfg.traces))
     if gif is not None:
         from neuroplanner.world.render import episode_gif
@@ -350,7 +350,7 @@ def latency(
 
     rows = []
     for n in sizes:
-        env = _env(CCondition(n, grid, 0.2))
+        env = _env(continuous_condition(n, grid, 0.2))
         rows_st: list[tuple[Task, State]] = []
         seed = 0
         while len(rows_st) < decisions:

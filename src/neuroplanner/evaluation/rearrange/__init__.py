@@ -19,11 +19,11 @@ from neuroplanner.evaluation.rearrange.entry import (
     sweep_cubes,
 )
 from neuroplanner.evaluation.rearrange.loop import (
-    Condition,
     Episodes,
     check_condition,
     condition_name,
     condition_row,
+    grid_condition,
     run_condition,
     run_tasks,
     summarize,
@@ -90,7 +90,7 @@ __all__ = [
     "applicable",
     "ActionBatch",
     "BatchStructure",
-    "Condition",
+    "grid_condition",
     "EVAL_SEED",
     "Entry",
     "Episodes",

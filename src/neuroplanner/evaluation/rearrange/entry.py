@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.evaluation.rearrange.loop import (
-    Condition,
     condition_name,
+    grid_condition,
     run_condition,
     summarize,
 )
@@ -84,7 +84,7 @@ def sweep_cubes(
     the replanners' rows ``replan`` (bench/bench_replan_rearrange.py's ``measure``), as a PNG."""
     pol, planner = harness_policy(run)
     rows = [
-        {"planner": run, **rollout(run, Condition(n, g, p, q, episodes)), "task": "rearrange"}
+        {"planner": run, **rollout(run, grid_condition(n, g, p, q, episodes)), "task": "rearrange"}
         for n, g in sizes
     ]
     make = ExpertStep if planner is None else pol.bound  # type: ignore[attr-defined]
@@ -137,7 +137,7 @@ class RearrangeReport:
 def condition(cfg: RearrangeRollout) -> HarnessCondition:
     """The harness condition of ``cfg`` (its checks give the user errors: p, q, N, G, the
     budget)."""
-    return Condition(
+    return grid_condition(
         cfg.cubes, cfg.grid, cfg.p, cfg.disturb, cfg.episodes, cfg.seed, max_steps=cfg.budget
     )
 

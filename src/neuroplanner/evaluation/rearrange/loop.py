@@ -6,7 +6,7 @@ Every planner (a learned one, the optimal expert, a classical replanner) runs th
 ``neuroplanner/RearrangeVector-v0``; its draws are pure functions of the episode seed, so
 every planner meets the same failures), driven by
 :func:`neuroplanner.world.harness.run_vector`. A condition is the harness's
-:class:`~neuroplanner.world.harness.Condition`, built and checked by :func:`Condition`; the
+:class:`~neuroplanner.world.harness.Condition`, built and checked by :func:`grid_condition`; the
 records are read back as :class:`Episodes` (arrays over episodes) for :func:`summarize`.
 
 ``steps_over_expert`` compares each planner with the expert on the same episodes and draws.
@@ -46,7 +46,7 @@ VECTOR_ID = "neuroplanner/RearrangeVector-v0"
 
 
 # --- the condition: the harness's, built and checked here -------------------------------------
-def Condition(
+def grid_condition(
     n_cubes: int,
     grid: int,
     p: float = 0.0,

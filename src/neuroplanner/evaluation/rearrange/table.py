@@ -6,10 +6,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 from neuroplanner.evaluation.rearrange.loop import (
-    Condition,
     Episodes,
     condition_name,
     condition_row,
+    grid_condition,
     run_condition,
     summarize,
 )
@@ -31,9 +31,9 @@ def table_conditions(
     swap_episodes: int = 10_000,
 ) -> list[HarnessCondition]:
     """The issue's table: every size at every p and q, then the thesis's swap at p 0.6."""
-    out = [Condition(n, g, p, q, episodes) for n, g in sizes for p in ps for q in qs]
+    out = [grid_condition(n, g, p, q, episodes) for n, g in sizes for p in ps for q in qs]
     if swap_episodes:
-        out.append(Condition(2, 10, 0.6, 0.0, swap_episodes, task="swap"))
+        out.append(grid_condition(2, 10, 0.6, 0.0, swap_episodes, task="swap"))
     return out
 
 
