@@ -354,13 +354,13 @@ def write_gif(rec: EpisodeRecord, cond: Condition, enc: Encoding, path: Path) ->
     failed; a Panda world: the simulator's camera (``world/panda/movie.py``). Returns the
     number of frames."""
     env = make(cond.world, **cond.kwargs)
+    env.reset(seed=cond.seeds[0], options=dict(cond.options))
     if cond.world != GRID_ID:
         from neuroplanner.world.panda.movie import write_panda_gif
 
-        return write_panda_gif(rec.actions, cond.seeds[0], cond.options["failures"], path, env)
+        return write_panda_gif(rec.actions, path, env)
     from neuroplanner.world import render
 
-    env.reset(seed=cond.seeds[0], options=dict(cond.options))
     base: Any = env.unwrapped
     states, failed = [base.state], []
     for act in rec.actions:

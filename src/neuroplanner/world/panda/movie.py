@@ -8,20 +8,18 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from neuroplanner.world.domain import Action, FailureModel
+from neuroplanner.world.domain import Action
 from neuroplanner.world.panda.camera import Overlay, caption, snapshot
 
 
-def episode_frames(
-    env: gym.Env, actions: Sequence[Action], seed: int, failures: FailureModel, fps: float = 5.0
-) -> list[np.ndarray]:
-    """Replay ``actions`` in ``env`` (a PandaSwap, maybe wrapped) from ``reset(seed)``: the
-    physics is deterministic, so this is the episode that was scored. A frame every
-    ``1/fps`` simulated seconds during the motions, captioned with the step, the primitive,
-    and whether it failed (and what perception saw)."""
+def episode_frames(env: gym.Env, actions: Sequence[Action], fps: float = 5.0) -> list[np.ndarray]:
+    """Replay ``actions`` in ``env`` (a PandaSwap, maybe wrapped), which the caller has just
+    reset as the scored episode was (its seed and options): the physics is deterministic, so
+    this is the episode that was scored. A frame every ``1/fps`` simulated seconds during the
+    motions, captioned with the step, the primitive, and whether it failed (and what
+    perception saw)."""
     base = env.unwrapped
     scene = base.scene  # type: ignore[attr-defined]
-    env.reset(seed=seed, options={"failures": failures})
     frames: list[np.ndarray] = []
     label = ["step 0: start", ""]
 
@@ -80,12 +78,6 @@ def write_gif(frames: Sequence[np.ndarray], path: Path | str, fps: float = 5.0) 
     return len(imgs)
 
 
-def write_panda_gif(
-    actions: Sequence[Action],
-    seed: int,
-    failures: FailureModel,
-    path: Path | str,
-    env: gym.Env,
-) -> int:
-    """:func:`episode_frames` then :func:`write_gif`."""
-    return write_gif(episode_frames(env, actions, seed, failures), path)
+def write_panda_gif(actions: Sequence[Action], path: Path | str, env: gym.Env) -> int:
+    """:func:`episode_frames` (``env`` reset by the caller) then :func:`write_gif`."""
+    return write_gif(episode_frames(env, actions), path)
