@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from neuroplanner.evaluation.rollout import clopper_pearson_lower, wilson
 from neuroplanner.experiments.ipc2023_peers import PeerConfig, cached, run_peers
 from neuroplanner.experiments.ipc2023_peers import markdown as peers_markdown
 from neuroplanner.io import check_out_dir, write_json, write_text
@@ -186,10 +187,6 @@ def _loop(
 ) -> dict[str, Any]:
     """The closed loop on ``runs``' initial states at failure probability ``p``: one row per
     task (episodes, successes, steps, the expert's steps on the same seeds, CPU seconds)."""
-    from neuroplanner.evaluation.rollout import (  # (imports torch: only here)
-        clopper_pearson_lower,
-        wilson,
-    )
     from neuroplanner.world.harness import run_episode
     from neuroplanner.world.stacking.env import ExpertPolicy, StackEnv
     from neuroplanner.world.stacking.pddl_io import read_task

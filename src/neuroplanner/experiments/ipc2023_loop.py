@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from neuroplanner.evaluation.rollout import clopper_pearson_lower
 from neuroplanner.experiments.ipc2023 import IpcConfig, run_table
 from neuroplanner.io import write_text
 
@@ -50,17 +51,11 @@ def _runs() -> tuple[tuple[str, IpcConfig], ...]:
     return tuple(out)
 
 
-def _lower(ok: int, n: int) -> float:
-    from neuroplanner.evaluation.rollout import clopper_pearson_lower  # (imports torch)
-
-    return clopper_pearson_lower(ok, n)
-
-
 def _row(name: str, p: float, c: dict[str, Any]) -> str:
     ratio = f"{c['paired_steps'] / c['expert_steps']:.3f}" if c["expert_steps"] else "–"
     return (
         f"| {name} | {p} | {int(c['episodes'])} | {int(c['success'])} | "
-        f"{_lower(int(c['success']), int(c['episodes'])):.2f} % | "
+        f"{clopper_pearson_lower(int(c['success']), int(c['episodes'])):.2f} % | "
         f"{c['steps'] / max(c['episodes'], 1):.1f} | {ratio} ({int(c['paired_episodes'])}) | "
         f"{c['cpu_s']:.0f} | {c['expert_cpu_s']:.0f} |"
     )

@@ -19,7 +19,7 @@
 
 from __future__ import annotations
 
-from typing import Any, SupportsFloat
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -27,7 +27,7 @@ from gymnasium import spaces
 
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import DONE, Action, Domain, State, Task, pick, place
-from neuroplanner.world.wrappers import PotentialShaping, _now, _world
+from neuroplanner.world.wrappers import MaskedActions, PotentialShaping, _now, _world
 
 CHANNELS = (
     "occupied",  # a cube stands here
@@ -70,7 +70,7 @@ def cell_planes(domain: Domain, task: Task, state: State) -> np.ndarray:
     return out.reshape(-1)
 
 
-class CellActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
+class CellActions(MaskedActions, gym.utils.RecordConstructorArgs):
     """``Discrete(2 G*G + 1)``: Pick on cell ``c``, Place on cell ``c`` at ``G*G + c``, Done
     last; ``info["action_mask"]`` and :meth:`action_masks` give the applicable ones. An
     inapplicable index is sent as an inapplicable primitive (a step that changes nothing)."""
@@ -133,14 +133,6 @@ class CellActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
         else:
             mask[self.g2 : -1] = ~occupied
         return mask
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        return obs, {**info, "action_mask": self.action_masks()}
-
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, r, term, trunc, info = self.env.step(self.action(action))
-        return obs, r, term, trunc, {**info, "action_mask": self.action_masks()}
 
 
 class CellObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):

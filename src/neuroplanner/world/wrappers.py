@@ -72,7 +72,27 @@ def _now(env: gym.Env) -> tuple[State, Task]:
     return inner.state, task  # type: ignore[attr-defined]
 
 
-class FlatActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
+class MaskedActions(gym.Wrapper):
+    """An index action space over a world's primitives: a subclass gives :meth:`action` (an
+    index to the world's :class:`Action`) and :meth:`action_masks` (the applicable indices);
+    this adds the mask to every ``info`` (``info["action_mask"]``, what maskable RL reads)."""
+
+    def action(self, a: Any) -> Action:
+        raise NotImplementedError
+
+    def action_masks(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        return obs, {**info, "action_mask": self.action_masks()}
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, r, term, trunc, info = self.env.step(self.action(action))
+        return obs, r, term, trunc, {**info, "action_mask": self.action_masks()}
+
+
+class FlatActions(MaskedActions, gym.utils.RecordConstructorArgs):
     """``Discrete(N + G*G + 1)`` actions: ``Pick(i)``, ``Place(x, y)`` at ``N + x*G + y``,
     ``Done`` last; the applicable ones in ``info["action_mask"]`` and :meth:`action_masks`."""
 
@@ -125,14 +145,6 @@ class FlatActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
                     free[int(p[0]), int(p[1])] = False
             mask[n:-1] = free.reshape(-1)
         return mask
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        return obs, {**info, "action_mask": self.action_masks()}
-
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, r, term, trunc, info = self.env.step(self.action(action))
-        return obs, r, term, trunc, {**info, "action_mask": self.action_masks()}
 
 
 class TaskObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
