@@ -148,28 +148,13 @@ def checked_weights(
     the file's header, before any weight is loaded), and each finite in the dtype the model
     runs in (a float64 weight of 1e300 is finite in float64 and infinite in float32). Every
     failure is one line."""
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            have = {
-                k: tuple(f.get_slice(k).get_shape())
-                for k in f.keys()  # noqa: SIM118 - safe_open
-                if k.startswith(prefix)
-            }
-    except (SafetensorError, OSError, ValueError) as e:
-        raise NeuroplannerError(f"{path} is not a readable safetensors file: {e}") from None
     names = {prefix + k: v for k, v in want.items()}
-    missing, extra = sorted(set(names) - set(have)), sorted(set(have) - set(names))
-    if missing or extra:
-        raise NeuroplannerError(
-            f"{path} does not fit its model config: missing tensors {missing[:3]}, "
-            f"unexpected {extra[:3]}"
-        )
-    for k, v in names.items():
-        if have[k] != tuple(v.shape):
-            raise NeuroplannerError(
-                f"{path} does not fit its model config: {k} is {list(have[k])}, "
-                f"the config gives {list(v.shape)}"
-            )
+    _check_header_shapes(
+        path,
+        {k: tuple(v.shape) for k, v in names.items()},
+        prefix,
+        "is not a readable safetensors file",
+    )
     try:
         tensors = load_file(str(path))
     except (SafetensorError, OSError, ValueError, RuntimeError) as e:
@@ -294,6 +279,15 @@ def check_shapes(path: Path, cfg: ModelConfig, prefix: str = "model.") -> None:
     path = resolve(path)
     with torch.device("meta"):
         want = {prefix + k: tuple(v.shape) for k, v in PlannerNet(cfg).state_dict().items()}
+    _check_header_shapes(path, want, prefix, "is corrupt")
+
+
+def _check_header_shapes(
+    path: Path, want: Mapping[str, tuple[int, ...]], prefix: str, unreadable: str
+) -> None:
+    """The ``prefix`` tensors named in ``path``'s header are exactly ``want``'s, each of its
+    shape; read off the header alone, so nothing is loaded before the sizes agree. A header
+    that cannot be read is ``path`` + ``unreadable`` + the reader's reason."""
     try:
         with safe_open(str(path), framework="pt") as f:
             have = {
@@ -302,7 +296,7 @@ def check_shapes(path: Path, cfg: ModelConfig, prefix: str = "model.") -> None:
                 if k.startswith(prefix)
             }
     except (SafetensorError, OSError, ValueError) as e:
-        raise NeuroplannerError(f"{path} is corrupt: {e}") from None
+        raise NeuroplannerError(f"{path} {unreadable}: {e}") from None
     missing, extra = sorted(set(want) - set(have)), sorted(set(have) - set(want))
     if missing or extra:
         raise NeuroplannerError(
