@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,31 +66,44 @@ def held_by_hand(scene: Scene, cube: int, robot: int | None = None) -> bool:
 
 def report(scene: Scene, cube: int, tol: float | None = None) -> CubeReport:
     """Classify one cube (``tol``: on-cell tolerance, a quarter cell by default)."""
+    pos, orn = scene.cube_pose(cube)
+    held = any(held_by_hand(scene, cube, r) for r in scene.robots)
+    return pose_report(
+        scene, cube, pos, tilt_deg(orn, scene.pb), tol, Status.HELD if held else None
+    )
+
+
+def pose_report(
+    scene: Scene,
+    cube: int,
+    xyz: Sequence[float] | np.ndarray,
+    tilt: float,
+    tol: float | None = None,
+    status: Status | None = None,
+) -> CubeReport:
+    """Classify a (true or estimated) pose into a cell and a status, unless ``status`` is
+    given (a held cube, an unseen one); ``tol``: on-cell tolerance, a quarter cell by default."""
     cfg = scene.cfg
     tol = cfg.cell / 4 if tol is None else tol
-    pos, orn = scene.cube_pose(cube)
-    x, y, z = (float(v) for v in pos)
+    x, y, z = (float(v) for v in xyz)
     i, j = scene.nearest_cell(x, y)
     g = cfg.grid
     cell = (min(max(i, 0), g - 1), min(max(j, 0), g - 1))
     cx, cy = scene.cell_xy((i, j))
     off = max(abs(x - cx), abs(y - cy))
-    tilt = tilt_deg(orn, scene.pb)
-    half = cfg.cube / 2
-    if any(held_by_hand(scene, cube, r) for r in scene.robots):
-        status = Status.HELD
-    elif z < -0.01 or not scene.on_table(x, y):
-        status = Status.OFF_TABLE
-    elif tilt > TILT_DEG:
-        status = Status.TILTED
-    elif z > half + 0.01:
-        status = Status.STACKED
-    elif not (0 <= i < g and 0 <= j < g):
-        status = Status.OFF_GRID
-    elif off > tol:
-        status = Status.BETWEEN
-    else:
-        status = Status.ON_CELL
+    if status is None:
+        if z < -0.01 or not scene.on_table(x, y):
+            status = Status.OFF_TABLE
+        elif tilt > TILT_DEG:
+            status = Status.TILTED
+        elif z > cfg.cube / 2 + 0.01:
+            status = Status.STACKED
+        elif not (0 <= i < g and 0 <= j < g):
+            status = Status.OFF_GRID
+        elif off > tol:
+            status = Status.BETWEEN
+        else:
+            status = Status.ON_CELL
     return CubeReport(cube, status, cell, off, tilt, (x, y, z))
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplanner.world.panda.perception import TILT_DEG, CubeReport, Status, held_by_hand
+from neuroplanner.world.panda.perception import CubeReport, Status, held_by_hand, pose_report
 from neuroplanner.world.panda.scene import Scene
 
 
@@ -131,28 +131,7 @@ def _report(
     scene: Scene, cube: int, status: Status | None, xyz: tuple[float, ...] | np.ndarray, tilt: float
 ) -> CubeReport:
     """Classify an estimated pose into a cell and a status, as ``perception.report`` does."""
-    cfg = scene.cfg
-    x, y, z = (float(v) for v in xyz)
-    i, j = scene.nearest_cell(x, y)
-    g = cfg.grid
-    cell = (min(max(i, 0), g - 1), min(max(j, 0), g - 1))
-    cx, cy = scene.cell_xy((i, j))
-    off = max(abs(x - cx), abs(y - cy))
-    if status is None:
-        half = cfg.cube / 2
-        if not scene.on_table(x, y) or z < -0.01:
-            status = Status.OFF_TABLE
-        elif tilt > TILT_DEG:
-            status = Status.TILTED
-        elif z > half + 0.01:
-            status = Status.STACKED
-        elif not (0 <= i < g and 0 <= j < g):
-            status = Status.OFF_GRID
-        elif off > cfg.cell / 4:
-            status = Status.BETWEEN
-        else:
-            status = Status.ON_CELL
-    return CubeReport(cube, status, cell, off, tilt, (x, y, z))
+    return pose_report(scene, cube, xyz, tilt, status=status)
 
 
 def on_relations(reports: list[CubeReport], edge: float) -> dict[int, int | None]:
