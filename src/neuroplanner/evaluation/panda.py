@@ -120,11 +120,24 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
                         ),
                         "lost": int(sum(getattr(e, "lost", False) for e in envs)),
                         "wall_s_per_episode": round(wall / n, 3),
+                        **_sensed(envs),
                     }
                 )
                 for e in made:
                     e.close()
     return {"rows": rows, "markdown": table_markdown(rows)}
+
+
+def _sensed(envs: Sequence[Any]) -> dict[str, Any]:
+    """Pushes (``q``) and the camera's wrong cube reports over ``envs``' episodes (each env of
+    the swap harness runs one), for the JSON rows of the worlds that have them."""
+    out: dict[str, Any] = {}
+    if any(getattr(e, "disturbance", None) and e.disturbance.q > 0 for e in envs):
+        out["pushes"] = int(sum(getattr(e, "pushes", 0) for e in envs))
+    if any(getattr(e, "camera", None) is not None for e in envs):
+        seen = sum(e.percepts for e in envs)
+        out["percept_wrong_pct"] = round(100 * sum(e.percept_wrong for e in envs) / max(1, seen), 3)
+    return out
 
 
 def table_markdown(rows: Sequence[dict]) -> str:

@@ -18,9 +18,17 @@ SWAP_ENVS: dict[str, tuple[str, dict[str, Any]]] = {
     "panda-notidy": (PANDA_ID, {"tidy": False}),
     "panda-obstacles": (PANDA_ID, {"obstacles": 2, "obstacle_on_temp": True, "feedback": True}),
     "panda-obstacles-nofeedback": (PANDA_ID, {"obstacles": 2, "obstacle_on_temp": True}),
+    "panda-pushed": (PANDA_ID, {"q": 0.05}),  # a push through the simulator, 5 % per step
+    "panda-camera": (PANDA_ID, {"perception": "camera"}),  # cells from depth + segmentation
+    "panda-camera-pushed": (PANDA_ID, {"perception": "camera", "q": 0.05}),
+    "panda-random": (PANDA_ID, {"randomize": True}),  # per-episode domain randomization
+    "panda-camera-random": (PANDA_ID, {"perception": "camera", "randomize": True}),
 }
 """World name -> its registered id and the kwargs of the variant (``PandaSwap``'s
-``feedback=True``: the motion planner re-chooses the buffer)."""
+``feedback=True``: the motion planner re-chooses the buffer; ``q``, ``perception`` and
+``randomize`` as on the rearrangement's Panda worlds of the same names). ``neuroplanner panda
+table --worlds`` takes every name; ``rollout --world`` routes the names it shares with the
+rearrangement's Panda worlds to those."""
 
 
 def swap_env(name: str) -> tuple[str, dict[str, Any]]:

@@ -26,6 +26,7 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import FailureModel, Primitive, Task, random_swap_task
 from neuroplanner.world.env import CubeSwap
+from neuroplanner.world.panda.disturb import disturb, episode_streams
 from neuroplanner.world.panda.executive import (
     FULL_OPEN,
     TIDY,
@@ -35,6 +36,8 @@ from neuroplanner.world.panda.executive import (
 )
 from neuroplanner.world.panda.primitives import MotionConfig
 from neuroplanner.world.panda.scene import SceneConfig
+from neuroplanner.world.panda.vision import CameraConfig
+from neuroplanner.world.rearrange import Disturbance
 
 __all__ = [
     "FULL_OPEN",
@@ -52,8 +55,16 @@ class PandaSwap(PandaExecutive, CubeSwap):
     ``info`` adds ``outcome`` (what perception saw after the primitive), ``perturbation``
     (its kind, or ``None``), ``infeasible`` (the motion planner's reason, or ``None``),
     ``reports`` (per-cube :class:`CubeReport`), ``tidied`` (what the executive's reflex
-    did, see :meth:`_tidy`; ``tidy=False`` turns it off) and ``lost`` (a cube fell off the
-    table); with ``feedback=True`` the reset's info adds ``temp_moved``.
+    did, see :meth:`_tidy`; ``tidy=False`` turns it off), ``lost`` (a cube fell off the
+    table) and ``disturbed`` (the cube pushed after the step, or ``None``); with
+    ``feedback=True`` the reset's info adds ``temp_moved``.
+
+    ``q``: the probability per step (an executed or refused primitive, or an inapplicable
+    command; not ``Done``) that someone pushes a table cube through the simulator, as on
+    :class:`~neuroplanner.world.panda.rearrange_env.PandaRearrange`
+    (:func:`~neuroplanner.world.panda.disturb.disturb`). ``perception="camera"``: the planner
+    sees the camera's estimate (``vision.py``) instead of the true poses. ``randomize``: the
+    per-episode :class:`Randomization`.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
@@ -74,6 +85,10 @@ class PandaSwap(PandaExecutive, CubeSwap):
         tidy: bool = True,
         tidy_rounds: int = 3,
         feedback: bool = False,
+        q: float = 0.0,
+        perception: str = "truth",
+        camera: CameraConfig | None = None,
+        randomize: bool | Randomization = False,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -81,17 +96,38 @@ class PandaSwap(PandaExecutive, CubeSwap):
         self.render_mode = render_mode
         self.feedback = feedback
         self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
+        self.default_disturbance = Disturbance(q)
+        self.randomize: Randomization | None = (
+            Randomization() if randomize is True else randomize or None
+        )
         self._configure(
-            grid, 2, scene, motion, perturb, obstacles + obstacle_on_temp, tidy, tidy_rounds
+            grid,
+            2,
+            scene,
+            motion,
+            perturb,
+            obstacles + obstacle_on_temp,
+            tidy,
+            tidy_rounds,
+            perception,
+            camera,
         )
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict]:
-        """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells)."""
+        """Options: ``task``, ``failures`` as CubeSwap; ``obstacles`` (a list of cells);
+        ``q`` or ``disturbance`` (a :class:`Disturbance`) for this episode's pushes."""
         options = options or {}
         self._begin(seed, options.get("task"))
         self.failures = FailureModel.option(options, self.default_failures)
+        self.disturbance = options.get("disturbance") or Disturbance(
+            options.get("q", self.default_disturbance.q)
+        )
+        # the pushes', perception's and randomization's own streams (as PandaRearrange's), so
+        # that q, the camera and randomize leave the task and perturbation draws as they were
+        episode_streams(self, seed, self.randomize)
+        self.pushes = 0  # cubes pushed this episode
         task = self._task
         self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(task))
         self._lay_out(task.start)
@@ -114,6 +150,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
             "action": act,
             "perturbation": None,
             "outcome": None,
+            "disturbed": None,
         }
         terminated = False
         if act.kind is Primitive.DONE:
@@ -127,6 +164,9 @@ class PandaSwap(PandaExecutive, CubeSwap):
             self._execute(act, info, att, self.failures.fails(att, self.np_random))
             terminated = self.lost
             self.log.append(self._log_entry(act, info))
+        if not terminated and disturb(self, self.disturbance.q, info):
+            self.pushes += 1
+            terminated = self.lost
         self.t += 1
         solved = self.solved()
         info["solved"] = solved

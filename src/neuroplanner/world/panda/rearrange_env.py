@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task, cube_name
+from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task
 from neuroplanner.world.feedback import Feedback
+from neuroplanner.world.panda.disturb import disturb, episode_streams
 from neuroplanner.world.panda.executive import TIDY, PandaExecutive, PerturbConfig, Randomization
 from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import Status
@@ -37,8 +38,6 @@ from neuroplanner.world.rearrange import Disturbance, check_task, random_task
 from neuroplanner.world.rearrange_env import RearrangeEnv
 
 ENV_ID = "neuroplanner/PandaRearrange-v0"
-PUSH_SPEED = (0.6, 1.3)  # m/s, a disturbance's shove (a cube slides about 2-9 cm on the table)
-PUSH_SETTLE_S = 0.6  # simulated seconds after a shove, for the table to come to rest
 MAX_DRAWS = 100_000  # task redraws (spaced layouts, a buffer obstacle clear of the cubes)
 REJECT_DRAWS = 2_000  # random draws before a spaced task is built cell by cell instead
 LIVELOCK = 6  # the same command from the same perceived state this often: no progress
@@ -131,22 +130,9 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.disturbance = options.get("disturbance") or Disturbance(
             options.get("q", self.default_disturbance.q)
         )
-        # the pushes' own stream, so that q leaves the perturbation draws as they were
-        self.disturb_rng = np.random.default_rng(
-            [int(seed), 1] if seed is not None else self.np_random.integers(2**63)
-        )
-        self.percept_rng = np.random.default_rng(
-            [int(seed), 2] if seed is not None else self.np_random.integers(2**63)
-        )
-        rand = self.randomize
-        self.draw_dynamics(
-            None
-            if rand is None
-            else np.random.default_rng(
-                [int(seed), 3] if seed is not None else self.np_random.integers(2**63)
-            ),
-            rand or Randomization(),
-        )
+        # the pushes', perception's and randomization's own streams, so that q, the camera
+        # and randomize leave the perturbation draws as they were
+        episode_streams(self, seed, self.randomize)
         obstacles = options.get("obstacles")
         self.obstacles = tuple(
             (int(x), int(y)) for x, y in (obstacles or self._random_obstacles(task))
@@ -229,39 +215,10 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
 
     # --- disturbances ---------------------------------------------------------------------------
     def _disturb(self, info: dict[str, Any]) -> None:
-        """With probability ``q``, someone else pushes a table cube: a horizontal shove
-        (``push_speed`` m/s, a random direction) through the simulator, which then runs until
-        the table comes to rest; perception reads the result, and the tidy reflex acts on it
-        as after a primitive. ``info["disturbed"]`` is the cube (or ``None``)."""
-        rng = self.disturb_rng
-        if rng.random() >= self.disturbance.q:
-            return
-        table = [r.cube for r in self.truth if r.status is not Status.HELD]
-        if not table:
-            return
-        self._restore()
-        cube = int(rng.choice(table))
-        ang, speed = rng.uniform(0.0, 2 * np.pi), rng.uniform(*PUSH_SPEED)
-        s = self.scene
-        s.pb.resetBaseVelocity(
-            s.cubes[cube],
-            (speed * np.cos(ang), speed * np.sin(ang), 0.0),
-            (0, 0, 0),
-            physicsClientId=s.cid,
-        )
-        arm = Arm(s, self.motion)
-        arm.finger_target = self.grip
-        arm.hold()
-        self.phase = f"disturbance: someone pushes cube {cube_name(cube)}"
-        s.step(round(PUSH_SETTLE_S / self.cfg.timestep))
-        self.phase = ""
-        self._perceive()
-        info["disturbed"] = cube
-        self.refused = set()
-        if self.tidy:
-            info["tidied"] = [*info.get("tidied", []), *self._tidy(arm)]
-            self.grip = arm.finger_target
-        self.lost = any(r.status is Status.OFF_TABLE for r in self.truth)
+        """A push through the simulator with probability ``q`` (:func:`disturb.disturb`);
+        after one, earlier refusals may not hold."""
+        if disturb(self, self.disturbance.q, info):
+            self.refused = set()
 
     # --- feedback --------------------------------------------------------------------------------
     def off_cell(self) -> frozenset[int]:
