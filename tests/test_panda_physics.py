@@ -174,6 +174,7 @@ def test_domain_randomization_draws_per_episode_and_is_applied() -> None:
     assert env.dynamics == first and env.camera.cam == cam  # type: ignore[union-attr]
     plain = PandaRearrange(cubes=2, p=0.0, feedback=False)
     plain.reset(seed=1, options={"task": TWO})
+    s = plain.scene  # the default cube edge's scene (a randomized edge has its own)
     assert s.pb.getDynamicsInfo(s.cubes[0], -1, physicsClientId=s.cid)[0] == pytest.approx(0.05)
 
 

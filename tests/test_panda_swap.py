@@ -3,15 +3,18 @@ perception from the camera, as the rearrangement's Panda env has them."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 pytest.importorskip("pybullet")
 
 from neuroplanner.errors import NeuroplannerError
-from neuroplanner.world.domain import Task, pick
-from neuroplanner.world.panda.env import PandaSwap
+from neuroplanner.world.domain import DONE, Task, pick, place
+from neuroplanner.world.panda.env import PandaSwap, Randomization
 from neuroplanner.world.panda.perception import Status
+from neuroplanner.world.panda.vision import image
 
 SWAP = Task(start=((2.0, 2.0), (6.0, 6.0)), goal=((6.0, 6.0), (2.0, 2.0)), temp=(8.0, 8.0))
 
@@ -53,3 +56,43 @@ def test_the_swap_with_the_camera_sees_what_the_true_poses_say() -> None:
     assert env.percepts == 4 and env.percept_wrong == 0
     with pytest.raises(NeuroplannerError):
         PandaSwap(perception="lidar")
+
+
+@pytest.mark.parametrize("edge", [0.027, 0.033])
+def test_a_randomized_cube_edge_is_the_scene_the_mirror_and_perception_and_the_swap_runs(
+    edge: float,
+) -> None:
+    """An episode's cube edge is the cubes' collision shape in the simulation and in the
+    motion planner's mirror, perception reads the cubes by it, and the swap still runs."""
+    env = PandaSwap(p=0.0, randomize=Randomization(cube_edge=(edge,)), perception="camera")
+    env.reset(seed=2, options={"task": SWAP})
+    s = env.scene
+    assert env.cfg.cube == s.cfg.cube == env.planner.cfg.cube == edge
+    shape = s.pb.getCollisionShapeData(s.cubes[0], -1, physicsClientId=s.cid)[0]
+    assert shape[3] == pytest.approx((edge, edge, edge))  # box extents
+    assert env.state.positions == ((2.0, 2.0), (6.0, 6.0))
+    for act in (pick(0), place(8, 8), pick(1), place(2, 2), pick(0), place(6, 6)):
+        *_, info = env.step(act)
+        assert not info["failed"] and info["infeasible"] is None, (act, info["outcome"])
+    *_, info = env.step(DONE)
+    assert info["is_success"] and env.percept_wrong == 0
+    plain = PandaSwap(p=0.0)
+    plain.reset(seed=2, options={"task": SWAP})
+    assert plain.cfg.cube == plain.scene.cfg.cube == 0.03
+
+
+def test_the_light_is_drawn_per_episode_and_shades_rgb_only() -> None:
+    """The light of the camera's render changes the RGB frame, never a depth or mask pixel
+    (so perception, from depth and segmentation, does not depend on it)."""
+    env = PandaSwap(p=0.0, randomize=True, perception="camera")
+    env.reset(seed=1, options={"task": SWAP})
+    assert env.camera is not None
+    lit = env.camera.cam
+    env.reset(seed=4, options={"task": SWAP})
+    other = env.camera.cam
+    assert lit.light_direction != other.light_direction
+    assert lit.light_colour != other.light_colour
+    a = image(env.scene, replace(other, light_direction=lit.light_direction, depth_noise=0.0))
+    b = image(env.scene, other)
+    assert not np.array_equal(a[0], b[0])  # RGB
+    assert np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])  # depth, mask

@@ -69,6 +69,11 @@ class Randomization:
     cube_mass: tuple[float, float] = (0.03, 0.08)  # kg (default 0.05)
     camera_eye: float = 0.03  # m, each axis of the perception camera's position
     camera_target: float = 0.02  # m, each axis of the point it looks at
+    # m, the cube edge, one of these (default 0.03): each edge is its own scene and mirror
+    # (a pybullet collision shape cannot be resized), so the draw is from a few values
+    cube_edge: tuple[float, ...] = (0.027, 0.0285, 0.03, 0.0315, 0.033)
+    light_elevation: tuple[float, float] = (30.0, 80.0)  # degrees; azimuth uniform
+    light_colour: tuple[float, float] = (0.7, 1.0)  # each RGB channel of the camera's light
 
 
 FULL_OPEN = 0.04  # m per finger, the Panda hand's limit
@@ -96,6 +101,7 @@ class PandaExecutive:
     planner: Any
     paths: PathChecker
     cfg: SceneConfig
+    base_cfg: SceneConfig
     motion: MotionConfig
     perturb: PerturbConfig
     tidy: bool
@@ -142,6 +148,7 @@ class PandaExecutive:
         if obstacles > cfg.max_obstacles:
             raise NeuroplannerError(f"at most {cfg.max_obstacles} obstacles fit this scene")
         self.cfg, self.motion = cfg, motion or MotionConfig()
+        self.base_cfg = cfg  # the configured scene (randomization may change the cube edge)
         self.perturb = perturb or PerturbConfig()
         self.tidy, self.tidy_rounds = tidy, tidy_rounds
         self.scene = shared_scene(cfg, cubes)
@@ -370,18 +377,43 @@ class PandaExecutive:
         """This episode's friction and cube mass (the scene's defaults with ``rng`` None),
         and with a camera its pose, jittered; applied now and whenever this env takes the
         client back (another env's episode may have other values)."""
-        cfg = self.cfg
+        cfg = self.base_cfg
         if rng is None:
             self.dynamics = (cfg.friction, cfg.cube_mass)
             if self.camera is not None:
                 self.camera.cam = self.camera_base
+            self._use_edge(cfg.cube)
             return
         self.dynamics = (float(rng.uniform(*rand.friction)), float(rng.uniform(*rand.cube_mass)))
+        cam = self.camera_base
         if self.camera is not None:
             c = self.camera_base
             eye = tuple(float(v) for v in np.add(c.eye, rng.uniform(-1, 1, 3) * rand.camera_eye))
             tgt = np.add(c.target, rng.uniform(-1, 1, 3) * rand.camera_target)
-            self.camera.cam = replace(c, eye=eye, target=tuple(float(v) for v in tgt))  # type: ignore[arg-type]
+            cam = replace(c, eye=eye, target=tuple(float(v) for v in tgt))  # type: ignore[arg-type]
+        # drawn after the others, so that the draws above stay what they were before them
+        edges = rand.cube_edge or (cfg.cube,)
+        self._use_edge(float(edges[int(rng.integers(len(edges)))]))
+        az, el = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(*rand.light_elevation))
+        light = (np.cos(az) * np.cos(el), np.sin(az) * np.cos(el), np.sin(el))
+        colour = rng.uniform(*rand.light_colour, 3)
+        if self.camera is not None:
+            self.camera.cam = replace(
+                cam,
+                light_direction=tuple(float(v) for v in light),  # type: ignore[arg-type]
+                light_colour=tuple(float(v) for v in colour),  # type: ignore[arg-type]
+            )
+
+    def _use_edge(self, edge: float) -> None:
+        """This episode's cube edge: the scene and motion-planner mirror of the env's scene
+        configuration with that edge (the process keeps one of each per configuration)."""
+        if edge == self.cfg.cube:
+            return
+        self.cfg = replace(self.base_cfg, cube=edge)
+        n = self.scene.n_cubes
+        self.scene = shared_scene(self.cfg, n)
+        self.planner = motion_planner(self.cfg, n, self.motion)
+        self.paths = PathChecker(self.planner)
 
     def _apply_dynamics(self) -> None:
         pb, s = self.scene.pb, self.scene

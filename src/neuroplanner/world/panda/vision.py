@@ -38,26 +38,43 @@ class CameraConfig:
     min_pixels: int = 6  # fewer visible top-face pixels: occluded, keep the last estimate
     near: float = 0.05
     far: float = 4.0
+    # the light of the render (None: the TinyRenderer's own); it shades the RGB frame only,
+    # never a depth or mask pixel, so the estimate below does not depend on it
+    light_direction: tuple[float, float, float] | None = None
+    light_colour: tuple[float, float, float] | None = None
 
 
-def render(scene: Scene, cam: CameraConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Depth (metres along the ray's z), body-id mask and the inverse view-projection."""
+def image(scene: Scene, cam: CameraConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """RGB (h, w, 3 uint8), depth (the depth buffer), body-id mask and the inverse
+    view-projection of one frame, lit as ``cam`` says."""
     pb, c = scene.pb, scene.cid
     w, h = cam.size
     view = pb.computeViewMatrix(cam.eye, cam.target, (0, 0, 1), physicsClientId=c)
     proj = pb.computeProjectionMatrixFOV(cam.fov, w / h, cam.near, cam.far, physicsClientId=c)
-    _, _, _, depth, seg = pb.getCameraImage(
+    light: dict[str, tuple[float, float, float]] = {}
+    if cam.light_direction is not None:
+        light["lightDirection"] = cam.light_direction
+    if cam.light_colour is not None:
+        light["lightColor"] = cam.light_colour
+    _, _, rgb, depth, seg = pb.getCameraImage(
         w,
         h,
         view,
         proj,
         renderer=pb.ER_TINY_RENDERER,
         physicsClientId=c,
+        **light,
     )
+    rgb = np.asarray(rgb, np.uint8).reshape(h, w, 4)[..., :3]
     depth = np.asarray(depth, np.float64).reshape(h, w)
     seg = np.asarray(seg, np.int64).reshape(h, w)
     vp = np.asarray(proj).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
-    return depth, seg, np.linalg.inv(vp)
+    return rgb, depth, seg, np.linalg.inv(vp)
+
+
+def render(scene: Scene, cam: CameraConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Depth (the depth buffer), body-id mask and the inverse view-projection."""
+    return image(scene, cam)[1:]
 
 
 def lift(
