@@ -7,7 +7,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-SWAP_WORLDS = ("grid", "panda", "panda-notidy", "panda-obstacles", "panda-obstacles-nofeedback")
+SWAP_WORLDS: tuple[str, ...] = ("grid", "panda", "panda-notidy", "panda-obstacles")
+SWAP_WORLDS += ("panda-obstacles-nofeedback", "panda-pushed", "panda-camera", "panda-camera-pushed")
+SWAP_WORLDS += ("panda-random", "panda-camera-random")
 PANDA_REARRANGE: tuple[str, ...] = ("panda", "panda-notidy", "panda-notidy-between")
 PANDA_REARRANGE += ("panda-obstacles", "panda-obstacles-cycle", "panda-unspaced", "panda-camera")
 PANDA_REARRANGE += ("panda-pushed", "panda-random", "panda-camera-random")
