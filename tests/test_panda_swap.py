@@ -96,3 +96,25 @@ def test_the_light_is_drawn_per_episode_and_shades_rgb_only() -> None:
     b = image(env.scene, other)
     assert not np.array_equal(a[0], b[0])  # RGB
     assert np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])  # depth, mask
+
+
+def test_a_refused_command_sent_again_and_again_ends_the_swap_as_a_livelock() -> None:
+    """Seed 10160 of the 200-episode table at p 0.2: cube A dropped in transport lies tilted
+    between the near rim and the base, where no top-down grasp reaches; ``PickA`` is refused
+    from the same perceived state, and the sixth send (here the third) ends the episode, not
+    the step budget after 994 refusals."""
+    env = PandaSwap(p=0.0, livelock=3)
+    far = Task(start=((2.0, 3.0), (0.0, 5.0)), goal=((0.0, 5.0), (2.0, 3.0)), temp=(8.0, 4.0))
+    env.reset(seed=1, options={"task": far})
+    s = env.scene
+    x, y = s.cell_xy((0, 5))
+    s.pb.resetBasePositionAndOrientation(
+        s.cubes[0], (x - 0.1, y, s.cfg.cube / 2), (0, 0, 0, 1), physicsClientId=s.cid
+    )
+    env._perceive()
+    for _ in range(2):  # refused twice; the third send is the livelock
+        *_, term, _, info = env.step(pick(0))
+        assert info["infeasible"] is not None and not term
+    *_, term, _, info = env.step(pick(0))
+    assert term and not info["is_success"]
+    assert info["livelock"] == "no progress: PickA() sent 3 times from the same state"

@@ -129,9 +129,11 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
 
 
 def _sensed(envs: Sequence[Any]) -> dict[str, Any]:
-    """Pushes (``q``) and the camera's wrong cube reports over ``envs``' episodes (each env of
-    the swap harness runs one), for the JSON rows of the worlds that have them."""
+    """Livelocks, pushes (``q``) and the camera's wrong cube reports over ``envs``' episodes
+    (each env of the swap harness runs one), for the JSON rows of the worlds that have them."""
     out: dict[str, Any] = {}
+    if any(hasattr(e, "livelocked") for e in envs):
+        out["livelocks"] = int(sum(bool(getattr(e, "livelocked", None)) for e in envs))
     if any(getattr(e, "disturbance", None) and e.disturbance.q > 0 for e in envs):
         out["pushes"] = int(sum(getattr(e, "pushes", 0) for e in envs))
     if any(getattr(e, "camera", None) is not None for e in envs):

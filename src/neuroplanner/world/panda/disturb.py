@@ -1,7 +1,7 @@
 """What the Panda envs (swap and rearrangement) share beyond the executive: the per-episode
 random streams (disturbances, perception noise, domain randomization, each its own so that
-turning one on leaves the others' draws as they were) and the disturbance itself, a real push
-through the simulator."""
+turning one on leaves the others' draws as they were), the disturbance itself, a real push
+through the simulator, and the livelock rule (:class:`Progress`)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,40 @@ from neuroplanner.world.panda.primitives import Arm
 
 PUSH_SPEED = (0.6, 1.3)  # m/s, a disturbance's shove (a cube slides about 2-9 cm on the table)
 PUSH_SETTLE_S = 0.6  # simulated seconds after a shove, for the table to come to rest
+LIVELOCK = 6  # the same command from the same perceived state this often: no progress
+
+
+class Progress:
+    """The livelock rule: the same command sent ``limit`` times from the same perceived state,
+    each time refused or executed unperturbed and unpushed, ends the episode and says so,
+    rather than run out the step budget. A retry after a perturbed attempt (the failure
+    model's doing) or a push is not a loop of the planner's and does not count."""
+
+    def __init__(self, limit: int = LIVELOCK) -> None:
+        self.limit = limit
+        self.visits: dict[tuple[Any, str], int] = {}
+        self._pending: tuple[tuple[Any, str], int] | None = None
+
+    def stuck(self, state: Any, act: Any) -> str | None:
+        """Before ``act`` runs from ``state``: the reason to end the episode, or ``None``."""
+        key = (state, str(act))
+        sent = self.visits.get(key, 0) + 1
+        self._pending = (key, sent)
+        return (
+            f"no progress: {act} sent {sent} times from the same state"
+            if sent >= self.limit
+            else None
+        )
+
+    def sent(self, info: dict[str, Any]) -> None:
+        """After the command ran (``info``: its step's): count it unless a perturbation or a
+        push explains a retry."""
+        assert self._pending is not None
+        key, sent = self._pending
+        if info["infeasible"] is not None or (
+            info["perturbation"] is None and info["disturbed"] is None
+        ):
+            self.visits[key] = sent
 
 
 def episode_streams(env: PandaExecutive, seed: int | None, rand: Randomization | None) -> None:

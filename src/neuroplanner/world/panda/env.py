@@ -26,7 +26,7 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import FailureModel, Primitive, Task, random_swap_task
 from neuroplanner.world.env import CubeSwap
-from neuroplanner.world.panda.disturb import disturb, episode_streams
+from neuroplanner.world.panda.disturb import LIVELOCK, Progress, disturb, episode_streams
 from neuroplanner.world.panda.executive import (
     FULL_OPEN,
     TIDY,
@@ -89,6 +89,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
         perception: str = "truth",
         camera: CameraConfig | None = None,
         randomize: bool | Randomization = False,
+        livelock: int = LIVELOCK,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -97,6 +98,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
         self.feedback = feedback
         self.n_obstacles, self.obstacle_on_temp = obstacles, obstacle_on_temp
         self.default_disturbance = Disturbance(q)
+        self.livelock = livelock
         self.randomize: Randomization | None = (
             Randomization() if randomize is True else randomize or None
         )
@@ -128,6 +130,8 @@ class PandaSwap(PandaExecutive, CubeSwap):
         # that q, the camera and randomize leave the task and perturbation draws as they were
         episode_streams(self, seed, self.randomize)
         self.pushes = 0  # cubes pushed this episode
+        self.progress = Progress(self.livelock)
+        self.livelocked: str | None = None
         task = self._task
         self.obstacles = tuple(options.get("obstacles") or self._random_obstacles(task))
         self._lay_out(task.start)
@@ -151,9 +155,13 @@ class PandaSwap(PandaExecutive, CubeSwap):
             "perturbation": None,
             "outcome": None,
             "disturbed": None,
+            "livelock": None,
         }
         terminated = False
         if act.kind is Primitive.DONE:
+            terminated = True
+        elif (stuck := self.progress.stuck(self.state, act)) is not None:
+            info["livelock"] = self.livelocked = stuck
             terminated = True
         elif (why := self.domain.inapplicable(self.state, act)) is not None:
             if self.strict:
@@ -167,12 +175,15 @@ class PandaSwap(PandaExecutive, CubeSwap):
         if not terminated and disturb(self, self.disturbance.q, info):
             self.pushes += 1
             terminated = self.lost
+        if not terminated and act.kind is not Primitive.DONE:
+            self.progress.sent(info)
         self.t += 1
         solved = self.solved()
         info["solved"] = solved
         info["lost"] = self.lost
         info["reports"] = self.reports
-        info["is_success"] = bool(terminated and solved)  # the Gymnasium convention
+        # the Gymnasium convention; an episode the livelock rule ended is not a success
+        info["is_success"] = bool(terminated and solved and not info["livelock"])
         truncated = not terminated and self.t >= self.max_steps
         reward = 1.0 if act.kind is Primitive.DONE and solved else 0.0
         return self._obs(first=False), reward, terminated, truncated, info

@@ -27,7 +27,7 @@ import numpy as np
 from neuroplanner.errors import NeuroplannerError
 from neuroplanner.world.domain import AttemptTracker, FailureModel, Primitive, Task
 from neuroplanner.world.feedback import Feedback
-from neuroplanner.world.panda.disturb import disturb, episode_streams
+from neuroplanner.world.panda.disturb import LIVELOCK, Progress, disturb, episode_streams
 from neuroplanner.world.panda.executive import TIDY, PandaExecutive, PerturbConfig, Randomization
 from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import Status
@@ -40,7 +40,6 @@ from neuroplanner.world.rearrange_env import RearrangeEnv
 ENV_ID = "neuroplanner/PandaRearrange-v0"
 MAX_DRAWS = 100_000  # task redraws (spaced layouts, a buffer obstacle clear of the cubes)
 REJECT_DRAWS = 2_000  # random draws before a spaced task is built cell by cell instead
-LIVELOCK = 6  # the same command from the same perceived state this often: no progress
 
 
 class PandaRearrange(PandaExecutive, RearrangeEnv):
@@ -141,7 +140,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         self.t = 0
         self.primitive_failures = 0
         self.refused = set()
-        self.visits: dict[tuple[Any, str], int] = {}
+        self.progress = Progress(self.livelock)
         self._lay_out(options.get("start_xy") or task.start)
         info: dict[str, Any] = {
             "solved": self.solved(),
@@ -169,13 +168,10 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         }
         terminated = act.kind is Primitive.DONE
         if not terminated:
-            key = (self.state, str(act))
-            sent = self.visits.get(key, 0) + 1
-            if sent >= self.livelock:
-                # the same command from the same state again and again, and nothing changes:
-                # end the episode now and say so, rather than run out the step budget
-                info["livelock"] = f"no progress: {act} sent {sent} times from the same state"
-                terminated = True
+            # the same command from the same state again and again, and nothing changes:
+            # end the episode now and say so (:class:`disturb.Progress`)
+            info["livelock"] = self.progress.stuck(self.state, act)
+            terminated = info["livelock"] is not None
         if not terminated:
             if (why := self.domain.inapplicable(self.state, act)) is not None:
                 info["inapplicable"] = why
@@ -194,12 +190,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             if not terminated and self.disturbance.q > 0:
                 self._disturb(info)
                 terminated = self.lost
-            # a retry after a perturbed attempt (the failure model's doing) or a push is not a
-            # loop of the planner's: only unperturbed or refused sends count toward a livelock
-            if info["infeasible"] is not None or (
-                info["perturbation"] is None and info["disturbed"] is None
-            ):
-                self.visits[key] = sent
+            self.progress.sent(info)
         self.t += 1
         info["solved"] = self.solved()
         info["lost"] = self.lost
