@@ -120,12 +120,18 @@ def panda_table(cfg: PandaTableConfig = PandaTableConfig(), progress: bool = Fal
                         ),
                         "lost": int(sum(getattr(e, "lost", False) for e in envs)),
                         "wall_s_per_episode": round(wall / n, 3),
+                        "failing_seeds": failing_seeds(cond.seeds, recs),
                         **_sensed(envs),
                     }
                 )
                 for e in made:
                     e.close()
     return {"rows": rows, "markdown": table_markdown(rows)}
+
+
+def failing_seeds(seeds: Sequence[int], recs: Sequence[Any]) -> list[int]:
+    """The seeds of the episodes that were not solved (the rows of one condition)."""
+    return [int(s) for s, r in zip(seeds, recs, strict=True) if not r.success]
 
 
 def _sensed(envs: Sequence[Any]) -> dict[str, Any]:
