@@ -141,3 +141,46 @@ def test_more_cubes_than_spots_and_no_episodes_are_one_line_errors(
         PandaStack(cubes=10)
     assert main(["panda", "towers", "--episodes", "0"]) == 2
     assert capsys.readouterr().err.strip().count("\n") == 0
+
+
+def test_a_cube_no_grasp_reaches_is_pushed_to_where_one_does_then_tidied() -> None:
+    from neuroplanner.world.panda.tower_push import Push, plan_push
+
+    env = PandaStack(cubes=3, p=0.0, probe=True)
+    env.reset(seed=2, options={"task": _task([[0], [1], [2]], [[0, 1, 2]])})
+    s = env.scene
+    # cube C beside the arm's base, past the tray's near rim: no top-down grasp reaches it
+    # (seed 40093 of the towers table left a cube there)
+    s.pb.resetBasePositionAndOrientation(
+        s.cubes[2], (0.176, -0.154, 0.015), (0, 0, 0, 1), physicsClientId=s.cid
+    )
+    env._perceive()
+    assert "unreachable" in str(env.planner.plan_pick(s, 2, s.arm_q()))
+    push = plan_push(env, 2, env.push)
+    assert isinstance(push, Push) and push.line
+    _, _, term, _, info = env.step(StackAction(Op.PICKUP, 2))
+    assert info["refused"] and "unreachable" in info["refused"]  # the command itself: refused
+    # the reflex pushed C, then set it on a spot; the planner's pickup now runs
+    assert any(w.startswith("pushed") for _, _, w in info["tidied"]), info["tidied"]
+    assert env.pushes >= 1 and env.sent_infeasible == 0 and not term
+    assert env.unseated() == [] and env.truth[2].tilt < 10.0
+    _, _, _, _, info = env.step(StackAction(Op.PICKUP, 2))
+    assert info["refused"] is None and env.true_state.held == 2
+    assert env.scene.deepest[0] <= 0.003, env.scene.deepest
+
+
+def test_a_push_whose_every_path_is_blocked_is_not_made() -> None:
+    from neuroplanner.world.panda.feasibility import Infeasible
+    from neuroplanner.world.panda.tower_push import PushConfig, plan_push
+
+    env = PandaStack(cubes=3, p=0.0)
+    env.reset(seed=2, options={"task": _task([[0], [1], [2]], [[0, 1, 2]])})
+    s = env.scene
+    s.pb.resetBasePositionAndOrientation(
+        s.cubes[2], (0.176, -0.154, 0.015), (0, 0, 0, 1), physicsClientId=s.cid
+    )
+    env._perceive()
+    # pushes of 1 cm only: none leaves the zone where no top-down grasp reaches
+    got = plan_push(env, 2, PushConfig(distances=(0.01,)))
+    assert isinstance(got, Infeasible) and got.reason.startswith("no push")
+    assert np.allclose(s.cube_pose(2)[0], (0.176, -0.154, 0.015), atol=1e-4)

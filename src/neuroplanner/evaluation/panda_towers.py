@@ -85,6 +85,7 @@ def run_tower_episode(policy: Any, env: Any, seed: int, frames: list | None = No
         inapplicable=env.inapplicable,
         toppled=env.toppled,
         tidied=env.tidied,
+        pushes=env.pushes,
         lost=env.lost,
         livelock=info["livelock"],
         truncated=bool(trunc),
@@ -275,6 +276,7 @@ def tower_row(name: str, cfg: PandaTowersConfig, recs: list[dict]) -> dict:
         "inapplicable": int(sum(r["inapplicable"] for r in recs)),
         "episodes_toppled": int(sum(r["toppled"] > 0 for r in recs)),
         "tidied": int(sum(r["tidied"] for r in recs)),
+        "pushes": int(sum(r.get("pushes", 0) for r in recs)),
         "lost": int(sum(r["lost"] for r in recs)),
         "livelocks": int(sum(bool(r["livelock"]) for r in recs)),
         "truncated": int(sum(r["truncated"] for r in recs)),
@@ -292,15 +294,15 @@ def towers_markdown(rows: list[dict]) -> str:
     head = (
         "| planner | p | perception | episodes | success % | 95 % lower bound (CP) | mean steps "
         "| failed prim. / ep | refused | sent infeasible | episodes with a topple | tidied | "
-        "lost | livelocks | max interpenetration mm | wall s / ep | CPU s / ep |\n"
-        + "|---" * 17
+        "pushes | lost | livelocks | max interpenetration mm | wall s / ep | CPU s / ep |\n"
+        + "|---" * 18
         + "|\n"
     )
     return head + "".join(
         f"| {r['planner']} | {r['p']} | {r['perception']} | {r['episodes']} | {r['success']} | "
         f"{r['cp_lower_95']} | {r['mean_steps']} | {r['failed_primitives_per_episode']} | "
         f"{r['refused']} | {r['sent_infeasible']} | {r['episodes_toppled']} | {r['tidied']} | "
-        f"{r['lost']} | {r['livelocks']} | {r['max_penetration_mm']} | "
+        f"{r.get('pushes', 0)} | {r['lost']} | {r['livelocks']} | {r['max_penetration_mm']} | "
         f"{r['wall_s_per_episode']} | {r['cpu_s_per_episode']} |\n"
         for r in rows
     )

@@ -163,8 +163,14 @@ class MotionPlanner:
     def _ik_from(
         self, pos: tuple[float, float, float], yaw: float, seed: np.ndarray
     ) -> np.ndarray | None:
+        return self.ik_pose(pos, top_down(self.pb, yaw), seed)
+
+    def ik_pose(
+        self, pos: tuple[float, float, float], orn: tuple[float, ...], seed: np.ndarray
+    ) -> np.ndarray | None:
+        """Arm angles with the grasp target at ``pos`` and the hand at orientation ``orn``
+        (a quaternion; a push tilts the hand), from ``seed`` only; ``None`` as :meth:`ik`."""
         pb, c = self.pb, self.cid
-        orn = top_down(pb, yaw)
         self._set(seed)
         q = seed
         for _ in range(self.check.ik_iterations):

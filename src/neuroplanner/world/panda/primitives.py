@@ -12,8 +12,9 @@ decides what follows; nothing here says whether the primitive "failed" (percepti
 from __future__ import annotations
 
 import math
-from collections.abc import Generator
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
+from itertools import pairwise as pairs
 from typing import Any
 
 import numpy as np
@@ -171,6 +172,36 @@ class Arm:
                 if pressing(self.scene, guard, self.robot) > m.contact_limit:
                     back = max(0.0, (k - m.backoff_steps) / n)
                     self._command(q0 + (q_goal - q0) * (3 * back * back - 2 * back**3))
+                    yield m.backoff_steps * m.control_every
+                    return True
+        return False
+
+    def following(
+        self,
+        qs: Sequence[np.ndarray],
+        duration: float,
+        stop: Callable[[], bool] | None = None,
+    ) -> Steps:
+        """Through the joint waypoints ``qs`` (a Cartesian line found by IK, say) in
+        ``duration`` s: one smoothstep profile over the whole polyline, parametrised by its
+        joint-space length, so the hand does not halt at each waypoint. With ``stop`` (looked
+        at every simulator step) the motion ends, the arm holding where it is, once it says
+        so. Returns whether it stopped."""
+        m, dt = self.motion, self.scene.cfg.timestep
+        pts = [self.q(), *(np.asarray(q, float) for q in qs)]
+        cum = np.concatenate([[0.0], np.cumsum([np.abs(b - a).max() for a, b in pairs(pts)])])
+        total = max(float(cum[-1]), 1e-9)
+        n = max(1, round(duration / dt / m.control_every))
+        for k in range(1, n + 1):
+            s = k / n
+            at = total * (3 * s * s - 2 * s * s * s)
+            i = min(int(np.searchsorted(cum, at, side="right")) - 1, len(pts) - 2)
+            f = (at - cum[i]) / max(cum[i + 1] - cum[i], 1e-12)
+            self._command(pts[i] + (pts[i + 1] - pts[i]) * min(1.0, f))
+            for _ in range(m.control_every):
+                yield 1
+                if stop is not None and stop():
+                    self._command(self.q())
                     yield m.backoff_steps * m.control_every
                     return True
         return False

@@ -30,6 +30,7 @@ from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import TILT_DEG, Status
 from neuroplanner.world.panda.primitives import Arm, Plan, execute_pick
 from neuroplanner.world.panda.tower_motion import check_path
+from neuroplanner.world.panda.tower_push import execute_push, plan_push
 from neuroplanner.world.stacking.state import TABLE, Op, StackAction
 
 # the env is a ``towers.PandaStack``, which calls these (named loosely: towers.py imports this
@@ -110,6 +111,7 @@ def tidy(env: PandaStack, arm: Arm) -> list[tuple[int, str, str]]:
     """Set down again what the module says, one cube per round; returns (cube, why, where
     perception saw it after, or why it could not)."""
     done: list[tuple[int, str, str]] = []
+    pushes: dict[int, int] = {}
     for _ in range(env.towers.tidy_rounds):
         if env.state.held is not None:
             break
@@ -122,7 +124,11 @@ def tidy(env: PandaStack, arm: Arm) -> list[tuple[int, str, str]]:
         if isinstance(plan, Infeasible):
             top = blocker(env, plan.reason) if "touch cube" in plan.reason else None
             if top is None or top == c:
-                done.append((c, why, f"not tidied: {plan}"))
+                pushed = _push(env, arm, c, why, plan, pushes)
+                if isinstance(pushed, str):
+                    done.append((c, why, pushed))
+                    continue
+                done.append((c, why, f"not tidied: {plan}; {pushed}"))
                 break
             c, why = top, f"in the way of grasping {cube_name(c)}"
             plan = _pick_plan(env, arm, c)
@@ -132,6 +138,35 @@ def tidy(env: PandaStack, arm: Arm) -> list[tuple[int, str, str]]:
         _set_down(env, arm, c, why, plan)
         done.append((c, why, env._where(c)))
     return done
+
+
+def _push(
+    env: PandaStack, arm: Arm, c: int, why: str, plan: Infeasible, pushes: dict[int, int]
+) -> str | Infeasible:
+    """The recovery for a cube the reflex cannot grasp: a push to where a grasp reaches it
+    (``tower_push.py``), at most ``PushConfig.per_cube`` times a primitive. Returns where
+    perception saw the cube after, or why no push was made. A push that touches another
+    cube counts as a command sent infeasible."""
+    cfg = env.push
+    if pushes.get(c, 0) >= cfg.per_cube:
+        return Infeasible(f"no push: pushed {cfg.per_cube} times already")
+    push = plan_push(env, c, cfg)
+    if isinstance(push, Infeasible):
+        return push
+    pushes[c] = pushes.get(c, 0) + 1
+    words = push.words(env.planner.base_xy)
+    env.phase = f"recovery: {words} ({why}; the grasp: {plan})"
+    env.monitor.watch({c})
+    execute_push(arm, push, cfg)
+    env.monitor.watch(None)
+    touched = env.monitor.what()
+    env.sent_infeasible += bool(touched)
+    env._perceive()
+    env.phase = ""
+    env.grip = arm.finger_target
+    env.pushes += 1
+    where = f"pushed {words.split(' ', 2)[2]}, then {env._where(c)}"
+    return where + (f" ({touched})" * bool(touched))
 
 
 def _pick_plan(env: PandaStack, arm: Arm, c: int) -> Plan | Infeasible:

@@ -74,6 +74,7 @@ from neuroplanner.world.panda.tower_motion import (
     plan_put,
     transport_height,
 )
+from neuroplanner.world.panda.tower_push import PushConfig
 from neuroplanner.world.panda.tower_tidy import tidy, unseated
 from neuroplanner.world.panda.vision import Camera, CameraConfig, on_relations
 from neuroplanner.world.stacking.state import (
@@ -171,6 +172,7 @@ class PandaStack(gym.Env):
         camera: CameraConfig | None = None,
         tidy: bool = True,
         probe: bool = False,
+        push: PushConfig | None = None,
     ) -> None:
         if not 0.0 <= p < 1.0:
             raise NeuroplannerError(f"p={p}: give 0 <= p < 1")
@@ -190,6 +192,7 @@ class PandaStack(gym.Env):
         self.motion = motion or TOWER_MOTION
         self.perturb = perturb or PerturbConfig()
         self.tidy, self.probe = tidy, probe
+        self.push = push or PushConfig()
         self.scene: Scene = shared_scene(self.cfg, cubes)
         self.planner = motion_planner(self.cfg, cubes, self.motion)
         self.paths = PathChecker(self.planner)
@@ -227,7 +230,7 @@ class PandaStack(gym.Env):
         self.attempts = 0  # primitive attempts sent to the arm, the failure model's index
         self.t = 0
         self.primitive_failures = self.refused = self.sent_infeasible = 0
-        self.inapplicable = self.toppled = self.tidied = 0
+        self.inapplicable = self.toppled = self.tidied = self.pushes = 0
         self.percepts = self.percept_wrong = 0
         self.lost = False
         self.phase = ""
@@ -346,6 +349,8 @@ class PandaStack(gym.Env):
             info["refused"] = str(plan)
             info["perturbation"] = None
             self.refused += 1
+            if self.tidy:  # the reflex may move what the refused command could not reach
+                info["tidied"] = self._tidy(arm)
             return
         self.attempts += 1
         if pert is not None and pert.kind in ("offset", "high"):
