@@ -15,9 +15,10 @@ Two kinds of cube are set down again, unperturbed, one at a time (at most
   dropped beside a tower: the hand is 0.2 m long). It goes to a free spot, the planner sees a
   tower one cube lower, and the cube beside it can be grasped.
 
-A cube the reflex cannot grasp stays as perception sees it (a tilted cube is on the table for
-the planner), and the planner's command on it is refused, then the livelock rule ends the
-episode.
+A cube the reflex cannot grasp (and no tower top in the way explains it) is **pushed** to
+where a top-down grasp reaches it (``tower_push.py``), then set on a spot in the next round; a
+cube no push frees either stays as perception sees it (a tilted cube is on the table for the
+planner), and the planner's command on it is refused, then the livelock rule ends the episode.
 """
 
 from __future__ import annotations

@@ -19,11 +19,13 @@ chooses (``tower_motion.py``). Observation: ``below`` and ``goal_below`` as ``St
   (tilted, not resting flat on the table or on a cube's top, or more than ``seat_tol``
   beside its support's centre, or a lone cube off every spot) is picked up and set down again,
   unperturbed: back centred on its support if it was merely off-centre there, else on a free
-  spot (the planner then sees it on the table). A cube it cannot right stays as perception
-  sees it (a tilted cube is on the table for the planner).
+  spot (the planner then sees it on the table). A cube it cannot grasp is pushed to where a
+  grasp reaches it (``tower_push.py``); one no push frees stays as perception sees it (a
+  tilted cube is on the table for the planner).
 * **Infeasibility.** Every command is checked before it is sent (IK, the hand at its lowest
   pose, the whole path, RRT-Connect around a colliding transport); a command that fails is
-  *refused* (``info["refused"]``, nothing moves). An unperturbed command whose motion then
+  *refused* (``info["refused"]``, it moves nothing; the tidy reflex runs after it as after a
+  primitive). An unperturbed command whose motion then
   touches a cube it does not handle was *sent infeasible* (``info["sent_infeasible"]``,
   ``ContactMonitor``).
 * **Livelock**: the same command from the same perceived state ``livelock`` times (unperturbed
