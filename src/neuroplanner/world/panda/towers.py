@@ -19,11 +19,13 @@ chooses (``tower_motion.py``). Observation: ``below`` and ``goal_below`` as ``St
   (tilted, not resting flat on the table or on a cube's top, or more than ``seat_tol``
   beside its support's centre, or a lone cube off every spot) is picked up and set down again,
   unperturbed: back centred on its support if it was merely off-centre there, else on a free
-  spot (the planner then sees it on the table). A cube it cannot right stays as perception
-  sees it (a tilted cube is on the table for the planner).
+  spot (the planner then sees it on the table). A cube it cannot grasp is pushed to where a
+  grasp reaches it (``tower_push.py``); one no push frees stays as perception sees it (a
+  tilted cube is on the table for the planner).
 * **Infeasibility.** Every command is checked before it is sent (IK, the hand at its lowest
   pose, the whole path, RRT-Connect around a colliding transport); a command that fails is
-  *refused* (``info["refused"]``, nothing moves). An unperturbed command whose motion then
+  *refused* (``info["refused"]``, it moves nothing; the tidy reflex runs after it as after a
+  primitive). An unperturbed command whose motion then
   touches a cube it does not handle was *sent infeasible* (``info["sent_infeasible"]``,
   ``ContactMonitor``).
 * **Livelock**: the same command from the same perceived state ``livelock`` times (unperturbed
@@ -74,6 +76,7 @@ from neuroplanner.world.panda.tower_motion import (
     plan_put,
     transport_height,
 )
+from neuroplanner.world.panda.tower_push import PushConfig
 from neuroplanner.world.panda.tower_tidy import tidy, unseated
 from neuroplanner.world.panda.vision import Camera, CameraConfig, on_relations
 from neuroplanner.world.stacking.state import (
@@ -171,6 +174,7 @@ class PandaStack(gym.Env):
         camera: CameraConfig | None = None,
         tidy: bool = True,
         probe: bool = False,
+        push: PushConfig | None = None,
     ) -> None:
         if not 0.0 <= p < 1.0:
             raise NeuroplannerError(f"p={p}: give 0 <= p < 1")
@@ -190,6 +194,7 @@ class PandaStack(gym.Env):
         self.motion = motion or TOWER_MOTION
         self.perturb = perturb or PerturbConfig()
         self.tidy, self.probe = tidy, probe
+        self.push = push or PushConfig()
         self.scene: Scene = shared_scene(self.cfg, cubes)
         self.planner = motion_planner(self.cfg, cubes, self.motion)
         self.paths = PathChecker(self.planner)
@@ -227,7 +232,7 @@ class PandaStack(gym.Env):
         self.attempts = 0  # primitive attempts sent to the arm, the failure model's index
         self.t = 0
         self.primitive_failures = self.refused = self.sent_infeasible = 0
-        self.inapplicable = self.toppled = self.tidied = 0
+        self.inapplicable = self.toppled = self.tidied = self.pushes = 0
         self.percepts = self.percept_wrong = 0
         self.lost = False
         self.phase = ""
@@ -346,6 +351,8 @@ class PandaStack(gym.Env):
             info["refused"] = str(plan)
             info["perturbation"] = None
             self.refused += 1
+            if self.tidy:  # the reflex may move what the refused command could not reach
+                info["tidied"] = self._tidy(arm)
             return
         self.attempts += 1
         if pert is not None and pert.kind in ("offset", "high"):
