@@ -255,5 +255,37 @@ def test_ipc_share_draws_the_ipc_procedure() -> None:
     # break probability 0.1: about n / 10 towers, far fewer than random_task's mixture
     towers = np.mean([sum(b == TABLE for b in t.init.below) / t.n for t in tasks])
     assert 0.04 < towers < 0.2
+    short = replace(cfg, ipc_break=0.4)  # many short towers
+    rng = np.random.default_rng(6)
+    tasks = [_draw_task(short, rng) for _ in range(30)]
+    assert np.mean([sum(b == TABLE for b in t.init.below) / t.n for t in tasks]) > 0.3
+    with pytest.raises(NeuroplannerError):
+        replace(TINY, ipc_break=0.0)
     with pytest.raises(NeuroplannerError):
         replace(TINY, dagger_min_blocks=31)
+
+
+def test_breaker_rank_keeps_the_breakers_that_hit_most_cycles() -> None:
+    from neuroplanner.training.stacking import label
+    from neuroplanner.world.stacking.hitting import breakers_of, cycle_hits
+
+    # no constructive move; lifting block 0 or block 1 to the table costs the expert the same
+    # plan length, but 0 breaks 4 of the cycles found and 1 only 1
+    task = StackTask(
+        block_names(7),
+        StackState((3, 6, TABLE, 4, TABLE, TABLE, 2)),
+        (5, 0, 6, TABLE, 3, 2, 4),
+    )
+    s = task.init
+    assert breakers_of(task, s) == [0, 1]
+    hits = cycle_hits(task, s)
+    assert (hits[0], hits[1]) == (4, 1)
+    acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
+    lift = {a.block: i for i, a in enumerate(acts) if a.op is Op.UNSTACK}
+    plain = label(replace(TINY, breaker_rank=""), TINY.model, task, s, 0).pos
+    ranked = label(replace(TINY, breaker_rank="cycles"), TINY.model, task, s, 0).pos
+    assert plain[lift[0]] and plain[lift[1]]
+    assert ranked[lift[0]] and not ranked[lift[1]]
+    assert not (ranked & ~plain).any()  # it only ever drops positives
+    with pytest.raises(NeuroplannerError):
+        replace(TINY, breaker_rank="most")

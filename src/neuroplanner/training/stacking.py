@@ -47,6 +47,7 @@ from neuroplanner.world.harness import run_episode
 from neuroplanner.world.stacking.env import StackEnv
 from neuroplanner.world.stacking.expert import expert_action, expert_plan
 from neuroplanner.world.stacking.generate import random_state, random_task
+from neuroplanner.world.stacking.hitting import breakers_of, cycle_hits, lp_bound
 from neuroplanner.world.stacking.state import (
     DONE,
     Op,
@@ -59,6 +60,9 @@ from neuroplanner.world.stacking.state import (
 )
 
 WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-blocksworld-1"
+
+
+BREAKER_RANKS = ("", "lp", "cycles")
 
 
 @dataclass(frozen=True)
@@ -84,6 +88,10 @@ class StackTrainConfig:
     Python's ``random`` from the published seeds; here the draws are numpy's, from ``seed``,
     so no published task is drawn). Its tasks need many more deadlocks broken than
     :func:`random_task`'s mixture: about 45 % of the blocks go through the table."""
+    ipc_break: float = 0.1
+    """Break probability of the ``ipc_share`` tasks (the IPC generator's is 0.1: about
+    ``n / 10`` towers); higher cuts a task into many short towers, the hard set's 35 towers
+    scaled down to ≤ 30 blocks: many small, overlapping cycles."""
     dagger_min_blocks: int = 0
     """Smallest task of the DAgger rounds (0: ``min_blocks``): the network's own mistakes
     where they cost most, on the larger training tasks."""
@@ -115,6 +123,14 @@ class StackTrainConfig:
     """Training adds 0..extra_jitter rounds at random beyond ``rounds = L + extra_rounds``."""
     ties: bool = True
     """All expert-equivalent actions as positives (else the expert's one action)."""
+    breaker_rank: str = ""
+    """Which of several tied deadlock breakers stay positive (``ties`` on; a breaker: a clear
+    block lifted off a block to go to the table, breaking a cycle): ``""`` all of them;
+    ``"lp"`` those after whose lift the fractional hitting-set value of the state
+    (:func:`~neuroplanner.world.stacking.hitting.lp_bound`) is least; ``"cycles"`` those that
+    break the most of the state's cycles found
+    (:func:`~neuroplanner.world.stacking.hitting.cycle_hits`). At ≤ 30 blocks most breakers
+    are tied in the expert's cost; at 160+ blocks the cycles overlap and the choice costs."""
     hidden: int = 16
     """Object embedding width."""
     msg_hidden: int = 16
@@ -131,6 +147,10 @@ class StackTrainConfig:
             raise NeuroplannerError("dagger_min_blocks must be at most max_blocks")
         if not 0.0 <= self.ipc_share <= 1.0:
             raise NeuroplannerError("ipc_share must lie in [0, 1]")
+        if not 0.0 < self.ipc_break <= 1.0:
+            raise NeuroplannerError("ipc_break must lie in (0, 1]")
+        if self.breaker_rank not in BREAKER_RANKS:
+            raise NeuroplannerError(f"breaker_rank must be one of {sorted(BREAKER_RANKS)}")
 
     @property
     def model(self) -> AtomConfig:
@@ -152,7 +172,7 @@ def _draw_task(cfg: StackTrainConfig, rng: np.random.Generator, low: int = 0) ->
         return tower_task(max(n, 2), rng)
     # drawn only when used: a config without IPC tasks makes the draws it always made
     if cfg.ipc_share > 0 and rng.random() < cfg.ipc_share:
-        return random_task(max(n, 2), rng, p_new=0.1, held=False)
+        return random_task(max(n, 2), rng, p_new=cfg.ipc_break, held=False)
     partial = float(rng.uniform(0.1, 0.8)) if rng.random() < cfg.partial else 0.0
     return random_task(n, rng, partial=partial)
 
@@ -174,8 +194,32 @@ def label(
             for i, a in enumerate(acts):
                 if not pos[i] and 1 + len(expert_plan(task, apply(s, a))) <= base:
                     pos[i] = True
+            if cfg.breaker_rank:
+                rank_breakers(cfg.breaker_rank, task, s, acts, pos)
     graph = encode(model, task, s, extra=model.extra_rounds + jitter)
     return Example(graph, [schema_of(model, a) for a in acts], pos)
+
+
+def rank_breakers(
+    how: str, task: StackTask, s: StackState, acts: list[StackAction], pos: np.ndarray
+) -> None:
+    """Among the positive lifts that break a deadlock (``acts[i]``, ``pos[i]``), keep
+    positive only the best by ``how`` (``StackTrainConfig.breaker_rank``), in place; other
+    positives stay. Nothing changes unless two or more breakers are positive."""
+    if s.held is not None:
+        return
+    br = set(breakers_of(task, s))
+    tied = [i for i, a in enumerate(acts) if pos[i] and a.op is Op.UNSTACK and a.block in br]
+    if len(tied) < 2:
+        return
+    if how == "lp":
+        score = [lp_bound(task, apply(s, acts[i]))[0] for i in tied]
+    else:
+        hits = cycle_hits(task, s)
+        score = [-float(hits[acts[i].block]) for i in tied]
+    best = min(score)
+    for i, v in zip(tied, score, strict=True):
+        pos[i] = v <= best + 1e-6
 
 
 def _episode_states(

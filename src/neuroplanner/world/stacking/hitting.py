@@ -262,3 +262,36 @@ def lp_bound(task: StackTask, state: StackState, rounds: int = 60) -> tuple[floa
         if not new:
             return value, r + 1
     return value, rounds + 1
+
+
+def breakers_of(task: StackTask, state: StackState) -> list[int]:
+    """The clear misplaced blocks off the table whose move to the table breaks a deadlock
+    (there may be a constructive move too: that is for the caller to weigh)."""
+    work = _Work(task, state)
+    graph = work.graph()
+    every = [not p for p in work.inpos]
+    return [
+        x
+        for x in sorted(work.tops)
+        if every[x] and work.below[x] >= 0 and graph.breaker_cycle(x, every) is not None
+    ]
+
+
+def cycle_hits(task: StackTask, state: StackState) -> list[int]:
+    """Per block, on how many distinct cycles it is a breaker, the cycles being the shortest
+    one that each breaker breaks (``deadlocks``' packing added): a count of how much of the
+    state's deadlock structure moving that block to the table removes."""
+    work = _Work(task, state)
+    graph = work.graph()
+    every = [not p for p in work.inpos]
+    cycles = {frozenset(c) for c in deadlocks(task, state)}
+    for v in range(task.n):
+        if every[v]:
+            cyc = graph.breaker_cycle(v, every)
+            if cyc is not None:
+                cycles.add(frozenset(cyc))
+    count = [0] * task.n
+    for c in cycles:
+        for u in c:
+            count[u] += 1
+    return count
