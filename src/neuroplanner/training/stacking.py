@@ -45,9 +45,9 @@ from neuroplanner.networks.atoms_stacking import GoalArrays, encode, schema_of, 
 from neuroplanner.training.stacking_tasks import tower_task
 from neuroplanner.world.harness import run_episode
 from neuroplanner.world.stacking.env import StackEnv
-from neuroplanner.world.stacking.expert import expert_action, expert_plan
+from neuroplanner.world.stacking.expert import expert_action, expert_plan, unlock_depth
 from neuroplanner.world.stacking.generate import random_state, random_task
-from neuroplanner.world.stacking.hitting import breakers_of, cycle_hits, lp_bound
+from neuroplanner.world.stacking.hitting import breakers_of, cycle_hits, lp_bound, table_set
 from neuroplanner.world.stacking.state import (
     DONE,
     Op,
@@ -62,7 +62,7 @@ from neuroplanner.world.stacking.state import (
 WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-blocksworld-1"
 
 
-BREAKER_RANKS = ("", "lp", "cycles")
+BREAKER_RANKS = ("", "lp", "cycles", "unlock", "hitting")
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,10 @@ class StackTrainConfig:
     ``"lp"`` those after whose lift the fractional hitting-set value of the state
     (:func:`~neuroplanner.world.stacking.hitting.lp_bound`) is least; ``"cycles"`` those that
     break the most of the state's cycles found
-    (:func:`~neuroplanner.world.stacking.hitting.cycle_hits`). At ≤ 30 blocks most breakers
+    (:func:`~neuroplanner.world.stacking.hitting.cycle_hits`); ``"unlock"`` those nearest a
+    constructive move (:func:`~neuroplanner.world.stacking.expert.unlock_depth`, the expert's
+    own order); ``"hitting"`` those in the expert's hitting set of the state
+    (:func:`~neuroplanner.world.stacking.hitting.table_set`). At ≤ 30 blocks most breakers
     are tied in the expert's cost; at 160+ blocks the cycles overlap and the choice costs."""
     hidden: int = 16
     """Object embedding width."""
@@ -214,6 +217,11 @@ def rank_breakers(
         return
     if how == "lp":
         score = [lp_bound(task, apply(s, acts[i]))[0] for i in tied]
+    elif how == "unlock":
+        score = [float(unlock_depth(task, s, acts[i].block)) for i in tied]
+    elif how == "hitting":
+        chosen = table_set(task, s).blocks
+        score = [0.0 if acts[i].block in chosen else 1.0 for i in tied]
     else:
         hits = cycle_hits(task, s)
         score = [-float(hits[acts[i].block]) for i in tied]

@@ -83,6 +83,13 @@ def _unlock_depth(work: _Work, top: int) -> int:
         x = b
 
 
+def unlock_depth(task: StackTask, state: StackState, top: int) -> int:
+    """How many blocks, from the clear ``top`` down, must go to the table before a
+    constructive move opens under them (``10**9`` if clearing that tower never gives one):
+    the expert's order among deadlock breakers."""
+    return _unlock_depth(_Work(task, state), top)
+
+
 def _next_move(
     work: _Work, dead_free: set[int], prefer: frozenset[int] = frozenset()
 ) -> tuple[int, int] | None:
