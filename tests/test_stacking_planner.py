@@ -267,6 +267,7 @@ def test_ipc_share_draws_the_ipc_procedure() -> None:
 
 def test_breaker_rank_keeps_the_breakers_that_hit_most_cycles() -> None:
     from neuroplanner.training.stacking import label
+    from neuroplanner.world.stacking.expert import unlock_depth
     from neuroplanner.world.stacking.hitting import breakers_of, cycle_hits
 
     # no constructive move; lifting block 0 or block 1 to the table costs the expert the same
@@ -287,5 +288,12 @@ def test_breaker_rank_keeps_the_breakers_that_hit_most_cycles() -> None:
     assert plain[lift[0]] and plain[lift[1]]
     assert ranked[lift[0]] and not ranked[lift[1]]
     assert not (ranked & ~plain).any()  # it only ever drops positives
+    # lifting 0 opens a constructive move at once, lifting 1 never does; both are in the
+    # expert's hitting set, so "hitting" keeps both
+    assert (unlock_depth(task, s, 0), unlock_depth(task, s, 1)) == (1, 10**9)
+    near = label(replace(TINY, breaker_rank="unlock"), TINY.model, task, s, 0).pos
+    assert near[lift[0]] and not near[lift[1]]
+    both = label(replace(TINY, breaker_rank="hitting"), TINY.model, task, s, 0).pos
+    assert (both == plain).all()
     with pytest.raises(NeuroplannerError):
         replace(TINY, breaker_rank="most")
