@@ -21,9 +21,11 @@ state it was made in:
   in position.
 
 Also the expert's own count of non-constructive moves, blocks moved twice or more, the loop
-guard's uses, and with ``--mode dist`` the task distributions (towers, misplaced, the share of
-blocks the hitting set sends through the table) of the IPC generator against the training
-generator. Cost ratios use the LP lower bound (``hitting.strong_lower_bound``).
+guard's uses; with ``--mode ranks`` how often each breaker-ranking label rule
+(``StackTrainConfig.breaker_rank``) changes a training label; and with ``--mode dist`` the
+task distributions (towers, misplaced, the share of blocks the hitting set sends through the
+table) of the IPC generator against the training generator. Cost ratios use the LP lower
+bound (``hitting.strong_lower_bound``).
 """
 
 from __future__ import annotations
@@ -269,9 +271,57 @@ def label_check(model: str, episodes: int, seed: int) -> dict[str, Any]:
     return {"model": model, "episodes": episodes, "seed": seed, **out}
 
 
+def rank_check(samples: int, seed: int) -> dict[str, Any]:
+    """How often each ``StackTrainConfig.breaker_rank`` rule changes a training label: the
+    states of ``samples`` expert episodes of the default training draw, labelled with every
+    rule; the hand-empty states with two or more tied breakers, and per rule the states
+    whose positives differ from the plain tie labels."""
+    from dataclasses import replace
+
+    from neuroplanner.training.stacking import (
+        BREAKER_RANKS,
+        StackTrainConfig,
+        _draw_task,
+        _episode_states,
+        label,
+    )
+    from neuroplanner.world.stacking.expert import expert_action
+    from neuroplanner.world.stacking.hitting import breakers_of
+    from neuroplanner.world.stacking.state import applicable_actions
+
+    base = StackTrainConfig()
+    rng = np.random.default_rng(seed)
+    runs = [
+        (t, _episode_states(base, t, rng, expert_action))
+        for t in (_draw_task(base, rng) for _ in range(samples))
+    ]
+    states = [(t, s) for t, ss in runs for s in ss]
+    plain = [label(base, base.model, t, s, 0).pos for t, s in states]
+    tied = 0
+    for (t, s), pos in zip(states, plain, strict=True):
+        if s.held is None:
+            br = set(breakers_of(t, s))
+            acts = [a for a in applicable_actions(s) if a.op != Op.DONE]
+            tied += sum(1 for i, a in enumerate(acts) if pos[i] and a.block in br) >= 2
+    out: dict[str, Any] = {
+        "episodes": samples,
+        "seed": seed,
+        "decisions": len(states),
+        "states with 2+ tied breakers": tied,
+    }
+    for how in BREAKER_RANKS[1:]:
+        cfg = replace(base, breaker_rank=how)
+        out[f"changed by {how}"] = sum(
+            bool((label(cfg, cfg.model, t, s, 0).pos != p).any())
+            for (t, s), p in zip(states, plain, strict=True)
+        )
+    print(json.dumps(out), flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mode", choices=("errors", "dist", "labels"), default="errors")
+    ap.add_argument("--mode", choices=("errors", "dist", "labels", "ranks"), default="errors")
     ap.add_argument("--model", default="blocksworld")
     ap.add_argument("--sets", default="medium", help="comma list of easy,medium,hard")
     ap.add_argument("--ids", default="", help="comma list of instance ids (default all)")
@@ -284,6 +334,8 @@ def main() -> None:
     ids = [int(x) for x in a.ids.split(",") if x.strip()] or None
     if a.mode == "dist":
         res = dist(a.samples, a.seed)
+    elif a.mode == "ranks":
+        res = rank_check(a.samples, a.seed)
     elif a.mode == "labels":
         res = label_check(a.model, a.samples, a.seed)
     else:

@@ -295,5 +295,7 @@ def test_breaker_rank_keeps_the_breakers_that_hit_most_cycles() -> None:
     assert near[lift[0]] and not near[lift[1]]
     both = label(replace(TINY, breaker_rank="hitting"), TINY.model, task, s, 0).pos
     assert (both == plain).all()
+    # either lift lowers the fractional hitting set from 2 to 1: "lp" keeps both too
+    assert (label(replace(TINY, breaker_rank="lp"), TINY.model, task, s, 0).pos == plain).all()
     with pytest.raises(NeuroplannerError):
         replace(TINY, breaker_rank="most")
