@@ -289,7 +289,7 @@ def rank_check(samples: int, seed: int) -> dict[str, Any]:
     from neuroplanner.world.stacking.hitting import breakers_of
     from neuroplanner.world.stacking.state import applicable_actions
 
-    base = StackTrainConfig()
+    base = StackTrainConfig(breaker_rank="")  # the plain tie labels
     rng = np.random.default_rng(seed)
     runs = [
         (t, _episode_states(base, t, rng, expert_action))
