@@ -51,6 +51,7 @@ WORLDS: dict[str, tuple[str, dict[str, Any]]] = {
     "mix": (REARRANGE, {"cubes": 4}),  # sub-envs at N 2, 3, 4 (MIX); tested at N 4
 }
 MIX = (2, 2, 3, 3, 4, 4, 4, 4)  # the cube count of each of the 8 sub-envs of ``--world mix``
+MIX_ENT_COEF = 0.0  # the entropy bonus of the --world mix recipe (docs/rl.md, *Seeds*)
 TEST_SEED = 1_000_000
 NET = {"net_arch": [256, 256]}  # SB3's default 64 x 64 is narrow for 100 place cells
 
@@ -192,6 +193,12 @@ def imitation(model: PPO, make: Any, steps: int, epochs: int, seed: int) -> dict
     return {"expert_steps": steps, "epochs": epochs, "final_loss": round(loss.item(), 4)}
 
 
+def _ent(a: argparse.Namespace) -> float:
+    if a.ent_coef is not None:
+        return float(a.ent_coef)
+    return MIX_ENT_COEF if a.world == "mix" else 0.0
+
+
 def result(
     a: argparse.Namespace,
     env_id: str,
@@ -207,9 +214,14 @@ def result(
         "env": env_id,
         "kwargs": kwargs,
         "shaping": a.shaping,
-        "method": "imitation" if a.imitation else a.algo,
+        "method": ("dagger" if a.dagger else "imitation") if a.imitation else a.algo,
+        "imitation": {"steps": a.imitation, "rounds": a.rounds, "epochs": a.clone_epochs}
+        if a.imitation
+        else None,
         "policy": a.policy,
         "gamma": gamma,
+        "ent_coef": _ent(a),
+        "train_budget": a.train_budget or "world (20N+100)",
         "seed": a.seed,
         "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, batch {a.batch_size}, "
         f"{a.epochs} epochs, else SB3 defaults",
@@ -265,6 +277,22 @@ def main() -> None:
     ap.add_argument("--batch-size", type=int, default=64, help="PPO minibatch (SB3's)")
     ap.add_argument("--epochs", type=int, default=10, help="PPO epochs per rollout (SB3's)")
     ap.add_argument(
+        "--ent-coef",
+        type=float,
+        default=None,
+        help="PPO's entropy bonus (default: MIX_ENT_COEF with --world mix, else SB3's 0)",
+    )
+    ap.add_argument(
+        "--gamma", type=float, default=0.99, help="discount of the learner and the shaping"
+    )
+    ap.add_argument(
+        "--train-budget",
+        type=str,
+        default=None,
+        metavar="A,B",
+        help="training episodes end after A*N+B primitives (tests keep the world's 20N+100)",
+    )
+    ap.add_argument(
         "--stop-at",
         type=float,
         default=2.0,
@@ -278,6 +306,20 @@ def main() -> None:
         metavar="STEPS",
         help="instead of PPO: clone the expert from STEPS env steps into the same policy",
     )
+    ap.add_argument(
+        "--rounds",
+        type=int,
+        default=0,
+        help="with --imitation and --policy relcells: STEPS in ROUNDS + 1 equal rounds, the net "
+        "retrained on the aggregate and tested after each (training/cell_dagger.py)",
+    )
+    ap.add_argument(
+        "--dagger",
+        action="store_true",
+        help="with --rounds: rounds after the first play the net's own greedy policy, "
+        "labelled by the expert (DAgger), instead of the expert's (behaviour cloning)",
+    )
+    ap.add_argument("--clone-epochs", type=int, default=20, help="epochs per imitation round")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
     torch.set_num_threads(1)
@@ -287,14 +329,18 @@ def main() -> None:
     env_id, kwargs = WORLDS[a.world]
     kwargs = {**kwargs, "p": a.p}
     shaping = None if a.shaping == "none" else a.shaping
-    gamma = 0.99
+    gamma = a.gamma
+    ent_coef = _ent(a)
+    budget = None if a.train_budget is None else tuple(int(v) for v in a.train_budget.split(","))
 
     wrap = rl_cells if a.policy == "relcells" else rl_ready
     if a.world == "mix" and a.policy != "relcells":
         raise SystemExit("--world mix needs --policy relcells (the one size-independent policy)")
 
-    def make(cubes: int | None = None) -> gym.Env:
+    def make(cubes: int | None = None, train: bool = False) -> gym.Env:
         kw = kwargs if cubes is None else {**kwargs, "cubes": cubes}
+        if train and budget is not None:
+            kw = {**kw, "max_steps": budget[0] * kw["cubes"] + budget[1]}
         return wrap(gym.make(env_id, **kw), shaping=shaping, gamma=gamma)
 
     load0, t0 = os.getloadavg(), time.time()
@@ -302,10 +348,10 @@ def main() -> None:
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        venv: Any = DummyVecEnv([lambda n=n: Monitor(make(n)) for n in MIX])
+        venv: Any = DummyVecEnv([lambda n=n: Monitor(make(n, train=True)) for n in MIX])
         venv.seed(a.seed)
     else:
-        venv = make_vec_env(make, n_envs=8, seed=a.seed)
+        venv = make_vec_env(lambda: make(train=True), n_envs=8, seed=a.seed)
     algo: Any = PPO
     if a.algo == "maskable":
         from sb3_contrib import MaskablePPO
@@ -321,6 +367,7 @@ def main() -> None:
         g = make().unwrapped.domain.grid
         policy, kw = relcell_policy(algo.policy_aliases["MlpPolicy"], g, len(CHANNELS)), {}
     kw |= {"n_steps": 256, "batch_size": a.batch_size, "n_epochs": a.epochs, "gamma": gamma}
+    kw |= {"ent_coef": ent_coef}
     model = algo(policy, venv, seed=a.seed, verbose=1, **kw)  # SB3's table: train/ and rollout/
 
     def save(points: list[dict[str, float]]) -> None:
@@ -329,7 +376,9 @@ def main() -> None:
             save_net(a.save, model, result(a, env_id, kwargs, gamma, points, load0))
 
     curve = Curve(make, a.eval_every, a.episodes, t0, a.stop_at, save)
-    if a.imitation:
+    if a.imitation and a.policy == "relcells":
+        clone_relcells(a, model, make, curve, t0)
+    elif a.imitation:
         point = imitation(model, make, a.imitation, 20, a.seed)
         point |= {"steps": a.imitation, "success": success(model, make, a.episodes)}
         point |= {"wall_s": round(time.time() - t0, 1), "cpu_s": round(_cpu_s(), 1)}
@@ -340,6 +389,33 @@ def main() -> None:
         if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
             curve.record()
     save(curve.points)
+
+
+def clone_relcells(a: argparse.Namespace, model: Any, make: Any, curve: Curve, t0: float) -> None:
+    """Behaviour cloning or DAgger into the RelCellNet of ``model`` (on the training mix);
+    after each round a point of the curve, x = the expert-labelled steps so far."""
+    from neuroplanner.training.cell_dagger import CloneConfig, clone
+
+    cubes = MIX if a.world == "mix" else (int(make().unwrapped.n_cubes),)
+    cfg = CloneConfig(
+        cubes=cubes,
+        grid=int(make().unwrapped.domain.grid),
+        p=a.p,
+        steps=a.imitation,
+        rounds=a.rounds,
+        dagger=a.dagger,
+        epochs=a.clone_epochs,
+        seed=a.seed,
+    )
+
+    def point(r: int, labelled: int) -> None:
+        row = {"round": r, "steps": labelled, "expert_labelled": labelled}
+        row |= {"success": success(model, make, a.episodes)}
+        row |= {"wall_s": round(time.time() - t0, 1), "cpu_s": round(_cpu_s(), 1)}
+        print(row, flush=True)
+        curve.points.append(row)
+
+    clone(model.policy.mlp_extractor, cfg, point)
 
 
 def save_net(out: Path, model: Any, config: dict[str, Any]) -> None:
