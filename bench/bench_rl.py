@@ -193,6 +193,13 @@ def imitation(model: PPO, make: Any, steps: int, epochs: int, seed: int) -> dict
     return {"expert_steps": steps, "epochs": epochs, "final_loss": round(loss.item(), 4)}
 
 
+def _mix(a: argparse.Namespace) -> tuple[int, ...]:
+    out = tuple(int(v) for v in a.mix.split(","))
+    if len(out) != 8 or min(out) < 1:
+        raise SystemExit(f"--mix needs 8 cube counts >= 1, got {a.mix}")
+    return out
+
+
 def _ent(a: argparse.Namespace) -> float:
     if a.ent_coef is not None:
         return float(a.ent_coef)
@@ -222,6 +229,7 @@ def result(
         "gamma": gamma,
         "ent_coef": _ent(a),
         "train_budget": a.train_budget or "world (20N+100)",
+        "mix": list(_mix(a)) if a.world == "mix" else None,
         "seed": a.seed,
         "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, batch {a.batch_size}, "
         f"{a.epochs} epochs, else SB3 defaults",
@@ -281,6 +289,13 @@ def main() -> None:
         type=float,
         default=None,
         help="PPO's entropy bonus (default: MIX_ENT_COEF with --world mix, else SB3's 0)",
+    )
+    ap.add_argument(
+        "--mix",
+        type=str,
+        default=",".join(map(str, MIX)),
+        metavar="N,N,...",
+        help="with --world mix: the cube count of each of the 8 sub-envs",
     )
     ap.add_argument(
         "--gamma", type=float, default=0.99, help="discount of the learner and the shaping"
@@ -348,7 +363,7 @@ def main() -> None:
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        venv: Any = DummyVecEnv([lambda n=n: Monitor(make(n, train=True)) for n in MIX])
+        venv: Any = DummyVecEnv([lambda n=n: Monitor(make(n, train=True)) for n in _mix(a)])
         venv.seed(a.seed)
     else:
         venv = make_vec_env(lambda: make(train=True), n_envs=8, seed=a.seed)
@@ -396,7 +411,7 @@ def clone_relcells(a: argparse.Namespace, model: Any, make: Any, curve: Curve, t
     after each round a point of the curve, x = the expert-labelled steps so far."""
     from neuroplanner.training.cell_dagger import CloneConfig, clone
 
-    cubes = MIX if a.world == "mix" else (int(make().unwrapped.n_cubes),)
+    cubes = _mix(a) if a.world == "mix" else (int(make().unwrapped.n_cubes),)
     cfg = CloneConfig(
         cubes=cubes,
         grid=int(make().unwrapped.domain.grid),
