@@ -9,8 +9,14 @@ Worlds: ``swap`` (CubeSwap-v0, G 10, at most 60 primitives per episode), ``rearr
 ``rearrange4`` (Rearrange-v0, N 2 or 4, G 10, budget 20 N + 100), ``mix`` (8 sub-envs at N 2,
 2, 3, 3, 4, 4, 4, 4, tested at N 4; only with ``--policy relcells``, the size-independent
 RelCellNet on ``world.cell_wrappers.rl_cells``; ``--save DIR`` keeps its net for
-``bench/rl_sizes.py``). ``--p`` sets the failure
-probability (default 0.2), ``--shaping`` the potential (``cost``, ``goals`` or ``none``).
+``bench/rl_sizes.py``; ``--mix`` sets the 8 cube counts). ``--p`` sets the failure
+probability (default 0.2), ``--shaping`` the potential (``cost``, ``goals`` or ``none``);
+``--gamma`` (learner and shaping), ``--ent-coef`` and ``--train-budget A,B`` (training episodes
+cut at A N + B primitives) are the knobs tried on the seeds that fail (docs/rl.md, *Seeds*).
+``--imitation STEPS`` trains the same policy from the expert instead; with ``--policy relcells``
+``--rounds R`` and ``--dagger`` make it rounds of behaviour cloning or DAgger
+(``neuroplanner.training.cell_dagger``), a point of the curve after each round, x = the
+expert-labelled steps.
 
 Run:  nice -n 10 python bench/bench_rl.py --world swap --steps 1000000 --out out/rl-swap.json
 Target (issue 21): >= 95 % success on the swap at p 0.2 within 10^6 environment steps.
@@ -51,7 +57,6 @@ WORLDS: dict[str, tuple[str, dict[str, Any]]] = {
     "mix": (REARRANGE, {"cubes": 4}),  # sub-envs at N 2, 3, 4 (MIX); tested at N 4
 }
 MIX = (2, 2, 3, 3, 4, 4, 4, 4)  # the cube count of each of the 8 sub-envs of ``--world mix``
-MIX_ENT_COEF = 0.0  # the entropy bonus of the --world mix recipe (docs/rl.md, *Seeds*)
 TEST_SEED = 1_000_000
 NET = {"net_arch": [256, 256]}  # SB3's default 64 x 64 is narrow for 100 place cells
 
@@ -200,12 +205,6 @@ def _mix(a: argparse.Namespace) -> tuple[int, ...]:
     return out
 
 
-def _ent(a: argparse.Namespace) -> float:
-    if a.ent_coef is not None:
-        return float(a.ent_coef)
-    return MIX_ENT_COEF if a.world == "mix" else 0.0
-
-
 def result(
     a: argparse.Namespace,
     env_id: str,
@@ -227,7 +226,7 @@ def result(
         else None,
         "policy": a.policy,
         "gamma": gamma,
-        "ent_coef": _ent(a),
+        "ent_coef": a.ent_coef,
         "train_budget": a.train_budget or "world (20N+100)",
         "mix": list(_mix(a)) if a.world == "mix" else None,
         "seed": a.seed,
@@ -287,8 +286,8 @@ def main() -> None:
     ap.add_argument(
         "--ent-coef",
         type=float,
-        default=None,
-        help="PPO's entropy bonus (default: MIX_ENT_COEF with --world mix, else SB3's 0)",
+        default=0.0,
+        help="PPO's entropy bonus (SB3's default 0; docs/rl.md, *Seeds*: 0.01 tried)",
     )
     ap.add_argument(
         "--mix",
@@ -345,7 +344,6 @@ def main() -> None:
     kwargs = {**kwargs, "p": a.p}
     shaping = None if a.shaping == "none" else a.shaping
     gamma = a.gamma
-    ent_coef = _ent(a)
     budget = None if a.train_budget is None else tuple(int(v) for v in a.train_budget.split(","))
 
     wrap = rl_cells if a.policy == "relcells" else rl_ready
@@ -382,7 +380,7 @@ def main() -> None:
         g = make().unwrapped.domain.grid
         policy, kw = relcell_policy(algo.policy_aliases["MlpPolicy"], g, len(CHANNELS)), {}
     kw |= {"n_steps": 256, "batch_size": a.batch_size, "n_epochs": a.epochs, "gamma": gamma}
-    kw |= {"ent_coef": ent_coef}
+    kw |= {"ent_coef": a.ent_coef}
     model = algo(policy, venv, seed=a.seed, verbose=1, **kw)  # SB3's table: train/ and rollout/
 
     def save(points: list[dict[str, float]]) -> None:
