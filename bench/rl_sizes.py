@@ -53,7 +53,7 @@ def play(net: RelCellNet, n: int, g: int, p: float, q: float, episodes: int, bat
     obs: list[Any] = [None] * batch
     masks: list[Any] = [None] * batch
     episode = [-1] * batch
-    started, solved, lengths = 0, 0, []
+    started, solved, quit, lengths = 0, 0, 0, []
     steps = [0] * batch
 
     def start(k: int) -> None:
@@ -82,6 +82,7 @@ def play(net: RelCellNet, n: int, g: int, p: float, q: float, episodes: int, bat
             steps[k] += 1
             if term or trunc:
                 solved += bool(info["is_success"])
+                quit += bool(term and not info["is_success"])  # Done on an unsolved table
                 lengths.append(steps[k])
                 start(k)
     lo, hi = wilson(solved, episodes)
@@ -94,6 +95,7 @@ def play(net: RelCellNet, n: int, g: int, p: float, q: float, episodes: int, bat
         "solved": solved,
         "success": round(100 * solved / episodes, 3),
         "ci95": [round(lo, 3), round(hi, 3)],
+        "quit": quit,  # the rest of the failures ran out of the step budget
         "mean_steps": round(float(np.mean(lengths)), 2),
         "wall_s": round(time.time() - t0, 1),
         "cpu_s": round(_cpu_s() - c0, 1),
