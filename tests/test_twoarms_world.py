@@ -30,6 +30,7 @@ from neuroplanner.world.twoarms import (
     solved,
     state_of,
 )
+from neuroplanner.world.twoarms.rules import check_state, crowded_band_start
 
 
 def test_each_arm_reaches_its_share_of_columns_and_the_band_is_shared() -> None:
@@ -187,3 +188,74 @@ def test_one_arm_at_a_time_never_moves_both_arms() -> None:
     ep = run_episode(env, pol, seed=2, keep=True)
     assert ep.success and all(Op.WAIT in (a.kind, b.kind) for a, b in ep.actions)
     assert solved(ep.task, ep.states[-1])
+
+
+class _Scripted:
+    """A policy that repeats ``joint(state)``: a loop of its own, for the livelock rule."""
+
+    name = "scripted"
+
+    def __init__(self, joint: object) -> None:
+        self.joint = joint
+
+    def reset(self, task: Task) -> None:
+        pass
+
+    def act(self, obs: object) -> object:
+        return self.joint(state_of(obs))  # type: ignore[operator]
+
+
+def test_a_policy_that_parks_and_re_picks_forever_ends_in_a_reported_livelock() -> None:
+    task = Task(start=((1.0, 1.0), (8.0, 8.0)), goal=((8.0, 1.0), (1.0, 8.0)), temp=(5.0, 5.0))
+    env = TwoArmsEnv(cubes=2, grid=10)  # budget 140 ticks
+    loop = _Scripted(lambda s: (arm_pick(0) if s.held[LEFT] is None else arm_place(1, 1), WAIT))
+    ep = run_episode(env, loop, seed=0, task=task, keep=True)
+    # pick, place back, ... the sixth unperturbed pick from the same state runs nothing
+    assert not ep.success and ep.steps == 11 and ep.extras["livelocks"] == 1
+    assert ep.infos[-1]["livelock"].startswith("no progress:") and ep.states[-1] == ep.states[0]
+    idle = run_episode(env, _Scripted(lambda s: (WAIT, WAIT)), seed=0, task=task)
+    assert not idle.success and idle.steps == 6 and idle.extras["livelocks"] == 1
+    patient = TwoArmsEnv(cubes=2, grid=10, livelock=1000)
+    assert run_episode(patient, loop, seed=0, task=task).steps == patient.max_steps
+
+
+def test_retries_after_failures_and_pushes_are_no_livelock() -> None:
+    """The same pick from the same state while the failure model keeps failing it is the
+    world's doing, not a loop of the policy's: the episode runs to its budget."""
+    task = Task(start=((1.0, 1.0),), goal=((2.0, 1.0),), temp=(5.0, 5.0))
+    env = TwoArmsEnv(cubes=1, grid=10, max_steps=30)
+    always = FailureModel(script=(True,) * 30)
+    ep = run_episode(
+        env,
+        _Scripted(lambda s: (arm_pick(0), WAIT)),
+        seed=0,
+        task=task,
+        options={"failures": always},
+    )
+    assert not ep.success and ep.steps == 30 and ep.extras["livelocks"] == 0
+    assert ep.extras["failures"] == 30
+
+
+def test_crowded_band_starts_leave_a_handover_only_goal_cells_of_the_band() -> None:
+    dom = TwoArmDomain(3, 0.5)  # the band: column 1, three cells
+    rng = np.random.default_rng(0)
+    for n in (3, 4, 4, 3, 4):
+        task, state = crowded_band_start(dom, n, rng)
+        check_state(dom, task, state)
+        goals = {(g[0], g[1]) for g in task.goal}
+        occ = {(p[0], p[1]) for p in state.positions if p is not None}
+        free = [c for c in dom.band_cells() if c not in occ]
+        assert free and set(free) <= goals and (task.temp[0], task.temp[1]) not in occ
+        assert any(
+            h is not None and not dom.reaches(a, task.goal[h]) for a, h in enumerate(state.held)
+        )
+        ep = run_episode(
+            TwoArmsEnv(cubes=n, grid=3, split=0.5),
+            TwoArmExpert(dom),
+            seed=0,
+            task=task,
+            options={"state": state},
+        )
+        assert ep.success
+    with pytest.raises(NeuroplannerError, match="no crowded-band state"):
+        crowded_band_start(TwoArmDomain(10, 0.5), 2, rng, tries=50)

@@ -21,7 +21,7 @@ from neuroplanner.world.twoarms import ENV_ID, TwoArmDomain, TwoArmExpert
 
 COLUMNS: tuple[str, ...] = ("planner", "condition", "episodes", "success", "ci_low", "ci_high")
 COLUMNS += ("steps", "makespan_over_expert", "failures", "disturbances", "inapplicable")
-COLUMNS += ("arm_conflicts",)
+COLUMNS += ("arm_conflicts", "livelocks")
 
 
 @dataclass

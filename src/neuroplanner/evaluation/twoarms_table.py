@@ -133,6 +133,7 @@ def episodes_row(
         "lower_bound_mean": round(float(np.mean([_bound(env, e.task) for e in eps])), 2),
         "arm_conflicts": int(sum(e.extras.get("arm_conflicts", 0) for e in eps)),
         "inapplicable": int(sum(e.extras.get("inapplicable", 0) for e in eps)),
+        "livelocks": int(sum(e.extras.get("livelocks", 0) for e in eps)),
     }
 
 

@@ -43,6 +43,7 @@ from neuroplanner.world.twoarms.rules import (
 ENV_ID = "neuroplanner/TwoArms-v0"
 HELD = -1.0
 MAX_EPISODE_STEPS = step_budget(64)  # the registered cap; each env truncates at 20 N + 100
+LIVELOCK = 6  # the same joint action from the same state this often, unperturbed: no progress
 
 
 class TwoArmsEnv(gym.Env):
@@ -55,7 +56,10 @@ class TwoArmsEnv(gym.Env):
     ``{"primitive": 0 Wait | 1 Pick | 2 Place, "cube": i, "target": (x, y)}``. Reward 1 on the
     tick that solves the table. ``info``: ``is_success``, ``makespan`` (ticks so far),
     ``arm_conflicts`` (this episode's, so far), ``conflict`` (this tick's, or None),
-    ``inapplicable`` and ``failed`` per arm, ``disturbed`` (the moved cube or None).
+    ``inapplicable`` and ``failed`` per arm, ``disturbed`` (the moved cube or None),
+    ``livelock`` (None, or why the episode ended for want of progress: the same joint action
+    sent ``livelock`` times from the same state, counting only ticks with no failed primitive
+    and no disturbance; that tick runs nothing, and the episode ends unsolved).
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 2}
@@ -69,6 +73,7 @@ class TwoArmsEnv(gym.Env):
         q: float = 0.0,
         max_steps: int | None = None,
         render_mode: str | None = None,
+        livelock: int = LIVELOCK,
     ) -> None:
         if cubes < 1:
             raise NeuroplannerError(f"a rearrangement needs at least one cube, got {cubes}")
@@ -83,6 +88,9 @@ class TwoArmsEnv(gym.Env):
         self.max_steps = max_steps if max_steps is not None else step_budget(cubes)
         if self.max_steps < 1:
             raise NeuroplannerError(f"step budget must be at least 1, got {self.max_steps}")
+        if livelock < 1:
+            raise NeuroplannerError(f"the livelock count must be at least 1, got {livelock}")
+        self.livelock = livelock
         self.render_mode = render_mode
         hi = float(grid - 1)
         self.observation_space = spaces.Dict(
@@ -132,6 +140,7 @@ class TwoArmsEnv(gym.Env):
         self.trackers = (AttemptTracker(), AttemptTracker())
         self.t = 0
         self.conflicts = 0
+        self.visits: dict[tuple[TwoArmState, JointAction], int] = {}
         ok = solved(task, self.state)
         return self._obs(first=True), {"is_success": ok, "makespan": 0, "arm_conflicts": 0}
 
@@ -145,7 +154,17 @@ class TwoArmsEnv(gym.Env):
             "inapplicable": [None, None],
             "conflict": conflict(joint),
             "disturbed": None,
+            "livelock": None,
         }
+        key = (start, joint)
+        sent = self.visits.get(key, 0) + 1
+        if sent >= self.livelock:
+            # the same joint action from the same state again and again and nothing changed in
+            # between: end the episode now and say so, rather than run out the tick budget
+            info["livelock"] = f"no progress: {joint} sent {sent} times from the same state"
+            self.t += 1
+            info.update(is_success=False, makespan=self.t, arm_conflicts=self.conflicts)
+            return self._obs(first=False), 0.0, True, False, info
         if info["conflict"] is not None:
             self.conflicts += 1  # counted, never executed
         else:
@@ -173,6 +192,8 @@ class TwoArmsEnv(gym.Env):
                 for i, (a, b) in enumerate(zip(before.positions, view.positions, strict=True))
                 if a != b
             )
+        if not any(info["failed"]) and info["disturbed"] is None:
+            self.visits[key] = sent  # a retry after a failure or a push is no loop of the policy's
         self.t += 1
         ok = solved(self.task, self.state)
         info.update(is_success=ok, makespan=self.t, arm_conflicts=self.conflicts)
@@ -196,13 +217,15 @@ class TwoArmsEnv(gym.Env):
     @staticmethod
     def tally(extras: dict[str, float], info: dict[str, Any]) -> None:
         """Add one tick's counts to the harness's record: failed and inapplicable primitives
-        (per arm), disturbances; the arm conflicts so far."""
+        (per arm), disturbances; the arm conflicts so far; 1 livelock if the tick ended the
+        episode for want of progress."""
         extras["failures"] = extras.get("failures", 0) + sum(bool(f) for f in info["failed"])
         extras["disturbances"] = extras.get("disturbances", 0) + (info["disturbed"] is not None)
         extras["inapplicable"] = extras.get("inapplicable", 0) + sum(
             w is not None for w in info["inapplicable"]
         )
         extras["arm_conflicts"] = int(info["arm_conflicts"])
+        extras["livelocks"] = extras.get("livelocks", 0) + bool(info.get("livelock"))
 
     def render(self) -> str | None:
         if self.task is None or self.render_mode != "ansi":

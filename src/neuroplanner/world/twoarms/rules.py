@@ -40,7 +40,7 @@ from neuroplanner.world.domain import (
     pick,
     place,
 )
-from neuroplanner.world.rearrange import at_goal
+from neuroplanner.world.rearrange import at_goal, random_task
 
 ARMS = ("left", "right")
 LEFT, RIGHT = 0, 1
@@ -297,6 +297,34 @@ def random_state(
             h = free.pop(int(rng.integers(len(free))))
             held[arm], pos[h] = h, None
     return TwoArmState(tuple(pos), (held[0], held[1]))
+
+
+def crowded_band_start(
+    dom: TwoArmDomain, n_cubes: int, rng: np.random.Generator, tries: int = 10_000
+) -> tuple[Task, TwoArmState]:
+    """A task and a legal state of it in which an arm holds a cube it must hand over (its goal
+    out of the arm's reach) while every free band cell is some other cube's goal: the states in
+    which the handover has to go onto a goal cell. Drawn by rejection from
+    :func:`~neuroplanner.world.rearrange.random_task` and :func:`random_state` (each arm
+    holding with probability 3/4), the buffer free; on a small table (a 3x3 grid split at 0.5
+    has a band of 3 cells) a few dozen draws suffice. Raises if ``tries`` draws find none."""
+    band = list(dom.band_cells())
+    for _ in range(tries):
+        task = random_task(dom.table, n_cubes, rng)
+        state = random_state(dom, n_cubes, rng, p_held=0.75)
+        occ = {(p[0], p[1]) for p in state.positions if p is not None}
+        goals = {(g[0], g[1]) for g in task.goal}
+        free = [c for c in band if c not in occ]
+        handover = any(
+            h is not None and not dom.reaches(a, task.goal[h]) for a, h in enumerate(state.held)
+        )
+        buffer_free = (task.temp[0], task.temp[1]) not in occ
+        if handover and buffer_free and free and all(c in goals for c in free):
+            return task, state
+    raise NeuroplannerError(
+        f"no crowded-band state of {n_cubes} cubes in {tries} draws on a {dom.grid}x{dom.grid} "
+        f"table split at {dom.split}: use a smaller table or more cubes"
+    )
 
 
 def check_state(dom: TwoArmDomain, task: Task, state: TwoArmState) -> None:
