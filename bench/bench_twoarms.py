@@ -41,6 +41,9 @@ def main() -> None:
     ap.add_argument("--success-p", default="0,0.2,0.45", help="failure probabilities")
     ap.add_argument("--success-q", default="0,0.05", help="disturbance probabilities")
     ap.add_argument("--success-splits", default="0.5,0.6,0.7", help="reach splits")
+    ap.add_argument(
+        "--success-no-expert", action="store_true", help="success: the learned policy only"
+    )
     ap.add_argument("--replan-episodes", type=int, default=10, help="episodes per replan cell")
     ap.add_argument("--replan-sizes", default="2,4", help="N for the replanner")
     ap.add_argument("--limit", type=float, default=60.0, help="CP-SAT seconds per solve")
@@ -73,6 +76,7 @@ def main() -> None:
             _floats(a.success_splits),
             a.model,
             log,
+            expert=not a.success_no_expert,
         )
     if "replan" in parts:
         sizes = [int(s) for s in a.replan_sizes.split(",")]

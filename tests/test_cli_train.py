@@ -48,10 +48,12 @@ def test_two_arms_trains_through_the_verb_with_the_shared_flags(
 ) -> None:
     out = tmp_path / "m"
     argv = ("--task", "two-arms", "--episodes", "2", "--dagger-rounds", "0", "--epochs", "1")
+    argv += ("--crowded", "3", "--crowded-cubes", "4")
     rc, text, _ = _run(capsys, "train", "--out", out, *argv, "--cubes", "1,2", "--seed", "3")
     assert rc == 0 and f"wrote {out}" in text
     train = json.loads((out / "config.json").read_text())["train"]
     assert train["seed"] == 3 and train["cubes"] == [1, 2] and train["lr"] == 0.003
+    assert train["crowded"] == 3 and train["crowded_cubes"] == [4]
     # the model's own world is the two-arm table: rollout runs it and the expert on one seed set
     rc, text, _ = _run(capsys, "rollout", out, "--episodes", "3", "--cubes", "2", "--json")
     rows = json.loads(text)["rows"]

@@ -32,7 +32,9 @@ from neuroplanner.world.twoarms import (
 )
 from neuroplanner.world.twoarms.features import N_FEATURES, options
 
-TINY = TwoArmTrainConfig(episodes=4, dagger_rounds=1, cubes=(1, 2), grid=4, epochs=2, hidden=16)
+TINY = TwoArmTrainConfig(
+    episodes=4, dagger_rounds=1, cubes=(1, 2), grid=4, epochs=2, hidden=16, crowded=2
+)
 
 
 def test_option_bits_are_sized_by_nothing_and_the_expert_choice_is_always_an_option() -> None:
@@ -153,7 +155,7 @@ def test_collect_labels_the_ticks_the_plain_loop_labelled() -> None:
     the first tick's wait makes the episode longer) and a network's episodes."""
     from neuroplanner.training.twoarms import collect
 
-    cfg = replace(TINY, cubes=(1, 2), disturb=0.45)
+    cfg = replace(TINY, cubes=(1, 2), disturb=0.45, crowded=0)  # the plain loop had none
     torch.manual_seed(0)
     net = TwoArmNet(TwoArmNetConfig(hidden=8))
     solved_start = replace(cfg, episodes=60, cubes=(1,), grid=3, disturb=0.9)  # 1 in 8 solved
@@ -166,3 +168,34 @@ def test_collect_labels_the_ticks_the_plain_loop_labelled() -> None:
         assert len(got) == len(want) > 0
         for (f, g), (f2, g2) in zip(got, want, strict=True):
             assert np.array_equal(f, f2) and np.array_equal(g, g2)
+
+
+def test_crowded_band_episodes_label_handovers_onto_goal_cells() -> None:
+    """The crowded-band episodes put into the data what a 10x10 table at N <= 4 never shows:
+    the expert handing a cube over onto a band cell that is another cube's goal while the
+    buffer, off the band, is an option too."""
+    from neuroplanner.training.twoarms import collect
+    from neuroplanner.world.twoarms.features import PICK_BITS, PLACE_BITS
+
+    off = 3 + len(PICK_BITS)  # the place bits follow the kind and the pick bits
+    col = {b: off + k for k, b in enumerate(PLACE_BITS)}
+    plain = collect(replace(TINY, episodes=0, crowded=0), 0, None)
+    crowded = collect(replace(TINY, episodes=0, crowded=20), 0, None)
+    assert plain == []
+
+    def onto_band_goal(f: np.ndarray, good: np.ndarray) -> bool:
+        handover = f[:, 2] == 1  # place options
+        handover &= f[:, col["i_reach_goal_of_held"]] == 0
+        chosen = handover & good & (f[:, col["in_band"]] == 1) & (f[:, col["is_other_goal"]] == 1)
+        return bool(chosen.any() and (handover & (f[:, col["is_buffer"]] == 1)).any())
+
+    assert sum(onto_band_goal(f, g) for f, g in crowded) >= 10
+
+
+def test_the_shipped_policy_hands_over_onto_band_goal_cells_when_no_other_is_free() -> None:
+    """The traced failure of the first shipped model (N 64, G 16, split 0.5, seed 50,000):
+    both arms held a cube to hand over, every free band cell was a goal, and each arm parked
+    its cube off the band and picked it up again until the episode ran out."""
+    env = TwoArmsEnv(cubes=64, grid=16, split=0.5)
+    ep = run_episode(env, load_twoarms_planner("two-arms", env.domain), seed=50_000)
+    assert ep.success and ep.extras["livelocks"] == 0 and ep.extras["arm_conflicts"] == 0

@@ -170,13 +170,15 @@ def success(
     splits: Sequence[float] = (0.5, 0.6, 0.7),
     model: str | None = None,
     log: Log = _quiet,
+    expert: bool = True,
 ) -> list[dict[str, Any]]:
-    """The expert and the learned policy in every cell of sizes × p × q × splits."""
+    """The expert (unless ``expert`` is False) and the learned policy in every cell of
+    sizes × p × q × splits."""
     rows = []
     for (n, g), p, q, split in itertools.product(sizes, ps, qs, splits):
         env = TwoArmsEnv(cubes=n, grid=g, split=split, p=p, q=q)
         t0 = time.perf_counter()
-        for pol in [TwoArmExpert(env.domain), *learned(model, env)]:
+        for pol in [*([TwoArmExpert(env.domain)] if expert else []), *learned(model, env)]:
             row: dict[str, Any] = {"n_cubes": n, "grid": g, "p": p, "q": q, "split": split}
             row |= episodes_row(pol, env, episodes, seed)
             row["wall_s"] = round(time.perf_counter() - t0, 1)

@@ -1,7 +1,9 @@
 """Train the two-arm policy by imitation of the expert, with DAgger rounds (issue 20).
 
 Data: episodes of N <= 4 cubes on a 10x10 table, splits 0.5-0.7, failures and disturbances,
-first run by the expert, then (DAgger) by the policy being trained; every tick visited is
+and episodes of N 3-4 on a 3x3 table from crowded-band starts (a cube to hand over, every free
+band cell another cube's goal), first run by the expert, then (DAgger) by the policy being
+trained; every tick visited is
 labelled with the expert's joint action, each arm's decision taken in turn with the first
 arm's expert choice given to the second (``world/twoarms/features.py``).
 
@@ -32,7 +34,12 @@ from neuroplanner.world.harness import run_episode
 from neuroplanner.world.twoarms.env import TwoArmsEnv
 from neuroplanner.world.twoarms.expert import expert_joint
 from neuroplanner.world.twoarms.features import N_FEATURES, decision_order, equivalent, options
-from neuroplanner.world.twoarms.rules import JointAction, TwoArmDomain, TwoArmState
+from neuroplanner.world.twoarms.rules import (
+    JointAction,
+    TwoArmDomain,
+    TwoArmState,
+    crowded_band_start,
+)
 
 WEIGHTS, CONFIG, FORMAT = "weights.safetensors", "config.json", "neuroplanner-twoarms-2"
 OLD_FORMAT = "neuroplanner-twoarms-1"  # weights without a header, config.json beside them
@@ -57,6 +64,14 @@ class TwoArmTrainConfig:
     """Failure probabilities p, one drawn per episode."""
     disturb: float = 0.05
     """Disturbance probability q in every episode."""
+    crowded: int = 200
+    """Further episodes per round from a crowded-band start (``crowded_band_start``): an arm
+    holds a cube to hand over and every free band cell is another cube's goal, the case a
+    10x10 table at N <= 4 never shows (the band has free cells nobody wants)."""
+    crowded_grid: int = 3
+    """Their table (split 0.5: a band of 3 cells)."""
+    crowded_cubes: tuple[int, ...] = (3, 4)
+    """Their N, drawn uniformly per episode."""
     epochs: int = 8
     """Passes over all data after each round."""
     batch: int = 256
@@ -101,6 +116,16 @@ def collect(cfg: TwoArmTrainConfig, rnd: int, net: TwoArmNet | None) -> list[Dec
         labeller = _Labelling(env.domain, net, data)
         seed = TRAIN_SEED_BASE + cfg.seed * 100_000 + rnd * 10_000 + i
         run_episode(_FromTheFirstTick(env), labeller, seed, view=_state)
+    crowd = np.random.default_rng([cfg.seed, rnd, 1])  # its own stream: the above stay as they were
+    for i in range(cfg.crowded):
+        n = int(crowd.choice(cfg.crowded_cubes))
+        p = float(crowd.choice(cfg.failures))
+        env = TwoArmsEnv(cubes=n, grid=cfg.crowded_grid, split=0.5, p=p, q=cfg.disturb)
+        task, start = crowded_band_start(env.domain, n, crowd)
+        labeller = _Labelling(env.domain, net, data)
+        seed = TRAIN_SEED_BASE + cfg.seed * 100_000 + rnd * 10_000 + cfg.episodes + i
+        opts = {"state": start}
+        run_episode(_FromTheFirstTick(env), labeller, seed, task=task, options=opts, view=_state)
     return data
 
 
@@ -173,6 +198,11 @@ def accuracy(net: TwoArmNet, data: list[Decision]) -> float:
 
 def train(cfg: TwoArmTrainConfig, log: bool = True) -> tuple[TwoArmNet, dict]:
     """Expert data, then DAgger rounds; returns the net and a training record."""
+    if cfg.episodes + cfg.crowded > 10_000:
+        raise NeuroplannerError(
+            f"episodes + crowded = {cfg.episodes + cfg.crowded} per round: at most 10,000 "
+            "(each round's episode seeds are a block of 10,000)"
+        )
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     net = TwoArmNet(TwoArmNetConfig(hidden=cfg.hidden))
