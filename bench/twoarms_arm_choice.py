@@ -4,7 +4,8 @@ gives a cube to another arm than the "nearest arm" rule does, and finishes in fe
 For each seed (task ``seed + i``, N cubes on a G x G table, the given split and p) it runs the
 learned policy and ``nearest-arm`` on the same task and seed, and prints every episode where
 their first differing tick gives some cube to a different arm and the learned policy ends
-sooner: both joint-action sequences side by side and the board at the start.
+sooner: both joint-action sequences side by side and the board at the start; then how many
+episodes go the other way (nearest-arm sooner).
 
 Run: python bench/twoarms_arm_choice.py --model two-arms --cubes 4 --episodes 40 --show 2
 """
@@ -49,13 +50,15 @@ def main() -> None:
     env = TwoArmsEnv(cubes=a.cubes, grid=a.grid, split=a.split, p=a.p)
     learned = load_twoarms_planner(a.model, env.domain)
     nearest = nearest_arm(env.domain)
-    wins = shown = 0
+    wins = losses = shown = 0
     for i in range(a.episodes):
         seed = a.seed + i
         mine = run_episode(env, learned, seed=seed, keep=True)
         near = run_episode(env, nearest, seed=seed, keep=True)
         arms_m, arms_n = _arm_of(mine), _arm_of(near)
         differ = sorted(c for c in set(arms_m) | set(arms_n) if arms_m.get(c) != arms_n.get(c))
+        if near.success and (not mine.success or near.steps < mine.steps):
+            losses += 1
         if not (mine.success and differ and (not near.success or mine.steps < near.steps)):
             continue
         wins += 1
@@ -89,6 +92,7 @@ def main() -> None:
                 )
             print()
     print(f"{wins} of {a.episodes} episodes: a different arm choice and fewer ticks")
+    print(f"{losses} of {a.episodes} episodes: nearest-arm finishes sooner")
 
 
 if __name__ == "__main__":

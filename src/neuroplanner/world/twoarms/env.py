@@ -161,7 +161,10 @@ class TwoArmsEnv(gym.Env):
         if sent >= self.livelock:
             # the same joint action from the same state again and again and nothing changed in
             # between: end the episode now and say so, rather than run out the tick budget
-            info["livelock"] = f"no progress: {joint} sent {sent} times from the same state"
+            info["livelock"] = (
+                f"no progress: left {joint[LEFT]}, right {joint[RIGHT]} sent {sent} times from "
+                "the same state"
+            )
             self.t += 1
             info.update(is_success=False, makespan=self.t, arm_conflicts=self.conflicts)
             return self._obs(first=False), 0.0, True, False, info
