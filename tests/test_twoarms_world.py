@@ -259,3 +259,12 @@ def test_crowded_band_starts_leave_a_handover_only_goal_cells_of_the_band() -> N
         assert ep.success
     with pytest.raises(NeuroplannerError, match="no crowded-band state"):
         crowded_band_start(TwoArmDomain(10, 0.5), 2, rng, tries=50)
+
+
+def test_a_handover_retried_after_failed_places_is_no_livelock() -> None:
+    """Seed 50,473 at N 2, p 0.45: the right arm's place fails again and again, each drop lands
+    B somewhere else, and the left arm hands B over from the same state each time: progress
+    attempts that chance undoes, not a loop (a count that ignored the drops ended it at 33)."""
+    env = TwoArmsEnv(cubes=2, grid=10, split=0.6, p=0.45)
+    ep = run_episode(env, TwoArmExpert(env.domain), seed=50_473)
+    assert ep.success and ep.extras["livelocks"] == 0 and ep.steps > 33

@@ -58,8 +58,9 @@ class TwoArmsEnv(gym.Env):
     ``arm_conflicts`` (this episode's, so far), ``conflict`` (this tick's, or None),
     ``inapplicable`` and ``failed`` per arm, ``disturbed`` (the moved cube or None),
     ``livelock`` (None, or why the episode ended for want of progress: the same joint action
-    sent ``livelock`` times from the same state, counting only ticks with no failed primitive
-    and no disturbance; that tick runs nothing, and the episode ends unsolved).
+    sent ``livelock`` times from the same state, counting only ticks with no failed primitive,
+    and counting afresh after a failed place or a disturbance, which move a cube by chance;
+    that tick runs nothing, and the episode ends unsolved).
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 2}
@@ -195,8 +196,13 @@ class TwoArmsEnv(gym.Env):
                 for i, (a, b) in enumerate(zip(before.positions, view.positions, strict=True))
                 if a != b
             )
-        if not any(info["failed"]) and info["disturbed"] is None:
-            self.visits[key] = sent  # a retry after a failure or a push is no loop of the policy's
+        dropped = any(f and joint[a].kind is Op.PLACE for a, f in enumerate(info["failed"]))
+        if dropped or info["disturbed"] is not None:
+            # chance moved a cube (a failed place drops it on a random cell, a push): the world
+            # took a turn no policy chose, so the loops counted so far need not recur
+            self.visits.clear()
+        elif not any(info["failed"]):
+            self.visits[key] = sent  # a retry after a failed pick (nothing moved) is not counted
         self.t += 1
         ok = solved(self.task, self.state)
         info.update(is_success=ok, makespan=self.t, arm_conflicts=self.conflicts)
