@@ -44,5 +44,6 @@ def test_a_tiny_run_writes_every_table(tmp_path: Path) -> None:
     assert opt["learned_over_optimum"]["unsolved"] == 0  # the shipped policy, by its name
     (sp,) = [r for r in rec["rows"] if r["part"] == "speedup"]
     assert sp["over_one_arm_at_a_time"]["one-arm-at-a-time"] == 1.0
-    assert all(r["arm_conflicts"] == 0 for r in sp["rows"])
+    assert all(r["arm_conflicts"] == 0 and r["livelocks"] == 0 for r in sp["rows"])
+    assert "| arm conflicts | inapplicable | livelocks |" in text
     assert "| N | tasks | unproved |" in text and "The CP-SAT replanner" in text

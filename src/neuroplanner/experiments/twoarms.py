@@ -102,8 +102,8 @@ def markdown(
         )
     lines += ["", "Success under failures and disturbances (every cell summed per policy):", ""]
     lines += [
-        "| cells | policy | success | arm conflicts | inapplicable |",
-        "|---|---|---|---|---|",
+        "| cells | policy | success | arm conflicts | inapplicable | livelocks |",
+        "|---|---|---|---|---|---|",
     ]
     for label, part in (("N 2/8/16, G 10", ok), ("N 64, G 16", big)):
         for pol in dict.fromkeys(r["policy"] for r in part):
@@ -111,7 +111,7 @@ def markdown(
             lines.append(
                 f"| {label} | {pol} | {sum(r['success'] for r in rs)}/"
                 f"{sum(r['episodes'] for r in rs)} | {sum(r['arm_conflicts'] for r in rs)} | "
-                f"{sum(r['inapplicable'] for r in rs)} |"
+                f"{sum(r['inapplicable'] for r in rs)} | {sum(r['livelocks'] for r in rs)} |"
             )
     lines += ["", "N 64, G 16, per cell:", ""]
     lines += [
