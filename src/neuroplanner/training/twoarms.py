@@ -3,9 +3,9 @@
 Data: episodes of N <= 4 cubes on a 10x10 table, splits 0.5-0.7, failures and disturbances,
 and episodes of N 3-4 on a 3x3 table from crowded-band starts (a cube to hand over, every free
 band cell another cube's goal), first run by the expert, then (DAgger) by the policy being
-trained; every tick visited is
-labelled with the expert's joint action, each arm's decision taken in turn with the first
-arm's expert choice given to the second (``world/twoarms/features.py``).
+trained; every tick visited is labelled with the expert's joint action, each arm's decision
+taken in turn with the first arm's expert choice given to the second
+(``world/twoarms/features.py``).
 
 Run: ``neuroplanner train --task two-arms --out DIR`` (weights.safetensors + config.json).
 """
