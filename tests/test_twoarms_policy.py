@@ -199,3 +199,10 @@ def test_the_shipped_policy_hands_over_onto_band_goal_cells_when_no_other_is_fre
     env = TwoArmsEnv(cubes=64, grid=16, split=0.5)
     ep = run_episode(env, load_twoarms_planner("two-arms", env.domain), seed=50_000)
     assert ep.success and ep.extras["livelocks"] == 0 and ep.extras["arm_conflicts"] == 0
+
+
+def test_training_refuses_a_crowded_table_with_no_crowded_band_state_before_any_episode() -> None:
+    with pytest.raises(NeuroplannerError, match="no crowded-band state of 2 cubes"):
+        train(replace(TINY, crowded_grid=10, crowded_cubes=(2,)), log=False)
+    with pytest.raises(NeuroplannerError, match="at most 10,000"):
+        train(replace(TINY, episodes=9_900, crowded=200), log=False)

@@ -203,6 +203,10 @@ def train(cfg: TwoArmTrainConfig, log: bool = True) -> tuple[TwoArmNet, dict]:
             f"episodes + crowded = {cfg.episodes + cfg.crowded} per round: at most 10,000 "
             "(each round's episode seeds are a block of 10,000)"
         )
+    if cfg.crowded:  # a table and N with no crowded-band state are refused now, not in round 0
+        for n in cfg.crowded_cubes:
+            dom = TwoArmsEnv(cubes=n, grid=cfg.crowded_grid, split=0.5).domain
+            crowded_band_start(dom, n, np.random.default_rng(cfg.seed))
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     net = TwoArmNet(TwoArmNetConfig(hidden=cfg.hidden))

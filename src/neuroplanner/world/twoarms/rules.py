@@ -307,9 +307,11 @@ def crowded_band_start(
     which the handover has to go onto a goal cell. Drawn by rejection from
     :func:`~neuroplanner.world.rearrange.random_task` and :func:`random_state` (each arm
     holding with probability 3/4), the buffer free; on a small table (a 3x3 grid split at 0.5
-    has a band of 3 cells) a few dozen draws suffice. Raises if ``tries`` draws find none."""
+    has a band of 3 cells) a few dozen draws suffice. Raises if ``tries`` draws find none, at
+    once if the band has more than 2 N - 1 cells (then none exists)."""
     band = list(dom.band_cells())
-    for _ in range(tries):
+    # the free band cells are goals (at most N) and the rest hold cubes (at most N - 1, one held)
+    for _ in range(tries if len(band) <= 2 * n_cubes - 1 else 0):
         task = random_task(dom.table, n_cubes, rng)
         state = random_state(dom, n_cubes, rng, p_held=0.75)
         occ = {(p[0], p[1]) for p in state.positions if p is not None}
@@ -322,8 +324,8 @@ def crowded_band_start(
         if handover and buffer_free and free and all(c in goals for c in free):
             return task, state
     raise NeuroplannerError(
-        f"no crowded-band state of {n_cubes} cubes in {tries} draws on a {dom.grid}x{dom.grid} "
-        f"table split at {dom.split}: use a smaller table or more cubes"
+        f"no crowded-band state of {n_cubes} cubes on a {dom.grid}x{dom.grid} table split at "
+        f"{dom.split} (band {len(band)} cells, {tries} draws): use a smaller table or more cubes"
     )
 
 
