@@ -264,6 +264,12 @@ def _two_pandas_pushes(t: Path) -> object:
     return TwoPandas(cubes=2, q=0.05)
 
 
+def _two_arms_livelock(t: Path) -> object:
+    from neuroplanner.world.twoarms.env import TwoArmsEnv
+
+    return TwoArmsEnv(livelock=0)
+
+
 def _tower_held(t: Path) -> object:
     from neuroplanner.world.panda.towers import PandaStack
     from neuroplanner.world.stacking.state import HELD, TABLE, StackState, StackTask
@@ -1239,6 +1245,33 @@ CASES: list[Case] = [
         match="the two-Panda world has no disturbances: use q 0",
         needs_module="pybullet",
         shown="TwoPandas(cubes=2, q=0.05)",
+    ),
+    Case(
+        "E117",
+        "+",
+        "a two-arm world whose livelock count is below 1",
+        api=_two_arms_livelock,
+        rc="raises",
+        match="the livelock count must be at least 1, got 0",
+        shown="TwoArmsEnv(livelock=0)",
+    ),
+    Case(
+        "E118",
+        "+",
+        "two-arm training asked for crowded-band states its table cannot have (refused at once)",
+        (
+            "train",
+            "--task",
+            "two-arms",
+            "--crowded-grid",
+            "10",
+            "--crowded-cubes",
+            "2",
+            "--out",
+            "ta_crowd",
+        ),
+        match="no crowded-band state of 2 cubes on a 10x10 table split at 0.5",
+        isolated=True,
     ),
     Case(
         "ER10",
