@@ -17,6 +17,7 @@ def test_table_on_one_task(tmp_path: Path) -> None:
     assert res["closed_loop"] == []
     assert (tmp_path / "out" / "results.json").exists()
     assert "quality" in markdown(res)
+    assert row["cpu_seconds"] >= 0 and "| easy (1) |" in markdown(res)  # time by set
 
 
 def test_reproduce_dispatches_the_ipc_table(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]

@@ -102,9 +102,9 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
                 continue
             prob = tasks_dir / name
             pt = read_task(domain, prob)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             plan = policy_plan(policy, pt.task)
-            secs = time.perf_counter() - t0
+            secs, cpu = time.perf_counter() - t0, time.process_time() - c0
             text = plan_text(pt, plan)
             why = validate(domain, prob, text)
             best = ipc.best_known(name)
@@ -113,6 +113,7 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
                 "blocks": blocks,
                 "cost": len(plan),
                 "seconds": round(secs, 4),
+                "cpu_seconds": round(cpu, 4),
                 "valid": why is None,
                 "best_known": best,
                 "quality": min(1.0, best / len(plan)) if why is None and plan else 0.0,
@@ -126,7 +127,7 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
             rows.append(row)
             log(
                 f"{name}: {blocks} blocks, cost {row['cost']} (lb {row['lb_strong']}, best "
-                f"known {best}), {secs:.2f} s, valid {row['valid']}"
+                f"known {best}), {secs:.2f} s ({cpu:.2f} s CPU), valid {row['valid']}"
             )
     big = []
     for n in () if cfg.closed_loop_only else cfg.big_sizes:
@@ -134,20 +135,21 @@ def run_table(cfg: IpcConfig, out: Path, log: Callable[[str], None] = print) -> 
         prob = work / f"own-{n}.pddl"
         prob.write_text(text)
         pt = read_task(domain, prob)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan = policy_plan(policy, pt.task)
-        secs = time.perf_counter() - t0
+        secs, cpu = time.perf_counter() - t0, time.process_time() - c0
         big.append(
             {
                 "blocks": n,
                 "seed": 5000 + n,
                 "cost": len(plan),
                 "seconds": round(secs, 3),
+                "cpu_seconds": round(cpu, 3),
                 "lb": lower_bound(pt.task, pt.task.init),
                 "valid": validate(domain, prob, plan_text(pt, plan)) is None,
             }
         )
-        log(f"own {n} blocks: cost {len(plan)}, {secs:.2f} s")
+        log(f"own {n} blocks: cost {len(plan)}, {secs:.2f} s ({cpu:.2f} s CPU)")
     loops = []
     for p in cfg.closed_loop_p:
         for set_name in cfg.sets:
@@ -261,6 +263,7 @@ def markdown(res: dict[str, Any]) -> str:
         f"| {res['policy']} | {s['coverage']}/{s['tasks']} | {s['quality']} | "
         f"{s['sum_cost']} / {s['sum_lb']} = {s['sum_cost'] / max(s['sum_lb'], 1):.3f} |",
     ]
+    lines += _times(res)
     if not s["tasks"]:  # the closed loop alone
         lines = [f"IPC 2023 Blocksworld, closed loop only, policy {res['policy']}"]
     if res["closed_loop"]:
@@ -278,6 +281,26 @@ def markdown(res: dict[str, Any]) -> str:
             f"{ratio:.3f} ({c['paired_episodes']}) | {c['cpu_s']:.0f} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _times(res: dict[str, Any]) -> list[str]:
+    """Seconds per task by set (mean and max, CPU and wall) and for the own large tasks."""
+    lines = ["", "| tasks | blocks | CPU s per task, mean / max | wall s, max | valid |"]
+    lines.append("|---|---|---|---|---|")
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in res["tasks"]:
+        groups.setdefault(r["task"].split("/")[1] if "/" in r["task"] else "test", []).append(r)
+    for r in res["big"]:
+        groups[f"own {r['blocks']}"] = [r]
+    for name, rs in groups.items():
+        cpu = [r.get("cpu_seconds", r["seconds"]) for r in rs]
+        blocks = sorted(r["blocks"] for r in rs)
+        span = f"{blocks[0]}" if blocks[0] == blocks[-1] else f"{blocks[0]}–{blocks[-1]}"
+        lines.append(
+            f"| {name} ({len(rs)}) | {span} | {sum(cpu) / len(cpu):.2f} / {max(cpu):.2f} | "
+            f"{max(r['seconds'] for r in rs):.2f} | {sum(r['valid'] for r in rs)}/{len(rs)} |"
+        )
+    return lines if len(lines) > 2 else []
 
 
 @dataclass(frozen=True)
