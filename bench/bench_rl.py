@@ -12,7 +12,11 @@ RelCellNet on ``world.cell_wrappers.rl_cells``; ``--save DIR`` keeps its net for
 ``bench/rl_sizes.py``; ``--mix`` sets the 8 cube counts). ``--p`` sets the failure
 probability (default 0.2), ``--shaping`` the potential (``cost``, ``goals`` or ``none``);
 ``--gamma`` (learner and shaping), ``--ent-coef`` and ``--train-budget A,B`` (training episodes
-cut at A N + B primitives) are the knobs tried on the seeds that fail (docs/rl.md, *Seeds*).
+cut at A N + B primitives) are the knobs tried on the seeds that fail (docs/rl.md, *Seeds*);
+``--curriculum N:RATE[,N:RATE...]`` (with ``--world mix``) starts every sub-env at the first
+stage's N and moves to the next stage, the last being the mix, once the training rollouts'
+success rate over the last ``--curriculum-window`` episodes reaches RATE
+(``neuroplanner.training.rl_curriculum``; the switches are in the JSON's ``curriculum``).
 ``--imitation STEPS`` trains the same policy from the expert instead; with ``--policy relcells``
 ``--rounds R`` and ``--dagger`` make it rounds of behaviour cloning or DAgger
 (``neuroplanner.training.cell_dagger``), a point of the curve after each round, x = the
@@ -44,8 +48,15 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
 import neuroplanner
+from neuroplanner.errors import NeuroplannerError
 from neuroplanner.io import write_json
 from neuroplanner.networks.cells import cell_policy, relcell_policy
+from neuroplanner.training.rl_curriculum import (
+    Resizable,
+    SuccessCurriculum,
+    first_sizes,
+    parse_stages,
+)
 from neuroplanner.world.cell_wrappers import CHANNELS, rl_cells
 from neuroplanner.world.rearrange_env import ENV_ID as REARRANGE
 from neuroplanner.world.wrappers import rl_ready
@@ -212,6 +223,7 @@ def result(
     gamma: float,
     points: list[dict[str, float]],
     load0: tuple[float, float, float],
+    events: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """The run's JSON: its config, the curve so far, the machine and the load."""
     return {
@@ -229,6 +241,9 @@ def result(
         "ent_coef": a.ent_coef,
         "train_budget": a.train_budget or "world (20N+100)",
         "mix": list(_mix(a)) if a.world == "mix" else None,
+        "curriculum": {"stages": a.curriculum, "window": a.curriculum_window, "events": events}
+        if a.curriculum
+        else None,
         "seed": a.seed,
         "algorithm": f"{a.policy} policy, n_envs 8, n_steps 256, batch {a.batch_size}, "
         f"{a.epochs} epochs, else SB3 defaults",
@@ -307,6 +322,20 @@ def main() -> None:
         help="training episodes end after A*N+B primitives (tests keep the world's 20N+100)",
     )
     ap.add_argument(
+        "--curriculum",
+        type=str,
+        default=None,
+        metavar="N:RATE,...",
+        help="with --world mix: every sub-env at the first stage's N until the rollouts' "
+        "success rate reaches RATE, then the next stage; the last stage is the --mix",
+    )
+    ap.add_argument(
+        "--curriculum-window",
+        type=int,
+        default=100,
+        help="finished training episodes the curriculum's success rate is taken over",
+    )
+    ap.add_argument(
         "--stop-at",
         type=float,
         default=2.0,
@@ -357,11 +386,28 @@ def main() -> None:
         return wrap(gym.make(env_id, **kw), shaping=shaping, gamma=gamma)
 
     load0, t0 = os.getloadavg(), time.time()
+    stages = []
+    if a.curriculum:
+        if a.world != "mix":
+            raise SystemExit("--curriculum needs --world mix (the size-independent sub-envs)")
+        try:
+            stages = parse_stages(a.curriculum)
+        except NeuroplannerError as e:
+            raise SystemExit(str(e)) from None
+        if a.curriculum_window < 1:
+            raise SystemExit(f"--curriculum-window must be >= 1, got {a.curriculum_window}")
+    resizable: list[Resizable] = []
     if a.world == "mix":
         from stable_baselines3.common.monitor import Monitor
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        venv: Any = DummyVecEnv([lambda n=n: Monitor(make(n, train=True)) for n in _mix(a)])
+        def sub(n: int) -> Any:
+            if not stages:  # the recipe as it was: no Resizable in between
+                return Monitor(make(n, train=True))
+            resizable.append(Resizable(lambda c: make(c, train=True), n))
+            return Monitor(resizable[-1])
+
+        venv: Any = DummyVecEnv([lambda n=n: sub(n) for n in first_sizes(stages, _mix(a))])
         venv.seed(a.seed)
     else:
         venv = make_vec_env(lambda: make(train=True), n_envs=8, seed=a.seed)
@@ -383,10 +429,15 @@ def main() -> None:
     kw |= {"ent_coef": a.ent_coef}
     model = algo(policy, venv, seed=a.seed, verbose=1, **kw)  # SB3's table: train/ and rollout/
 
+    school = None
+    if stages:
+        school = SuccessCurriculum(resizable, stages, _mix(a), a.seed, a.curriculum_window, 1)
+    events = None if school is None else school.events
+
     def save(points: list[dict[str, float]]) -> None:
-        write_json(a.out, result(a, env_id, kwargs, gamma, points, load0))
+        write_json(a.out, result(a, env_id, kwargs, gamma, points, load0, events))
         if a.save is not None:  # the net of every point: a run stopped for time keeps it
-            save_net(a.save, model, result(a, env_id, kwargs, gamma, points, load0))
+            save_net(a.save, model, result(a, env_id, kwargs, gamma, points, load0, events))
 
     curve = Curve(make, a.eval_every, a.episodes, t0, a.stop_at, save)
     if a.imitation and a.policy == "relcells":
@@ -398,7 +449,7 @@ def main() -> None:
         print(point, flush=True)
         curve.points.append(point)
     else:
-        model.learn(a.steps, callback=curve)
+        model.learn(a.steps, callback=[school, curve] if school else curve)
         if not curve.points or curve.points[-1]["steps"] < model.num_timesteps:
             curve.record()
     save(curve.points)
