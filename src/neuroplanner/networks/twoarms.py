@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from neuroplanner.world.domain import Task
 from neuroplanner.world.twoarms.features import N_FEATURES, decision_order, options
@@ -70,9 +71,19 @@ def decide_joint(net: TwoArmNet, dom: TwoArmDomain, task: Task, state: TwoArmSta
         if len(opts.actions) == 1:
             chosen[arm] = opts.actions[0]
         else:
-            x = torch.from_numpy(opts.features)[None]
-            mask = torch.ones(x.shape[:2], dtype=torch.bool)
-            logits, _ = net(x, mask)
+            logits = scores(net, torch.from_numpy(opts.features)[None])
             chosen[arm] = opts.actions[int(torch.argmax(logits[0]))]
         first = chosen[arm]
     return (chosen[LEFT], chosen[RIGHT])
+
+
+def scores(net: TwoArmNet, x: torch.Tensor) -> torch.Tensor:
+    """``net(x, all-true mask)``'s logits (B, M), by the same tensor ops on the same shapes
+    (so the same bits: ``tests/test_twoarms_fast.py``) without the module calls' overhead.
+    One forward per option set: stacking several sets into one forward changes the rounding
+    of a row's logit with its place in the matrix, and the argmax among options whose bits
+    are equal then picks another of them."""
+    first, second, third = (m for m in net.score if isinstance(m, nn.Linear))
+    h = torch.relu(F.linear(x, first.weight, first.bias))
+    h = torch.relu(F.linear(h, second.weight, second.bias))
+    return F.linear(h, third.weight, third.bias).squeeze(-1)

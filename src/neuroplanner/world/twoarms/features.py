@@ -15,11 +15,11 @@ given at reset; the environment's observation carries only positions and hands.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
-from neuroplanner.world.domain import Pos, State, Task
-from neuroplanner.world.rearrange import chain_head, structure
+from neuroplanner.world.domain import Task
 from neuroplanner.world.twoarms.rules import (
     LEFT,
     RIGHT,
@@ -86,37 +86,54 @@ def decision_order(state: TwoArmState) -> tuple[int, int]:
 def options(
     dom: TwoArmDomain, task: Task, state: TwoArmState, arm: int, other: ArmAction | None
 ) -> Options:
-    """Every option of ``arm`` (none that would conflict with ``other``) and its bits."""
-    occ = {(p[0], p[1]): i for i, p in enumerate(state.positions) if p is not None}
-    goals = {(g[0], g[1]): i for i, g in enumerate(task.goal)}
-    view = State(state.positions, None)
-    s = structure(dom.table, task, view)
-    cyclic = set(s.in_cycles)
+    """Every option of ``arm`` (none that would conflict with ``other``) and its bits: Wait,
+    then the picks in cube order or the places in :meth:`TwoArmDomain.cells` order. Built
+    with array operations on the grid (the bits of ``tests/twoarms_reference.py``'s plain
+    loops, which this replaced for speed: N 64 spent 80 % of an episode here)."""
+    g_n = dom.grid
+    n = len(state.positions)
+    held = [i for i, p in enumerate(state.positions) if p is None]
+    pos = np.array([p if p is not None else (-1.0, -1.0) for p in state.positions], np.float64)
+    px, py = pos[:, 0].astype(np.int64), pos[:, 1].astype(np.int64)
+    on = px >= 0
+    if held:
+        on[held] = False
+    goal = np.asarray(task.goal, np.float64).reshape(n, 2)
+    gx, gy = goal[:, 0].astype(np.int64), goal[:, 1].astype(np.int64)
+    idx = np.arange(n)
+    occ = np.full((g_n, g_n), -1, np.int64)
+    occ[px[on], py[on]] = idx[on]
+    goal_of = np.full((g_n, g_n), -1, np.int64)
+    goal_of[gx, gy] = idx
+    (l_lo, l_hi), (r_lo, r_hi) = dom.column_range(LEFT), dom.column_range(RIGHT)
+    lo, hi = dom.column_range(arm)
+    o_lo, o_hi = dom.column_range(1 - arm)
     other_arm = 1 - arm
     o = other or WAIT
-    emptied = {state.positions[o.cube] for o in [o] if o.kind is Op.PICK and o.cube is not None}
-    emptied_cells = {(p[0], p[1]) for p in emptied if p is not None}
-    targeted = {o.target} if o.kind is Op.PLACE and o.target is not None else set()
-    band = list(dom.band_cells())
-    band_free = any(c not in occ and c not in targeted for c in band)
-    band_emptied = any(c in emptied_cells for c in band)
+    emptied: tuple[int, int] | None = None
+    if o.kind is Op.PICK and o.cube is not None and state.positions[o.cube] is not None:
+        e = state.positions[o.cube]
+        assert e is not None
+        emptied = (int(e[0]), int(e[1]))
+    targeted: tuple[int, int] | None = None
+    if o.kind is Op.PLACE and o.target is not None:
+        targeted = (int(o.target[0]), int(o.target[1]))
+    free = occ < 0
+    if targeted is not None:
+        free_t = free.copy()
+        free_t[targeted] = False
+    else:
+        free_t = free
+    band_free = bool(free_t[r_lo : l_hi + 1].any())
+    band_emptied = emptied is not None and r_lo <= emptied[0] <= l_hi
     held_other = state.held[other_arm]
-    other_handover = held_other is not None and not dom.reaches(other_arm, task.goal[held_other])
-    handover_waits = other_handover or any(
-        p is not None
-        and not any(dom.reaches(a, p) and dom.reaches(a, task.goal[i]) for a in (LEFT, RIGHT))
-        for i, p in enumerate(state.positions)
+    other_handover = held_other is not None and not o_lo <= gx[held_other] <= o_hi
+    both = ((l_lo <= px) & (px <= l_hi) & (l_lo <= gx) & (gx <= l_hi)) | (
+        (r_lo <= px) & (px <= r_hi) & (r_lo <= gx) & (gx <= r_hi)
     )
+    handover_waits = other_handover or bool((on & ~both).any())
     glob = [state.held[arm] is None, band_free, held_other is not None, handover_waits]
-
-    def row(kind: int, bits: list[bool], offset: int) -> np.ndarray:
-        r = np.zeros(N_FEATURES, np.float32)
-        r[kind] = 1.0
-        r[3 + offset : 3 + offset + len(bits)] = bits
-        r[-len(GLOBAL_BITS) :] = glob
-        return r
-
-    off_place = len(PICK_BITS)
+    off_place = 3 + len(PICK_BITS)
     off_wait = off_place + len(PLACE_BITS)
     wait_bits = [
         state.held[arm] is None,
@@ -128,55 +145,128 @@ def options(
         band_emptied,
         other_handover,
     ]
-    acts: list[ArmAction] = [WAIT]
-    rows = [row(0, wait_bits, off_wait)]
     h = state.held[arm]
     if h is None:
-        for c, p in enumerate(state.positions):
-            if p is None or not dom.reaches(arm, p) or (o.kind is Op.PICK and o.cube == c):
-                continue
-            g = (task.goal[c][0], task.goal[c][1])
-            here = (p[0], p[1])
-            j = occ.get(g)
-            bits = [
-                here == g,
-                dom.reaches(arm, g),
-                dom.reaches(other_arm, p),
-                dom.reaches(other_arm, g),
-                dom.in_band(p),
-                j is None or j == c,
-                g in emptied_cells,
-                g in targeted,
-                here in goals and goals[here] != c,
-                c in cyclic,
-            ]
-            acts.append(arm_pick(c))
-            rows.append(row(1, bits, 0))
+        keep = on & (lo <= px) & (px <= hi)
+        if o.kind is Op.PICK and o.cube is not None:
+            keep[o.cube] = False
+        cs = idx[keep]
+        cx, cy, tx, ty = px[cs], py[cs], gx[cs], gy[cs]
+        j = occ[tx, ty]
+        here_goal = goal_of[cx, cy]
+        cyclic = _cyclic(occ, gx, gy, on)
+        bits = [
+            (cx == tx) & (cy == ty),
+            (lo <= tx) & (tx <= hi),
+            (o_lo <= cx) & (cx <= o_hi),
+            (o_lo <= tx) & (tx <= o_hi),
+            (r_lo <= cx) & (cx <= l_hi),
+            (j < 0) | (j == cs),
+            _at(tx, ty, emptied),
+            _at(tx, ty, targeted),
+            (here_goal >= 0) & (here_goal != cs),
+            np.isin(cs, list(cyclic)),
+        ]
+        kind, off = 1, 3
+        acts = [WAIT, *(_picks(n)[c] for c in cs.tolist())]
     else:
-        g = (task.goal[h][0], task.goal[h][1])
-        head = chain_head(dom.table, task, view, h)
-        head_goal: Pos | None = None
-        if head is not None:
-            head_goal = (task.goal[head][0], task.goal[head][1])
-        buf = (task.temp[0], task.temp[1])
-        for cell in dom.cells():
-            if cell in occ or cell in targeted or not dom.reaches(arm, cell):
-                continue
-            bits = [
-                cell == g,
-                cell == buf,
-                cell in goals and goals[cell] != h,
-                dom.in_band(cell),
-                dom.reaches(arm, g),
-                g not in occ,
-                g in emptied_cells,
-                cell == head_goal,
-                dom.reaches(other_arm, cell),
-                dom.reaches(other_arm, g),
-            ]
-            acts.append(arm_place(*cell))
-            rows.append(row(2, bits, off_place))
-    return Options(tuple(acts), np.stack(rows))
+        hx, hy = int(gx[h]), int(gy[h])
+        head = _head(_blockers(occ, gx, gy, on), h)
+        head_goal = (int(gx[head]), int(gy[head])) if head is not None else None
+        buf = (int(task.temp[0]), int(task.temp[1]))
+        cell_x, cell_y = _grid(g_n)
+        keep = free_t.reshape(-1)[cell_x * g_n + cell_y] & (lo <= cell_x) & (cell_x <= hi)
+        ks = np.flatnonzero(keep)
+        cx, cy = cell_x[ks], cell_y[ks]
+        cell_goal = goal_of[cx, cy]
+        m = len(ks)
+        bits = [
+            (cx == hx) & (cy == hy),
+            (cx == buf[0]) & (cy == buf[1]),
+            (cell_goal >= 0) & (cell_goal != h),
+            (r_lo <= cx) & (cx <= l_hi),
+            np.full(m, lo <= hx <= hi),
+            np.full(m, occ[hx, hy] < 0),
+            np.full(m, emptied == (hx, hy)),
+            _at(cx, cy, head_goal),
+            (o_lo <= cx) & (cx <= o_hi),
+            np.full(m, o_lo <= hx <= o_hi),
+        ]
+        kind, off = 2, off_place
+        places = _places(g_n)
+        acts = [WAIT, *(places[k] for k in ks.tolist())]
+    m = len(acts) - 1
+    rows = np.zeros((m + 1, N_FEATURES), np.float32)
+    rows[0, 0] = 1.0
+    rows[0, off_wait : off_wait + len(wait_bits)] = wait_bits
+    rows[1:, kind] = 1.0
+    if m:
+        rows[1:, off : off + len(bits)] = np.stack(bits, axis=1)
+    rows[:, -len(GLOBAL_BITS) :] = glob
+    return Options(tuple(acts), rows)
+
+
+def _at(x: np.ndarray, y: np.ndarray, cell: tuple[int, int] | None) -> np.ndarray:
+    if cell is None:
+        return np.zeros(len(x), bool)
+    return (x == cell[0]) & (y == cell[1])
+
+
+@cache
+def _grid(g: int) -> tuple[np.ndarray, np.ndarray]:
+    """The cells' columns and rows in :meth:`TwoArmDomain.cells` order (column by column)."""
+    k = np.arange(g * g)
+    return k // g, k % g
+
+
+@cache
+def _places(g: int) -> tuple[ArmAction, ...]:
+    return tuple(arm_place(x, y) for x in range(g) for y in range(g))
+
+
+@cache
+def _picks(n: int) -> tuple[ArmAction, ...]:
+    return tuple(arm_pick(c) for c in range(n))
+
+
+def _blockers(occ: np.ndarray, gx: np.ndarray, gy: np.ndarray, on: np.ndarray) -> dict[int, int]:
+    """Each misplaced cube's goal-blocker (the cube on its goal), as ``structure`` finds it."""
+    b = occ[gx, gy]
+    idx = np.arange(len(gx))
+    sel = ~(on & (b == idx)) & (b >= 0) & (b != idx)
+    return dict(zip(idx[sel].tolist(), b[sel].tolist(), strict=True))
+
+
+def _cyclic(occ: np.ndarray, gx: np.ndarray, gy: np.ndarray, on: np.ndarray) -> set[int]:
+    """The cubes in goal cycles (``structure(...).in_cycles``: the held cube is off the
+    table and starts no walk)."""
+    blocker = _blockers(occ, gx, gy, on)
+    seen: set[int] = set()
+    cyclic: set[int] = set()
+    for i in sorted(blocker):
+        if i in seen or not on[i]:
+            continue
+        path: list[int] = []
+        j: int | None = i
+        while j is not None and j not in seen and j not in path:
+            path.append(j)
+            j = blocker.get(j)
+        if j is not None and j in path:
+            cyclic.update(path[path.index(j) :])
+        seen.update(path)
+    return cyclic
+
+
+def _head(blocker: dict[int, int], cube: int) -> int | None:
+    """The head of ``cube``'s chain (``rearrange.chain_head``)."""
+    seen = {cube}
+    j = blocker.get(cube)
+    while j is not None and j not in seen:
+        seen.add(j)
+        if j not in blocker:
+            return j
+        j = blocker.get(j)
+    return None
 
 
 def equivalent(opts: Options, chosen: ArmAction) -> np.ndarray:
