@@ -28,25 +28,37 @@ from neuroplanner.io import write_json
 from neuroplanner.world.harness import run_episode
 from neuroplanner.world.twoarms import TwoArmExpert
 from neuroplanner.world.twopandas.env import TwoPandas
+from neuroplanner.world.twopandas.precheck import PreChecked, checked_view
 
 
-def bench(policy: Any, env: TwoPandas, seeds: range) -> dict[str, Any]:
-    """One row: the policy's episodes on ``seeds``, their counts and wall times."""
+def bench(policy: Any, env: TwoPandas, seeds: range, precheck: bool = True) -> dict[str, Any]:
+    """One row: the policy's episodes on ``seeds``, their counts, wall and CPU times; with
+    ``precheck`` the policy's joint actions are put to the motion layer's check first."""
     eps = []
+    pol = PreChecked(policy) if precheck else policy
+    view = checked_view if precheck else None
     for seed in seeds:
-        t0 = time.perf_counter()
-        rec = run_episode(env, policy, seed)
-        wall = time.perf_counter() - t0
-        e = {"seed": seed, "success": rec.success, "ticks": rec.steps, "wall_s": round(wall, 2)}
+        t0, c0, s0 = time.perf_counter(), time.process_time(), env.scene.steps
+        rec = run_episode(env, pol, seed, view=view, keep=True)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        e: dict[str, Any] = {"seed": seed, "success": rec.success, "ticks": rec.steps}
+        e.update(wall_s=round(wall, 2), cpu_s=round(cpu, 2), sim_steps=env.scene.steps - s0)
         e.update({k: int(v) for k, v in rec.extras.items()})
+        e["masked"] = int(getattr(pol, "masked", 0))
+        e["lost"] = bool(env.lost)
+        last = rec.infos[-1] if rec.infos else {}
+        e["livelock"] = last.get("livelock")
+        e["refused"] = sorted({w for i in rec.infos for w in i["infeasible"] if w is not None})
         eps.append(e)
         print(e, flush=True)
     n, ok = len(eps), sum(e["success"] for e in eps)
     lo, hi = wilson(ok, n)
     walls = [e["wall_s"] for e in eps]
+    cpus = [e["cpu_s"] for e in eps]
     solved = [e["ticks"] for e in eps if e["success"]]
     return {
         "planner": policy.name,
+        "precheck": precheck,
         "episodes": n,
         "successes": ok,
         "success_pct": round(100 * ok / n, 1),
@@ -62,6 +74,14 @@ def bench(policy: Any, env: TwoPandas, seeds: range) -> dict[str, Any]:
         "failures": sum(e.get("failures", 0) for e in eps),
         "wall_s_mean": round(float(np.mean(walls)), 2),
         "wall_s_max": round(float(np.max(walls)), 2),
+        "cpu_s_mean": round(float(np.mean(cpus)), 2),
+        "cpu_s_max": round(float(np.max(cpus)), 2),
+        "masked": sum(e["masked"] for e in eps),
+        "failed_episodes": [
+            {"seed": e["seed"], "lost": e["lost"], "livelock": e["livelock"]}
+            for e in eps
+            if not e["success"]
+        ],
         "per_episode": eps,
     }
 
@@ -82,18 +102,25 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cubes", type=int, default=8)
     ap.add_argument("--p", type=float, default=0.2)
-    ap.add_argument("--model", type=Path, default=None, help="a two-arm model (else the expert)")
+    ap.add_argument("--model", default=None, help="a two-arm model (path or shipped name)")
+    ap.add_argument("--no-expert", action="store_true", help="only the model's row")
+    ap.add_argument(
+        "--no-precheck", action="store_true", help="send the policy's choices unchecked"
+    )
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     env = TwoPandas(cubes=args.cubes, grid=10, split=0.6, p=args.p, feedback=False)
-    policies: list[Any] = [TwoArmExpert(env.domain)]
+    policies: list[Any] = [] if args.no_expert else [TwoArmExpert(env.domain)]
     if args.model is not None:
-        from neuroplanner.online.twoarms import load_twoarms_planner
+        from neuroplanner.online.loader import load_policy
 
-        policies.append(load_twoarms_planner(args.model, env.domain))
+        policies.append(load_policy(args.model, domain=env.domain))
+    if not policies:
+        print("bench_two_pandas: nothing to run (--no-expert without --model)", file=sys.stderr)
+        raise SystemExit(2)
     seeds = range(args.seed, args.seed + args.episodes)
-    load0 = os.getloadavg()
-    rows = [bench(p, env, seeds) for p in policies]
+    load0, t0 = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
+    rows = [bench(p, env, seeds, not args.no_precheck) for p in policies]
     out = {
         "command": "python bench/bench_two_pandas.py " + " ".join(sys.argv[1:]),
         "world": "neuroplanner/TwoPandas-v0",
@@ -101,7 +128,10 @@ def main() -> None:
         "grid": 10,
         "split": 0.6,
         "p": args.p,
+        "seeds": [seeds.start, seeds.stop - 1],
         "cpu": _cpu(),
+        "started_utc": t0,
+        "ended_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         "load_before": [round(x, 2) for x in load0],
         "load_after": [round(x, 2) for x in os.getloadavg()],
         "rows": rows,

@@ -141,3 +141,70 @@ def test_rollout_in_the_two_panda_world_through_the_cli(capsys: pytest.CaptureFi
     rc = main([*argv, "--disturb", "0.1"])
     _, err = capsys.readouterr()
     assert rc == 2 and "no disturbances" in err
+
+
+def _hover_right_over(env: TwoPandas, cell: tuple[float, float]) -> None:
+    """Pose the right hand low over ``cell`` (where the left arm would grasp)."""
+    s, right = env.scene, env.scene.robots[RIGHT]
+    x, y = s.cell_xy(cell)
+    q = env.planners[RIGHT].ik((x, y, 0.08), math.pi, np.asarray(env.cfg.home))
+    assert q is not None
+    for j, v in enumerate(q):
+        s.pb.resetJointState(right, j, float(v), physicsClientId=s.cid)
+    env.arms[RIGHT].hold()
+    env._save()
+    env._forget()
+
+
+BLOCKED = Task(start=((5.0, 4.0), (8.0, 8.0)), goal=((5.0, 6.0), (8.0, 1.0)), temp=(9.0, 9.0))
+
+
+def test_the_precheck_names_exactly_the_commands_the_step_refuses() -> None:
+    env = TwoPandas(cubes=2, p=0.0, feedback=False)
+    env.reset(seed=0, options={"task": BLOCKED})
+    _hover_right_over(env, (5.0, 4.0))
+    free = env.precheck((WAIT, arm_pick(1)))
+    why = env.precheck((arm_pick(0), WAIT))
+    assert free == [None, None]
+    assert why[LEFT] is not None and "arm" in why[LEFT] and why[RIGHT] is None
+    _, _, _, _, info = env.step((arm_pick(0), WAIT))
+    assert info["infeasible"] == why and env.infeasible_commands == 1
+
+
+def test_a_prechecked_policy_sends_no_command_the_motion_layer_refuses() -> None:
+    from neuroplanner.world.twopandas.precheck import PreChecked, checked_view
+
+    env = TwoPandas(cubes=2, p=0.0, feedback=False)
+    obs, info = env.reset(seed=0, options={"task": BLOCKED})
+    _hover_right_over(env, (5.0, 4.0))
+    expert = TwoArmExpert(env.domain)
+    expert.reset(BLOCKED)
+    assert expert.act(obs)[LEFT] == arm_pick(0)  # unchecked, the expert would send it
+    pol = PreChecked(expert)
+    pol.reset(BLOCKED)
+    joint = pol.act(checked_view(env, obs, info))
+    assert joint[LEFT] != arm_pick(0) and pol.masked >= 1
+    _, _, _, _, info = env.step(joint)
+    assert info["infeasible"] == [None, None] and env.infeasible_commands == 0
+
+
+def test_feedback_masks_the_learned_choice_and_the_experts() -> None:
+    from neuroplanner.online.loader import load_policy
+    from neuroplanner.world.feedback import Feedback
+    from neuroplanner.world.twoarms import TwoArmsEnv
+
+    env = TwoArmsEnv(cubes=4, grid=10)
+    obs, _ = env.reset(seed=3)
+    task = env.task
+    assert task is not None
+    for pol in (load_policy("two-arms", domain=env.domain), TwoArmExpert(env.domain)):
+        pol.reset(task)
+        first = pol.act(obs)
+        arm = LEFT if first[LEFT] != WAIT else RIGHT
+        a = first[arm]
+        assert a != WAIT
+        ban = Feedback.of(cubes=[a.cube]) if a.cube is not None else Feedback.of(cells=[a.target])
+        fb = [ban, None] if arm == LEFT else [None, ban]
+        again = pol.act(obs, feedback=fb)
+        assert again[arm] != a, pol.name
+        assert pol.act(obs, feedback=[None, None]) == first  # no feedback: as before

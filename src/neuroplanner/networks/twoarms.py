@@ -20,9 +20,12 @@ from neuroplanner.world.twoarms.rules import (
     LEFT,
     RIGHT,
     ArmAction,
+    ArmFeedback,
     JointAction,
     TwoArmDomain,
     TwoArmState,
+    arm_feedback,
+    masked,
 )
 
 
@@ -61,17 +64,28 @@ class TwoArmNet(nn.Module):
 
 
 @torch.no_grad()
-def decide_joint(net: TwoArmNet, dom: TwoArmDomain, task: Task, state: TwoArmState) -> JointAction:
-    """Both arms' decisions, in turn (``decision_order``), the second seeing the first's."""
+def decide_joint(
+    net: TwoArmNet,
+    dom: TwoArmDomain,
+    task: Task,
+    state: TwoArmState,
+    feedback: ArmFeedback | None = None,
+) -> JointAction:
+    """Both arms' decisions, in turn (``decision_order``), the second seeing the first's.
+    ``feedback`` (per arm, the layer below's :class:`~neuroplanner.world.feedback.Feedback`):
+    the options it rules out are masked below every other (Wait never is), as the one-arm
+    planner masks its outputs; ``None`` decides exactly as before."""
     chosen: dict[int, ArmAction] = {}
     first: ArmAction | None = None
     for arm in decision_order(state):
         opts = options(dom, task, state, arm, first)
-        if len(opts.actions) == 1:
-            chosen[arm] = opts.actions[0]
+        fb = arm_feedback(feedback, arm)
+        allowed = [not masked(fb, a) for a in opts.actions]
+        if sum(allowed) == 1:
+            chosen[arm] = opts.actions[allowed.index(True)]
         else:
             x = torch.from_numpy(opts.features)[None]
-            mask = torch.ones(x.shape[:2], dtype=torch.bool)
+            mask = torch.tensor([allowed], dtype=torch.bool)
             logits, _ = net(x, mask)
             chosen[arm] = opts.actions[int(torch.argmax(logits[0]))]
         first = chosen[arm]

@@ -19,7 +19,7 @@ from neuroplanner.networks.twoarms import TwoArmNet, decide_joint
 from neuroplanner.training.twoarms import load
 from neuroplanner.world.domain import Task
 from neuroplanner.world.twoarms.env import state_of
-from neuroplanner.world.twoarms.rules import JointAction, TwoArmDomain
+from neuroplanner.world.twoarms.rules import ArmFeedback, JointAction, TwoArmDomain
 
 
 @dataclass
@@ -37,7 +37,9 @@ class TwoArmsPlanner:
     def reset(self, task: Task) -> None:
         self.task = task
 
-    def act(self, obs: Any) -> JointAction:
+    def act(self, obs: Any, feedback: ArmFeedback | None = None) -> JointAction:
+        """The joint action for ``obs``; ``feedback`` (per arm, e.g. a two-Panda env's
+        ``info["feedback"]`` or a pre-check's refusals) masks the options it rules out."""
         if self.task is None:
             raise NeuroplannerError("call reset(task) before act(obs)")
         state = state_of(obs)
@@ -45,7 +47,7 @@ class TwoArmsPlanner:
             raise NeuroplannerError(
                 f"the observation has {len(state.positions)} cubes, the task {self.task.n_cubes}"
             )
-        return decide_joint(self.net, self.domain, self.task, state)
+        return decide_joint(self.net, self.domain, self.task, state, feedback)
 
 
 def load_twoarms_planner(path: Path | str, domain: TwoArmDomain | None = None) -> TwoArmsPlanner:

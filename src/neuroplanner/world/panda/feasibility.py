@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -104,6 +105,7 @@ class MotionPlanner:
         self.obstacles = [
             self._box((ho, ho, cfg.obstacle_height / 2)) for _ in range(cfg.max_obstacles)
         ]
+        self.live_obstacles = list(enumerate(self.obstacles))  # those not parked (``sync``)
         self.rims = []
         for half, pos in rim_boxes(cfg):
             col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
@@ -127,25 +129,23 @@ class MotionPlanner:
         mine = scene.robots[self.arm]
         for src, dst in zip([r for r in scene.robots if r != mine], self.others, strict=True):
             self.pose_other(dst, scene.arm_q(src), scene.finger_q(src))
+        # the obstacles in use; a parked one (far below the table) is near nothing
+        self.live_obstacles = [
+            (k, b)
+            for k, b in enumerate(self.obstacles)
+            if pb.getBasePositionAndOrientation(b, physicsClientId=self.cid)[0][2] > PARK[2] / 2
+        ]
 
     def pose_other(self, robot: int, q: np.ndarray, fingers: float) -> None:
         """Pose another arm of the mirror (one of ``others``)."""
-        pb, c = self.pb, self.cid
-        for j, v in zip(ARM, q, strict=True):
-            pb.resetJointState(robot, j, float(v), physicsClientId=c)
-        for j in FINGERS:
-            pb.resetJointState(robot, j, fingers, physicsClientId=c)
+        pose_joints(self.pb, self.cid, robot, q, fingers)
 
     def _set(self, q: np.ndarray, fingers: float | None = None) -> None:
         """Pose the mirror arm. The fingers are always set too: pybullet's IK iterates over
         every movable joint, so a finger left where the last check put it would make IK,
         and with it the episode, depend on history."""
-        pb, c = self.pb, self.cid
-        for j, v in zip(ARM, q, strict=True):
-            pb.resetJointState(self.robot, j, float(v), physicsClientId=c)
         w = self.motion.open_width if fingers is None else fingers
-        for j in FINGERS:
-            pb.resetJointState(self.robot, j, w, physicsClientId=c)
+        pose_joints(self.pb, self.cid, self.robot, q, w)
 
     # --- kinematics ------------------------------------------------------------------------------
     def ik(
@@ -215,7 +215,7 @@ class MotionPlanner:
         self._set(q, fingers)
         pb, c, m = self.pb, self.cid, self.check.margin
         named = [(f"cube {cube_name(i)}", b) for i, b in enumerate(self.cubes) if i != ignore]
-        named += [(f"obstacle {k}", b) for k, b in enumerate(self.obstacles)]
+        named += [(f"obstacle {k}", b) for k, b in self.live_obstacles]
         named += [("the rim", b) for b in self.rims]
         named += [("the other arm", b) for b in self.others]
         return [n for n, b in named if pb.getClosestPoints(self.robot, b, m, physicsClientId=c)]
@@ -226,7 +226,7 @@ class MotionPlanner:
         h = cfg.cube / 2
         shape = self.probe
         named = [(f"cube {cube_name(i)}", b) for i, b in enumerate(self.cubes) if i != ignore]
-        named += [(f"obstacle {k}", b) for k, b in enumerate(self.obstacles)]
+        named += [(f"obstacle {k}", b) for k, b in self.live_obstacles]
         hits = []
         for n, b in named:
             pts = pb.getClosestPoints(
@@ -387,6 +387,13 @@ class MotionPlanner:
     def pick_feasible(self, scene: Scene, cube: int) -> Infeasible | None:
         plan = self.plan_pick(scene, cube, np.asarray(HOME))
         return plan if isinstance(plan, Infeasible) else None
+
+
+def pose_joints(pb: Any, cid: int, robot: int, q: Any, fingers: float) -> None:
+    """Set a Panda's seven arm joints to ``q`` and both fingers to ``fingers``, at rest (one
+    ``resetJointStatesMultiDof`` call: as ``resetJointState`` joint by joint, velocities 0)."""
+    values = [[float(v)] for v in q] + [[float(fingers)]] * len(FINGERS)
+    pb.resetJointStatesMultiDof(robot, [*ARM, *FINGERS], values, physicsClientId=cid)
 
 
 def _closing_tilt(axes: np.ndarray, yaw: float) -> float:

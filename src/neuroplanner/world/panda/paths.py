@@ -71,7 +71,7 @@ class PathChecker:
         mp._set(q, fingers)
         skip = set(ignore) | ({held.cube} if held else set())
         named = [(f"cube {cube_name(i)}", b) for i, b in enumerate(mp.cubes) if i not in skip]
-        named += [(f"obstacle {k}", b) for k, b in enumerate(mp.obstacles)]
+        named += [(f"obstacle {k}", b) for k, b in mp.live_obstacles]
         named += [("the rim", b) for b in mp.rims]
         named += [("the other arm", b) for b in mp.others]
         for n, b in named:

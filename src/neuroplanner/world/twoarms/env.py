@@ -28,6 +28,7 @@ from neuroplanner.world.twoarms.rules import (
     RIGHT,
     WAIT,
     ArmAction,
+    ArmFeedback,
     JointAction,
     Op,
     TwoArmDomain,
@@ -339,7 +340,8 @@ class TwoArmExpert:
     def reset(self, task: Task) -> None:
         self.task = task
 
-    def act(self, obs: Any) -> JointAction:
+    def act(self, obs: Any, feedback: ArmFeedback | None = None) -> JointAction:
+        """The joint action for ``obs``; ``feedback`` (per arm) rules options out."""
         if self.task is None:
             raise NeuroplannerError("call reset(task) before act(obs)")
         return expert_joint(
@@ -348,4 +350,5 @@ class TwoArmExpert:
             state_of(obs),
             concurrent=self.concurrent,
             assign=self.assign,
+            feedback=feedback,
         )

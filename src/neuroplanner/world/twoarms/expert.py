@@ -32,12 +32,15 @@ from neuroplanner.world.twoarms.rules import (
     RIGHT,
     WAIT,
     ArmAction,
+    ArmFeedback,
     JointAction,
     Op,
     TwoArmDomain,
     TwoArmState,
+    arm_feedback,
     arm_pick,
     arm_place,
+    masked,
     solved,
 )
 
@@ -52,6 +55,7 @@ class _Tick:
     task: Task
     state: TwoArmState
     assign: Assign
+    feedback: ArmFeedback | None = None  # per arm, what the layer below rules out now
     occ: dict[Pos, int] = field(default_factory=dict)
     picked: set[int] = field(default_factory=set)  # cubes picked this tick
     targets: set[Pos] = field(default_factory=set)  # cells placed on this tick
@@ -66,6 +70,14 @@ class _Tick:
 
     def free_now(self, c: Pos) -> bool:
         return c not in self.occ and c not in self.targets
+
+    def can_pick(self, arm: int, c: int) -> bool:
+        """Not ruled out by ``arm``'s feedback."""
+        return not masked(arm_feedback(self.feedback, arm), arm_pick(c))
+
+    def can_place(self, arm: int, c: Pos) -> bool:
+        """Free now and not ruled out by ``arm``'s feedback."""
+        return self.free_now(c) and not masked(arm_feedback(self.feedback, arm), arm_place(*c))
 
     def free_next(self, c: Pos) -> bool:
         """Free after this tick: empty now or its cube picked this tick, and nobody places."""
@@ -104,6 +116,8 @@ def _pick_class(t: _Tick, arm: int, c: int) -> int | None:
     """The class (0 best) of ``arm`` picking cube ``c`` now, None if it should not."""
     dom, p, g = t.dom, t.pos(c), t.goal(c)
     if not dom.reaches(arm, p) or c in t.picked or c not in t.misplaced:
+        return None
+    if not t.can_pick(arm, c):
         return None
     owner = t.owner(c)
     if owner is not None and owner != arm:
@@ -166,6 +180,7 @@ def _clear_band(t: _Tick, arm: int) -> ArmAction:
         for cell in dom.band_cells()
         if (c := t.occ.get(cell)) is not None
         and c not in t.picked
+        and t.can_pick(arm, c)
         and (c not in t.misplaced or dom.reaches(arm, t.goal(c)))
     ]
     band.sort(key=lambda c: (c not in t.misplaced, c))
@@ -176,7 +191,7 @@ def _park_cells(t: _Tick, arm: int, h: int) -> list[Pos]:
     """Where ``arm`` may put ``h`` down to wait, best first (the one-arm expert's parking
     order, restricted to the arm's reach, band cells last among non-goals)."""
     dom = t.dom
-    mine = [c for c in dom.cells() if dom.reaches(arm, c) and t.free_now(c)]
+    mine = [c for c in dom.cells() if dom.reaches(arm, c) and t.can_place(arm, c)]
     buf = (t.task.temp[0], t.task.temp[1])
     head = chain_head(dom.table, t.task, State(t.state.positions, None), h)
     head_goal = t.goal(head) if head is not None else None
@@ -187,9 +202,9 @@ def _park_cells(t: _Tick, arm: int, h: int) -> list[Pos]:
     return first + off_band + on_band + goals
 
 
-def _handover_cells(t: _Tick, h: int) -> list[Pos]:
+def _handover_cells(t: _Tick, arm: int, h: int) -> list[Pos]:
     """Free band cells for a handover: nobody's goal first, then goals (not the chain head's)."""
-    band = [c for c in t.dom.band_cells() if t.free_now(c)]
+    band = [c for c in t.dom.band_cells() if t.can_place(arm, c)]
     head = chain_head(t.dom.table, t.task, State(t.state.positions, None), h)
     head_goal = t.goal(head) if head is not None else None
     return [c for c in band if c not in t.goals] + [
@@ -202,13 +217,15 @@ def _choose_place(t: _Tick, arm: int, concurrent: bool) -> ArmAction:
     assert h is not None
     g, dom = t.goal(h), t.dom
     if dom.reaches(arm, g):
-        if t.free_now(g):
+        if t.can_place(arm, g) and t.feedback is not None and _beside_a_grasp(t, g):
+            return WAIT  # a hand is on the table there this tick (physical worlds only)
+        if t.can_place(arm, g):
             return arm_place(*g)
         if concurrent and t.occ.get(g) in t.picked:
             return WAIT  # the other arm empties the goal this tick
         cells = _park_cells(t, arm, h)
         return arm_place(*cells[0]) if cells else WAIT
-    cells = _handover_cells(t, h)
+    cells = _handover_cells(t, arm, h)
     if cells:
         return arm_place(*cells[0])
     if concurrent and any(t.occ.get(c) in t.picked for c in dom.band_cells()):
@@ -218,6 +235,12 @@ def _choose_place(t: _Tick, arm: int, concurrent: bool) -> ArmAction:
         return WAIT  # the other arm clears the band next
     cells = [c for c in _park_cells(t, arm, h) if not dom.in_band(c)]
     return arm_place(*cells[0]) if cells and arm == LEFT else WAIT
+
+
+def _beside_a_grasp(t: _Tick, c: Pos) -> bool:
+    """Whether the other arm grasps a cube on a cell next to ``c`` this tick (a cube set down
+    there could be in the way of its fingers, when the two motions run one after the other)."""
+    return any(max(abs(t.pos(j)[0] - c[0]), abs(t.pos(j)[1] - c[1])) <= 1 for j in t.picked)
 
 
 def _claim(t: _Tick, a: ArmAction) -> None:
@@ -236,13 +259,16 @@ def expert_joint(
     *,
     concurrent: bool = True,
     assign: Assign = "reach",
+    feedback: ArmFeedback | None = None,
 ) -> JointAction:
-    """The expert's joint action (left, right) in ``state``; both Wait when solved."""
+    """The expert's joint action (left, right) in ``state``; both Wait when solved.
+    ``feedback`` (per arm, the layer below's :class:`~neuroplanner.world.feedback.Feedback`):
+    no pick of a cube, no place on a cell that it rules out for that arm."""
     if solved(task, state):
         return (WAIT, WAIT)
     if not concurrent:
-        return _one_at_a_time(dom, task, state, assign)
-    t = _Tick(dom, task, state, assign)
+        return _one_at_a_time(dom, task, state, assign, feedback)
+    t = _Tick(dom, task, state, assign, feedback)
     empty = [a for a in (LEFT, RIGHT) if state.held[a] is None]
     if len(empty) == 2:  # the arm with fewer useful picks chooses first
         empty.sort(key=lambda a: _n_options(t, a))
@@ -269,23 +295,49 @@ def _n_options(t: _Tick, arm: int) -> int:
 
 def _unstick(t: _Tick) -> dict[int, ArmAction]:
     """Nothing useful found (a crowded table): the first empty arm that reaches a misplaced
-    cube picks it (it is then parked or placed)."""
-    for arm in (a for a in (LEFT, RIGHT) if t.state.held[a] is None):
+    cube picks it (it is then parked or placed); else, where the feedback rules out the grasp
+    of a misplaced cube, a neighbour in the way of the hand is picked (and parked)."""
+    empty = [a for a in (LEFT, RIGHT) if t.state.held[a] is None]
+    for arm in empty:
         for c in sorted(t.misplaced):
             p = t.state.positions[c]
-            if p is not None and t.dom.reaches(arm, p):
+            if p is not None and t.dom.reaches(arm, p) and t.can_pick(arm, c):
                 return {arm: arm_pick(c), 1 - arm: WAIT}
+    for arm in empty:
+        for c in sorted(t.misplaced):
+            p = t.state.positions[c]
+            if p is None or not t.dom.reaches(arm, p):
+                continue
+            for j in _neighbours(t, t.pos(c)):
+                q = t.state.positions[j]
+                if q is not None and t.dom.reaches(arm, q) and t.can_pick(arm, j):
+                    return {arm: arm_pick(j), 1 - arm: WAIT}
     return {LEFT: WAIT, RIGHT: WAIT}
 
 
+def _neighbours(t: _Tick, p: Pos) -> list[int]:
+    """The cubes on the cells around ``p`` (the eight), nearest first."""
+    near = [
+        ((dx * dx + dy * dy), j)
+        for dx in (-1, 0, 1)
+        for dy in (-1, 0, 1)
+        if (dx, dy) != (0, 0) and (j := t.occ.get((p[0] + dx, p[1] + dy))) is not None
+    ]
+    return [j for _, j in sorted(near)]
+
+
 def _one_at_a_time(
-    dom: TwoArmDomain, task: Task, state: TwoArmState, assign: Assign
+    dom: TwoArmDomain,
+    task: Task,
+    state: TwoArmState,
+    assign: Assign,
+    feedback: ArmFeedback | None = None,
 ) -> JointAction:
     """Only one arm acts: each arm's choice as if the other stood still; a holding arm that
     can move goes first, else the empty arm with the better pick, else the left arm."""
     choice: list[tuple[tuple[int, int, int], int, ArmAction]] = []
     for arm in (LEFT, RIGHT):
-        t = _Tick(dom, task, state, assign)
+        t = _Tick(dom, task, state, assign, feedback)
         if state.held[arm] is not None:
             a = _choose_place(t, arm, concurrent=False)
             rank = 0
@@ -296,7 +348,7 @@ def _one_at_a_time(
         if a.kind is not Op.WAIT:
             choice.append(((rank, arm, 0), arm, a))
     if not choice:
-        out = _unstick(_Tick(dom, task, state, assign))
+        out = _unstick(_Tick(dom, task, state, assign, feedback))
         return (out[LEFT], out[RIGHT])
     _, arm, a = min(choice, key=lambda c: c[0])
     return (a, WAIT) if arm == LEFT else (WAIT, a)

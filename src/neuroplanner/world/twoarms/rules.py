@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -40,6 +40,7 @@ from neuroplanner.world.domain import (
     pick,
     place,
 )
+from neuroplanner.world.feedback import Feedback
 from neuroplanner.world.rearrange import at_goal, random_task
 
 ARMS = ("left", "right")
@@ -89,6 +90,27 @@ def arm_pick(cube: int) -> ArmAction:
 
 def arm_place(x: float, y: float) -> ArmAction:
     return ArmAction(Op.PLACE, target=(float(x), float(y)))
+
+
+ArmFeedback = Sequence[Feedback | None]  # per arm (left, right), as a two-Panda env reports
+
+
+def masked(fb: Feedback | None, action: ArmAction) -> bool:
+    """Whether the layer below's feedback for an arm rules ``action`` out: a pick of a cube it
+    cannot grasp now, a place on a cell where it cannot set its cube down now (a Wait never)."""
+    if fb is None:
+        return False
+    if action.kind is Op.PICK:
+        return action.cube in fb.cubes
+    if action.kind is Op.PLACE:
+        assert action.target is not None
+        return (int(action.target[0]), int(action.target[1])) in fb.cells
+    return False
+
+
+def arm_feedback(feedback: ArmFeedback | None, arm: int) -> Feedback | None:
+    """One arm's part of per-arm feedback (None: none)."""
+    return None if feedback is None else feedback[arm]
 
 
 def joint_str(joint: JointAction) -> str:

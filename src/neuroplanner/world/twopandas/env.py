@@ -27,6 +27,7 @@ ends, failed) and ``livelock``. No disturbances (``q`` must be 0).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
@@ -85,6 +86,27 @@ ENV_ID = "neuroplanner/TwoPandas-v0"
 LIVELOCK = 6  # the same joint action from the same state this often: no progress
 
 
+@dataclass(frozen=True)
+class _Schedule:
+    """When each arm starts (simulator steps), whether they go one after the other, the
+    commands refused for meeting the other arm, and each arm's planned steps."""
+
+    delays: tuple[int, int]
+    staggered: bool
+    refused: dict[int, str]
+    steps: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class _Verdict:
+    """A joint action checked in one state: the arms' checked plans, their schedule, and per
+    arm why its command would be refused (None: it runs, or asks for no motion)."""
+
+    plans: dict[int, Plan]
+    schedule: _Schedule
+    refused: tuple[str | None, str | None]
+
+
 class TwoPandas(TwoArmsEnv):
     """Two Pandas rearrange ``cubes`` cubes on a ``grid`` x ``grid`` grid (see the module)."""
 
@@ -105,6 +127,7 @@ class TwoPandas(TwoArmsEnv):
         feedback: bool = True,
         tidy_rounds: int = 3,
         livelock: int = LIVELOCK,
+        sleeping: bool = True,
     ) -> None:
         require_pybullet()
         # the abstract twin's table, budget and spaces; the failure model is this env's own (its
@@ -119,12 +142,14 @@ class TwoPandas(TwoArmsEnv):
         self.perturb = perturb or PerturbConfig()
         self.clash_cfg = clash_check or ClashConfig()
         self.with_feedback, self.tidy_rounds, self.livelock = feedback, tidy_rounds, livelock
+        self.sleeping = sleeping
         self.scene = shared_scene(self.cfg, cubes)
         self.planners = [motion_planner(self.cfg, cubes, self.motion, arm=k) for k in (0, 1)]
         self.paths = [PathChecker(mp) for mp in self.planners]
         self.arms = [Arm(self.scene, self.motion, robot=r) for r in self.scene.robots]
         self.rest = np.asarray(self.cfg.home)
         self._snap: Any = None
+        self._forget()
 
     # --- gymnasium API -------------------------------------------------------------------------
     def reset(
@@ -147,9 +172,11 @@ class TwoPandas(TwoArmsEnv):
         self.t = self.conflicts = self.contact_steps = self.infeasible_commands = 0
         self.staggers = self.primitive_failures = 0
         self.lost = False
+        self._forget()
         self.visits: dict[tuple[TwoArmState, JointAction], int] = {}
         s = self.scene
         s.layout(task.start)
+        self._let_sleep()
         s.owner = self
         for arm in self.arms:
             arm.finger_target = self.motion.open_width
@@ -190,6 +217,7 @@ class TwoPandas(TwoArmsEnv):
             self._restore()
             self._tick(start, joint, info)
             self._save()
+            self._forget()
         if info["livelock"] is None and not any(info["perturbation"]):
             self.visits[key] = sent
         self.t += 1
@@ -223,9 +251,65 @@ class TwoPandas(TwoArmsEnv):
         return snapshot(self.scene, overlay=ov, view=VIEW)
 
     # --- one tick --------------------------------------------------------------------------------
+    def precheck(self, action: Any) -> list[str | None]:
+        """The motion layer's verdict on ``action`` in the current state, before it is sent:
+        per arm, why the command would be refused (no IK, a collision on its path, its motion
+        meeting the other arm's), else None (it would run, or it asks for no motion: a Wait,
+        a command the rules refuse, a conflict). The checked plans are kept for the step,
+        which refuses exactly these commands, whatever perturbation it draws (the view of a
+        pre-checking policy: ``twopandas/precheck.py``)."""
+        assert self.task is not None, "call reset() first"
+        joint = to_joint(action)
+        if conflict(joint) is not None:
+            return [None, None]
+        self._restore()
+        return list(self._verdict(joint).refused)
+
+    def _checked(self, arm: int, act: ArmAction) -> Plan | Infeasible:
+        """The arm's commanded (unperturbed) primitive planned and path-checked, once per
+        state (the cache is emptied whenever the world may have changed)."""
+        key = (arm, act)
+        if key not in self._plans:
+            self._plans[key] = self._plan(arm, act, None)
+        return self._plans[key]
+
+    def _verdict(self, joint: JointAction) -> _Verdict:
+        """Both arms' commanded primitives checked alone and against each other (cached)."""
+        if joint in self._verdicts:
+            return self._verdicts[joint]
+        why: list[str | None] = [None, None]
+        plans: dict[int, Plan] = {}
+        for arm in (LEFT, RIGHT):
+            act = joint[arm]
+            if act.kind is Op.WAIT or self.domain.inapplicable(self.state, arm, act) is not None:
+                continue
+            plan = self._checked(arm, act)
+            if isinstance(plan, Infeasible):
+                why[arm] = str(plan)
+            else:
+                plans[arm] = plan
+        motions = {a: self._motion(joint[a].one_arm(), p, None) for a, p in plans.items()}
+        sched = self._schedule(motions)
+        for a, w in sched.refused.items():
+            why[a] = w
+            del plans[a]
+        v = _Verdict(plans, sched, (why[0], why[1]))
+        self._verdicts[joint] = v
+        return v
+
+    def _forget(self) -> None:
+        """The world may have changed: no checked plan or verdict holds any more."""
+        self._plans: dict[tuple[int, ArmAction], Plan | Infeasible] = {}
+        self._verdicts: dict[JointAction, _Verdict] = {}
+
     def _tick(self, start: TwoArmState, joint: JointAction, info: dict[str, Any]) -> None:
-        """Plan and check each arm's primitive, check the two motions against each other,
-        run them in the same physics steps, and read the result back."""
+        """Check each arm's primitive and the two motions against each other (the verdict,
+        as :meth:`precheck` gives it), draw the perturbations, run both motions in the same
+        physics steps, and read the result back. A perturbed motion that its own path check
+        or the other arm's motion refuses is replaced by the commanded one (as
+        ``plan_primitive`` keeps the commanded grasp where the perturbed one has no IK): a
+        command is refused only when its commanded motion is."""
+        v = self._verdict(joint)
         runs: dict[int, tuple[Any, Any, Perturbation | None, Plan]] = {}
         for arm in (LEFT, RIGHT):
             act = joint[arm]
@@ -238,20 +322,33 @@ class TwoPandas(TwoArmsEnv):
             att = self.trackers[arm].next(self.t, one)
             perturbed = self.failures.fails(att, self.np_random)
             pert = draw_perturbation(self.np_random, self.perturb, one.kind) if perturbed else None
-            plan = self._plan(arm, act, pert)
-            if isinstance(plan, Infeasible):
-                self._refuse(arm, att, str(plan), info)
+            refused = v.refused[arm]
+            if refused is not None:
+                self._refuse(arm, att, refused, info)
                 continue
-            info["perturbation"][arm] = pert.kind if pert else None
+            plan = v.plans[arm]
+            if pert is not None:
+                alt = self._plan(arm, act, pert)
+                plan = alt if isinstance(alt, Plan) else plan
             runs[arm] = (one, att, pert, plan)
         motions: dict[int, Motion] = {a: self._motion(r[0], r[3], r[2]) for a, r in runs.items()}
-        delays = self._schedule(motions, runs, info)
-        for arm in [a for a in runs if a not in motions]:
-            self._refuse(arm, runs.pop(arm)[1], info["infeasible"][arm], info)
+        sched = v.schedule
+        if any(r[2] is not None for r in runs.values()):
+            sched = self._schedule(motions)
+            if sched.refused:  # the perturbed motions would meet: the commanded ones run
+                runs = {a: (r[0], r[1], None, v.plans[a]) for a, r in runs.items()}
+                motions = {a: self._motion(r[0], r[3], None) for a, r in runs.items()}
+                sched = v.schedule
+        for arm, r in runs.items():
+            info["perturbation"][arm] = r[2].kind if r[2] is not None else None
+        self.motion_steps = list(sched.steps)
+        if sched.staggered:
+            info["staggered"] = True
+            self.staggers += 1
         for each in self.arms:
             each.hold()
         gens = [motions[a](self.arms[a]) if a in motions else None for a in (LEFT, RIGHT)]
-        lockstep(self.scene, gens, delays, on_step=self._count_contacts)
+        lockstep(self.scene, gens, sched.delays, on_step=self._count_contacts)
         for arm, (one, _, _, _) in runs.items():
             held = start.held[arm]
             if one.kind is Primitive.PLACE and held is not None:
@@ -295,35 +392,30 @@ class TwoPandas(TwoArmsEnv):
         go = partial(placing, plan=plan, drop_at=drop)
         return with_rest(go, self.rest, self.clash_cfg.retreat_s)
 
-    def _schedule(self, motions: dict[int, Motion], runs: dict, info: dict) -> list[int]:
+    def _schedule(self, motions: dict[int, Motion]) -> _Schedule:
         """The arms' start delays: both at once if their motions keep clear of each other,
         else one after the other (the left first, then the right first), else the left arm
-        alone (the right's command refused), else neither. Drops refused arms from
-        ``motions`` (their reason in ``info``)."""
+        alone (the right's command refused), else neither (the refused arms' reasons)."""
         hold = {a: [(self.arms[a].q(), self.arms[a].finger_target)] for a in (LEFT, RIGHT)}
         lines = {a: timeline(self.arms[a], m) for a, m in motions.items()}
         line = [lines.get(a, hold[a]) for a in (LEFT, RIGHT)]
-        self.motion_steps = [len(x) for x in line]  # each arm's planned simulator steps
+        steps = (len(line[0]), len(line[1]))  # each arm's planned simulator steps
         mp = self.planners[LEFT]
         robots, cid = (mp.robot, mp.others[0]), mp.cid
         if clash(cid, robots, line, (0, 0), self.clash_cfg) is None:
-            return [0, 0]
+            return _Schedule((0, 0), False, {}, steps)
         if len(motions) == 2:
             for delays in ((0, len(line[0])), (len(line[1]), 0)):
                 if clash(cid, robots, line, delays, self.clash_cfg) is None:
-                    info["staggered"] = True
-                    self.staggers += 1
-                    return list(delays)
+                    return _Schedule(delays, True, {}, steps)
+        refused: dict[int, str] = {}
         for arm in sorted(motions, reverse=True):  # refuse the right arm's first
             other = 1 - arm
             line[arm] = hold[arm]
-            del motions[arm]
-            info["infeasible"][arm] = (
-                f"collision: {ARMS[arm]} arm's motion would touch the {ARMS[other]} arm"
-            )
+            refused[arm] = f"collision: {ARMS[arm]} arm's motion would touch the {ARMS[other]} arm"
             if clash(cid, robots, line, (0, 0), self.clash_cfg) is None:
                 break
-        return [0, 0]
+        return _Schedule((0, 0), False, refused, steps)
 
     def _count_contacts(self) -> None:
         if arm_contacts(self.scene):
@@ -484,9 +576,25 @@ class TwoPandas(TwoArmsEnv):
             if self._snap is None:
                 raise NeuroplannerError("TwoPandas: call reset() before step()")
             self.scene.restore(self._snap)
+            self._let_sleep()
             self.scene.owner = self
             for a in self.arms:
                 a.hold()
+
+    def _let_sleep(self) -> None:
+        """Let Bullet put a cube that has stayed at rest (2 s below its sleep threshold) to
+        sleep until something touches it (its island woken by any contact with a moving body:
+        a hand, a falling cube), so the solver skips the cubes nobody is handling."""
+        if not self.sleeping:
+            return
+        s = self.scene
+        for body in s.cubes:
+            s.pb.changeDynamics(
+                body,
+                -1,
+                activationState=s.pb.ACTIVATION_STATE_ENABLE_SLEEPING,
+                physicsClientId=s.cid,
+            )
 
     def _random_task(self) -> Task:
         """A random task whose start, goal and buffer cells are never side by side (the

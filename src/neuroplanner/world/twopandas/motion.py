@@ -25,8 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from neuroplanner.world.panda.feasibility import pose_joints
 from neuroplanner.world.panda.primitives import Arm, MotionConfig, Steps
-from neuroplanner.world.panda.scene import ARM, FINGERS, Scene, SceneConfig
+from neuroplanner.world.panda.scene import Scene, SceneConfig
 
 REST = (0.0, -0.8, 0.0, -2.7, 0.0, 1.9, math.pi / 4)  # the hand 0.31 m out, 0.35 m up
 EDGE = 0.27  # m, base to the grid's near edge (the one-arm scene's: 0.52 - 0.25)
@@ -103,10 +104,7 @@ def clash(
     for k in [*range(0, total, cfg.every), total - 1]:
         for robot, line, d in zip(robots, lines, delays, strict=True):
             q, w = line[min(max(k - d, 0), len(line) - 1)]
-            for j, v in zip(ARM, q, strict=True):
-                pb.resetJointState(robot, j, float(v), physicsClientId=cid)
-            for j in FINGERS:
-                pb.resetJointState(robot, j, w, physicsClientId=cid)
+            pose_joints(pb, cid, robot, q, w)
         if pb.getClosestPoints(robots[0], robots[1], cfg.margin, physicsClientId=cid):
             return k
     return None
