@@ -166,7 +166,8 @@ def test_the_precheck_names_exactly_the_commands_the_step_refuses() -> None:
     free = env.precheck((WAIT, arm_pick(1)))
     why = env.precheck((arm_pick(0), WAIT))
     assert free == [None, None]
-    assert why[LEFT] is not None and "arm" in why[LEFT] and why[RIGHT] is None
+    left = why[LEFT]
+    assert left is not None and "arm" in left and why[RIGHT] is None
     _, _, _, _, info = env.step((arm_pick(0), WAIT))
     assert info["infeasible"] == why and env.infeasible_commands == 1
 
@@ -203,8 +204,50 @@ def test_feedback_masks_the_learned_choice_and_the_experts() -> None:
         arm = LEFT if first[LEFT] != WAIT else RIGHT
         a = first[arm]
         assert a != WAIT
-        ban = Feedback.of(cubes=[a.cube]) if a.cube is not None else Feedback.of(cells=[a.target])
+        if a.cube is not None:
+            ban = Feedback.of(cubes=[a.cube])
+        else:
+            assert a.target is not None
+            ban = Feedback.of(cells=[a.target])
         fb = [ban, None] if arm == LEFT else [None, ban]
         again = pol.act(obs, feedback=fb)
         assert again[arm] != a, pol.name
         assert pol.act(obs, feedback=[None, None]) == first  # no feedback: as before
+
+
+def test_the_fallback_decides_only_a_tick_the_masked_policy_would_wait_through() -> None:
+    from dataclasses import dataclass
+
+    from neuroplanner.world.twopandas.precheck import PreChecked
+
+    @dataclass
+    class Fixed:
+        """Picks its cube unless the feedback rules it out for the left arm; then waits."""
+
+        cube: int
+        name: str = "fixed"
+
+        def reset(self, task: object) -> None:
+            pass
+
+        def act(self, obs: object, feedback: list | None = None) -> tuple:
+            fb = feedback[LEFT] if feedback else None
+            banned = fb is not None and self.cube in fb.cubes
+            return (WAIT if banned else arm_pick(self.cube), WAIT)
+
+    def check(joint: tuple) -> list:  # the motion layer refuses the grasp of cube 0
+        return [
+            "collision: the hand would touch cube B" if joint[LEFT] == arm_pick(0) else None,
+            None,
+        ]
+
+    pol = PreChecked(Fixed(0), fallback=Fixed(1))
+    pol.reset(None)
+    assert pol.act((None, None, check)) == (arm_pick(1), WAIT)
+    assert pol.masked == 1 and pol.fallbacks == 1
+    alone = PreChecked(Fixed(0))
+    alone.reset(None)
+    assert alone.act((None, None, check)) == (WAIT, WAIT) and alone.fallbacks == 0
+    free = PreChecked(Fixed(1), fallback=Fixed(0))
+    free.reset(None)
+    assert free.act((None, None, check)) == (arm_pick(1), WAIT) and free.fallbacks == 0

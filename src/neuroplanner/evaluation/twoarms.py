@@ -18,6 +18,7 @@ from neuroplanner.evaluation.rollout import wilson
 from neuroplanner.evaluation.rollout_configs import TwoArmsRollout
 from neuroplanner.world.harness import Condition, Record, markdown, run, summary
 from neuroplanner.world.twoarms import ENV_ID, TwoArmDomain, TwoArmExpert
+from neuroplanner.world.twopandas import ENV_ID as PANDAS_ID
 
 COLUMNS: tuple[str, ...] = ("planner", "condition", "episodes", "success", "ci_low", "ci_high")
 COLUMNS += ("steps", "makespan_over_expert", "failures", "disturbances", "inapplicable")
@@ -60,7 +61,7 @@ def twoarms_rollout(model: str, cfg: TwoArmsRollout, world: str = ENV_ID) -> Two
 
     cond = condition(cfg, world)
     domain = TwoArmDomain(cfg.grid, cfg.split)
-    expert = run(cond, TwoArmExpert(domain))
+    expert = _run(cond, TwoArmExpert(domain))
     if model == "expert":
         return TwoArmsReport([row("expert", cond, expert, expert)])
     if family(model) != "two-arms":
@@ -68,8 +69,18 @@ def twoarms_rollout(model: str, cfg: TwoArmsRollout, world: str = ENV_ID) -> Two
             f"{model} is no two-arm model: the two-arms world takes one from "
             "`neuroplanner train --task two-arms`, or 'expert'"
         )
-    recs = run(cond, load_policy(model, domain=domain))
+    recs = _run(cond, load_policy(model, domain=domain))
     return TwoArmsReport([row("learned", cond, recs, expert), row("expert", cond, expert, expert)])
+
+
+def _run(cond: Condition, policy: Any) -> list[Record]:
+    """The harness's run; on the two Pandas the policy's joint actions are pre-checked by the
+    motion layer first (``world/twopandas/precheck.py``: no command it refuses is sent)."""
+    if cond.world == PANDAS_ID:
+        from neuroplanner.world.twopandas.precheck import PreChecked, checked_view
+
+        return run(cond, PreChecked(policy), view=checked_view)
+    return run(cond, policy)
 
 
 def row(planner: str, cond: Condition, recs: list[Record], expert: list[Record]) -> dict:

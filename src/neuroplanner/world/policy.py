@@ -23,6 +23,12 @@ no import of this module. What meets it: the trained planners (``online.planner.
 ``online.rearrange.RearrangePlanner``), the experts (``world.expert.Expert``,
 ``world.rearrange_env.ExpertPolicy``), the replanners in ``baselines/``, NPI, and the
 yardsticks of the harness. The two loops that drive them are :mod:`neuroplanner.world.harness`.
+
+A policy may also take what the motion layer below reports as a keyword,
+``act(obs, feedback=...)`` (a :class:`~neuroplanner.world.feedback.Feedback`, per arm for two
+arms), and mask the choices it rules out; the harness shows it through a wrapper of the
+contract's shape (``evaluation/panda_rearrange.py``'s ``_WithFeedback`` for one arm,
+``world/twopandas/precheck.py``'s ``PreChecked`` for two, which also asks the env's pre-check).
 """
 
 from __future__ import annotations

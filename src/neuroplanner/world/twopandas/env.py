@@ -23,6 +23,13 @@ grasp now, or the cells near bodies where it cannot set its cube down), ``stagge
 ``arm_contacts`` (simulator steps so far with a contact between the two robots), ``tidied``,
 ``lost`` (a cube off the table, or off the grid where no arm's grasp reaches it: the episode
 ends, failed) and ``livelock``. No disturbances (``q`` must be 0).
+
+:meth:`TwoPandas.precheck` answers, before a joint action is sent, which of its commands the
+motion layer would refuse (the step's own checks, on the commanded motions; the plans are kept
+for the step, which refuses exactly those): a policy that asks it first
+(``twopandas/precheck.py``) sends none. Cubes at rest may sleep (Bullet's deactivation, woken by
+any contact; ``sleeping=False`` keeps every cube awake), so the solver skips the cubes nobody is
+handling.
 """
 
 from __future__ import annotations

@@ -10,7 +10,10 @@ env's own check (:meth:`TwoPandas.precheck <neuroplanner.world.twopandas.env.Two
 the same plans the step then runs), and a primitive it would refuse is added to that arm's
 feedback (its cube or its cell) and the policy decides again: the arm takes its next best
 choice, or waits. The masks hold for one decision only (the next state is checked afresh), so
-nothing stays masked once the world has changed. Driven by
+nothing stays masked once the world has changed. With a ``fallback`` (the expert, say), a tick in
+which the masked policy would only wait with both arms is decided by the fallback under the
+same masks and the same check (``fallbacks`` counts them): a blocked grasp that no other choice
+of the policy's works around (the cube in the way moved first). Driven by
 :func:`neuroplanner.world.harness.run_episode` with ``view=checked_view``.
 """
 
@@ -46,11 +49,14 @@ def refused(fb: Feedback | None, action: ArmAction) -> Feedback:
 @dataclass
 class PreChecked:
     """``policy`` (``act(obs, feedback=...)`` with per-arm feedback) whose joint actions are
-    pre-checked; ``masked`` counts the primitives the check ruled out since ``reset``."""
+    pre-checked; ``masked`` counts the primitives the check ruled out since ``reset``,
+    ``fallbacks`` the ticks the ``fallback`` policy decided."""
 
     policy: Any
+    fallback: Any = None
     rounds: int = 64  # decisions per tick at most; then the arms still refused wait
     masked: int = 0
+    fallbacks: int = 0
 
     @property
     def name(self) -> str:
@@ -58,14 +64,28 @@ class PreChecked:
 
     def reset(self, task: Any) -> None:
         self.policy.reset(task)
-        self.masked = 0
+        if self.fallback is not None:
+            self.fallback.reset(task)
+        self.masked = self.fallbacks = 0
 
     def act(self, shown: tuple[Any, Any, Check]) -> JointAction:
         obs, given, check = shown
         fb: list[Feedback | None] = list(given) if given is not None else [None, None]
-        joint: JointAction = (WAIT, WAIT)
+        joint = self._checked(self.policy, obs, fb, check)
+        if joint == (WAIT, WAIT) and self.fallback is not None and any(fb):
+            other = self._checked(self.fallback, obs, fb, check)
+            if other != (WAIT, WAIT):
+                self.fallbacks += 1
+                return other
+        return joint
+
+    def _checked(
+        self, policy: Any, obs: Any, fb: list[Feedback | None], check: Check
+    ) -> JointAction:
+        """``policy``'s joint action, re-decided with each refused primitive masked in ``fb``
+        (updated in place) until the check refuses none."""
         for _ in range(self.rounds):
-            joint = self.policy.act(obs, feedback=fb)
+            joint: JointAction = policy.act(obs, feedback=fb)
             why = check(joint)
             if all(w is None for w in why):
                 return joint
