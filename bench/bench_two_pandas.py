@@ -168,6 +168,9 @@ def main() -> None:
         "--no-precheck", action="store_true", help="send the policy's choices unchecked"
     )
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument(
+        "--sleeping", action="store_true", help="let cubes at rest sleep (not history-free)"
+    )
     ap.add_argument("--seeds", default=None, help="these seeds (comma-separated) instead")
     ap.add_argument(
         "--fallback", action="store_true", help="the expert decides a tick the model only waits"
@@ -181,7 +184,9 @@ def main() -> None:
         if args.out is not None:
             write_json(args.out, merged)
         return
-    env = TwoPandas(cubes=args.cubes, grid=10, split=0.6, p=args.p, feedback=False)
+    env = TwoPandas(
+        cubes=args.cubes, grid=10, split=0.6, p=args.p, feedback=False, sleeping=args.sleeping
+    )
     policies: list[Any] = [] if args.no_expert else [TwoArmExpert(env.domain)]
     if args.model is not None:
         from neuroplanner.online.loader import load_policy
@@ -206,6 +211,7 @@ def main() -> None:
         "grid": 10,
         "split": 0.6,
         "p": args.p,
+        "sleeping": args.sleeping,
         "seeds": list(seeds) if args.seeds else [seeds[0], seeds[-1]],
         "cpu": _cpu(),
         "started_utc": t0,

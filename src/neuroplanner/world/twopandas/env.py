@@ -27,9 +27,10 @@ ends, failed) and ``livelock``. No disturbances (``q`` must be 0).
 :meth:`TwoPandas.precheck` answers, before a joint action is sent, which of its commands the
 motion layer would refuse (the step's own checks, on the commanded motions; the plans are kept
 for the step, which refuses exactly those): a policy that asks it first
-(``twopandas/precheck.py``) sends none. Cubes at rest may sleep (Bullet's deactivation, woken by
-any contact; ``sleeping=False`` keeps every cube awake), so the solver skips the cubes nobody is
-handling.
+(``twopandas/precheck.py``) sends none. ``sleeping=True`` lets cubes at rest sleep (Bullet's
+deactivation, woken by any contact: about a sixth less CPU), but it makes an episode depend on
+the episodes the env ran before it (the deactivation state outlives ``reset``) and changes some
+episodes' physics, so it is off by default.
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ class TwoPandas(TwoArmsEnv):
         feedback: bool = True,
         tidy_rounds: int = 3,
         livelock: int = LIVELOCK,
-        sleeping: bool = True,
+        sleeping: bool = False,
     ) -> None:
         require_pybullet()
         # the abstract twin's table, budget and spaces; the failure model is this env's own (its
@@ -589,9 +590,10 @@ class TwoPandas(TwoArmsEnv):
                 a.hold()
 
     def _let_sleep(self) -> None:
-        """Let Bullet put a cube that has stayed at rest (2 s below its sleep threshold) to
-        sleep until something touches it (its island woken by any contact with a moving body:
-        a hand, a falling cube), so the solver skips the cubes nobody is handling."""
+        """With ``sleeping``: let Bullet put a cube that has stayed at rest (2 s below its sleep
+        threshold) to sleep until something touches it (its island woken by any contact with a
+        moving body), so the solver skips the cubes nobody is handling. Not history-free: the
+        deactivation state outlives a reset (an episode then depends on the ones before)."""
         if not self.sleeping:
             return
         s = self.scene
