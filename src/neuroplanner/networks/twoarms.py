@@ -21,9 +21,12 @@ from neuroplanner.world.twoarms.rules import (
     LEFT,
     RIGHT,
     ArmAction,
+    ArmFeedback,
     JointAction,
     TwoArmDomain,
     TwoArmState,
+    arm_feedback,
+    masked,
 )
 
 
@@ -62,16 +65,29 @@ class TwoArmNet(nn.Module):
 
 
 @torch.no_grad()
-def decide_joint(net: TwoArmNet, dom: TwoArmDomain, task: Task, state: TwoArmState) -> JointAction:
-    """Both arms' decisions, in turn (``decision_order``), the second seeing the first's."""
+def decide_joint(
+    net: TwoArmNet,
+    dom: TwoArmDomain,
+    task: Task,
+    state: TwoArmState,
+    feedback: ArmFeedback | None = None,
+) -> JointAction:
+    """Both arms' decisions, in turn (``decision_order``), the second seeing the first's.
+    ``feedback`` (per arm, the layer below's :class:`~neuroplanner.world.feedback.Feedback`):
+    the options it rules out are masked below every other (Wait never is), as the one-arm
+    planner masks its outputs; ``None`` decides exactly as before."""
     chosen: dict[int, ArmAction] = {}
     first: ArmAction | None = None
     for arm in decision_order(state):
         opts = options(dom, task, state, arm, first)
-        if len(opts.actions) == 1:
-            chosen[arm] = opts.actions[0]
+        fb = arm_feedback(feedback, arm)
+        allowed = [not masked(fb, a) for a in opts.actions]
+        if sum(allowed) == 1:
+            chosen[arm] = opts.actions[allowed.index(True)]
         else:
             logits = scores(net, torch.from_numpy(opts.features)[None])
+            if not all(allowed):  # the options the feedback rules out, below every other
+                logits = logits.masked_fill(~torch.tensor([allowed]), float("-inf"))
             chosen[arm] = opts.actions[int(torch.argmax(logits[0]))]
         first = chosen[arm]
     return (chosen[LEFT], chosen[RIGHT])
