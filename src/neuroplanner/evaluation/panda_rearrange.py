@@ -63,6 +63,8 @@ class PandaRearrangeConfig:
     """step budget per episode (none: 20 N + 100, as for the abstract world)"""
     q: float | None = None
     """disturbances per step (none: the world's own, 0 but for panda-pushed)"""
+    probe: bool = False
+    """measure the deepest interpenetration of any cube at every simulator step"""
 
 
 def _rearrange_policy(name: str, run: str, domain: Domain) -> Any:
@@ -109,6 +111,7 @@ def rearrange_table(
                 if cfg.q is not None:
                     kw["q"] = cfg.q
                 env = PandaRearrange(cubes=n, p=p, max_steps=cfg.budget, **kw)
+                env.scene.probe = cfg.probe
                 for name in cfg.planners:
                     pol = _rearrange_policy(name, cfg.run, env.domain)
                     fb = name.endswith("+feedback")
@@ -196,6 +199,19 @@ def rearrange_row(planner: str, world: str, n: int, p: float, recs: list[dict]) 
         "percepts": int(sum(r.get("percepts", 0) for r in recs)),
         "percept_wrong": int(sum(r.get("percept_wrong", 0) for r in recs)),
         "failed_seeds": [r["seed"] for r in recs if not r["success"]][:10],
+        "recovery_pushes": int(sum(r.get("recoveries", 0) for r in recs)),
+        "pushes_touching_another_cube": int(sum(r.get("push_touched", 0) for r in recs)),
+        "max_penetration_mm": max(
+            (r["deepest_mm"] for r in recs if r.get("deepest_mm") is not None), default=None
+        ),
+        "max_penetration_where": max(
+            (
+                (r["deepest_mm"], f"seed {r['seed']}: {r['deepest_where']}")
+                for r in recs
+                if r.get("deepest_mm") is not None
+            ),
+            default=(None, None),
+        )[1],
     }
 
 
@@ -204,7 +220,7 @@ def rearrange_markdown(rows: Sequence[dict]) -> str:
         "| planner | world | N | p | episodes | success % | 95% CI | mean steps | failed prim. "
         "/ ep | infeasible commands (episodes) | inapplicable | cube lost | tidied | off-cell "
         "decisions | livelocks | pushes | perception wrong | wall s / ep (median) | CPU s / ep "
-        "|\n" + "|---" * 19 + "|\n"
+        "| recovery pushes | max interpenetration mm |\n" + "|---" * 21 + "|\n"
     )
     return cols + "".join(
         f"| {r['planner']} | {r['world']} | {r['cubes']} | {r['p']} | {r['episodes']} | "
@@ -213,7 +229,8 @@ def rearrange_markdown(rows: Sequence[dict]) -> str:
         f"({r['episodes_with_infeasible']}) | {r['inapplicable']} | {r['lost']} | "
         f"{r['tidied']} | {r['off_cell_decisions']} | {r['livelocks']} | {r['disturbances']} | "
         f"{_wrong(r)} | {r['wall_s_per_episode']} "
-        f"({r['wall_s_median']}) | {r['cpu_s_per_episode']} |\n"
+        f"({r['wall_s_median']}) | {r['cpu_s_per_episode']} | {r.get('recovery_pushes', 0)} | "
+        f"{'-' if r.get('max_penetration_mm') is None else r['max_penetration_mm']} |\n"
         for r in rows
     )
 
@@ -349,6 +366,7 @@ def run_panda_episode(
         return (state_of(obs), feedback_of(info)) if use_feedback else state_of(obs)
 
     t0, c0, s0 = time.perf_counter(), time.process_time(), env.scene.steps
+    env.scene.deepest = (0.0, "")
     pol = _WithFeedback(policy) if use_feedback else policy
     rec = run_episode(env, pol, seed, options=options, view=view, keep=True)
     infos = rec.infos
@@ -368,6 +386,10 @@ def run_panda_episode(
         "sim_steps": env.scene.steps - s0,
         "percepts": env.percepts,
         "percept_wrong": env.percept_wrong,
+        "recoveries": env.recoveries,
+        "push_touched": env.push_touched,
+        "deepest_mm": round(1000 * env.scene.deepest[0], 3) if env.scene.probe else None,
+        "deepest_where": env.scene.deepest[1] if env.scene.probe else None,
         "wall_s": time.perf_counter() - t0,
         "cpu_s": time.process_time() - c0,
     }

@@ -36,6 +36,7 @@ from neuroplanner.world.panda.executive import (
 )
 from neuroplanner.world.panda.primitives import MotionConfig
 from neuroplanner.world.panda.scene import SceneConfig
+from neuroplanner.world.panda.tower_push import PushConfig
 from neuroplanner.world.panda.vision import CameraConfig
 from neuroplanner.world.rearrange import Disturbance
 
@@ -90,6 +91,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
         camera: CameraConfig | None = None,
         randomize: bool | Randomization = False,
         livelock: int = LIVELOCK,
+        push: bool | PushConfig = True,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -113,6 +115,7 @@ class PandaSwap(PandaExecutive, CubeSwap):
             tidy_rounds,
             perception,
             camera,
+            push,
         )
 
     def reset(

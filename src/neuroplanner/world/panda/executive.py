@@ -21,6 +21,7 @@ from neuroplanner.world.domain import (
     State,
     cube_name,
 )
+from neuroplanner.world.panda.cell_push import push_free
 from neuroplanner.world.panda.feasibility import Infeasible, motion_planner
 from neuroplanner.world.panda.paths import Carried, PathChecker
 from neuroplanner.world.panda.perception import (
@@ -47,6 +48,7 @@ from neuroplanner.world.panda.scene import (
     Snapshot,
     shared_scene,
 )
+from neuroplanner.world.panda.tower_push import PushConfig
 from neuroplanner.world.panda.vision import Camera, CameraConfig
 
 
@@ -106,6 +108,9 @@ class PandaExecutive:
     perturb: PerturbConfig
     tidy: bool
     tidy_rounds: int
+    push_cfg: PushConfig | None
+    recoveries: int
+    push_touched: int
     grip: float
     reports: list[CubeReport]
     truth: list[CubeReport]
@@ -138,10 +143,12 @@ class PandaExecutive:
         tidy_rounds: int,
         perception: str = "truth",
         camera: CameraConfig | None = None,
+        push: bool | PushConfig = True,
     ) -> None:
         """Check and keep the scene, motion, perturbation and tidy settings of a host env
-        (``obstacles``: how many the task asks for, a fixed one included), and build the
-        scene and its motion planner for ``cubes`` cubes."""
+        (``obstacles``: how many the task asks for, a fixed one included; ``push``: the tidy
+        reflex's push for a cube it cannot grasp, ``False`` for none), and build the scene
+        and its motion planner for ``cubes`` cubes."""
         cfg = scene or SceneConfig(grid=grid)
         if cfg.grid != grid:
             raise NeuroplannerError(f"scene grid {cfg.grid} differs from env grid {grid}")
@@ -151,6 +158,7 @@ class PandaExecutive:
         self.base_cfg = cfg  # the configured scene (randomization may change the cube edge)
         self.perturb = perturb or PerturbConfig()
         self.tidy, self.tidy_rounds = tidy, tidy_rounds
+        self.push_cfg = PushConfig() if push is True else push or None
         self.scene = shared_scene(cfg, cubes)
         self.planner = motion_planner(cfg, cubes, self.motion)
         self.paths = PathChecker(self.planner)
@@ -167,6 +175,8 @@ class PandaExecutive:
         per-episode counters at zero; the state is what perception then sees, as after every
         primitive, and the scene is saved for the feasibility queries."""
         self.infeasible_commands = 0
+        self.recoveries = 0  # the tidy reflex's pushes of a cube it could not grasp
+        self.push_touched = 0  # of them, pushes whose arm touched another cube
         self.lost = False
         self.phase = ""  # what the executive is doing beyond the commanded primitive
         self.log = []  # per executed or refused primitive, for statistics
@@ -269,6 +279,7 @@ class PandaExecutive:
         times, so the planner's observation (cells only) stays true. Returns what it did:
         (cube, status before, status after)."""
         done: list[tuple[int, str, str]] = []
+        pushed: dict[int, int] = {}
         for _ in range(self.tidy_rounds):
             messy = [r for r in self.reports if r.status in TIDY]
             if not messy or self.state.held is not None:
@@ -276,7 +287,18 @@ class PandaExecutive:
             r = messy[0]
             plan = self.planner.plan_pick(self.scene, r.cube, self.scene.arm_q())
             if isinstance(plan, Infeasible):
-                done.append((r.cube, str(r.status), f"not tidied: {plan}"))
+                # a cube no top-down grasp reaches: pushed to where one does (``cell_push``),
+                # then grasped in the next round
+                got = (
+                    push_free(self, arm, r.cube, str(r.status), plan, pushed)
+                    if self.push_cfg is not None
+                    else None
+                )
+                if isinstance(got, str):
+                    done.append((r.cube, str(r.status), got))
+                    continue
+                tail = f"; {got}" if got is not None else ""
+                done.append((r.cube, str(r.status), f"not tidied: {plan}{tail}"))
                 break
             name = cube_name(r.cube)
             self.phase = f"tidy reflex: picking {name} up ({r.status})"

@@ -33,6 +33,7 @@ from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import Status
 from neuroplanner.world.panda.primitives import Arm, MotionConfig
 from neuroplanner.world.panda.scene import SceneConfig
+from neuroplanner.world.panda.tower_push import PushConfig
 from neuroplanner.world.panda.vision import CameraConfig
 from neuroplanner.world.rearrange import Disturbance, check_task, random_task
 from neuroplanner.world.rearrange_env import RearrangeEnv
@@ -79,6 +80,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
         perception: str = "truth",
         camera: CameraConfig | None = None,
         randomize: bool | Randomization = False,
+        push: bool | PushConfig = True,
     ) -> None:
         if continuous:
             raise NeuroplannerError("the Panda world has a grid of cells: use continuous=False")
@@ -100,6 +102,7 @@ class PandaRearrange(PandaExecutive, RearrangeEnv):
             tidy_rounds,
             perception,
             camera,
+            push,
         )
         self.refused: set[tuple[str, Any]] = set()
         self.livelock = livelock

@@ -65,7 +65,9 @@ class PushConfig:
     """The push's candidates and its motion (see the module)."""
 
     directions: int = 16
-    distances: tuple[float, ...] = (0.04, 0.07, 0.1)  # m the cube is to travel
+    # m the cube is to travel; past 10 cm for a cube between the tray's near rim and the arm's
+    # base, which can leave only along the rim (swap seed 10160: 16 cm)
+    distances: tuple[float, ...] = (0.04, 0.07, 0.1, 0.13, 0.16, 0.2)
     tips: tuple[float, ...] = (0.006, 0.014, 0.022)  # m: the hand's lowest point above the table
     pitches: tuple[float, ...] = (0.0, -0.35, 0.35, -0.7, 0.7)  # rad the hand tilts along u
     offsets: tuple[float, ...] = (0.02, 0.028, 0.036, 0.046)  # m: grasp target behind the cube
@@ -74,8 +76,10 @@ class PushConfig:
     back: float = 0.01  # m the hand backs off after the push, before it rises
     lift: float = 0.08  # m it rises
     jam_force: float = 2.0  # N: a push stops where the hand or the cube presses harder
+    table_force: float = 5.0  # N: ... or the cube on the table (its weight: 0.3-0.8 N)
+    sink: float = 0.002  # m: ... or the cube sinks this far into the table
     max_joint_step: float = 0.3  # rad between neighbouring waypoints (no wrist flip)
-    candidates: int = 10  # ends tried for the hand's path, at most
+    candidates: int = 20  # ends tried for the hand's path, at most
     margin: float = 0.003  # m: the swept cube's clearance from other bodies
     per_cube: int = 2  # pushes of one cube per primitive
 
@@ -93,6 +97,8 @@ class Push:
     line: tuple[np.ndarray, ...]
     away: tuple[np.ndarray, ...]
     start: tuple[float, float, float]  # the grasp target where the line starts
+    orn: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0)  # the hand's orientation along the line
+    retrace: bool = False  # the way back is the line and descent reversed (at ``speed``)
 
     def words(self, base_xy: tuple[float, float]) -> str:
         """``push B 4 cm away from the arm`` (the direction against the arm's base)."""
@@ -352,8 +358,11 @@ def _try(
     back = end - uu * cfg.back
     away = _line(mp, end, back, o, line[-1], cfg)
     up = None if away is None else _line(mp, back, back + [0, 0, cfg.lift], o, away[-1], cfg)
+    retrace = away is None or up is None
     if away is None or up is None:
-        return Infeasible("no push: inverse kinematics does not converge on the way back")
+        # near the arm's base the hand cannot rise there at this orientation: it goes back
+        # the way it came (the checked line and descent, reversed) instead
+        away, up = [*reversed(line[:-1]), down[-1]], [*reversed(down[:-1]), above]
     hit = _clear(env, [line[-1], *away, *up], {cube}, 0.0)
     if hit:
         return Infeasible(f"no push: on the way back the hand would touch {hit}")
@@ -373,6 +382,8 @@ def _try(
         tuple(line),
         tuple([*away, *up]),
         (float(start[0]), float(start[1]), float(start[2])),
+        tuple(o),
+        retrace,
     )
 
 
@@ -383,41 +394,76 @@ def _gap(mp: MotionPlanner, cube: int, q: np.ndarray) -> float:
     return max(0.0, min((p[8] for p in pts), default=0.0))
 
 
-def jammed(scene: Scene, cube: int, limit: float) -> bool:
-    """The hand presses on anything but ``cube``, or ``cube`` on anything but the table and
-    the hand, harder than ``limit`` (N)."""
+def jammed(scene: Scene, cube: int, cfg: PushConfig) -> str:
+    """Why the push must stop now ('' if it need not): the hand presses on anything but
+    ``cube``, or ``cube`` on anything but the table and the hand, harder than ``jam_force``;
+    or ``cube`` presses on the table harder than ``table_force`` (summed over its contact
+    points: a hand pressing the cube down as well as along), or sinks into it deeper than
+    ``sink`` (the penetration ``getContactPoints`` reports)."""
     pb, c = scene.pb, scene.cid
     for pt in pb.getContactPoints(bodyA=scene.robot, physicsClientId=c):
-        if pt[2] != scene.cubes[cube] and pt[9] > limit:
-            return True
+        if pt[2] != scene.cubes[cube] and pt[9] > cfg.jam_force:
+            return "the hand pressed on something else"
+    on_table, deepest = 0.0, 0.0
     for pt in pb.getContactPoints(bodyA=scene.cubes[cube], physicsClientId=c):
-        if pt[2] not in (scene.robot, scene.table) and pt[9] > limit:
-            return True
-    return False
+        if pt[2] == scene.table:
+            on_table, deepest = on_table + pt[9], max(deepest, -pt[8])
+        elif pt[2] != scene.robot and pt[9] > cfg.jam_force:
+            return "the cube pressed on something else"
+    if on_table > cfg.table_force:
+        return f"the cube pressed on the table with {on_table:.1f} N"
+    if deepest > cfg.sink:
+        return f"the cube sank {1000 * deepest:.1f} mm into the table"
+    return ""
+
+
+def _nearest(qs: tuple[np.ndarray, ...], q: np.ndarray) -> int:
+    return int(np.argmin([float(np.abs(w - q).max()) for w in qs]))
 
 
 def pushing(arm: Arm, push: Push, cfg: PushConfig) -> Steps:
     """Close the hand, move above the start, descend, push along the line (stopping where
-    ``jammed``), back off, rise, open."""
+    ``jammed``), back off, rise, open. A push stopped on the line goes back the way it came
+    (the checked line and descent, reversed) to above its start; one stopped on the descent
+    rises the way it came. Returns why it stopped ('' if it ran through)."""
     m, s = arm.motion, arm.scene
     yield from arm.gripping(0.0, m.grip_s)
     plan = Plan(push.way[-1], push.down[-1], push.start[:2], 0.0, push.start[2], push.way)
     yield from transporting(arm, plan)
-    stopped = yield from arm.following(
-        push.down, m.descend_s, lambda: pressing(s, None) > m.contact_limit
-    )
-    if not stopped:
-        dist = cfg.step * len(push.line)
+    why = ""
+    if (
         yield from arm.following(
-            push.line, max(0.2, dist / cfg.speed), lambda: jammed(s, push.cube, cfg.jam_force)
+            push.down, m.descend_s, lambda: pressing(s, None) > m.contact_limit
         )
-    yield from arm.following(push.away, m.lift_s)
+    ):
+        why = "the hand met something on the descent"
+        up = [*reversed(push.down[: _nearest(push.down, arm.q())]), push.way[-1]]
+    else:
+        dist = cfg.step * len(push.line)
+        stop = [""]
+
+        def jam() -> bool:
+            stop[0] = jammed(s, push.cube, cfg)
+            return bool(stop[0])
+
+        if (yield from arm.following(push.line, max(0.2, dist / cfg.speed), jam)):
+            why = stop[0]
+            k = _nearest(push.line, arm.q())
+            back = [*reversed(push.line[:k]), push.down[-1]]
+            yield from arm.following(back, max(0.2, cfg.step * (k + 1) / cfg.speed))
+            up = [*reversed(push.down[:-1]), push.way[-1]]
+        else:
+            up = list(push.away)
+    slow = cfg.step * len(push.away) / cfg.speed if push.retrace and up == list(push.away) else 0
+    yield from arm.following(up, max(m.lift_s, slow))
     yield from arm.gripping(m.open_width, m.grip_s / 2)
     yield max(1, round(m.settle_s / s.cfg.timestep))
+    return why
 
 
-def execute_push(arm: Arm, push: Push, cfg: PushConfig) -> None:
-    drive(arm.scene, pushing(arm, push, cfg))
+def execute_push(arm: Arm, push: Push, cfg: PushConfig) -> str:
+    """Run ``push``; returns why it stopped short ('' if it ran through)."""
+    return str(drive(arm.scene, pushing(arm, push, cfg)))
 
 
 __all__ = ["Push", "PushConfig", "execute_push", "jammed", "plan_push"]

@@ -158,7 +158,7 @@ def _push(
     words = push.words(env.planner.base_xy)
     env.phase = f"recovery: {words} ({why}; the grasp: {plan})"
     env.monitor.watch({c})
-    execute_push(arm, push, cfg)
+    short = execute_push(arm, push, cfg)
     env.monitor.watch(None)
     touched = env.monitor.what()
     env.sent_infeasible += bool(touched)
@@ -166,7 +166,8 @@ def _push(
     env.phase = ""
     env.grip = arm.finger_target
     env.pushes += 1
-    where = f"pushed {words.split(' ', 2)[2]}, then {env._where(c)}"
+    how = f" (stopped short: {short})" if short else ""
+    where = f"pushed {words.split(' ', 2)[2]}{how}, then {env._where(c)}"
     return where + (f" ({touched})" * bool(touched))
 
 
