@@ -117,7 +117,14 @@ def rearrange_table(
                     fb = name.endswith("+feedback")
                     env.with_feedback = fb
                     k = cfg.baseline_episodes if name in ("pyperplan", "fd") else cfg.episodes
-                    recs = [run_panda_episode(pol, env, cfg.seed + e, fb) for e in range(k)]
+                    recs = []
+                    for e in range(k):
+                        recs.append(run_panda_episode(pol, env, cfg.seed + e, fb))
+                        if progress:  # each episode's line: a long run shows what it did
+                            line = {x: v for x, v in recs[-1].items() if x != "actions"}
+                            print(
+                                json.dumps({"planner": name, **line}), file=sys.stderr, flush=True
+                            )
                     rows.append(rearrange_row(name, world, n, p, recs))
                     if progress:  # a row as soon as it is done: long runs keep what they did
                         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
