@@ -20,7 +20,7 @@ from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.primitives import Arm
 from neuroplanner.world.panda.scene import Scene
 from neuroplanner.world.panda.tower_motion import ContactMonitor
-from neuroplanner.world.panda.tower_push import PushConfig, execute_push, plan_push
+from neuroplanner.world.panda.tower_push import PushConfig, execute_push, plan_push, rise_from
 
 # the env is a ``PandaExecutive`` (named loosely: executive.py imports this module)
 PandaExecutive = Any
@@ -55,7 +55,7 @@ def push_free(
 
     s.recorder, s.record_every = record, 1
     try:
-        short = execute_push(arm, push, cfg)
+        short = execute_push(arm, push, cfg, rise_from(env, push, cfg))
     finally:
         s.recorder, s.record_every = old, every
     touched = monitor.what()

@@ -35,7 +35,7 @@ rest; perception reads it, and the judge reads the true poses as ever.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -76,8 +76,10 @@ class PushConfig:
     back: float = 0.01  # m the hand backs off after the push, before it rises
     lift: float = 0.08  # m it rises
     jam_force: float = 2.0  # N: a push stops where the hand or the cube presses harder
-    table_force: float = 5.0  # N: ... or the cube on the table (its weight: 0.3-0.8 N)
-    sink: float = 0.002  # m: ... or the cube sinks this far into the table
+    # N: ... or the cube on the table, summed (its weight is 0.3-0.8 N; a tilted hand sliding
+    # a flat cube presses it with about 7 N; 15 N sinks it about 0.4 mm, 120 N 2 mm)
+    table_force: float = 15.0
+    sink: float = 0.001  # m: ... or the cube sinks this far into the table
     max_joint_step: float = 0.3  # rad between neighbouring waypoints (no wrist flip)
     candidates: int = 20  # ends tried for the hand's path, at most
     margin: float = 0.003  # m: the swept cube's clearance from other bodies
@@ -421,11 +423,46 @@ def _nearest(qs: tuple[np.ndarray, ...], q: np.ndarray) -> int:
     return int(np.argmin([float(np.abs(w - q).max()) for w in qs]))
 
 
-def pushing(arm: Arm, push: Push, cfg: PushConfig) -> Steps:
+Rise = Callable[[np.ndarray, np.ndarray], list[np.ndarray] | None]
+
+
+def rise_from(env: PandaStack, push: Push, cfg: PushConfig) -> Rise:
+    """For a push stopped on its line: the hand's way off the cube from where it stopped
+    (the grasp target at ``p``, the arm at ``q``): back ``back`` and up ``lift`` at the
+    push's orientation, checked as the planned legs are (the pushed cube may be touched);
+    ``None`` where IK or the check fails."""
+
+    def rise(p: np.ndarray, q: np.ndarray) -> list[np.ndarray] | None:
+        mp = env.planner
+        mp.sync(env.scene)
+        try:
+            uu = np.array([push.u[0], push.u[1], 0.0])
+            back = p - uu * cfg.back
+            away = _line(mp, p, back, push.orn, q, cfg)
+            up = (
+                None
+                if away is None
+                else _line(mp, back, back + [0, 0, cfg.lift], push.orn, away[-1], cfg)
+            )
+            if away is None or up is None or _clear(env, [q, *away, *up], {push.cube}, 0.0):
+                return None
+            return [*away, *up]
+        finally:
+            mp.sync(env.scene)
+
+    return rise
+
+
+def _nearest(qs: tuple[np.ndarray, ...], q: np.ndarray) -> int:
+    return int(np.argmin([float(np.abs(w - q).max()) for w in qs]))
+
+
+def pushing(arm: Arm, push: Push, cfg: PushConfig, rise: Rise | None = None) -> Steps:
     """Close the hand, move above the start, descend, push along the line (stopping where
-    ``jammed``), back off, rise, open. A push stopped on the line goes back the way it came
-    (the checked line and descent, reversed) to above its start; one stopped on the descent
-    rises the way it came. Returns why it stopped ('' if it ran through)."""
+    ``jammed``), back off, rise, open. A push stopped on the line rises off the cube from where
+    it stopped (``rise``, see :func:`rise_from`), or where that is not given or fails goes back
+    the way it came (the checked line and descent, reversed) to above its start; one stopped on
+    the descent rises the way it came. Returns why it stopped ('' if it ran through)."""
     m, s = arm.motion, arm.scene
     yield from arm.gripping(0.0, m.grip_s)
     plan = Plan(push.way[-1], push.down[-1], push.start[:2], 0.0, push.start[2], push.way)
@@ -448,10 +485,14 @@ def pushing(arm: Arm, push: Push, cfg: PushConfig) -> Steps:
 
         if (yield from arm.following(push.line, max(0.2, dist / cfg.speed), jam)):
             why = stop[0]
-            k = _nearest(push.line, arm.q())
-            back = [*reversed(push.line[:k]), push.down[-1]]
-            yield from arm.following(back, max(0.2, cfg.step * (k + 1) / cfg.speed))
-            up = [*reversed(push.down[:-1]), push.way[-1]]
+            off = None if rise is None else rise(arm.ee(), arm.q())
+            if off is not None:
+                up = off
+            else:
+                k = _nearest(push.line, arm.q())
+                back = [*reversed(push.line[:k]), push.down[-1]]
+                yield from arm.following(back, max(0.2, cfg.step * (k + 1) / cfg.speed))
+                up = [*reversed(push.down[:-1]), push.way[-1]]
         else:
             up = list(push.away)
     slow = cfg.step * len(push.away) / cfg.speed if push.retrace and up == list(push.away) else 0
@@ -461,9 +502,9 @@ def pushing(arm: Arm, push: Push, cfg: PushConfig) -> Steps:
     return why
 
 
-def execute_push(arm: Arm, push: Push, cfg: PushConfig) -> str:
+def execute_push(arm: Arm, push: Push, cfg: PushConfig, rise: Rise | None = None) -> str:
     """Run ``push``; returns why it stopped short ('' if it ran through)."""
-    return str(drive(arm.scene, pushing(arm, push, cfg)))
+    return str(drive(arm.scene, pushing(arm, push, cfg, rise)))
 
 
-__all__ = ["Push", "PushConfig", "execute_push", "jammed", "plan_push"]
+__all__ = ["Push", "PushConfig", "execute_push", "jammed", "plan_push", "rise_from"]

@@ -31,7 +31,7 @@ from neuroplanner.world.panda.feasibility import Infeasible
 from neuroplanner.world.panda.perception import TILT_DEG, Status
 from neuroplanner.world.panda.primitives import Arm, Plan, execute_pick
 from neuroplanner.world.panda.tower_motion import check_path
-from neuroplanner.world.panda.tower_push import execute_push, plan_push
+from neuroplanner.world.panda.tower_push import execute_push, plan_push, rise_from
 from neuroplanner.world.stacking.state import TABLE, Op, StackAction
 
 # the env is a ``towers.PandaStack``, which calls these (named loosely: towers.py imports this
@@ -158,7 +158,7 @@ def _push(
     words = push.words(env.planner.base_xy)
     env.phase = f"recovery: {words} ({why}; the grasp: {plan})"
     env.monitor.watch({c})
-    short = execute_push(arm, push, cfg)
+    short = execute_push(arm, push, cfg, rise_from(env, push, cfg))
     env.monitor.watch(None)
     touched = env.monitor.what()
     env.sent_infeasible += bool(touched)
