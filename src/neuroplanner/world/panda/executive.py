@@ -276,8 +276,9 @@ class PandaExecutive:
         """The executive's reflex below the task planner: a cube that perception finds not
         flat on one cell (tilted, stacked, between cells, off the grid) is picked up and set
         on the nearest free cell by the same motions, unperturbed, at most ``tidy_rounds``
-        times, so the planner's observation (cells only) stays true. Returns what it did:
-        (cube, status before, status after)."""
+        times, so the planner's observation (cells only) stays true; a cube no top-down grasp
+        reaches is pushed to where one does first (``cell_push.py``, unless ``push=False``).
+        Returns what it did: (cube, status before, status after, or what the push did)."""
         done: list[tuple[int, str, str]] = []
         pushed: dict[int, int] = {}
         for _ in range(self.tidy_rounds):

@@ -1,4 +1,5 @@
-"""The tower world's push: the executive's recovery for a cube that no top-down grasp reaches.
+"""The push: the executive's recovery for a cube that no top-down grasp reaches (the tower
+world's tidy reflex, ``tower_tidy.py``, and the swap and rearrangement worlds', ``cell_push.py``).
 
 An offset grasp can knock a tower over, and a cube of it can come to rest where the tidy
 reflex cannot grasp it: tilted against the tray's near rim by the arm's base, or past that rim,
@@ -28,8 +29,10 @@ The first candidate that passes is the push. If none does, no push is made (the 
 the last check that failed) and the cube stays as it is. Executed: the hand closes, moves
 above the start, descends, follows the line at ``speed`` (stopping if the hand presses on
 anything but the cube, or the cube on anything but the table and the hand, harder than
-``jam_force``), backs off, rises and opens again. Physics decides where the cube comes to
-rest; perception reads it, and the judge reads the true poses as ever.
+``jam_force``, or the cube on the table harder than ``table_force`` or into it deeper than
+``sink``; then it rises off the cube from where it stopped), backs off, rises and opens
+again. Physics decides where the cube comes to rest; perception reads it, and the judge reads
+the true poses as ever.
 """
 
 from __future__ import annotations
