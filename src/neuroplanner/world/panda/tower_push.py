@@ -456,10 +456,6 @@ def rise_from(env: PandaStack, push: Push, cfg: PushConfig) -> Rise:
     return rise
 
 
-def _nearest(qs: tuple[np.ndarray, ...], q: np.ndarray) -> int:
-    return int(np.argmin([float(np.abs(w - q).max()) for w in qs]))
-
-
 def pushing(arm: Arm, push: Push, cfg: PushConfig, rise: Rise | None = None) -> Steps:
     """Close the hand, move above the start, descend, push along the line (stopping where
     ``jammed``), back off, rise, open. A push stopped on the line rises off the cube from where
