@@ -13,7 +13,7 @@ from neuroplanner.world.domain import Action, Domain, FailureModel, State, Task,
 if TYPE_CHECKING:
     from neuroplanner.online.planner import Planner
 
-__version__ = "0.5.0"
+__version__ = "0.6.0"
 ENV_ID = "neuroplanner/CubeSwap-v0"
 
 # The swap's step budget is its default ``max_steps``; the rearrangement's, ``20 N + 100``,
